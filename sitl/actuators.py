@@ -1,0 +1,67 @@
+"""Servos and motor: first-order lags, deflection and rate limits, and actuator faults.
+
+Commands arrive as the HIL_ACTUATOR_CONTROLS channels (:mod:`contract.channels`). The elevon
+pair is un-mixed into the book's delta_e and delta_a (Eq. 4.31), each lagged with its own time
+constant (elevator 0.1 s, aileron 0.05 s, rudder 0.05 s, throttle 0.5 s by default) and rate
+limit, then mixed back into the two physical surfaces so that a fault on one elevon (stuck or
+lost effectiveness) moves both delta_e and delta_a, as on the aircraft.
+"""
+
+from __future__ import annotations
+
+import math
+
+from contract.channels import unmix
+
+from .faults import FaultTable
+
+
+class Actuators:
+    """Actuator state: lagged generalised deflections (rad) and throttle (0..1)."""
+
+    def __init__(self, af, elevator=0.0, throttle=0.0, aileron=0.0, rudder=0.0):
+        self.af = af
+        self.state = [elevator, throttle, aileron, rudder]     # Eq. 4.31 order
+        self.command = list(self.state)
+        self.effective = list(self.state)
+        self.surfaces = [elevator + aileron, elevator - aileron, rudder]   # left, right, rudder (rad)
+        self.thrust_scale = 1.0
+        self._tau = (af.tau_elevator, af.tau_throttle, af.tau_aileron, af.tau_rudder)
+
+    def set_channels(self, left: float, right: float, rudder: float, throttle: float,
+                     armed: bool) -> None:
+        """Commands from the channel map; disarmed means surfaces neutral and throttle 0."""
+        if not armed:
+            self.command = [0.0, 0.0, 0.0, 0.0]
+            return
+        lim = self.af.max_deflection
+        clip = lambda v: max(-1.0, min(1.0, v))
+        de, da = unmix(clip(left), clip(right))
+        self.command = [de * lim, max(0.0, min(1.0, throttle)), da * lim,
+                        clip(rudder) * lim if self.af.has_rudder else 0.0]
+
+    def step(self, h: float, t: float, faults: FaultTable) -> tuple[float, float, float, float]:
+        """Advance the lags by ``h`` s; returns the effective (de, dt, da, dr) for the dynamics."""
+        rate = self.af.rate_limit * h
+        for i in range(4):
+            target = self.command[i]
+            x = self.state[i]
+            dx = (target - x) * (1.0 - math.exp(-h / self._tau[i]))
+            if i != 1:                       # surfaces are rate-limited, the motor is not
+                dx = max(-rate, min(rate, dx))
+            self.state[i] = x + dx
+        de, dt, da, dr = self.state
+        lim = self.af.max_deflection
+        left = max(-lim, min(lim, de + da))
+        right = max(-lim, min(lim, de - da))
+        rud = max(-lim, min(lim, dr))
+        if faults.faults:
+            left = faults.surface(1, t, left)
+            right = faults.surface(2, t, right)
+            rud = faults.surface(3, t, rud)
+            self.thrust_scale = faults.thrust_scale(t)
+        else:
+            self.thrust_scale = 1.0
+        self.surfaces = [left, right, rud]
+        self.effective = [0.5 * (left + right), dt, 0.5 * (left - right), rud]
+        return tuple(self.effective)

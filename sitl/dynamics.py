@@ -1,0 +1,158 @@
+"""6-DOF rigid-body equations of the Zagi (Ch. 2) and their RK4 integration.
+
+State (13 floats, NED about home, body x forward / y right / z down)::
+
+    x = [pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r]
+
+- translational dynamics, Eq. 2.24 force equations: ``F = m (Vdot + omega x V)``;
+- rotational dynamics, Eq. 2.24 moment equations with the Table 2.1 inertia (``Jxz`` coupling),
+  solved for ``pdot, qdot, rdot`` with the usual inertia combinations ``gamma1..gamma8``;
+- position kinematics, Eq. 2.25 (as a quaternion rotation; the book's third row misprints
+  ``s(theta)c(theta)`` for ``s(phi)c(theta)``);
+- attitude kinematics: the quaternion form of Eq. 2.26 (normalised after every RK4 step).
+
+Inputs held constant over a step (zero-order hold): effective deflections, throttle, steady wind
+(NED) and gust (body). Scalar math, for speed (see :mod:`sitl.aerodynamics`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .aerodynamics import model as aero_model
+
+N_STATE = 13
+PN, PE, PD, U, V, W, E0, E1, E2, E3, P, Q, R = range(N_STATE)
+
+
+def euler_to_quaternion(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    """3-2-1 Euler angles (Sec. 2.2) -> unit quaternion (e0 scalar first)."""
+    cph, sph = math.cos(phi / 2), math.sin(phi / 2)
+    cth, sth = math.cos(theta / 2), math.sin(theta / 2)
+    cps, sps = math.cos(psi / 2), math.sin(psi / 2)
+    return (cps * cth * cph + sps * sth * sph,
+            cps * cth * sph - sps * sth * cph,
+            cps * sth * cph + sps * cth * sph,
+            sps * cth * cph - cps * sth * sph)
+
+
+def quaternion_to_euler(e0: float, e1: float, e2: float, e3: float) -> tuple[float, float, float]:
+    """Unit quaternion -> 3-2-1 Euler angles (phi, theta, psi), psi in (-pi, pi]."""
+    phi = math.atan2(2.0 * (e0 * e1 + e2 * e3), e0 * e0 + e3 * e3 - e1 * e1 - e2 * e2)
+    theta = math.asin(max(-1.0, min(1.0, 2.0 * (e0 * e2 - e1 * e3))))
+    psi = math.atan2(2.0 * (e0 * e3 + e1 * e2), e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3)
+    return phi, theta, psi
+
+
+def rotation_body_to_ned(e0, e1, e2, e3):
+    """Direction cosine matrix C_b^n (rows: N, E, D) of Eq. 2.25, from the quaternion."""
+    return ((e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3, 2 * (e1 * e2 - e3 * e0), 2 * (e1 * e3 + e2 * e0)),
+            (2 * (e1 * e2 + e3 * e0), e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3, 2 * (e2 * e3 - e1 * e0)),
+            (2 * (e1 * e3 - e2 * e0), 2 * (e2 * e3 + e1 * e0), e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2))
+
+
+def make_derivative(af):
+    """The 13-state derivative of airframe ``af`` as a closure (coefficients bound once).
+
+    ``f(x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v, gust_w, thrust_scale)``
+    returns ``(xdot, specific_force, air)``: the 13-tuple derivative, the non-gravitational
+    force per unit mass in body axes, and (Va, alpha, beta).
+    """
+    forces = aero_model(af).forces_moments
+    g, inv_m, inv_jy = af.g, 1.0 / af.mass, 1.0 / af.Jy
+    g1, g2, g3, g4, g5, g6, g7, g8 = (af.gamma1, af.gamma2, af.gamma3, af.gamma4, af.gamma5,
+                                      af.gamma6, af.gamma7, af.gamma8)
+
+    def f(x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v, gust_w, thrust_scale=1.0):
+        pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = x
+        # C_b^n (Eq. 2.25 as a quaternion rotation)
+        c00 = e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3
+        c01 = 2.0 * (e1 * e2 - e3 * e0)
+        c02 = 2.0 * (e1 * e3 + e2 * e0)
+        c10 = 2.0 * (e1 * e2 + e3 * e0)
+        c11 = e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3
+        c12 = 2.0 * (e2 * e3 - e1 * e0)
+        c20 = 2.0 * (e1 * e3 - e2 * e0)
+        c21 = 2.0 * (e2 * e3 + e1 * e0)
+        c22 = e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2
+        # wind in body axes: C_n^b w_ned + gust (Beard & McLain, Sec. 4.4)
+        wu = c00 * wind_n + c10 * wind_e + c20 * wind_d + gust_u
+        wv = c01 * wind_n + c11 * wind_e + c21 * wind_d + gust_v
+        ww = c02 * wind_n + c12 * wind_e + c22 * wind_d + gust_w
+        fx, fy, fz, l_mom, m_mom, n_mom, va, alpha, beta = forces(
+            u - wu, v - wv, w - ww, p, q, r, de, dt, da, dr, thrust_scale)
+        ax, ay, az = fx * inv_m, fy * inv_m, fz * inv_m
+        xdot = (c00 * u + c01 * v + c02 * w,                 # Eq. 2.25
+                c10 * u + c11 * v + c12 * w,
+                c20 * u + c21 * v + c22 * w,
+                r * v - q * w + ax + g * c20,                 # Eq. 2.24, forces
+                p * w - r * u + ay + g * c21,
+                q * u - p * v + az + g * c22,
+                0.5 * (-p * e1 - q * e2 - r * e3),            # Eq. 2.26, quaternion form
+                0.5 * (p * e0 + r * e2 - q * e3),
+                0.5 * (q * e0 - r * e1 + p * e3),
+                0.5 * (r * e0 + q * e1 - p * e2),
+                g1 * p * q - g2 * q * r + g3 * l_mom + g4 * n_mom,   # Eq. 2.24, moments
+                g5 * p * r - g6 * (p * p - r * r) + m_mom * inv_jy,
+                g7 * p * q - g1 * q * r + g4 * l_mom + g8 * n_mom)
+        return xdot, (ax, ay, az), (va, alpha, beta)
+
+    return f
+
+
+_DERIVATIVES: dict = {}
+
+
+def derivative_function(af):
+    """The cached :func:`make_derivative` of ``af``."""
+    d = _DERIVATIVES.get(id(af))
+    if d is None or d[0] is not af:
+        d = _DERIVATIVES[id(af)] = (af, make_derivative(af))
+    return d[1]
+
+
+def derivative(af, x, de, dt, da, dr, wind_n=0.0, wind_e=0.0, wind_d=0.0, gust_u=0.0,
+               gust_v=0.0, gust_w=0.0, thrust_scale=1.0):
+    """Time derivative of the 13-state ``x`` (quaternion form). Returns a 13-tuple."""
+    return derivative_function(af)(x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v,
+                                   gust_w, thrust_scale)[0]
+
+
+def rk4_step(af, x, h, de, dt, da, dr, wind_ned=(0.0, 0.0, 0.0), gust_body=(0.0, 0.0, 0.0),
+             thrust_scale=1.0):
+    """One classical Runge-Kutta step of length ``h``; the quaternion is renormalised."""
+    f = derivative_function(af)
+    args = (de, dt, da, dr, wind_ned[0], wind_ned[1], wind_ned[2],
+            gust_body[0], gust_body[1], gust_body[2], thrust_scale)
+    k1 = f(x, *args)[0]
+    h2 = 0.5 * h
+    k2 = f([a + h2 * b for a, b in zip(x, k1)], *args)[0]
+    k3 = f([a + h2 * b for a, b in zip(x, k2)], *args)[0]
+    k4 = f([a + h * b for a, b in zip(x, k3)], *args)[0]
+    h6 = h / 6.0
+    out = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+    n = 1.0 / math.sqrt(out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9])
+    out[6] *= n
+    out[7] *= n
+    out[8] *= n
+    out[9] *= n
+    return out
+
+
+def euler_derivative(af, s, controls, wind_ned=(0.0, 0.0, 0.0)):
+    """Derivative in Euler-angle form for trim and linearisation.
+
+    ``s = [pn, pe, pd, u, v, w, phi, theta, psi, p, q, r]``, ``controls = (de, dt, da, dr)``.
+    Attitude rates follow Eq. 2.26b. Returns a 12-list.
+    """
+    pn, pe, pd, u, v, w, phi, theta, psi, p, q, r = s
+    e = euler_to_quaternion(phi, theta, psi)
+    xq = [pn, pe, pd, u, v, w, e[0], e[1], e[2], e[3], p, q, r]
+    d = derivative(af, xq, *controls, *wind_ned)
+    sph, cph = math.sin(phi), math.cos(phi)
+    tth, cth = math.tan(theta), math.cos(theta)
+    return [d[0], d[1], d[2], d[3], d[4], d[5],
+            p + sph * tth * q + cph * tth * r,       # Eq. 2.26b
+            cph * q - sph * r,
+            (sph * q + cph * r) / cth,
+            d[10], d[11], d[12]]

@@ -1,0 +1,169 @@
+"""The SITL's side of the HIL link (shared/DESIGN.md): sensors out, actuator commands in.
+
+Each sensor period the SITL sends one UDP datagram to the autopilot holding HIL_SENSOR
+(``id`` 0, common.xml units, ``time_usec`` = simulation time, honest ``fields_updated``),
+ZAGI_AIR_DATA and ZAGI_ATTITUDE_UNIT, and HIL_GPS when a GPS fix is due (5 Hz). The autopilot
+answers each HIL_SENSOR with a HIL_ACTUATOR_CONTROLS carrying the same ``time_usec``.
+
+Waiting for that answer busy-polls a non-blocking socket for a short while before it sleeps in
+``select``: on loopback the scheduler's wake-up from a blocking receive costs more than the
+whole simulation step (NOTES.md, "Speed facts").
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import time
+
+from contract.channels import HIL_ACTUATOR_LOCKSTEP_FLAG, MAV_MODE_FLAG_SAFETY_ARMED
+from contract.dialect import new_mavlink, zagi
+from contract.ports import SITL_COMPID, SITL_SYSID
+
+from .sensors import SensorFrame
+
+SPIN_S = 0.002          # busy-poll this long before sleeping in select
+
+
+class LinkStats:
+    """Counters of what arrived and what was dropped, for the exit summary and STATUSTEXT."""
+
+    def __init__(self):
+        self.sent = 0
+        self.replies = 0
+        self.stale = 0          # HIL_ACTUATOR_CONTROLS for another time_usec
+        self.bad = 0            # malformed, truncated or non-MAVLink datagrams / bad CRC
+        self.foreign = 0        # valid MAVLink that is not for us (other message, other dialect)
+        self.rejected = 0       # HIL_ACTUATOR_CONTROLS with NaN or infinite controls
+        self.resent = 0
+
+    def as_dict(self) -> dict:
+        return dict(vars(self))
+
+
+def sensor_messages(mav, frame: SensorFrame) -> list:
+    """The MAVLink messages of one sensor frame (HIL_SENSOR, air data, attitude, maybe HIL_GPS)."""
+    msgs = [mav.hil_sensor_encode(
+        frame.time_usec, frame.acc[0], frame.acc[1], frame.acc[2],
+        frame.gyro[0], frame.gyro[1], frame.gyro[2], frame.mag[0], frame.mag[1], frame.mag[2],
+        frame.abs_pressure_hpa, frame.diff_pressure_hpa, frame.pressure_alt, frame.temperature_c,
+        frame.fields_updated, 0)]
+    msgs.append(mav.zagi_air_data_encode(frame.time_usec, frame.aoa, frame.aos, frame.tas,
+                                         frame.airdata_valid))
+    att = frame.attitude
+    msgs.append(mav.zagi_attitude_unit_encode(frame.time_usec, att[0], att[1], att[2],
+                                              frame.attitude_valid))
+    g = frame.gps
+    if g is not None:
+        msgs.append(mav.hil_gps_encode(
+            frame.time_usec, g["fix_type"], int(round(g["lat"] * 1e7)), int(round(g["lon"] * 1e7)),
+            int(round(g["alt"] * 1000)), g["eph"], g["epv"], _clamp_u16(g["vel"] * 100),
+            _clamp_i16(g["vn"] * 100), _clamp_i16(g["ve"] * 100), _clamp_i16(g["vd"] * 100),
+            _clamp_u16(g["cog"] * 100, 35999), g["satellites"], 0, 0))
+    return msgs
+
+
+def _clamp_u16(v, hi=65534):
+    return max(0, min(hi, int(round(v))))
+
+
+def _clamp_i16(v):
+    return max(-32767, min(32767, int(round(v))))
+
+
+class HilLink:
+    """UDP socket to the autopilot's HIL port; packs frames and waits for lockstep replies."""
+
+    def __init__(self, autopilot_addr: tuple[str, int]):
+        self.addr = autopilot_addr
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((autopilot_addr[0], 0))
+        self.sock.setblocking(False)
+        self.mav = new_mavlink(SITL_SYSID, SITL_COMPID)
+        self.rx = new_mavlink(SITL_SYSID, SITL_COMPID)
+        self.stats = LinkStats()
+        self.last_datagram = b""
+        self.last_controls: tuple | None = None    # (controls[0:4], armed) of the last valid reply
+
+    def close(self):
+        self.sock.close()
+
+    def send_frame(self, frame: SensorFrame) -> bytes:
+        """Pack and send one frame as a single datagram; returns the bytes sent."""
+        data = b"".join(m.pack(self.mav) for m in sensor_messages(self.mav, frame))
+        self.last_datagram = data
+        self._send(data)
+        return data
+
+    def resend(self):
+        self.stats.resent += 1
+        self._send(self.last_datagram)
+
+    def _send(self, data: bytes):
+        try:
+            self.sock.sendto(data, self.addr)
+            self.stats.sent += 1
+        except OSError:
+            pass            # autopilot not there yet (ICMP port unreachable): keep going
+
+    def poll(self, want_usec: int | None) -> bool:
+        """Read every waiting datagram; True if a reply for ``want_usec`` arrived.
+
+        Every HIL_ACTUATOR_CONTROLS with finite controls updates :attr:`last_controls`
+        (realtime mode uses the newest); one for another time is counted stale in lockstep.
+        """
+        got = False
+        while True:
+            try:
+                data = self.sock.recv(65535)
+            except (BlockingIOError, InterruptedError):
+                return got
+            except OSError:          # ICMP errors from an earlier send
+                continue
+            try:
+                msgs = self.rx.parse_buffer(data) or []
+            except Exception:        # pymavlink raises on some malformed input even when robust
+                self.stats.bad += 1
+                continue
+            if not msgs:             # a partial or non-MAVLink datagram
+                self.stats.bad += 1
+                continue
+            for m in msgs:
+                mid = m.get_msgId()
+                if mid == zagi.MAVLINK_MSG_ID_BAD_DATA:
+                    self.stats.bad += 1
+                    continue
+                if mid != zagi.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+                    self.stats.foreign += 1
+                    continue
+                controls = tuple(m.controls[:4])
+                if not all(math.isfinite(c) for c in controls):
+                    self.stats.rejected += 1
+                    if want_usec is not None and m.time_usec == want_usec:
+                        got = True      # the reply came; the last valid command holds
+                    continue
+                armed = bool(m.mode & MAV_MODE_FLAG_SAFETY_ARMED)
+                if want_usec is None or m.time_usec == want_usec:
+                    self.last_controls = (controls, armed)
+                    self.stats.replies += 1
+                    got = got or want_usec is not None
+                else:
+                    self.stats.stale += 1
+
+    def wait(self, want_usec: int, timeout: float) -> bool:
+        """Wait up to ``timeout`` wall seconds for the reply carrying ``want_usec``."""
+        t_end = time.perf_counter() + timeout
+        spin_end = min(t_end, time.perf_counter() + SPIN_S)
+        while True:
+            if self.poll(want_usec):
+                return True
+            now = time.perf_counter()
+            if now >= t_end:
+                return False
+            if now >= spin_end:
+                select.select([self.sock], [], [], min(0.05, t_end - now))
+
+
+#: What a lockstep HIL_ACTUATOR_CONTROLS carries in ``flags`` (bit 1 = lockstep).
+LOCKSTEP_FLAG = HIL_ACTUATOR_LOCKSTEP_FLAG

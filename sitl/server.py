@@ -1,0 +1,130 @@
+"""The zagi-sitl process loop: a :class:`~sitl.world.World` between its two links.
+
+Lockstep (default, shared/DESIGN.md "Time"): send the sensors for time t, wait for the
+HIL_ACTUATOR_CONTROLS that carries t, apply it, step. Until the first reply the loop
+free-wheels at wall-clock pace (the world is frozen at its start anyway), resending nothing;
+once lockstep has begun it waits as long as it takes, resending the frame every 0.5 s in case a
+datagram was lost, and says so after 2 s. ``realtime`` paces steps to the wall clock
+(``speedup`` times faster) and uses the newest command, without waiting.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+
+from contract.ports import HIL_PORT, HOST, WORLD_PORT, port
+
+from .hil_link import HilLink
+from .world import World
+from .world_link import SEV_NOTICE, WorldLink
+
+RESEND_S = 0.5
+WARN_S = 2.0
+
+
+class SitlServer:
+    """Runs a world against the HIL and world links until stopped or ``duration`` elapses."""
+
+    def __init__(self, world: World, instance: int = 0, host: str = HOST, realtime: bool = False,
+                 speedup: float = 1.0, truth_rate: float = 25.0, log=print):
+        self.world = world
+        self.realtime = realtime
+        self.speedup = speedup
+        self.log = log
+        self.hil = HilLink((host, port(HIL_PORT, instance)))
+        self.world_link = WorldLink((host, port(WORLD_PORT, instance)), world, truth_rate)
+        self.world_link.log = log
+        self.lockstep = False          # becomes True at the first matching reply
+        self._stop = False
+        self._events_seen = 0
+        self._rejected_seen = 0
+
+    def stop(self, *_):
+        self._stop = True
+
+    def close(self):
+        self.hil.close()
+        self.world_link.close()
+
+    def _report(self):
+        w = self.world
+        while self._events_seen < len(w.events):
+            text = w.events[self._events_seen]
+            self._events_seen += 1
+            self.log(f"zagi-sitl: {text}")
+            self.world_link.statustext(text, SEV_NOTICE)
+        if self.hil.stats.rejected > self._rejected_seen:
+            self._rejected_seen = self.hil.stats.rejected
+            text = (f"t={w.t:.2f} s: rejected NaN/inf actuator command "
+                    f"({self._rejected_seen} so far); last valid command holds")
+            self.log(f"zagi-sitl: {text}")
+            self.world_link.statustext(text, 4)
+
+    def run(self, duration: float | None = None) -> dict:
+        """Run until :meth:`stop`, SIGINT/SIGTERM, or ``duration`` simulated seconds."""
+        w = self.world
+        end_usec = None if duration is None else w.time_usec + int(round(duration * 1e6))
+        period = w.period_usec * 1e-6
+        wall0 = time.perf_counter()
+        sim0 = w.t
+        step = 0
+        while not self._stop and (end_usec is None or w.time_usec < end_usec):
+            frame = w.sample()
+            self.hil.send_frame(frame)
+            if self.realtime:
+                target = wall0 + (w.t - sim0) / self.speedup
+                delay = target - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                self.hil.poll(None)
+            elif not self.lockstep:
+                if self.hil.wait(frame.time_usec, period):
+                    self.lockstep = True
+                    self.log(f"zagi-sitl: t={w.t:.2f} s: autopilot answered, lockstep on")
+            else:
+                waited = 0.0
+                warned = False
+                while not self._stop and not self.hil.wait(frame.time_usec, RESEND_S):
+                    waited += RESEND_S
+                    self.hil.resend()
+                    self.world_link.poll()
+                    self.world_link.stream()
+                    if waited >= WARN_S and not warned:
+                        warned = True
+                        self.log(f"zagi-sitl: t={w.t:.2f} s: waiting for the autopilot's "
+                                 f"HIL_ACTUATOR_CONTROLS (lockstep)")
+                if self._stop:
+                    break
+            if self.hil.last_controls is not None:
+                controls, armed = self.hil.last_controls
+                w.set_controls(controls, armed)
+            w.step()
+            step += 1
+            if step % 5 == 0:
+                self.world_link.poll()
+            self.world_link.stream()
+            if len(w.events) > self._events_seen or self.hil.stats.rejected > self._rejected_seen:
+                self._report()
+        wall = time.perf_counter() - wall0
+        return {"sim_time": w.t - sim0, "wall_time": wall,
+                "realtime_factor": (w.t - sim0) / wall if wall > 0 else float("inf"),
+                "lockstep": self.lockstep, "link": self.hil.stats.as_dict(),
+                "world_bad_datagrams": self.world_link.bad, "landed": w.landed}
+
+
+def serve(world: World, instance: int = 0, realtime: bool = False, speedup: float = 1.0,
+          duration: float | None = None, truth_rate: float = 25.0, log=print) -> dict:
+    """Start the links, run, and close them; SIGINT and SIGTERM stop the loop cleanly."""
+    server = SitlServer(world, instance, realtime=realtime, speedup=speedup,
+                        truth_rate=truth_rate, log=log)
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    for s in old:
+        signal.signal(s, server.stop)
+    try:
+        return server.run(duration)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        server.close()

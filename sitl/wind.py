@@ -1,0 +1,95 @@
+"""Wind: a steady NED component plus Dryden turbulence in body axes (Beard & McLain, Sec. 4.4).
+
+Dryden transfer functions (low altitude; NOTES.md)::
+
+    H_u(s) = sigma_u sqrt(2 Va / (pi L_u)) / (s + Va/L_u)
+    H_v(s) = sigma_v sqrt(3 Va / (pi L_v)) (s + Va/(sqrt(3) L_v)) / (s + Va/L_v)^2
+    H_w(s) = sigma_w sqrt(3 Va / (pi L_w)) (s + Va/(sqrt(3) L_w)) / (s + Va/L_w)^2
+
+Driven by unit-intensity white noise these filters have variance sigma^2 / pi (the PSD
+convention of the Dryden spectrum is one-sided), so the discrete white noise here has variance
+pi / Ts: the gusts then have the standard deviations sigma_u, sigma_v, sigma_w whatever the step
+Ts. Integration is exact for H_u (first order) and a forward step for the second-order filters
+(Va/L * Ts < 0.01 at the rates used).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Turbulence presets (Beard & McLain, low altitude): sigma_u, sigma_v, sigma_w (m/s), L_u, L_v, L_w (m)
+TURBULENCE = {
+    "none": (0.0, 0.0, 0.0, 200.0, 200.0, 50.0),
+    "light": (1.06, 1.06, 0.7, 200.0, 200.0, 50.0),
+    "moderate": (2.12, 2.12, 1.4, 200.0, 200.0, 50.0),
+}
+
+
+class Wind:
+    """Steady wind (NED, m/s) plus seeded Dryden gusts (body axes, m/s)."""
+
+    def __init__(self, steady_ned=(0.0, 0.0, 0.0), turbulence: str = "none",
+                 rng: np.random.Generator | None = None):
+        if turbulence not in TURBULENCE:
+            raise ValueError(f"turbulence must be one of {', '.join(TURBULENCE)}, got {turbulence!r}")
+        steady = [float(v) for v in steady_ned]
+        if len(steady) != 3 or not all(math.isfinite(v) for v in steady):
+            raise ValueError(f"steady wind must be three finite numbers N,E,D, got {steady_ned!r}")
+        self.steady_ned = tuple(steady)
+        self.turbulence = turbulence
+        self.su, self.sv, self.sw, self.lu, self.lv, self.lw = TURBULENCE[turbulence]
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self._buf = np.empty(0)
+        self._i = 0
+        self._xu = 0.0
+        self._xv = [0.0, 0.0]
+        self._xw = [0.0, 0.0]
+        self.gust_body = (0.0, 0.0, 0.0)
+
+    @property
+    def active(self) -> bool:
+        return self.su > 0 or self.sv > 0 or self.sw > 0
+
+    def set_steady(self, steady_ned) -> None:
+        steady = tuple(float(v) for v in steady_ned)
+        if len(steady) != 3 or not all(math.isfinite(v) for v in steady):
+            raise ValueError(f"steady wind must be three finite numbers N,E,D, got {steady_ned!r}")
+        self.steady_ned = steady
+
+    def _normals(self):
+        if self._i + 3 > self._buf.size:
+            self._buf = self._rng.standard_normal(3000)
+            self._i = 0
+        i = self._i
+        self._i += 3
+        return self._buf[i], self._buf[i + 1], self._buf[i + 2]
+
+    @staticmethod
+    def _second_order(x, a, gain, n, ts):
+        """One step of gain (s + a/sqrt3) / (s + a)^2 in controllable form, input n."""
+        x1, x2 = x
+        dx1 = x2
+        dx2 = -a * a * x1 - 2.0 * a * x2 + n
+        x[0] = x1 + ts * dx1
+        x[1] = x2 + ts * dx2
+        return gain * (x2 + a / math.sqrt(3.0) * x1)
+
+    def step(self, ts: float, va: float) -> tuple[float, float, float]:
+        """Advance the gust filters by ``ts`` seconds at airspeed ``va``; returns the body gust."""
+        if not self.active:
+            return self.gust_body
+        va = max(va, 1.0)
+        nu, nv, nw = self._normals()
+        k = math.sqrt(math.pi / ts)
+        # u: first-order Gauss-Markov, exact discretisation with stationary std sigma_u
+        a_u = va / self.lu
+        phi_u = math.exp(-a_u * ts)
+        self._xu = phi_u * self._xu + self.su * math.sqrt(1.0 - phi_u * phi_u) * nu
+        gv = self._second_order(self._xv, va / self.lv,
+                                self.sv * math.sqrt(3.0 * va / (math.pi * self.lv)), k * nv, ts)
+        gw = self._second_order(self._xw, va / self.lw,
+                                self.sw * math.sqrt(3.0 * va / (math.pi * self.lw)), k * nw, ts)
+        self.gust_body = (self._xu, gv, gw)
+        return self.gust_body

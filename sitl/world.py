@@ -1,0 +1,187 @@
+"""The simulated world: Zagi 6-DOF + actuators + wind + sensors + faults, stepped in sim time.
+
+A plain object with no sockets, threads or clocks: :mod:`sitl.hil_link` drives it. One call of
+:meth:`World.step` advances one sensor period (``1 / sensor_rate``) in RK4 sub-steps of at most
+``1 / physics_rate``; :meth:`World.sample` returns every sensor reading at the current time.
+
+Start modes (shared/DESIGN.md, "Time"):
+
+- ``air``: at trim (default 10 m/s, 100 m above home, heading north), frozen until the first
+  armed control command, so the autopilot can arm and take over without a fall;
+- ``ground``: held in the hand 1.8 m above home at the trim pitch attitude until armed with
+  throttle > 0.5, then launched at the trim airspeed.
+
+Ground contact at h <= 0 records the touchdown (speeds and attitude) and holds the airframe.
+"""
+
+from __future__ import annotations
+
+import math
+
+from contract.faults import Unit
+
+from .actuators import Actuators
+from .aerodynamics import air_data, forces_moments
+from .airframe import Airframe, load_airframe
+from .dynamics import (euler_to_quaternion, quaternion_to_euler, rk4_step,
+                       rotation_body_to_ned)
+from .faults import Fault, FaultTable
+from .sensors import SensorFrame, SensorSuite, Truth, load_sensor_config
+from .trim import trim as solve_trim
+from .wind import Wind
+
+DEFAULT_HOME = (47.397742, 8.545594, 488.0)
+HAND_LAUNCH_HEIGHT = 1.8
+LAUNCH_THROTTLE = 0.5
+
+
+class World:
+    """One simulated Zagi and its surroundings. All times are simulation time."""
+
+    def __init__(self, airframe: Airframe | str = "book", sensors: dict | str = "default",
+                 seed: int = 0, wind_ned=(0.0, 0.0, 0.0), turbulence: str = "none",
+                 start: str = "air", home=DEFAULT_HOME, airspeed: float = 10.0,
+                 altitude: float = 100.0, heading: float = 0.0, sensor_rate: float = 100.0,
+                 physics_rate: float = 200.0, faults: list[Fault] | None = None):
+        import numpy as np
+        self.af = load_airframe(airframe) if isinstance(airframe, str) else airframe
+        self.sensor_cfg = load_sensor_config(sensors) if isinstance(sensors, str) else sensors
+        if start not in ("air", "ground"):
+            raise ValueError(f"start must be 'air' or 'ground', got {start!r}")
+        if not 50 <= sensor_rate <= 250:
+            raise ValueError(f"sensor rate must be 50..250 Hz, got {sensor_rate}")
+        if physics_rate < 200:
+            raise ValueError(f"physics rate must be >= 200 Hz, got {physics_rate}")
+        self.seed = int(seed)
+        self.home = tuple(float(v) for v in home)
+        self.period_usec = int(round(1e6 / sensor_rate))
+        self.n_sub = max(1, math.ceil(physics_rate * self.period_usec / 1e6 - 1e-9))
+        self.h = self.period_usec * 1e-6 / self.n_sub
+        self.trim = solve_trim(airspeed, 0.0, math.inf, self.af)
+        self.start = start
+        self.heading = heading
+        self.altitude = altitude
+        self.faults = FaultTable(np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(100,))))
+        if faults:
+            self.faults.add(faults)
+        self.wind = Wind(wind_ned, turbulence,
+                         np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(101,))))
+        self.sensors = SensorSuite(self.sensor_cfg, self.seed, self.faults, self.home, self.af.rho)
+        tr = self.trim
+        self.actuators = Actuators(self.af, tr.elevator, tr.throttle if start == "air" else 0.0,
+                                   tr.aileron, tr.rudder)
+        self.time_usec = 0
+        self.frozen = True               # until the first armed command (air) / launch (ground)
+        self.armed = False
+        self.landed: dict | None = None
+        self.events: list[str] = []      # things worth telling a user (launch, touchdown, ...)
+        self.rejected_commands = 0
+        e = euler_to_quaternion(0.0, tr.theta, heading)
+        if start == "air":
+            self.x = [0.0, 0.0, -altitude, tr.u, tr.v, tr.w, *e, tr.p, tr.q, tr.r]
+        else:
+            self.x = [0.0, 0.0, -HAND_LAUNCH_HEIGHT, 0.0, 0.0, 0.0, *e, 0.0, 0.0, 0.0]
+
+    @property
+    def t(self) -> float:
+        return self.time_usec * 1e-6
+
+    # -- inputs --------------------------------------------------------------------------------
+    def set_controls(self, channels, armed: bool) -> bool:
+        """Apply HIL_ACTUATOR_CONTROLS channels 0..3. NaN/inf are rejected (returns False) and
+        the last valid command holds."""
+        try:
+            vals = [float(channels[i]) for i in range(4)]
+        except (TypeError, ValueError, IndexError):
+            self.rejected_commands += 1
+            return False
+        if not all(math.isfinite(v) for v in vals):
+            self.rejected_commands += 1
+            return False
+        self.armed = bool(armed)
+        self.actuators.set_channels(*vals, armed=self.armed)
+        if self.frozen and self.armed and self.landed is None:
+            if self.start == "air":
+                self.frozen = False
+                self.events.append(f"t={self.t:.2f} s: armed, world released from trim")
+            elif vals[3] > LAUNCH_THROTTLE:
+                self._launch()
+        return True
+
+    def _launch(self):
+        tr = self.trim
+        e = euler_to_quaternion(0.0, tr.theta, self.heading)
+        self.x = [self.x[0], self.x[1], self.x[2], tr.u, tr.v, tr.w, *e, 0.0, 0.0, 0.0]
+        self.frozen = False
+        self.events.append(f"t={self.t:.2f} s: hand launch at {tr.Va:.1f} m/s")
+
+    # -- stepping ------------------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance one sensor period."""
+        t = self.t
+        for i in range(self.n_sub):
+            ts = t + i * self.h
+            eff = self.actuators.step(self.h, ts, self.faults)
+            if self.frozen:
+                continue
+            va = math.sqrt(self.x[3] ** 2 + self.x[4] ** 2 + self.x[5] ** 2)
+            gust = self.wind.step(self.h, va)
+            self.x = rk4_step(self.af, self.x, self.h, eff[0], eff[1], eff[2], eff[3],
+                              self.wind.steady_ned, gust, self.actuators.thrust_scale)
+            if self.x[2] >= 0.0:
+                self._touchdown(ts + self.h)
+                break
+        self.time_usec += self.period_usec
+        for f in self.faults.expire(self.t):
+            self.events.append(f"t={self.t:.2f} s: fault ended: {f.describe()}")
+
+    def _touchdown(self, t: float):
+        pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = self.x
+        c = rotation_body_to_ned(e0, e1, e2, e3)
+        vn = c[0][0] * u + c[0][1] * v + c[0][2] * w
+        ve = c[1][0] * u + c[1][1] * v + c[1][2] * w
+        vd = c[2][0] * u + c[2][1] * v + c[2][2] * w
+        phi, theta, psi = quaternion_to_euler(e0, e1, e2, e3)
+        self.landed = {"t": t, "speed": math.sqrt(u * u + v * v + w * w),
+                       "ground_speed": math.hypot(vn, ve), "vertical_speed": vd,
+                       "roll": phi, "pitch": theta, "yaw": psi, "north": pn, "east": pe}
+        self.x = [pn, pe, 0.0, 0.0, 0.0, 0.0, e0, e1, e2, e3, 0.0, 0.0, 0.0]
+        self.frozen = True
+        self.events.append(f"t={t:.2f} s: touchdown at {self.landed['speed']:.1f} m/s, "
+                           f"sink {vd:.1f} m/s, roll {math.degrees(phi):.0f} deg, "
+                           f"pitch {math.degrees(theta):.0f} deg")
+
+    # -- outputs -------------------------------------------------------------------------------
+    def truth(self) -> Truth:
+        """The true state at the current time, as the sensors see it."""
+        pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = self.x
+        c = rotation_body_to_ned(e0, e1, e2, e3)
+        phi, theta, psi = quaternion_to_euler(e0, e1, e2, e3)
+        wn, we, wd = self.wind.steady_ned
+        gu, gv, gw = self.wind.gust_body
+        wu = c[0][0] * wn + c[1][0] * we + c[2][0] * wd + gu
+        wv = c[0][1] * wn + c[1][1] * we + c[2][1] * wd + gv
+        ww = c[0][2] * wn + c[1][2] * we + c[2][2] * wd + gw
+        g = self.af.g
+        if self.frozen and (self.start == "ground" or self.landed is not None):
+            # held in the hand or resting on the ground: the reaction cancels gravity
+            fx, fy, fz = -g * c[2][0], -g * c[2][1], -g * c[2][2]
+            va, alpha, beta = air_data(-wu, -wv, -ww)
+        else:
+            eff = self.actuators.effective
+            f = forces_moments(self.af, u - wu, v - wv, w - ww, p, q, r, eff[0], eff[1], eff[2],
+                               eff[3], self.actuators.thrust_scale)
+            m = self.af.mass
+            fx, fy, fz, va, alpha, beta = f[0] / m, f[1] / m, f[2] / m, f[6], f[7], f[8]
+        return Truth(self.t, pn, pe, pd,
+                     c[0][0] * u + c[0][1] * v + c[0][2] * w,
+                     c[1][0] * u + c[1][1] * v + c[1][2] * w,
+                     c[2][0] * u + c[2][1] * v + c[2][2] * w,
+                     phi, theta, psi, p, q, r, fx, fy, fz, va, alpha, beta, c)
+
+    def sample(self) -> SensorFrame:
+        """Every sensor reading at the current time."""
+        return self.sensors.sample(self.time_usec, self.truth())
+
+    def fault_units(self) -> list[Unit]:
+        return sorted({f.unit for f in self.faults.faults})

@@ -1,0 +1,244 @@
+"""The SITL's world endpoint: fault commands in, ground truth and the fault list out.
+
+Bound on 127.0.0.1:14600 (+10 N). Any peer that has written to it in the last 5 s (a
+HEARTBEAT is enough) receives HEARTBEAT (1 Hz wall clock), HIL_STATE_QUATERNION and
+ZAGI_WORLD_STATE (``truth_rate`` Hz of simulation time), ZAGI_FAULT_STATUS (1 Hz and on every
+change) and STATUSTEXT for events. MAV_CMD_INJECT_FAILURE (COMMAND_LONG) is answered with
+COMMAND_ACK, and with a STATUSTEXT that says why when it is not ACCEPTED. The autopilot never
+talks to this endpoint.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+from contract import geodesy
+from contract.dialect import new_mavlink, statustext_messages, zagi
+from contract.faults import (ACTUATOR_TYPE_TO_KIND, ACTUATOR_UNITS, INSTANCES, TYPE_TO_KIND,
+                             FailureType, Kind, Unit, decode_kind_axis)
+from contract.ports import SITL_COMPID, SITL_SYSID, WORLD_PEER_TIMEOUT_S
+
+from .faults import FaultError, make_fault
+from .world import World
+
+MAV_CMD_INJECT_FAILURE = 420
+ACCEPTED, DENIED, UNSUPPORTED, FAILED = (zagi.MAV_RESULT_ACCEPTED, zagi.MAV_RESULT_DENIED,
+                                         zagi.MAV_RESULT_UNSUPPORTED, zagi.MAV_RESULT_FAILED)
+SEV_ERROR, SEV_WARNING, SEV_NOTICE, SEV_INFO = 3, 4, 5, 6
+
+
+def interpret_inject_failure(world: World, params) -> tuple[int, str, list | None, tuple | None]:
+    """Turn MAV_CMD_INJECT_FAILURE params 1-7 into faults to add or units to clear.
+
+    Returns ``(result, message, faults_to_add, clear)`` where ``clear`` is ``(unit, instances)``.
+    Nothing is changed here; the caller applies the outcome only when it is ACCEPTED.
+    """
+    p1, p2, p3, p4, p5, p6, p7 = (float(p) for p in params)
+    if not (math.isfinite(p1) and math.isfinite(p2)):
+        return DENIED, "inject failure: unit and type must be numbers", None, None
+    try:
+        unit = Unit(int(p1))
+    except ValueError:
+        return UNSUPPORTED, f"inject failure: unit {int(p1)} not simulated", None, None
+    try:
+        ftype = FailureType(int(p2))
+    except ValueError:
+        return DENIED, f"inject failure: type {int(p2)} unknown", None, None
+    n = INSTANCES[unit]
+    if math.isnan(p3):
+        mask = int(p4) if math.isfinite(p4) else 0
+        if mask <= 0 or mask >= (1 << n):
+            return DENIED, f"inject failure: {unit.name.lower()} mask {mask} not in 1..{(1 << n) - 1}", None, None
+        instances = [i + 1 for i in range(n) if mask & (1 << i)]
+    else:
+        inst = int(p3)
+        if p3 != inst or not 0 <= inst <= n:
+            return DENIED, f"inject failure: {unit.name.lower()} instance {p3:g} not in 0..{n}", None, None
+        instances = list(range(1, n + 1)) if inst == 0 else [inst]
+    if ftype == FailureType.OK:
+        return ACCEPTED, f"faults cleared: {unit.name.lower()} {','.join(map(str, instances))}", None, (unit, instances)
+    kind_code, axis = decode_kind_axis(p5)
+    if kind_code:
+        try:
+            kind = Kind(kind_code)
+        except ValueError:
+            return DENIED, f"inject failure: fault kind {kind_code} unknown (param5 = kind + 100*axis)", None, None
+    else:
+        table = ACTUATOR_TYPE_TO_KIND.get(unit, {}) if unit in ACTUATOR_UNITS else TYPE_TO_KIND
+        if ftype not in table:
+            return UNSUPPORTED, f"inject failure: {ftype.name} not simulated for {unit.name.lower()}", None, None
+        kind = table[ftype]
+    duration = p7 if math.isfinite(p7) and p7 > 0 else math.inf
+    magnitude = p6 if math.isfinite(p6) else None
+    if p6 != p6:
+        magnitude = None
+    try:
+        faults = []
+        for inst in instances:
+            faults += make_fault(unit, inst, kind, magnitude, axis, world.t, duration)
+    except FaultError as exc:
+        return DENIED, f"inject failure: {exc}", None, None
+    text = "; ".join(f.describe() for f in faults)
+    return ACCEPTED, f"fault injected: {text}", faults, None
+
+
+class WorldLink:
+    """The world endpoint's socket, peers and streams."""
+
+    def __init__(self, bind: tuple[str, int], world: World, truth_rate: float = 25.0):
+        self.world = world
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.mav = new_mavlink(SITL_SYSID, SITL_COMPID)
+        self.rx = new_mavlink(SITL_SYSID, SITL_COMPID)
+        self.peers: dict[tuple, float] = {}
+        self.truth_period_usec = int(round(1e6 / truth_rate)) if truth_rate > 0 else 0
+        self._next_truth = 0
+        self._next_heartbeat = 0.0
+        self._next_faults = 0
+        self._fault_version = -1
+        self.bad = 0
+        self.log = print
+
+    def close(self):
+        self.sock.close()
+
+    # -- receiving ------------------------------------------------------------------------------
+    def poll(self) -> None:
+        now = time.monotonic()
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                continue
+            self.peers[addr] = now
+            try:
+                msgs = self.rx.parse_buffer(data) or []
+            except Exception:
+                msgs = []
+            if not msgs:
+                self.bad += 1
+            for m in msgs:
+                mid = m.get_msgId()
+                if mid == zagi.MAVLINK_MSG_ID_BAD_DATA:
+                    self.bad += 1
+                elif mid == zagi.MAVLINK_MSG_ID_COMMAND_LONG:
+                    self._command_long(m, addr)
+                elif mid == zagi.MAVLINK_MSG_ID_COMMAND_INT:
+                    if self._for_us(m):
+                        self._ack(addr, m, UNSUPPORTED, "send MAV_CMD_INJECT_FAILURE as COMMAND_LONG")
+        for addr in [a for a, t in self.peers.items() if now - t > WORLD_PEER_TIMEOUT_S]:
+            del self.peers[addr]
+
+    @staticmethod
+    def _for_us(m) -> bool:
+        return m.target_system in (0, SITL_SYSID) and m.target_component in (0, SITL_COMPID)
+
+    def _command_long(self, m, addr):
+        if not self._for_us(m):
+            return                    # addressed to another system: not ours to answer
+        if m.command != MAV_CMD_INJECT_FAILURE:
+            self._ack(addr, m, UNSUPPORTED, f"SITL world endpoint: command {m.command} unsupported")
+            return
+        params = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
+        try:
+            result, text, faults, clear = interpret_inject_failure(self.world, params)
+        except Exception as exc:      # never let a command crash the simulator
+            result, text, faults, clear = FAILED, f"inject failure: internal error {exc}", None, None
+        if result == ACCEPTED:
+            if faults:
+                self.world.faults.add(faults)
+            if clear:
+                self.world.faults.clear(clear[0], clear[1])
+            self.log(f"zagi-sitl: t={self.world.t:.2f} s: {text}")
+            self._ack(addr, m, result, None)
+            self.statustext(text, SEV_NOTICE)
+        else:
+            self.log(f"zagi-sitl: t={self.world.t:.2f} s: refused: {text}")
+            self._ack(addr, m, result, text)
+
+    def _ack(self, addr, m, result, text):
+        out = [self.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())]
+        if text:
+            out += statustext_messages(self.mav, SEV_WARNING, text)
+        self._sendto(addr, b"".join(x.pack(self.mav) for x in out))
+
+    # -- sending --------------------------------------------------------------------------------
+    def _sendto(self, addr, data):
+        try:
+            self.sock.sendto(data, addr)
+        except OSError:
+            pass
+
+    def broadcast(self, msgs) -> None:
+        if not self.peers or not msgs:
+            return
+        data = b"".join(m.pack(self.mav) for m in msgs)
+        for addr in list(self.peers):
+            self._sendto(addr, data)
+
+    def statustext(self, text: str, severity: int = SEV_INFO) -> None:
+        self.broadcast(statustext_messages(self.mav, severity, text))
+
+    def stream(self) -> None:
+        """Send whatever is due: heartbeat (wall clock), truth and fault list (sim time)."""
+        if not self.peers:
+            return
+        w = self.world
+        msgs = []
+        now = time.monotonic()
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + 1.0
+            msgs.append(self.mav.heartbeat_encode(zagi.MAV_TYPE_GENERIC, zagi.MAV_AUTOPILOT_INVALID,
+                                                  0, 0, zagi.MAV_STATE_ACTIVE))
+        if self.truth_period_usec and w.time_usec >= self._next_truth:
+            self._next_truth = w.time_usec + self.truth_period_usec
+            msgs += self.truth_messages()
+        if w.faults.version != self._fault_version or w.time_usec >= self._next_faults:
+            self._fault_version = w.faults.version
+            self._next_faults = w.time_usec + 1_000_000
+            msgs += self.fault_messages()
+        self.broadcast(msgs)
+
+    def truth_messages(self) -> list:
+        w = self.world
+        tr = w.truth()
+        pn, pe, pd, u, v, wv, e0, e1, e2, e3, p, q, r = w.x
+        lat, lon, alt = geodesy.ned_to_geodetic(pn, pe, pd, w.home)
+        g = 9.80665
+        wind_n, wind_e, wind_d = w.wind.steady_ned
+        gu, gv, gw = w.wind.gust_body
+        c = tr.c_bn
+        wind = [wind_n + c[0][0] * gu + c[0][1] * gv + c[0][2] * gw,
+                wind_e + c[1][0] * gu + c[1][1] * gv + c[1][2] * gw,
+                wind_d + c[2][0] * gu + c[2][1] * gv + c[2][2] * gw]
+        mg = lambda a: max(-32767, min(32767, int(round(a / g * 1000))))
+        cms = lambda a: max(-32767, min(32767, int(round(a * 100))))
+        state = 2 if w.landed else (0 if w.frozen else 1)
+        return [
+            self.mav.hil_state_quaternion_encode(
+                w.time_usec, [e0, e1, e2, e3], p, q, r, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                int(round(alt * 1000)), cms(tr.vn), cms(tr.ve), cms(tr.vd),
+                max(0, min(65535, int(round(tr.va * 100)))), max(0, min(65535, int(round(tr.va * 100)))),
+                mg(tr.fx), mg(tr.fy), mg(tr.fz)),
+            self.mav.zagi_world_state_encode(w.time_usec, [pn, pe, pd], [tr.vn, tr.ve, tr.vd], tr.va,
+                                             tr.alpha, tr.beta, wind, list(w.actuators.effective),
+                                             state, len(w.faults.faults)),
+        ]
+
+    def fault_messages(self) -> list:
+        w = self.world
+        faults = w.faults.faults
+        if not faults:
+            return [self.mav.zagi_fault_status_encode(w.time_usec, 0, 0, 0, 0, 0, 0, 0.0, 0.0, 0.0)]
+        n = min(len(faults), 255)
+        return [self.mav.zagi_fault_status_encode(
+            w.time_usec, i, n, int(f.unit), f.instance, f.axis, int(f.kind),
+            f.magnitude if math.isfinite(f.magnitude) else 0.0, f.start,
+            0.0 if math.isinf(f.duration) else f.duration) for i, f in enumerate(faults[:n])]
