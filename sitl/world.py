@@ -78,7 +78,7 @@ class World:
         self.rejected_commands = 0
         e = euler_to_quaternion(0.0, tr.theta, heading)
         if start == "air":
-            self.x = [0.0, 0.0, -altitude, tr.u, tr.v, tr.w, *e, tr.p, tr.q, tr.r]
+            self.x = [0.0, 0.0, -altitude, *self._trim_velocity(e), *e, tr.p, tr.q, tr.r]
         else:
             self.x = [0.0, 0.0, -HAND_LAUNCH_HEIGHT, 0.0, 0.0, 0.0, *e, 0.0, 0.0, 0.0]
 
@@ -108,10 +108,19 @@ class World:
                 self._launch()
         return True
 
+    def _trim_velocity(self, e):
+        """Body ground velocity at trim: the trim air-relative velocity plus the steady wind."""
+        c = rotation_body_to_ned(*e)
+        wn, we, wd = self.wind.steady_ned
+        tr = self.trim
+        return [tr.u + c[0][0] * wn + c[1][0] * we + c[2][0] * wd,
+                tr.v + c[0][1] * wn + c[1][1] * we + c[2][1] * wd,
+                tr.w + c[0][2] * wn + c[1][2] * we + c[2][2] * wd]
+
     def _launch(self):
         tr = self.trim
         e = euler_to_quaternion(0.0, tr.theta, self.heading)
-        self.x = [self.x[0], self.x[1], self.x[2], tr.u, tr.v, tr.w, *e, 0.0, 0.0, 0.0]
+        self.x = [self.x[0], self.x[1], self.x[2], *self._trim_velocity(e), *e, 0.0, 0.0, 0.0]
         self.frozen = False
         self.events.append(f"t={self.t:.2f} s: hand launch at {tr.Va:.1f} m/s")
 

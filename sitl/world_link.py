@@ -71,9 +71,7 @@ def interpret_inject_failure(world: World, params) -> tuple[int, str, list | Non
             return UNSUPPORTED, f"inject failure: {ftype.name} not simulated for {unit.name.lower()}", None, None
         kind = table[ftype]
     duration = p7 if math.isfinite(p7) and p7 > 0 else math.inf
-    magnitude = p6 if math.isfinite(p6) else None
-    if p6 != p6:
-        magnitude = None
+    magnitude = None if math.isnan(p6) else p6        # NaN: the default magnitude
     try:
         faults = []
         for inst in instances:

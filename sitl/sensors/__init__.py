@@ -79,6 +79,9 @@ def load_sensor_config(name_or_path: str | Path = "default") -> dict:
                ("gps", "gm_sigma"), ("gps", "velocity_sigma"), ("attitude", "sigma"),
                ("mag", "sigma")}
     cfg: dict = {"name": raw.get("name", path.stem), "description": raw.get("description", "")}
+    baro = raw.get("baro")
+    if isinstance(baro, dict) and "sigma_altitude" in baro and "sigma" not in baro:
+        baro["sigma"] = 0.0          # the sigma in Pa follows from sigma_altitude at each sample
     for table, keys in spec.items():
         sec = raw.get(table)
         if not isinstance(sec, dict):
@@ -95,6 +98,10 @@ def load_sensor_config(name_or_path: str | Path = "default") -> dict:
                     raise ValueError(f"{path}: [{table}] {key} = {v!r} must be a finite number >= 0")
                 out[key] = float(v)
         cfg[table] = out
+    sa = baro.get("sigma_altitude", 0.0) if isinstance(baro, dict) else 0.0
+    if not isinstance(sa, (int, float)) or not math.isfinite(sa) or sa < 0:
+        raise ValueError(f"{path}: [baro] sigma_altitude must be a finite number >= 0")
+    cfg["baro"]["sigma_altitude"] = float(sa)
     if not 0.1 <= cfg["gps"]["rate"] <= 50:
         raise ValueError(f"{path}: [gps] rate must be 0.1..50 Hz")
     if cfg["gps"]["gm_step"] <= 0:
@@ -244,7 +251,11 @@ class SensorSuite:
         b = cfg["baro"]
         alt_msl = self.home[2] - tr.pd
         p_true = atmosphere.pressure_at(alt_msl, b["sea_level_pressure"], b["sea_level_temperature"])
-        (p_meas,), ok = self._read(Unit.BARO, 1, t, [p_true], [b["sigma"]])
+        sigma_p = b["sigma"]
+        if b["sigma_altitude"] > 0:  # sigma given as height: sigma_p = sigma_h rho g (dp/dh)
+            sigma_p = b["sigma_altitude"] * atmosphere.G_ISA * p_true / (
+                atmosphere.R_AIR * atmosphere.temperature_at(alt_msl, b["sea_level_temperature"]))
+        (p_meas,), ok = self._read(Unit.BARO, 1, t, [p_true], [sigma_p])
         temp = atmosphere.temperature_at(alt_msl, b["sea_level_temperature"]) - 273.15
         temp += b["temperature_sigma"] * self._streams[(Unit.BARO, 1)].normal()
         updated |= (ABS_PRESSURE | PRESSURE_ALT | TEMPERATURE) if ok else 0

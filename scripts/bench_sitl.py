@@ -1,0 +1,77 @@
+#!/usr/bin/env python3
+"""Benchmark the SITL: simulated seconds per wall second.
+
+1. physics + sensors alone: ``World.sample()`` + ``World.step()`` in a loop (100 Hz sensors,
+   200 Hz RK4, the default sensors), in calm air and in light turbulence;
+2. lockstep against a minimal pymavlink echo client (``python -m sitl.echo``) in its own
+   process, both real processes on loopback UDP, 100 Hz.
+
+Usage: ``python scripts/bench_sitl.py [--seconds 120] [--instance 9] [--json]``.
+Targets (issue 2): >= 100x and >= 40x.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from contract.channels import mix  # noqa: E402
+from sitl import World  # noqa: E402
+
+
+def physics_and_sensors(seconds: float, turbulence: str) -> float:
+    w = World(sensors="default", turbulence=turbulence)
+    lim = w.af.max_deflection
+    w.set_controls([*mix(w.trim.elevator / lim, 0.0), 0.0, w.trim.throttle], True)
+    n = int(seconds * 100)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        w.sample()
+        w.step()
+    return w.t / (time.perf_counter() - t0)
+
+
+def lockstep(seconds: float, instance: int) -> dict:
+    echo = subprocess.Popen([sys.executable, "-m", "sitl.echo", "--instance", str(instance)], cwd=ROOT)
+    try:
+        time.sleep(1.0)
+        out = subprocess.run([sys.executable, "-m", "sitl.cli", "run", "--instance", str(instance),
+                              "--duration", str(seconds), "--json"], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout
+        return json.loads(out)
+    finally:
+        echo.terminate()
+        echo.wait()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=120.0, help="simulated seconds per figure (default 120)")
+    ap.add_argument("--instance", type=int, default=9, help="port instance for the lockstep run (default 9)")
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = ap.parse_args(argv)
+    calm = physics_and_sensors(args.seconds, "none")
+    turb = physics_and_sensors(args.seconds, "light")
+    ls = lockstep(args.seconds, args.instance)
+    result = {"physics_sensors_calm": calm, "physics_sensors_light_turbulence": turb,
+              "lockstep_echo_100hz": ls["realtime_factor"], "lockstep_replies": ls["link"]["replies"],
+              "targets": {"physics_sensors": 100.0, "lockstep": 40.0}}
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"physics + sensors, calm air        : {calm:7.1f} sim s / wall s   (target >= 100)")
+        print(f"physics + sensors, light turbulence: {turb:7.1f} sim s / wall s")
+        print(f"lockstep vs pymavlink echo, 100 Hz : {ls['realtime_factor']:7.1f} sim s / wall s   (target >= 40)"
+              f"  [{ls['link']['replies']} replies in {ls['wall_time']:.1f} s]")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""The committed dialect module is what mavgen makes of contract/dialect/zagi.xml."""
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from contract.dialect import zagi
+
+ROOT = Path(__file__).resolve().parents[1]
+PROJECT_IDS = (52500, 52501, 52502, 52503)
+WIRE = ("HEARTBEAT", "HIL_SENSOR", "HIL_GPS", "HIL_ACTUATOR_CONTROLS", "HIL_STATE_QUATERNION",
+        "COMMAND_LONG", "COMMAND_INT", "COMMAND_ACK", "STATUSTEXT")
+
+
+def _signature(cls):
+    return (cls.msgname, cls.id, tuple(cls.fieldnames), tuple(cls.fieldtypes),
+            tuple(cls.array_lengths), cls.crc_extra, tuple(cls.fieldunits_by_name.items()))
+
+
+@pytest.fixture(scope="module")
+def regenerated(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dialect") / "zagi_regen.py"
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "generate_dialect.py"), "--out", str(out)],
+                   check=True, capture_output=True)
+    spec = importlib.util.spec_from_file_location("zagi_regen", out)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_project_messages_match_the_xml(regenerated):
+    for mid in PROJECT_IDS:
+        assert _signature(zagi.mavlink_map[mid]) == _signature(regenerated.mavlink_map[mid])
+
+
+def test_every_message_matches_a_fresh_generation(regenerated):
+    # any difference means zagi.xml or pymavlink's common.xml changed: run scripts/generate_dialect.py
+    assert set(zagi.mavlink_map) == set(regenerated.mavlink_map)
+    for mid, cls in regenerated.mavlink_map.items():
+        assert _signature(zagi.mavlink_map[mid]) == _signature(cls), cls.msgname
+
+
+def test_wire_messages_agree_with_pymavlink_common():
+    from pymavlink.dialects.v20 import common
+    by_name = {c.msgname: c for c in common.mavlink_map.values()}
+    ours = {c.msgname: c for c in zagi.mavlink_map.values()}
+    for name in WIRE:
+        assert _signature(ours[name]) == _signature(by_name[name]), name
+
+
+def test_project_ids_do_not_clash_with_common():
+    from pymavlink.dialects.v20 import common
+    assert not set(PROJECT_IDS) & set(common.mavlink_map)
+
+
+def test_round_trip_of_a_project_message():
+    from contract.dialect import new_mavlink
+    tx, rx = new_mavlink(1, 200), new_mavlink(1, 1)
+    data = tx.zagi_air_data_encode(123, [0.1, 0.2, 0.3], [0.01, 0.02], [10.0, 10.1, 9.9], 0xFF).pack(tx)
+    (m,) = rx.parse_buffer(data)
+    assert m.get_type() == "ZAGI_AIR_DATA" and m.time_usec == 123
+    assert m.tas == pytest.approx([10.0, 10.1, 9.9]) and m.valid == 0xFF
+
+
+def test_long_statustext_is_chunked():
+    from contract.dialect import new_mavlink, statustext_messages
+    tx, rx = new_mavlink(1, 200), new_mavlink(1, 1)
+    text = "inject failure: aoa has instances 1..3 (0 = all), not 7 - and then some more words"
+    msgs = statustext_messages(tx, 4, text)
+    assert len(msgs) == 2 and msgs[0].id == msgs[1].id != 0
+    parsed = [rx.parse_buffer(m.pack(tx))[0] for m in msgs]
+    assert "".join(p.text for p in parsed) == text
