@@ -25,18 +25,25 @@ _used: set = set()
 
 @pytest.fixture
 def instance():
-    """A port instance (``--instance N``) whose HIL and world ports are free, distinct per
-    xdist worker so parallel tests never share a port."""
+    """A port instance (``--instance N``) whose ports are free and cannot collide with another
+    test's: DESIGN.md's plan puts instance N's API port on instance N-1's QGC port and N+5/N+6 on
+    N's world port, so tests use multiples of 7 (differences never 1, 5 or 6), split between
+    the xdist workers."""
     from contract.ports import GCS_API_PORT, GCS_QGC_PORT, HIL_PORT, WORLD_PORT, port
     worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
-    base = 10 + 20 * (int(worker[2:]) if worker[2:].isdigit() else 0)
-    for n in list(range(base, min(base + 20, 100))) + list(range(90, 100)):
+    index = int(worker[2:]) if worker[2:].isdigit() else 0
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    candidates = [7 * i for i in range(1, 15) if (i - 1) % workers == index % workers]
+    for n in candidates:
         if n in _used:
             continue
-        try:
-            ports = [port(b, n) for b in (HIL_PORT, WORLD_PORT, GCS_QGC_PORT, GCS_API_PORT)]
-        except ValueError:
-            break
+        ports = [port(b, n) for b in (HIL_PORT, WORLD_PORT, GCS_QGC_PORT, GCS_API_PORT, 18570)]
+        if all(_free(p) for p in ports):
+            _used.add(n)
+            return n
+    _used.clear()                       # every candidate used once in this worker: reuse them
+    for n in candidates:
+        ports = [port(b, n) for b in (HIL_PORT, WORLD_PORT, GCS_QGC_PORT, GCS_API_PORT, 18570)]
         if all(_free(p) for p in ports):
             _used.add(n)
             return n

@@ -1,0 +1,96 @@
+"""``zagi-autopilot``: the Zagi's autopilot process (HIL link to zagi-sitl, GCS link to QGC/MAVSDK).
+
+Examples::
+
+    zagi-autopilot                                 # instance 0: HIL 4560, GCS 14550/14540
+    zagi-autopilot --instance 2 --params my.params --autopilot-type px4
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+from contract.dialect import zagi
+from contract.geodesy import validate_home
+from contract.ports import GCS_API_PORT, GCS_QGC_PORT, HIL_PORT, port
+
+
+def _home(text):
+    try:
+        return validate_home([float(v) for v in text.split(",")])
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc))
+
+
+def _instance(text):
+    v = int(text)
+    if not 0 <= v <= 99:
+        raise argparse.ArgumentTypeError(f"instance must be 0..99, got {text!r}")
+    return v
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog="zagi-autopilot", description=__doc__.splitlines()[0],
+                                 epilog=__doc__.split("Examples::", 1)[1],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--instance", type=_instance, default=0, help="add 10*N to every port (default 0)")
+    ap.add_argument("--params", type=Path, metavar="FILE",
+                    help="parameter file (NAME VALUE lines): loaded at start if it exists, saved on every change")
+    ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="generic",
+                    help="HEARTBEAT autopilot type: generic (default), or px4 so QGroundControl's PX4 "
+                         "plugin offers its mode menu and mission start")
+    ap.add_argument("--home", type=_home, metavar="LAT,LON,ALT",
+                    help="home position (deg, deg, m MSL); default: the first GPS fix")
+    ap.add_argument("--run-dir", type=Path, metavar="DIR",
+                    help="folder for gcs.tlog and flight.csv (default runs/<UTC time>-autopilot)")
+    ap.add_argument("--no-record", action="store_true", help="do not write the per-step flight record")
+    ap.add_argument("--duration", type=float, help="stop after this many wall-clock seconds")
+    ap.add_argument("--json", action="store_true", help="print the exit summary as JSON")
+    return ap
+
+
+def main(argv=None) -> int:
+    from .core import FlightCore
+    from .params import ParamError, ParamStore
+    from .server import AutopilotServer
+    args = build_parser().parse_args(argv)
+    params = ParamStore()
+    if args.params and args.params.exists():
+        try:
+            n = params.load_file(args.params)
+        except ParamError as exc:
+            print(f"zagi-autopilot: {exc}", file=sys.stderr)
+            return 2
+        print(f"zagi-autopilot: {n} parameters from {args.params}")
+    run_dir = args.run_dir or Path("runs") / (datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ") + "-autopilot")
+    core = FlightCore(params, home=args.home)
+    ap_type = zagi.MAV_AUTOPILOT_PX4 if args.autopilot_type == "px4" else zagi.MAV_AUTOPILOT_GENERIC
+    log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    try:
+        server = AutopilotServer(core, params, args.instance, ap_type, run_dir, args.params,
+                                 record=not args.no_record, log=log)
+    except OSError as exc:
+        print(f"zagi-autopilot: cannot open the links: {exc} (another autopilot on this instance? try --instance N)",
+              file=sys.stderr)
+        return 2
+    log(f"zagi-autopilot: HIL on 127.0.0.1:{port(HIL_PORT, args.instance)}, GCS to "
+        f"127.0.0.1:{port(GCS_QGC_PORT, args.instance)} (QGroundControl) and "
+        f"127.0.0.1:{port(GCS_API_PORT, args.instance)} (API); logs in {run_dir}")
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, server.stop)
+    try:
+        stats = server.run(args.duration)
+    finally:
+        server.close()
+    if args.json:
+        print(json.dumps(stats))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,102 @@
+"""The classical controllers of Chapter 9 (the ``pid`` family, CTRL_TYPE 0).
+
+Longitudinal (Sec. 9.2)::
+
+    theta_ref = theta_trim + sat(K_hp e_h - K_hd hdot + K_hi int e_h)          (9.24, PD outer loop)
+    delta_e   = delta_e_trim + K_theta (theta_ref - theta) - K_q q + K_thi int(...)   (inner loop)
+    delta_t   = delta_t_trim + K_vt (V_ref - V) + K_vi int(...)                  (speed P loop)
+
+Lateral (Sec. 9.3)::
+
+    phi_ref = sat(K_psi (chi_ref - chi))                                         (heading loop)
+    delta_a = K_phi (phi_ref - phi) - K_p p + K_phii int(...)                    (roll angle, roll rate)
+    delta_r = K_r washout(r),  washout = s / (s + 5)                              (yaw damper)
+
+Gains are the PID_* parameters (docs/control.md has the book's values, the checks on the SITL's
+linearisation and what was retuned). Every output is saturated and every integrator stops
+integrating while its output is saturated.
+"""
+
+from __future__ import annotations
+
+import math
+
+from . import Command, Surfaces
+from .blocks import Integrator, Washout, clamp
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class PidFamily:
+    name = "pid"
+
+    def __init__(self, params):
+        self.params = params
+        self.i_h = Integrator(0.3)
+        self.i_theta = Integrator(0.2)
+        self.i_v = Integrator(0.3)
+        self.i_phi = Integrator(0.2)
+        self.washout = Washout()
+        self.last = Surfaces()
+        self.theta_ref = 0.0
+        self.phi_ref = 0.0
+
+    def engage(self, nav, last: Surfaces | None) -> None:
+        """Start from the outputs in use (``last``): the integrators absorb the difference, so
+        switching families does not jump (bumpless). ``None`` starts fresh at trim (arming)."""
+        p = self.params
+        self.i_h.value = self.i_phi.value = 0.0
+        self.washout.z = 0.0
+        if last is None:
+            self.i_theta.value = self.i_v.value = 0.0
+            self.last = Surfaces(p["CTRL_TRIM_DE"], p["CTRL_TRIM_DT"], 0.0, 0.0)
+            return
+        self.i_theta.value = clamp(last.elevator - p["CTRL_TRIM_DE"]
+                                   - p["PID_THETA_P"] * (self.theta_ref - nav.theta), -0.2, 0.2)
+        self.i_v.value = clamp(last.throttle - p["CTRL_TRIM_DT"], -0.3, 0.3)
+        self.last = last
+
+    def step(self, nav, cmd: Command, dt: float) -> Surfaces:
+        p = self.params
+        lim_e, lim_a, lim_r = p["CTRL_ELEV_LIM"], p["CTRL_AIL_LIM"], p["CTRL_RUD_LIM"]
+        # -- altitude -> pitch -> elevator --
+        if cmd.theta is None:
+            e_h = cmd.h - nav.h
+            hdot = -nav.vd
+            th_lim = p["PID_THETA_LIM"]
+            raw = p["PID_H_P"] * e_h - p["PID_H_D"] * hdot + self.i_h.value
+            sat_hi, sat_lo = raw > th_lim, raw < -th_lim
+            self.i_h.step(p["PID_H_I"] * e_h * dt, sat_hi, sat_lo)
+            theta_ref = p["CTRL_TRIM_THETA"] + clamp(raw, -th_lim, th_lim)
+        else:
+            theta_ref = cmd.theta
+        self.theta_ref = theta_ref
+        e_th = theta_ref - nav.theta
+        de_raw = p["CTRL_TRIM_DE"] + p["PID_THETA_P"] * e_th - p["PID_Q_P"] * nav.q + self.i_theta.value
+        self.i_theta.step(p["PID_THETA_I"] * e_th * dt, de_raw > lim_e, de_raw < -lim_e)
+        de = clamp(de_raw, -lim_e, lim_e)
+        # -- airspeed -> throttle --
+        if cmd.throttle is None:
+            e_v = cmd.airspeed - nav.airspeed
+            dt_raw = p["CTRL_TRIM_DT"] + p["PID_V_P"] * e_v + self.i_v.value
+            self.i_v.step(p["PID_V_I"] * e_v * dt, dt_raw > 1.0, dt_raw < 0.0)
+            thr = clamp(dt_raw, 0.0, 1.0)
+        else:
+            thr = clamp(cmd.throttle, 0.0, 1.0)
+        # -- course -> roll -> aileron --
+        bank = p["NAV_BANK_LIM"]
+        if cmd.phi is None:
+            phi_ref = clamp(p["PID_PSI_P"] * _wrap(cmd.chi - nav.chi), -bank, bank)
+        else:
+            phi_ref = clamp(cmd.phi, -bank, bank)
+        self.phi_ref = phi_ref
+        e_phi = phi_ref - nav.phi
+        da_raw = p["PID_PHI_P"] * e_phi - p["PID_P_P"] * nav.p + self.i_phi.value
+        self.i_phi.step(p["PID_PHI_I"] * e_phi * dt, da_raw > lim_a, da_raw < -lim_a)
+        da = clamp(da_raw, -lim_a, lim_a)
+        # -- yaw damper --
+        dr = clamp(p["PID_R_P"] * self.washout.step(nav.r, p["PID_R_WASHOUT"], dt), -lim_r, lim_r)
+        self.last = Surfaces(de, thr, da, dr)
+        return self.last

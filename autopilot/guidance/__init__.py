@@ -1,0 +1,1 @@
+"""Guidance: path following (:mod:`.path`) and mission execution (:mod:`.mission`)."""

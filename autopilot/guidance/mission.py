@@ -1,0 +1,180 @@
+"""Mission execution: which item is current, where to fly, when an item is reached.
+
+Items come from the mission protocol (:class:`contract.mission.MissionItem`). The executor
+turns the current item into a :class:`Target` -- a line to follow (from the previous
+waypoint, or from where the aircraft was when the item became current) or an orbit -- and
+reports reached items. Acceptance: within the item's acceptance radius (param2, or
+NAV_ACC_RAD) or past the plane through the waypoint normal to the leg. DO_CHANGE_SPEED and
+DO_JUMP act when they become current. After the last item the aircraft orbits the last
+position (mission complete).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from contract import geodesy
+from contract import mission as mi
+
+
+@dataclass
+class Target:
+    kind: str                     # "line" or "orbit"
+    n: float                      # line end / orbit centre, NED about home (m)
+    e: float
+    h: float                      # height above home (m)
+    start_n: float = 0.0          # line start
+    start_e: float = 0.0
+    radius: float = 40.0          # orbit radius (m)
+    direction: int = 1            # +1 clockwise
+    airspeed: float | None = None
+
+
+class MissionExecutor:
+    def __init__(self, items: list, params):
+        self.items = list(items)
+        self.params = params
+        self.current = 0
+        self.complete = False
+        self.reached: list[int] = []          # seq of items reached since the last read
+        self.jump_counts: dict[int, int] = {}
+        self.speed: float | None = None       # from DO_CHANGE_SPEED
+        self._start = None                    # line start for the current leg (n, e)
+        self._loiter_start_t = None
+        self._loiter_angle = 0.0
+        self._last_bearing = None
+        self._hold = None                     # orbit after completion
+
+    def __len__(self):
+        return len(self.items)
+
+    def set_current(self, seq: int) -> bool:
+        if not 0 <= seq < len(self.items):
+            return False
+        self.current = seq
+        self.complete = False
+        self._start = None
+        self._loiter_start_t = None
+        self._loiter_angle = 0.0
+        return True
+
+    def _local(self, item, home):
+        n, e, _ = geodesy.geodetic_to_ned(item.lat, item.lon, home[2], home)
+        if item.frame in mi.RELATIVE_FRAMES:
+            h = item.z
+        else:
+            h = item.z - home[2]
+        return n, e, h
+
+    def _advance(self, nav, t):
+        self.reached.append(self.items[self.current].seq)
+        prev = self.items[self.current]
+        if prev.is_nav and prev.command not in (mi.NAV_RETURN_TO_LAUNCH, mi.NAV_TAKEOFF):
+            self._start = None  # next leg starts at this waypoint (set below)
+        self.current += 1
+        self._loiter_start_t = None
+        self._loiter_angle = 0.0
+        self._last_bearing = None
+        if self.current >= len(self.items):
+            self.complete = True
+            self.current = len(self.items) - 1
+            self._hold = (nav.pn, nav.pe, nav.h)
+        return prev
+
+    def update(self, nav, t: float, home) -> Target | None:
+        """The target for this step (None when the mission is empty)."""
+        p = self.params
+        if not self.items:
+            return None
+        if self.complete:
+            n, e, h = self._hold
+            last = self.items[-1]
+            if last.is_nav and last.command != mi.NAV_RETURN_TO_LAUNCH:
+                n, e, h = self._local(last, home)
+            elif last.command == mi.NAV_RETURN_TO_LAUNCH:
+                n, e, h = 0.0, 0.0, p["NAV_RTL_ALT"]
+            return Target("orbit", n, e, max(h, p["NAV_MIN_ALT"]), radius=p["NAV_LOITER_RAD"],
+                          airspeed=self.speed)
+        for _ in range(len(self.items) + 1):          # DO items act at once
+            item = self.items[self.current]
+            if item.command == mi.DO_CHANGE_SPEED:
+                if item.param2 > 0:
+                    self.speed = float(item.param2)
+                self._advance(nav, t)
+            elif item.command == mi.DO_JUMP:
+                target, repeat = int(item.param1), int(item.param2)
+                done = self.jump_counts.get(item.seq, 0)
+                if repeat == -1 or done < repeat:
+                    self.jump_counts[item.seq] = done + 1
+                    self.reached.append(item.seq)
+                    self.current = target
+                    self._start = None
+                else:
+                    self._advance(nav, t)
+            else:
+                break
+            if self.complete:
+                return self.update(nav, t, home)
+        item = self.items[self.current]
+        if self._start is None:
+            prev = self._previous_nav(home)
+            self._start = prev if prev is not None else (nav.pn, nav.pe)
+        if item.command == mi.NAV_TAKEOFF:
+            _, _, h = self._local(item, home) if item.frame in mi.GLOBAL_FRAMES else (0, 0, item.z)
+            h = max(h, p["NAV_TKO_ALT"]) if h <= 0 else h
+            if nav.h >= h - 2.0:
+                self._advance(nav, t)
+                self._start = (nav.pn, nav.pe)
+                return self.update(nav, t, home)
+            return Target("takeoff", nav.pn, nav.pe, h, airspeed=self.speed)
+        if item.command == mi.NAV_RETURN_TO_LAUNCH:
+            n, e, h = 0.0, 0.0, p["NAV_RTL_ALT"]
+        else:
+            n, e, h = self._local(item, home)
+        h = max(h, p["NAV_MIN_ALT"])
+        if item.command in (mi.NAV_LOITER_UNLIM, mi.NAV_LOITER_TURNS, mi.NAV_LOITER_TIME):
+            radius = abs(item.param3) if item.param3 else p["NAV_LOITER_RAD"]
+            direction = -1 if item.param3 < 0 else 1
+            dist = math.hypot(nav.pn - n, nav.pe - e)
+            if self._loiter_start_t is None and dist < radius * 1.5:
+                self._loiter_start_t = t
+                self._last_bearing = math.atan2(nav.pe - e, nav.pn - n)
+            if self._loiter_start_t is not None:
+                b = math.atan2(nav.pe - e, nav.pn - n)
+                if self._last_bearing is not None:
+                    self._loiter_angle += abs((b - self._last_bearing + math.pi) % (2 * math.pi) - math.pi)
+                self._last_bearing = b
+                done = ((item.command == mi.NAV_LOITER_TIME and t - self._loiter_start_t >= item.param1)
+                        or (item.command == mi.NAV_LOITER_TURNS
+                            and self._loiter_angle >= 2 * math.pi * item.param1))
+                if done:
+                    self._advance(nav, t)
+                    self._start = (nav.pn, nav.pe)
+                    return self.update(nav, t, home)
+            return Target("orbit", n, e, h, radius=radius, direction=direction, airspeed=self.speed)
+        # waypoint (or RTL point): line from the start of the leg
+        sn, se = self._start
+        acc = item.param2 if item.command == mi.NAV_WAYPOINT and item.param2 > 0 else p["NAV_ACC_RAD"]
+        dn, de = n - sn, e - se
+        leg = math.hypot(dn, de)
+        dist = math.hypot(n - nav.pn, e - nav.pe)
+        passed = leg > 1e-6 and ((nav.pn - n) * dn + (nav.pe - e) * de) > 0
+        if dist <= acc or passed:
+            if item.command == mi.NAV_RETURN_TO_LAUNCH:
+                self._advance(nav, t)
+                return self.update(nav, t, home)
+            self._advance(nav, t)
+            self._start = (n, e)
+            return self.update(nav, t, home)
+        if leg < 1e-6:
+            sn, se = nav.pn, nav.pe
+        return Target("line", n, e, h, start_n=sn, start_e=se, airspeed=self.speed)
+
+    def _previous_nav(self, home):
+        for k in range(self.current - 1, -1, -1):
+            it = self.items[k]
+            if it.is_nav and it.command in (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME, mi.NAV_LOITER_TURNS):
+                n, e, _ = self._local(it, home)
+                return (n, e)
+        return None

@@ -1,0 +1,333 @@
+"""The zagi-autopilot process: the MAVLink shell around :class:`~autopilot.core.FlightCore`.
+
+- HIL link: binds 127.0.0.1:4560 (+10 N); every HIL_SENSOR (with the ZAGI_AIR_DATA,
+  ZAGI_ATTITUDE_UNIT and HIL_GPS of its datagram) is one control step, answered at once with a
+  HIL_ACTUATOR_CONTROLS that carries its ``time_usec`` (lockstep). A repeated frame is answered
+  again without stepping.
+- GCS link: binds 127.0.0.1:18570 (+10 N), streams to QGroundControl's 14550 and the API port
+  14540 (+10 N), and answers whoever writes to it.
+- Link supervision on the wall clock: no HIL_SENSOR for FS_SENS_TIMEOUT marks every sensor
+  unhealthy (the GCS side keeps serving); no GCS heartbeat for FS_GCS_TIMEOUT in flight triggers
+  the FS_GCS_ENABLE action (hold or RTL).
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import time
+from pathlib import Path
+
+from contract.channels import HIL_ACTUATOR_LOCKSTEP_FLAG
+from contract.dialect import new_mavlink, statustext_messages, zagi
+from contract.modes import Mode, base_mode
+from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_SYSID, GCS_API_PORT, GCS_QGC_PORT, HIL_PORT,
+                            HOST, port)
+
+from .core import FlightCore
+from .logs import FlightRecord, TlogWriter
+from .navigation import Measurements
+from .services.command import CommandService
+from .services.mission import MissionService
+from .services.params import ParamService
+from .services.telemetry import TelemetryService
+
+AUTOPILOT_GCS_PORT = 18570       # the autopilot's own GCS-side port (PX4 SITL uses the same)
+PEER_TIMEOUT_S = 10.0
+SPIN_S = 0.002
+
+
+def _finite(*vals) -> bool:
+    return all(math.isfinite(v) for v in vals)
+
+
+class GcsLink:
+    """The GCS socket: static targets plus every peer that wrote recently; tlog of both ways."""
+
+    def __init__(self, instance: int, host: str = HOST, tlog: TlogWriter | None = None):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, port(AUTOPILOT_GCS_PORT, instance)))
+        self.sock.setblocking(False)
+        self.targets = [(host, port(GCS_QGC_PORT, instance)), (host, port(GCS_API_PORT, instance))]
+        self.peers: dict = {}
+        self.mav = new_mavlink(AUTOPILOT_SYSID, AUTOPILOT_COMPID)
+        self.rx = new_mavlink(AUTOPILOT_SYSID, AUTOPILOT_COMPID)
+        self.tlog = tlog
+        self.bad = 0
+        self.last_gcs_heartbeat = None
+        self.mission_current = None      # callable, set by the server
+
+    def destinations(self):
+        now = time.monotonic()
+        out = list(self.targets)
+        for addr, t in list(self.peers.items()):
+            if now - t > PEER_TIMEOUT_S:
+                del self.peers[addr]
+            elif addr not in out:
+                out.append(addr)
+        return out
+
+    def send(self, msg, addr=None) -> None:
+        data = msg.pack(self.mav)
+        if self.tlog:
+            self.tlog.write(data)
+        for a in ([addr] if addr is not None else self.destinations()):
+            try:
+                self.sock.sendto(data, a)
+            except OSError:
+                pass
+
+    def statustext(self, severity: int, text: str, addr=None) -> None:
+        for m in statustext_messages(self.mav, severity, text):
+            self.send(m, addr)
+
+    def send_mission_current(self):
+        if self.mission_current:
+            self.send(self.mission_current())
+
+    def receive(self):
+        """Yield (message, addr) for every waiting datagram."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            try:
+                msgs = self.rx.parse_buffer(data) or []
+            except Exception:
+                msgs = []
+            if not msgs:
+                self.bad += 1
+                continue
+            self.peers[addr] = time.monotonic()
+            for m in msgs:
+                if m.get_msgId() == zagi.MAVLINK_MSG_ID_BAD_DATA:
+                    self.bad += 1
+                    continue
+                if self.tlog:
+                    self.tlog.write(m.get_msgbuf())
+                yield m, addr
+
+
+class AutopilotServer:
+    def __init__(self, core: FlightCore, params, instance: int = 0, autopilot_type: int = zagi.MAV_AUTOPILOT_GENERIC,
+                 run_dir: Path | None = None, params_file: Path | None = None, record: bool = True, log=print):
+        self.core = core
+        self.params = params
+        self.log = log
+        self.params_file = params_file
+        self.run_dir = Path(run_dir) if run_dir else None
+        tlog = None
+        self.record = None
+        if self.run_dir:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            tlog = TlogWriter(self.run_dir / "gcs.tlog")
+            if record:
+                self.record = FlightRecord(self.run_dir / "flight.csv")
+        self.hil = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.hil.bind((HOST, port(HIL_PORT, instance)))
+        self.hil.setblocking(False)
+        self.hil_rx = new_mavlink(AUTOPILOT_SYSID, AUTOPILOT_COMPID)
+        self.hil_tx = new_mavlink(AUTOPILOT_SYSID, AUTOPILOT_COMPID)
+        self.gcs = GcsLink(instance, tlog=tlog)
+        self.telemetry = TelemetryService(self.gcs, core, autopilot_type)
+        self.gcs.mission_current = self.telemetry.mission_current
+        self.commands = CommandService(self.gcs, core, self.telemetry, log)
+        self.missions = MissionService(self.gcs, core, log)
+        self.param_service = ParamService(self.gcs, params, self._param_changed)
+        self.stats = {"steps": 0, "hil_bad": 0, "hil_nan": 0, "repeats": 0}
+        self._last_usec = None
+        self._last_reply = None
+        self._last_hil_wall = None
+        self._sitl_lost = False
+        self._gcs_lost = False
+        self._next_heartbeat = 0.0
+        self._stop = False
+
+    def stop(self, *_):
+        self._stop = True
+
+    def close(self):
+        for c in (self.record, self.gcs.tlog):
+            if c:
+                c.close()
+        self.hil.close()
+        self.gcs.sock.close()
+        if self.params_file:
+            self.params.save_file(self.params_file)
+
+    def _param_changed(self, name):
+        if self.params_file:
+            self.params.save_file(self.params_file)
+
+    # -- HIL ---------------------------------------------------------------------------------------
+    def _measurements(self, msgs):
+        """Measurements from one datagram's messages (None without a HIL_SENSOR)."""
+        sensor = None
+        air = att = gps = None
+        for m in msgs:
+            mid = m.get_msgId()
+            if mid == zagi.MAVLINK_MSG_ID_HIL_SENSOR:
+                sensor = m
+            elif mid == zagi.MAVLINK_MSG_ID_ZAGI_AIR_DATA:
+                air = m
+            elif mid == zagi.MAVLINK_MSG_ID_ZAGI_ATTITUDE_UNIT:
+                att = m
+            elif mid == zagi.MAVLINK_MSG_ID_HIL_GPS:
+                gps = m
+            elif mid == zagi.MAVLINK_MSG_ID_BAD_DATA:
+                self.stats["hil_bad"] += 1
+        if sensor is None:
+            return None, None
+        s, f = sensor, sensor.fields_updated
+        gyro_ok = bool(f & 0x38) and _finite(s.xgyro, s.ygyro, s.zgyro)
+        acc_ok = bool(f & 0x7) and _finite(s.xacc, s.yacc, s.zacc)
+        mag_ok = bool(f & 0x1C0) and _finite(s.xmag, s.ymag, s.zmag)
+        baro_ok = bool(f & 0x200) and _finite(s.abs_pressure) and s.abs_pressure > 0
+        nan = (bool(f & 0x38) and not gyro_ok) or (bool(f & 0x7) and not acc_ok) or (bool(f & 0x200) and not baro_ok)
+        meas = Measurements(t=s.time_usec * 1e-6, gyro=(s.xgyro, s.ygyro, s.zgyro) if gyro_ok else (0.0, 0.0, 0.0),
+                            acc=(s.xacc, s.yacc, s.zacc) if acc_ok else (0.0, 0.0, 0.0),
+                            mag=(s.xmag, s.ymag, s.zmag), pressure=s.abs_pressure * 100.0,
+                            temperature=s.temperature, gyro_ok=gyro_ok, acc_ok=acc_ok, mag_ok=mag_ok,
+                            baro_ok=baro_ok, diff_pressure=s.diff_pressure * 100.0, diff_ok=bool(f & 0x400))
+        if air is not None and air.time_usec == s.time_usec:
+            valid = air.valid
+            for bit, v in enumerate(list(air.aoa) + list(air.aos) + list(air.tas)):   # bits 0-7
+                if not math.isfinite(v):
+                    valid &= ~(1 << bit)
+                    nan = True
+            meas.aoa, meas.aos, meas.tas, meas.airdata_valid = tuple(air.aoa), tuple(air.aos), tuple(air.tas), valid
+        if att is not None and att.time_usec == s.time_usec:
+            ok = bool(att.valid) and _finite(att.roll, att.pitch, att.yaw)
+            nan = nan or (bool(att.valid) and not ok)
+            meas.attitude, meas.attitude_ok = (att.roll, att.pitch, att.yaw), ok
+        if gps is not None:
+            if gps.fix_type >= 2 and abs(gps.lat) <= 900_000_000 and abs(gps.lon) <= 1_800_000_000:
+                meas.gps = {"lat": gps.lat * 1e-7, "lon": gps.lon * 1e-7, "alt": gps.alt * 1e-3,
+                            "vn": gps.vn * 0.01, "ve": gps.ve * 0.01, "vd": gps.vd * 0.01, "fix_type": gps.fix_type}
+                self.telemetry.last_gps = gps
+        if nan:
+            self.stats["hil_nan"] += 1
+            if self.stats["hil_nan"] == 1 or self.stats["hil_nan"] % 1000 == 0:
+                self.gcs.statustext(4, f"HIL: non-finite sensor fields ignored ({self.stats['hil_nan']} frames)")
+        return meas, s.time_usec
+
+    def _service_hil(self) -> bool:
+        """Process every waiting HIL datagram; True if something arrived."""
+        got = False
+        while True:
+            try:
+                data, addr = self.hil.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return got
+            except OSError:
+                continue
+            got = True
+            try:
+                msgs = self.hil_rx.parse_buffer(data) or []
+            except Exception:
+                msgs = []
+            if not msgs:
+                self.stats["hil_bad"] += 1
+                continue
+            meas, usec = self._measurements(msgs)
+            if meas is None:
+                continue
+            self._last_hil_wall = time.monotonic()
+            if self._sitl_lost:
+                self._sitl_lost = False
+                self.telemetry.sensors_lost = False
+                self.gcs.statustext(5, "SITL link regained")
+            if usec == self._last_usec and self._last_reply is not None:
+                self.stats["repeats"] += 1          # a resent frame: answer again, do not step
+                self.hil.sendto(self._last_reply, addr)
+                continue
+            if self._last_usec is not None and usec < self._last_usec:
+                self.gcs.statustext(4, "HIL: simulation time went backwards; restarting the estimator clock")
+            self._last_usec = usec
+            channels = self.core.step(meas)
+            controls = list(channels) + [0.0] * 12
+            reply = self.hil_tx.hil_actuator_controls_encode(usec, controls, base_mode(self.core.armed),
+                                                            HIL_ACTUATOR_LOCKSTEP_FLAG).pack(self.hil_tx)
+            self.hil.sendto(reply, addr)
+            self._last_reply = reply
+            self.stats["steps"] += 1
+            self._after_step(usec)
+
+    def _after_step(self, usec):
+        core = self.core
+        for seq in core.take_reached():
+            self.gcs.send(self.gcs.mav.mission_item_reached_encode(seq))
+            self.gcs.send_mission_current()
+        while core.events:
+            severity, text = core.events.pop(0)
+            self.log(f"zagi-autopilot: t={core.nav.t:.2f} s: {text}")
+            self.gcs.statustext(severity, text)
+        self.telemetry.stream(usec)
+        if self.record:
+            self.record.write(core)
+
+    # -- GCS ---------------------------------------------------------------------------------------
+    def _service_gcs(self):
+        for m, addr in self.gcs.receive():
+            kind = m.get_type()
+            if kind == "HEARTBEAT":
+                if m.type == zagi.MAV_TYPE_GCS:
+                    self.gcs.last_gcs_heartbeat = time.monotonic()
+                    if self._gcs_lost:
+                        self._gcs_lost = False
+                        self.gcs.statustext(5, "GCS link regained")
+                continue
+            tgt = getattr(m, "target_system", 0)
+            if tgt not in (0, AUTOPILOT_SYSID) and kind not in ("COMMAND_LONG", "COMMAND_INT"):
+                continue                               # for another system
+            if self.missions.handle(m, addr) or self.param_service.handle(m, addr) or self.commands.handle(m, addr):
+                continue
+
+    def _supervise(self, now):
+        p = self.params
+        if self._last_hil_wall is not None and not self._sitl_lost and now - self._last_hil_wall > p["FS_SENS_TIMEOUT"]:
+            self._sitl_lost = True
+            self.telemetry.sensors_lost = True
+            self.gcs.statustext(2, "SITL link lost: no sensor data")
+        hb = self.gcs.last_gcs_heartbeat
+        if (hb is not None and not self._gcs_lost and self.core.armed and not self.core.on_ground
+                and now - hb > p["FS_GCS_TIMEOUT"]):
+            self._gcs_lost = True
+            action = int(p["FS_GCS_ENABLE"])
+            if action:
+                mode = Mode.HOLD if action == 1 else Mode.RTL
+                self.core.set_mode(mode)
+                self.core.events.append((2, f"GCS heartbeat lost: failsafe {mode.value}"))
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + 1.0
+            self.gcs.send(self.telemetry.heartbeat())
+            if self._sitl_lost or self._last_hil_wall is None:
+                self.gcs.send(self.telemetry.sys_status())
+        self.missions.tick(now)
+        while self.core.events and (self._sitl_lost or self._last_hil_wall is None):
+            severity, text = self.core.events.pop(0)
+            self.gcs.statustext(severity, text)
+
+    def run(self, duration_wall: float | None = None) -> dict:
+        t_end = None if duration_wall is None else time.monotonic() + duration_wall
+        socks = [self.hil, self.gcs.sock]
+        spin_until = 0.0
+        n = 0
+        while not self._stop:
+            now = time.monotonic()
+            if t_end is not None and now >= t_end:
+                break
+            got = self._service_hil()
+            n += 1
+            if got:
+                spin_until = now + SPIN_S
+            if not got or n % 8 == 0:
+                self._service_gcs()
+                self._supervise(now)
+            if not got and now >= spin_until:
+                select.select(socks, [], [], 0.05)
+        return dict(self.stats, gcs_bad=self.gcs.bad)

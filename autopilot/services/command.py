@@ -1,0 +1,136 @@
+"""The command protocol: a COMMAND_ACK for every COMMAND_LONG and COMMAND_INT addressed to us.
+
+Supported: COMPONENT_ARM_DISARM (400), DO_SET_MODE (176, PX4 encoding), MISSION_START (300),
+NAV_RETURN_TO_LAUNCH (20), NAV_LOITER_UNLIM (17, hold), NAV_TAKEOFF (22), DO_REPOSITION (192),
+DO_CHANGE_SPEED (178), DO_SET_HOME (179), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL
+(511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512), REQUEST_AUTOPILOT_CAPABILITIES (520).
+Anything else: UNSUPPORTED. Refusals are DENIED with a STATUSTEXT that says why.
+"""
+
+from __future__ import annotations
+
+import math
+
+from contract import modes
+from contract.dialect import zagi
+from contract.modes import Mode
+
+ACCEPTED, DENIED, UNSUPPORTED, FAILED = (zagi.MAV_RESULT_ACCEPTED, zagi.MAV_RESULT_DENIED,
+                                         zagi.MAV_RESULT_UNSUPPORTED, zagi.MAV_RESULT_FAILED)
+
+
+class CommandService:
+    def __init__(self, link, core, telemetry, log=print):
+        self.link = link
+        self.core = core
+        self.telemetry = telemetry
+        self.log = log
+
+    def handle(self, m, addr) -> bool:
+        kind = m.get_type()
+        if kind not in ("COMMAND_LONG", "COMMAND_INT"):
+            if kind == "SET_MODE":
+                mode = modes.decode(m.custom_mode)
+                if m.target_system in (0, 1) and mode is not None:
+                    ok, why = self.core.set_mode(mode)
+                    if not ok:
+                        self.link.statustext(4, why, addr)
+                return True
+            return False
+        if m.target_system not in (0, 1) or m.target_component not in (0, 1):
+            return True                          # for another system: not ours to answer
+        is_int = kind == "COMMAND_INT"
+        params = [m.param1, m.param2, m.param3, m.param4]
+        if is_int:
+            params += [m.x * 1e-7 if m.x else math.nan, m.y * 1e-7 if m.y else math.nan, m.z]
+        else:
+            params += [m.param5, m.param6, m.param7]
+        try:
+            result, why = self.dispatch(m.command, params, is_int, getattr(m, "frame", None), addr)
+        except Exception as exc:                 # a bug must not take the link down
+            result, why = FAILED, f"command {m.command} failed: {exc}"
+        self.link.send(self.link.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(),
+                                                        m.get_srcComponent()), addr)
+        if why:
+            self.link.statustext(4 if result != ACCEPTED else 6, why, addr)
+        return True
+
+    def dispatch(self, cmd, p, is_int, frame, addr):
+        core = self.core
+        if cmd == zagi.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] not in (0.0, 1.0):
+                return DENIED, f"arm/disarm: param1 must be 0 or 1, got {p[0]:g}"
+            ok, why = core.arm(p[0] == 1.0)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_DO_SET_MODE:
+            if not all(math.isfinite(v) for v in p[:3]):
+                return DENIED, "set mode: params 1-3 must be numbers"
+            if not int(p[0]) & modes.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return DENIED, "set mode: only custom modes (base mode flag 1)"
+            mode = modes.from_px4(p[1], p[2])
+            if mode is None:
+                return DENIED, f"set mode: main {p[1]:g} sub {p[2]:g} not supported (AUTO: takeoff, loiter, mission, RTL)"
+            ok, why = core.set_mode(mode)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_MISSION_START:
+            if not core.executor.items:
+                return DENIED, "mission start refused: no mission uploaded"
+            first = int(p[0]) if math.isfinite(p[0]) else 0
+            if first:
+                ok, why = core.set_current(first)
+                if not ok:
+                    return DENIED, why
+            ok, why = core.set_mode(Mode.MISSION)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            ok, why = core.set_mode(Mode.RTL)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_NAV_LOITER_UNLIM:
+            ok, why = core.set_mode(Mode.HOLD)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_NAV_TAKEOFF:
+            ok, why = core.set_mode(Mode.TAKEOFF)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_DO_REPOSITION:
+            lat, lon, alt = p[4], p[5], p[6]
+            if not (math.isfinite(lat) and math.isfinite(lon)):
+                return DENIED, "reposition: latitude and longitude required"
+            home = core.nav.home
+            rel = None
+            if math.isfinite(alt) and home is not None:
+                relative = is_int and frame in (zagi.MAV_FRAME_GLOBAL_RELATIVE_ALT, zagi.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+                rel = alt if relative else alt - home[2]
+            ok, why = core.reposition(lat, lon, rel)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_DO_CHANGE_SPEED:
+            if not math.isfinite(p[1]) or p[1] <= 0:
+                return DENIED, "change speed: param2 must be a speed in m/s"
+            ok, why = core.change_speed(p[1])
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_DO_SET_HOME:
+            if p[0] == 1:
+                n = core.nav
+                ok, why = core.set_home(n.lat, n.lon, n.alt - n.h) if n.home else (False, "no position yet")
+            else:
+                ok, why = core.set_home(p[4], p[5], p[6])
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_DO_SET_MISSION_CURRENT:
+            ok, why = core.set_current(int(p[0]) if math.isfinite(p[0]) else -1)
+            self.link.send_mission_current()
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_SET_MESSAGE_INTERVAL:
+            ok, why = self.telemetry.set_interval(p[0], p[1])
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_GET_MESSAGE_INTERVAL:
+            ok, interval = self.telemetry.get_interval(p[0])
+            if not ok:
+                return DENIED, f"get interval: message {p[0]:g} not streamed"
+            self.link.send(self.link.mav.message_interval_encode(int(p[0]), interval), addr)
+            return ACCEPTED, ""
+        if cmd == zagi.MAV_CMD_REQUEST_MESSAGE:
+            ok, why = self.telemetry.send_once(p[0], addr)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self.telemetry.send_once(zagi.MAVLINK_MSG_ID_AUTOPILOT_VERSION, addr)
+            return ACCEPTED, ""
+        return UNSUPPORTED, ""

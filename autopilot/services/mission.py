@@ -1,0 +1,179 @@
+"""The mission protocol for mission_type MISSION (mavlink.io "Mission Protocol").
+
+Upload: MISSION_COUNT -> MISSION_REQUEST_INT(seq) ... MISSION_ITEM_INT -> MISSION_ACK. The new
+mission replaces the old only when every item arrived and passed the checks
+(:func:`contract.mission.check_mission`); a bad item ends the upload with the MISSION_ACK error
+for it and the old mission stays. Out-of-order or duplicate items are answered by requesting the
+expected one again; a request unanswered for 1500 ms (wall clock) is repeated up to 5 times, then
+the upload is cancelled. Download: MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT(seq)
+-> MISSION_ITEM_INT (MISSION_REQUEST -> MISSION_ITEM for old ground stations). MISSION_CLEAR_ALL
+and count 0 clear; MISSION_SET_CURRENT sets the current item. Fence and rally plans are not
+supported (an empty one is acknowledged, anything else is UNSUPPORTED).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from contract import mission as mi
+from contract.dialect import zagi
+
+TIMEOUT_S = 1.5
+RETRIES = 5
+MISSION = zagi.MAV_MISSION_TYPE_MISSION
+
+
+class MissionService:
+    def __init__(self, link, core, log=print):
+        self.link = link
+        self.core = core
+        self.log = log
+        self.items: list[mi.MissionItem] = []
+        self._up = None          # upload in progress: dict(addr, count, items, expected, sent_at, retries)
+
+    # -- helpers -------------------------------------------------------------------------------
+    def _ack(self, addr, m, code):
+        self.link.send(self.link.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(), code,
+                                                        getattr(m, "mission_type", MISSION)), addr)
+
+    def _request(self, now):
+        up = self._up
+        up["sent_at"] = now
+        self.link.send(self.link.mav.mission_request_int_encode(up["sys"], up["comp"], up["expected"], MISSION),
+                       up["addr"])
+
+    def _fail_upload(self, code, why):
+        up = self._up
+        self._up = None
+        self.link.send(self.link.mav.mission_ack_encode(up["sys"], up["comp"], code, MISSION), up["addr"])
+        self.link.statustext(4, f"mission upload refused: {why}")
+
+    # -- messages ------------------------------------------------------------------------------
+    def handle(self, m, addr) -> bool:
+        """Handle a mission message; returns False if it was not one."""
+        kind = m.get_type()
+        now = time.monotonic()
+        mtype = getattr(m, "mission_type", MISSION)
+        if kind == "MISSION_COUNT":
+            if mtype != MISSION:
+                self._ack(addr, m, mi.ACCEPTED if m.count == 0 else mi.UNSUPPORTED)
+                return True
+            if self._up is not None and self._up["addr"] != addr and now - self._up["sent_at"] < TIMEOUT_S * RETRIES:
+                self._ack(addr, m, mi.DENIED)
+                self.link.statustext(4, "mission upload refused: another upload is in progress")
+                return True
+            if m.count > mi.MAX_ITEMS:
+                self._ack(addr, m, mi.NO_SPACE)
+                self.link.statustext(4, f"mission upload refused: {m.count} items, at most {mi.MAX_ITEMS}")
+                return True
+            if m.count == 0:
+                self._up = None
+                self._set([])
+                self._ack(addr, m, mi.ACCEPTED)
+                return True
+            self._up = {"addr": addr, "sys": m.get_srcSystem(), "comp": m.get_srcComponent(),
+                        "count": m.count, "items": [], "expected": 0, "sent_at": now, "retries": 0}
+            self._request(now)
+            return True
+        if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            if mtype != MISSION:
+                self._ack(addr, m, mi.UNSUPPORTED)
+                return True
+            up = self._up
+            if up is None or up["addr"] != addr:
+                self._ack(addr, m, mi.ERROR)          # an item outside any upload
+                return True
+            if m.seq != up["expected"]:
+                self._request(now)                    # duplicate or out of order: ask again
+                return True
+            if kind == "MISSION_ITEM":
+                x, y = _to_int_coord(m.x), _to_int_coord(m.y)
+                frame = {0: 5, 3: 6}.get(m.frame, m.frame) if m.command in mi.NAV_COMMANDS else m.frame
+            else:
+                x, y, frame = m.x, m.y, m.frame
+            item = mi.MissionItem(m.seq, frame, m.command, m.param1, m.param2, m.param3, m.param4,
+                                  x, y, float(m.z), m.current, m.autocontinue)
+            code, why = mi.check_item(item, up["count"])
+            if code != mi.ACCEPTED:
+                self._fail_upload(code, why)
+                return True
+            up["items"].append(item)
+            up["retries"] = 0
+            if len(up["items"]) == up["count"]:
+                code, why = mi.check_mission(up["items"])
+                if code != mi.ACCEPTED:
+                    self._fail_upload(code, why)
+                    return True
+                items = up["items"]
+                self._up = None
+                self._set(items)
+                self.link.send(self.link.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                                                mi.ACCEPTED, MISSION), addr)
+                self.link.statustext(6, f"mission of {len(items)} items accepted")
+            else:
+                up["expected"] += 1
+                self._request(now)
+            return True
+        if kind == "MISSION_REQUEST_LIST":
+            if mtype != MISSION:
+                self.link.send(self.link.mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(), 0, mtype), addr)
+                return True
+            self.link.send(self.link.mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                                              len(self.items), MISSION), addr)
+            return True
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            if mtype != MISSION or not 0 <= m.seq < len(self.items):
+                self._ack(addr, m, mi.INVALID_SEQUENCE if mtype == MISSION else mi.UNSUPPORTED)
+                return True
+            it = self.items[m.seq]
+            cur = 1 if m.seq == self.core.executor.current else 0
+            if kind == "MISSION_REQUEST_INT":
+                out = self.link.mav.mission_item_int_encode(
+                    m.get_srcSystem(), m.get_srcComponent(), it.seq, it.frame, it.command, cur,
+                    it.autocontinue, it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, MISSION)
+            else:
+                frame = {5: 0, 6: 3}.get(it.frame, it.frame)
+                out = self.link.mav.mission_item_encode(
+                    m.get_srcSystem(), m.get_srcComponent(), it.seq, frame, it.command, cur,
+                    it.autocontinue, it.param1, it.param2, it.param3, it.param4, it.x * 1e-7, it.y * 1e-7,
+                    it.z, MISSION)
+            self.link.send(out, addr)
+            return True
+        if kind == "MISSION_ACK":
+            return True                               # end of a download
+        if kind == "MISSION_CLEAR_ALL":
+            if mtype == MISSION:
+                self._up = None
+                self._set([])
+            self._ack(addr, m, mi.ACCEPTED)
+            return True
+        if kind == "MISSION_SET_CURRENT":
+            ok, why = self.core.set_current(m.seq)
+            if not ok:
+                self.link.statustext(4, f"set current refused: {why}")
+            self.link.send_mission_current()
+            return True
+        return False
+
+    def _set(self, items):
+        self.items = list(items)
+        self.core.set_mission(self.items)
+        self.link.send_mission_current()
+
+    def tick(self, now: float) -> None:
+        """Wall-clock timeouts of an upload in progress."""
+        up = self._up
+        if up is None or now - up["sent_at"] < TIMEOUT_S:
+            return
+        if up["retries"] >= RETRIES:
+            self._fail_upload(mi.OPERATION_CANCELLED, f"no item {up['expected']} after {RETRIES} requests")
+            return
+        up["retries"] += 1
+        self._request(now)
+
+
+def _to_int_coord(v: float) -> int:
+    if not math.isfinite(v):
+        return 2_000_000_000          # out of range: refused by check_item
+    return int(round(v * 1e7))

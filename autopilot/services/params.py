@@ -1,0 +1,68 @@
+"""The parameter protocol (mavlink.io "Parameter Protocol").
+
+PARAM_REQUEST_LIST -> every PARAM_VALUE (index order of autopilot/parameters.toml);
+PARAM_REQUEST_READ by id or index -> PARAM_VALUE; PARAM_SET -> PARAM_VALUE with the new value.
+A refused set (unknown id, out of range, not an allowed value) changes nothing: a STATUSTEXT says
+why and, for a known id, PARAM_VALUE repeats the current value. Integers are REAL32-carried by
+C cast (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST).
+"""
+
+from __future__ import annotations
+
+from contract.dialect import zagi
+
+from ..params import ParamError
+
+REAL32, INT32 = zagi.MAV_PARAM_TYPE_REAL32, zagi.MAV_PARAM_TYPE_INT32
+
+
+def _pid(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.split("\x00", 1)[0].strip()
+
+
+class ParamService:
+    def __init__(self, link, params, on_change=None):
+        self.link = link
+        self.params = params
+        self.on_change = on_change
+
+    def value_msg(self, name: str):
+        s = self.params.specs[name]
+        return self.link.mav.param_value_encode(name.encode(), float(self.params[name]),
+                                                INT32 if s.is_int else REAL32, len(self.params.names),
+                                                self.params.index(name))
+
+    def handle(self, m, addr) -> bool:
+        kind = m.get_type()
+        if kind == "PARAM_REQUEST_LIST":
+            for name in self.params.names:
+                self.link.send(self.value_msg(name), addr)
+            return True
+        if kind == "PARAM_REQUEST_READ":
+            name = _pid(m.param_id)
+            if m.param_index >= 0:
+                if m.param_index >= len(self.params.names):
+                    self.link.statustext(4, f"param read: no parameter at index {m.param_index}", addr)
+                    return True
+                name = self.params.names[m.param_index]
+            if name not in self.params.specs:
+                self.link.statustext(4, f"param read: unknown parameter {name!r}", addr)
+                return True
+            self.link.send(self.value_msg(name), addr)
+            return True
+        if kind == "PARAM_SET":
+            name = _pid(m.param_id)
+            try:
+                self.params.set(name, m.param_value)
+            except ParamError as exc:
+                self.link.statustext(4, f"param set refused: {exc}", addr)
+                if name in self.params.specs:
+                    self.link.send(self.value_msg(name), addr)
+                return True
+            self.link.send(self.value_msg(name))          # echo to every GCS
+            if self.on_change:
+                self.on_change(name)
+            return True
+        return False

@@ -1,0 +1,243 @@
+"""HEARTBEAT and streamed telemetry; SET_MESSAGE_INTERVAL and REQUEST_MESSAGE.
+
+HEARTBEAT goes at 1 Hz of wall clock (link supervision, DESIGN.md "Time"); the streams are
+scheduled in simulation time at the default rates of :data:`DEFAULT_HZ`, changed per message by
+MAV_CMD_SET_MESSAGE_INTERVAL (interval in us; -1 stops, 0 restores the default).
+"""
+
+from __future__ import annotations
+
+import math
+
+from contract import modes
+from contract.dialect import zagi
+
+MSG = zagi
+S = zagi  # enum access
+
+DEFAULT_HZ = {
+    MSG.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    MSG.MAVLINK_MSG_ID_ATTITUDE: 10.0,
+    MSG.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    MSG.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+    MSG.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    MSG.MAVLINK_MSG_ID_ALTITUDE: 2.0,
+    MSG.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    MSG.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    MSG.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 2.0,
+    MSG.MAVLINK_MSG_ID_WIND_COV: 1.0,
+    MSG.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,
+    MSG.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+}
+
+SENSOR_BITS = {"gyro": S.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": S.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+               "mag": S.MAV_SYS_STATUS_SENSOR_3D_MAG, "baro": S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+               "airspeed": S.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE, "gps": S.MAV_SYS_STATUS_SENSOR_GPS,
+               "attitude": S.MAV_SYS_STATUS_AHRS}
+CONTROL_BITS = (S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                | S.MAV_SYS_STATUS_SENSOR_YAW_POSITION | S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                | S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+
+CAPABILITIES = (S.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | S.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | S.MAV_PROTOCOL_CAPABILITY_MISSION_INT | S.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | S.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | S.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255      # 0.1.0, release
+
+
+def _i16(v):
+    return max(-32767, min(32767, int(round(v))))
+
+
+def _u16(v, hi=65534):
+    return max(0, min(hi, int(round(v))))
+
+
+class TelemetryService:
+    def __init__(self, link, core, autopilot_type: int = S.MAV_AUTOPILOT_GENERIC):
+        self.link = link
+        self.core = core
+        self.autopilot_type = autopilot_type
+        self.interval_us = {mid: int(1e6 / hz) for mid, hz in DEFAULT_HZ.items()}
+        self.next_usec = {mid: 0 for mid in DEFAULT_HZ}
+        self.last_gps = None           # the raw HIL_GPS of the last fix (GPS_RAW_INT)
+        self.sensors_lost = False      # SITL link lost: every sensor unhealthy
+        self.builders = {
+            MSG.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            MSG.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            MSG.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            MSG.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
+            MSG.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            MSG.MAVLINK_MSG_ID_ALTITUDE: self.altitude,
+            MSG.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            MSG.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            MSG.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self.nav_controller_output,
+            MSG.MAVLINK_MSG_ID_WIND_COV: self.wind_cov,
+            MSG.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
+            MSG.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+            MSG.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            MSG.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+        }
+
+    # -- configuration -------------------------------------------------------------------------
+    def set_interval(self, msg_id, interval):
+        if not (math.isfinite(msg_id) and math.isfinite(interval)):
+            return False, "set interval: params must be numbers"
+        mid = int(msg_id)
+        if mid not in DEFAULT_HZ:
+            return False, f"set interval: message {mid} is not streamed"
+        if interval == -1:
+            self.interval_us[mid] = -1
+        elif interval == 0:
+            self.interval_us[mid] = int(1e6 / DEFAULT_HZ[mid])
+        elif interval < 10_000:
+            return False, f"set interval: {interval:g} us is faster than 100 Hz"
+        else:
+            self.interval_us[mid] = int(interval)
+        self.next_usec[mid] = 0
+        return True, ""
+
+    def get_interval(self, msg_id):
+        mid = int(msg_id) if math.isfinite(msg_id) else -1
+        if mid not in self.interval_us:
+            return False, 0
+        return True, self.interval_us[mid]
+
+    def send_once(self, msg_id, addr=None):
+        mid = int(msg_id) if math.isfinite(msg_id) else -1
+        build = self.builders.get(mid)
+        if build is None:
+            return False, f"request message: {mid} not available"
+        msg = build()
+        if msg is None:
+            return False, f"request message: {mid} not available yet"
+        self.link.send(msg, addr)
+        return True, ""
+
+    # -- scheduling ----------------------------------------------------------------------------
+    def stream(self, time_usec: int) -> None:
+        """Send every stream that is due at simulation time ``time_usec``."""
+        for mid, interval in self.interval_us.items():
+            if interval < 0 or time_usec < self.next_usec[mid]:
+                continue
+            self.next_usec[mid] = time_usec + interval
+            msg = self.builders[mid]()
+            if msg is not None:
+                self.link.send(msg)
+
+    # -- messages ------------------------------------------------------------------------------
+    def heartbeat(self):
+        c = self.core
+        status = S.MAV_STATE_ACTIVE if c.armed else S.MAV_STATE_STANDBY
+        return self.link.mav.heartbeat_encode(S.MAV_TYPE_FIXED_WING, self.autopilot_type,
+                                              modes.base_mode(c.armed), modes.custom_mode(c.mode), status)
+
+    def autopilot_version(self):
+        return self.link.mav.autopilot_version_encode(CAPABILITIES, VERSION, 0, 0, 0, b"\0" * 8, b"\0" * 8,
+                                                      b"\0" * 8, 0, 0, 0x5A471, [0] * 18)
+
+    def sys_status(self):
+        n = self.core.nav
+        present = 0
+        health = 0
+        for name, bit in SENSOR_BITS.items():
+            present |= bit
+            if n.healthy.get(name, False) and not self.sensors_lost:
+                health |= bit
+        present |= CONTROL_BITS
+        if self.core.armed:
+            health |= CONTROL_BITS
+        enabled = present if self.core.armed else present & ~CONTROL_BITS
+        health |= ~enabled & present & CONTROL_BITS
+        return self.link.mav.sys_status_encode(present, enabled, health, 0, 12000, -1, -1, 0, 0, 0, 0, 0, 0)
+
+    def attitude(self):
+        n = self.core.nav
+        return self.link.mav.attitude_encode(int(n.t * 1000) & 0xFFFFFFFF, n.phi, n.theta, n.psi, n.p, n.q, n.r)
+
+    def global_position_int(self):
+        n = self.core.nav
+        if n.home is None:
+            return None
+        hdg = _u16(math.degrees(n.psi) % 360 * 100, 35999)
+        return self.link.mav.global_position_int_encode(
+            int(n.t * 1000) & 0xFFFFFFFF, int(round(n.lat * 1e7)), int(round(n.lon * 1e7)),
+            int(round(n.alt * 1000)), int(round(n.h * 1000)), _i16(n.vn * 100), _i16(n.ve * 100),
+            _i16(n.vd * 100), hdg)
+
+    def gps_raw_int(self):
+        g = self.last_gps
+        if g is None:
+            return self.link.mav.gps_raw_int_encode(int(self.core.nav.t * 1e6), 0, 0, 0, 0, 65535, 65535, 65535,
+                                                    65535, 255)
+        return self.link.mav.gps_raw_int_encode(g.time_usec, g.fix_type, g.lat, g.lon, g.alt, g.eph, g.epv,
+                                                g.vel, g.cog, g.satellites_visible)
+
+    def vfr_hud(self):
+        n = self.core.nav
+        heading = int(round(math.degrees(n.psi))) % 360
+        return self.link.mav.vfr_hud_encode(n.airspeed, n.groundspeed, heading,
+                                            _u16(self.core.surfaces.throttle * 100, 100), n.alt, -n.vd)
+
+    def altitude(self):
+        n = self.core.nav
+        if n.home is None:
+            return None
+        return self.link.mav.altitude_encode(int(n.t * 1e6), n.alt, n.alt, -(-n.h), n.h, math.nan, math.nan)
+
+    def home_position(self):
+        home = self.core.nav.home
+        if home is None:
+            return None
+        return self.link.mav.home_position_encode(int(round(home[0] * 1e7)), int(round(home[1] * 1e7)),
+                                                  int(round(home[2] * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                                  0.0, 0.0, 0.0, int(self.core.nav.t * 1e6))
+
+    def extended_sys_state(self):
+        c = self.core
+        if c.on_ground:
+            landed = S.MAV_LANDED_STATE_TAKEOFF if c.armed and c.mode == modes.Mode.TAKEOFF else S.MAV_LANDED_STATE_ON_GROUND
+        else:
+            landed = S.MAV_LANDED_STATE_IN_AIR
+        return self.link.mav.extended_sys_state_encode(S.MAV_VTOL_STATE_UNDEFINED, landed)
+
+    def nav_controller_output(self):
+        c = self.core
+        n, cmd, tgt = c.nav, c.command, c.target
+        ctrl = c.controller
+        dist = 0
+        bearing = 0
+        if tgt is not None:
+            dist = _u16(math.hypot(tgt.n - n.pn, tgt.e - n.pe))
+            bearing = _i16(math.degrees(math.atan2(tgt.e - n.pe, tgt.n - n.pn)))
+        return self.link.mav.nav_controller_output_encode(
+            math.degrees(getattr(ctrl, "phi_ref", 0.0)), math.degrees(getattr(ctrl, "theta_ref", 0.0)),
+            _i16(math.degrees(cmd.chi)), bearing, dist, cmd.h - n.h, cmd.airspeed - n.airspeed, c.crosstrack)
+
+    def wind_cov(self):
+        n = self.core.nav
+        return self.link.mav.wind_cov_encode(int(n.t * 1e6), n.wind_n, n.wind_e, n.wind_d, 0.25, 0.1,
+                                             n.alt, 0.5, 0.3)
+
+    def estimator_status(self):
+        n = self.core.nav
+        flags = 0
+        if n.healthy.get("attitude") or n.healthy.get("gyro"):
+            flags |= S.ESTIMATOR_ATTITUDE
+        if n.home is not None and n.healthy.get("gps"):
+            flags |= (S.ESTIMATOR_VELOCITY_HORIZ | S.ESTIMATOR_VELOCITY_VERT | S.ESTIMATOR_POS_HORIZ_REL
+                      | S.ESTIMATOR_POS_HORIZ_ABS | S.ESTIMATOR_POS_VERT_ABS)
+        est = self.core.estimator
+        kf = getattr(est, "_kf", None)
+        acc_h = math.sqrt(kf[0].p11 + kf[1].p11) if kf else 0.0
+        acc_v = math.sqrt(kf[2].p11) if kf else 0.0
+        ratios = getattr(est, "test_ratios", {}) or {}
+        return self.link.mav.estimator_status_encode(
+            int(n.t * 1e6), flags, ratios.get("vel", 0.0), ratios.get("pos_horiz", 0.0),
+            ratios.get("pos_vert", 0.0), ratios.get("mag", 0.0), 0.0, ratios.get("tas", 0.0), acc_h, acc_v)
+
+    def mission_current(self):
+        c = self.core
+        total = len(c.executor.items)
+        seq = c.executor.current if total else 0
+        mission_mode = 1 if c.mode == modes.Mode.MISSION else 0
+        return self.link.mav.mission_current_encode(seq, total, c.mission_state(), mission_mode)

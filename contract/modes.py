@@ -1,0 +1,53 @@
+"""Flight modes and their HEARTBEAT encoding (shared/DESIGN.md, "Modes").
+
+PX4's custom_mode layout, which MAVSDK and QGroundControl decode for any non-ArduPilot
+autopilot: ``custom_mode = main << 16 | sub << 24`` with main 4 (AUTO) and sub 2 takeoff,
+3 loiter (hold, and reposition with a target), 4 mission, 5 RTL.
+"""
+
+from enum import Enum
+
+MAIN_AUTO = 4
+SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL = 2, 3, 4, 5
+
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+
+class Mode(Enum):
+    TAKEOFF = "takeoff"
+    HOLD = "hold"
+    MISSION = "mission"
+    RTL = "rtl"
+    REPOSITION = "reposition"
+
+
+_SUB = {Mode.TAKEOFF: SUB_TAKEOFF, Mode.HOLD: SUB_LOITER, Mode.MISSION: SUB_MISSION,
+        Mode.RTL: SUB_RTL, Mode.REPOSITION: SUB_LOITER}
+
+
+def custom_mode(mode: Mode) -> int:
+    """HEARTBEAT.custom_mode of ``mode``."""
+    return (MAIN_AUTO << 16) | (_SUB[mode] << 24)
+
+
+def base_mode(armed: bool) -> int:
+    return MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+
+
+def decode(custom: int) -> Mode | None:
+    """custom_mode -> Mode (LOITER decodes as HOLD); None if not one of ours."""
+    main, sub = (custom >> 16) & 0xFF, (custom >> 24) & 0xFF
+    if main != MAIN_AUTO:
+        return None
+    for mode in (Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.RTL):
+        if _SUB[mode] == sub:
+            return mode
+    return None
+
+
+def from_px4(main: int, sub: int) -> Mode | None:
+    """MAV_CMD_DO_SET_MODE param2/param3 (PX4 encoding) -> Mode."""
+    if int(main) != MAIN_AUTO:
+        return None
+    return decode((MAIN_AUTO << 16) | (int(sub) << 24))

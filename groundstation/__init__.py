@@ -1,0 +1,1 @@
+"""The ground side: mission files, a MAVLink GCS client, and ``zagi-run`` (the whole stack)."""

@@ -1,0 +1,241 @@
+"""A MAVLink ground-station client on pymavlink and a UDP socket (system 255, component 190).
+
+Listens on the API port (127.0.0.1:14540 + 10 N, like MAVSDK's ``udpin://:14540``), learns the
+autopilot's address from its HEARTBEAT, and speaks the command, mission and parameter
+protocols as mavlink.io describes them: commands with a 1 s timeout and 3 retries, mission
+upload with MISSION_ITEM_INT answering the vehicle's requests, downloads with MISSION_REQUEST_INT
+and the spec's timeout and retries. It sends its own HEARTBEAT at 1 Hz while it waits.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+from contract import mission as mi
+from contract.dialect import new_mavlink, zagi
+from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_SYSID, GCS_API_PORT, GCS_COMPID, GCS_SYSID,
+                            HOST, port)
+
+
+class LinkError(RuntimeError):
+    """The vehicle did not answer, or refused; the message says which and what to do."""
+
+
+RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_RESULT"].items()}
+MISSION_RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_MISSION_RESULT"].items()}
+
+
+class GcsClient:
+    def __init__(self, instance: int = 0, listen: tuple[str, int] | None = None,
+                 connect: tuple[str, int] | None = None):
+        """Listen on the API port of ``instance`` (or ``listen``); or, with ``connect``, use a
+        free local port and write to the autopilot's own GCS port, which answers any writer."""
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((HOST, 0) if connect else (listen or (HOST, port(GCS_API_PORT, instance))))
+        self.sock.settimeout(0.05)
+        self.mav = new_mavlink(GCS_SYSID, GCS_COMPID)
+        self.rx = new_mavlink(GCS_SYSID, GCS_COMPID)
+        self.vehicle = connect
+        self.last: dict[str, object] = {}
+        self.statustexts: list[str] = []
+        self.reached: list[int] = []
+        self.params: dict[str, float] = {}
+        self._next_hb = 0.0
+
+    def close(self):
+        self.sock.close()
+
+    # -- plumbing --------------------------------------------------------------------------------
+    def send(self, msg):
+        if self.vehicle is None:
+            raise LinkError("no vehicle yet: wait_heartbeat() first")
+        self.sock.sendto(msg.pack(self.mav), self.vehicle)
+
+    def _heartbeat(self):
+        now = time.monotonic()
+        if self.vehicle is not None and now >= self._next_hb:
+            self._next_hb = now + 1.0
+            self.sock.sendto(self.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, zagi.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                       zagi.MAV_STATE_ACTIVE).pack(self.mav), self.vehicle)
+
+    def recv(self, timeout: float = 0.1):
+        """Messages that arrived within ``timeout`` seconds (at least one read)."""
+        out = []
+        t_end = time.monotonic() + timeout
+        while True:
+            self._heartbeat()
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except socket.timeout:
+                data = None
+            if data:
+                for m in self.rx.parse_buffer(data) or []:
+                    if m.get_msgId() == zagi.MAVLINK_MSG_ID_BAD_DATA:
+                        continue
+                    if m.get_srcSystem() != AUTOPILOT_SYSID or m.get_srcComponent() != AUTOPILOT_COMPID:
+                        continue
+                    if self.vehicle is None and m.get_type() == "HEARTBEAT":
+                        self.vehicle = addr
+                    self._note(m)
+                    out.append(m)
+            if time.monotonic() >= t_end:
+                return out
+
+    def _note(self, m):
+        kind = m.get_type()
+        self.last[kind] = m
+        if kind == "STATUSTEXT":
+            self.statustexts.append(m.text)
+        elif kind == "MISSION_ITEM_REACHED":
+            self.reached.append(m.seq)
+
+    def wait(self, predicate, timeout: float, what: str):
+        """Receive until ``predicate(msg)`` is true for a message; returns it."""
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for m in self.recv(0.05):
+                if predicate(m):
+                    return m
+        raise LinkError(f"timed out after {timeout:g} s waiting for {what}")
+
+    def wait_heartbeat(self, timeout: float = 10.0):
+        return self.wait(lambda m: m.get_type() == "HEARTBEAT", timeout,
+                         "the autopilot's HEARTBEAT (is zagi-autopilot running on this instance?)")
+
+    # -- commands ----------------------------------------------------------------------------------
+    def command(self, cmd: int, *params, timeout: float = 1.0, retries: int = 3) -> int:
+        """COMMAND_LONG with retries; returns the MAV_RESULT (raises LinkError on no answer)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for attempt in range(retries + 1):
+            self.send(self.mav.command_long_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, cmd, attempt, *p))
+            try:
+                ack = self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd, timeout, "")
+                return ack.result
+            except LinkError:
+                continue
+        raise LinkError(f"command {cmd}: no COMMAND_ACK after {retries + 1} tries")
+
+    def command_ok(self, cmd: int, *params, what: str = "") -> None:
+        result = self.command(cmd, *params)
+        if result != zagi.MAV_RESULT_ACCEPTED:
+            why = self.statustexts[-1] if self.statustexts else ""
+            raise LinkError(f"{what or cmd}: {RESULT_NAMES.get(result, result)}" + (f" ({why})" if why else ""))
+
+    def arm(self, arm: bool = True):
+        self.command_ok(zagi.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0, what="arm" if arm else "disarm")
+
+    def set_mode(self, sub: int):
+        """PX4 AUTO sub-mode: 2 takeoff, 3 loiter, 4 mission, 5 RTL (DESIGN.md)."""
+        self.command_ok(zagi.MAV_CMD_DO_SET_MODE, 1.0, 4.0, float(sub), what="set mode")
+
+    # -- missions ------------------------------------------------------------------------------------
+    def upload_mission(self, items: list, progress=None, timeout: float = 1.5, retries: int = 5) -> None:
+        """Mission upload (MISSION_COUNT, answer MISSION_REQUEST_INT with MISSION_ITEM_INT, MISSION_ACK)."""
+        count = len(items)
+        self.send(self.mav.mission_count_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, count, zagi.MAV_MISSION_TYPE_MISSION))
+        tries = 0
+        while True:
+            try:
+                m = self.wait(lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"),
+                              timeout, "MISSION_REQUEST_INT")
+            except LinkError:
+                tries += 1
+                if tries > retries:
+                    raise LinkError(f"mission upload: no answer after {retries} retries") from None
+                self.send(self.mav.mission_count_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, count,
+                                                        zagi.MAV_MISSION_TYPE_MISSION))
+                continue
+            tries = 0
+            if m.get_type() == "MISSION_ACK":
+                if m.type != mi.ACCEPTED:
+                    why = self.statustexts[-1] if self.statustexts else ""
+                    raise LinkError(f"mission upload: {MISSION_RESULT_NAMES.get(m.type, m.type)}"
+                                    + (f" ({why})" if why else ""))
+                if progress:
+                    progress(count, count)
+                return
+            it = items[m.seq]
+            self.send(self.mav.mission_item_int_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, it.seq, it.frame,
+                                                       it.command, it.current, it.autocontinue, it.param1,
+                                                       it.param2, it.param3, it.param4, it.x, it.y, it.z,
+                                                       zagi.MAV_MISSION_TYPE_MISSION))
+            if progress:
+                progress(m.seq + 1, count)
+
+    def download_mission(self, timeout: float = 1.5, retries: int = 5) -> list:
+        self.send(self.mav.mission_request_list_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, zagi.MAV_MISSION_TYPE_MISSION))
+        count = self.wait(lambda m: m.get_type() == "MISSION_COUNT", timeout * retries, "MISSION_COUNT").count
+        items = []
+        for seq in range(count):
+            for attempt in range(retries + 1):
+                self.send(self.mav.mission_request_int_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, seq,
+                                                              zagi.MAV_MISSION_TYPE_MISSION))
+                try:
+                    m = self.wait(lambda m: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq, timeout, "")
+                    break
+                except LinkError:
+                    if attempt == retries:
+                        raise LinkError(f"mission download: no item {seq}") from None
+            items.append(mi.MissionItem(m.seq, m.frame, m.command, m.param1, m.param2, m.param3, m.param4,
+                                        m.x, m.y, m.z, m.current, m.autocontinue))
+        self.send(self.mav.mission_ack_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, mi.ACCEPTED,
+                                              zagi.MAV_MISSION_TYPE_MISSION))
+        return items
+
+    def clear_mission(self, timeout: float = 1.5) -> None:
+        self.send(self.mav.mission_clear_all_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, zagi.MAV_MISSION_TYPE_MISSION))
+        ack = self.wait(lambda m: m.get_type() == "MISSION_ACK", timeout, "MISSION_ACK")
+        if ack.type != mi.ACCEPTED:
+            raise LinkError(f"mission clear: {MISSION_RESULT_NAMES.get(ack.type, ack.type)}")
+
+    # -- parameters ------------------------------------------------------------------------------------
+    def param_list(self, timeout: float = 3.0) -> dict:
+        self.send(self.mav.param_request_list_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID))
+        got: dict[str, float] = {}
+        total = None
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end and (total is None or len(got) < total):
+            for m in self.recv(0.05):
+                if m.get_type() == "PARAM_VALUE":
+                    got[m.param_id] = m.param_value
+                    total = m.param_count
+        if total is None or len(got) < total:
+            raise LinkError(f"param list: got {len(got)} of {total if total is not None else '?'} parameters")
+        self.params.update(got)
+        return got
+
+    def param_set(self, name: str, value: float, timeout: float = 1.0) -> float:
+        ptype = zagi.MAV_PARAM_TYPE_REAL32
+        n_before = len(self.statustexts)
+        self.send(self.mav.param_set_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, name.encode(), float(value), ptype))
+        m = None
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for x in self.recv(0.05):
+                if x.get_type() == "PARAM_VALUE" and x.param_id == name:
+                    m = x
+            if m is not None:
+                break
+            if len(self.statustexts) > n_before and "param" in self.statustexts[-1]:
+                raise LinkError(self.statustexts[-1])
+        if m is None:
+            raise LinkError(f"param set {name}: no PARAM_VALUE")
+        if not math.isclose(m.param_value, float(value), rel_tol=1e-6, abs_tol=1e-9):
+            why = self.statustexts[-1] if len(self.statustexts) > n_before else "refused"
+            raise LinkError(f"param set {name}: {why}")
+        return m.param_value
+
+    def param_get(self, name: str, timeout: float = 1.0) -> float:
+        self.send(self.mav.param_request_read_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, name.encode(), -1))
+        n_before = len(self.statustexts)
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for x in self.recv(0.05):
+                if x.get_type() == "PARAM_VALUE" and x.param_id == name:
+                    return x.param_value
+            if len(self.statustexts) > n_before:
+                raise LinkError(self.statustexts[-1])
+        raise LinkError(f"param get {name}: no answer")

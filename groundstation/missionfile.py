@@ -1,0 +1,207 @@
+"""Mission files: QGroundControl ``.plan`` (JSON), ``QGC WPL 110`` and plain CSV.
+
+All three read into a list of :class:`contract.mission.MissionItem` (seq 0 = first real item)
+or raise :class:`MissionFileError` with ``file:line:column: reason``. ``write_plan`` and
+``write_wpl`` write them back.
+
+- ``.plan``: ``mission.items`` of type ``SimpleItem`` (command, frame, params[7], autoContinue);
+  complex items (surveys, ...) are refused. The MAVLink ``params`` are p1..p4, latitude,
+  longitude, altitude.
+- ``QGC WPL 110``: tab-separated INDEX CURRENT_WP COORD_FRAME COMMAND P1 P2 P3 P4 LAT LON ALT
+  AUTOCONTINUE. A first line with index 0 and CURRENT_WP 1 is the home position (the common
+  convention of QGC and MAVProxy exports) and is skipped.
+- CSV: ``lat, lon, alt[, speed]`` per line (an optional header line), altitude relative to home;
+  a speed column inserts DO_CHANGE_SPEED where the speed changes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from contract import mission as mi
+
+
+class MissionFileError(ValueError):
+    """A mission file that cannot be read; the message names the place."""
+
+
+def _item(seq, frame, command, params, autocontinue=1, where=""):
+    p = [float("nan") if v is None else float(v) for v in params]
+    if len(p) != 7:
+        raise MissionFileError(f"{where}: expected 7 params, got {len(p)}")
+    lat, lon = p[4], p[5]
+    if command in mi.NAV_COMMANDS:
+        if not (math.isfinite(lat) and math.isfinite(lon)):
+            if command not in (mi.NAV_RETURN_TO_LAUNCH, mi.NAV_TAKEOFF):
+                raise MissionFileError(f"{where}: latitude/longitude missing")
+            lat = lon = 0.0
+        if not (-90 <= lat <= 90):
+            raise MissionFileError(f"{where}: latitude {lat:g} out of range")
+        if not (-180 <= lon <= 180):
+            raise MissionFileError(f"{where}: longitude {lon:g} out of range")
+        x, y = int(round(lat * 1e7)), int(round(lon * 1e7))
+    else:
+        x, y = 0, 0
+    z = p[6] if math.isfinite(p[6]) else 0.0
+    return mi.MissionItem(seq, int(frame), int(command), *(0.0 if math.isnan(v) else v for v in p[:4]),
+                          x, y, z, 0, int(autocontinue))
+
+
+def read_plan(path) -> list[mi.MissionItem]:
+    p = Path(path)
+    text = _read(p)
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MissionFileError(f"{p}:{exc.lineno}:{exc.colno}: {exc.msg}") from None
+    if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
+        raise MissionFileError(f"{p}:1:1: not a QGroundControl plan (fileType is not 'Plan')")
+    items_json = doc.get("mission", {}).get("items")
+    if not isinstance(items_json, list):
+        raise MissionFileError(f"{p}:1:1: no mission.items list")
+    lines = text.splitlines()
+    items = []
+    for i, it in enumerate(items_json):
+        where = f"{p}:{_find_line(lines, i)}:1: item {i}"
+        if not isinstance(it, dict):
+            raise MissionFileError(f"{where}: not an object")
+        if it.get("type") != "SimpleItem":
+            raise MissionFileError(f"{where}: {it.get('type')!r} items (surveys, patterns) are not supported")
+        for key in ("command", "frame", "params"):
+            if key not in it:
+                raise MissionFileError(f"{where}: lacks {key!r}")
+        items.append(_item(len(items), it["frame"], it["command"], it["params"],
+                           1 if it.get("autoContinue", True) else 0, where))
+    return items
+
+
+def _find_line(lines, index):
+    """Best-effort line of the index-th mission item (the index-th '"type"' key after "items")."""
+    count = -1
+    started = False
+    for n, line in enumerate(lines, 1):
+        if '"items"' in line:
+            started = True
+        if started and '"type"' in line and ("SimpleItem" in line or "ComplexItem" in line or "Item" in line):
+            count += 1
+            if count == index:
+                return n
+    return 1
+
+
+def read_wpl(path) -> list[mi.MissionItem]:
+    p = Path(path)
+    lines = _read(p).splitlines()
+    if not lines or not lines[0].startswith("QGC WPL"):
+        raise MissionFileError(f"{p}:1:1: first line must be 'QGC WPL 110'")
+    if lines[0].split()[-1] != "110":
+        raise MissionFileError(f"{p}:1:9: version {lines[0].split()[-1]!r} not supported (110)")
+    items = []
+    for n, line in enumerate(lines[1:], 2):
+        if not line.strip():
+            continue
+        fields = line.split("\t") if "\t" in line else line.split()
+        if len(fields) != 12:
+            raise MissionFileError(f"{p}:{n}:1: expected 12 fields, got {len(fields)}")
+        vals = []
+        for col, f in enumerate(fields, 1):
+            try:
+                vals.append(float(f))
+            except ValueError:
+                raise MissionFileError(f"{p}:{n}:{col}: {f!r} is not a number") from None
+        index, current, frame, command = (int(v) for v in vals[:4])
+        if not items and index == 0 and current == 1:
+            continue                                   # home line
+        items.append(_item(len(items), frame, command, vals[4:11], int(vals[11]), f"{p}:{n}:1"))
+    return items
+
+
+def read_csv(path) -> list[mi.MissionItem]:
+    p = Path(path)
+    items = []
+    speed = None
+    for n, line in enumerate(_read(p).splitlines(), 1):
+        text = line.split("#", 1)[0].strip()
+        if not text:
+            continue
+        fields = [f.strip() for f in text.split(",")]
+        if n == 1 and fields and fields[0].lower().startswith("lat"):
+            continue
+        if len(fields) not in (3, 4):
+            raise MissionFileError(f"{p}:{n}:1: expected lat, lon, alt[, speed], got {len(fields)} fields")
+        vals = []
+        for col, f in enumerate(fields, 1):
+            try:
+                vals.append(float(f))
+            except ValueError:
+                raise MissionFileError(f"{p}:{n}:{col}: {f!r} is not a number") from None
+            if not math.isfinite(vals[-1]):
+                raise MissionFileError(f"{p}:{n}:{col}: {f!r} is not finite")
+        if len(vals) == 4 and vals[3] != speed:
+            speed = vals[3]
+            if not 0 < speed <= 40:
+                raise MissionFileError(f"{p}:{n}:4: speed {speed:g} m/s not in (0, 40]")
+            items.append(_item(len(items), mi.FRAME_MISSION, mi.DO_CHANGE_SPEED,
+                               [0, speed, -1, 0, 0, 0, 0], 1, f"{p}:{n}:4"))
+        items.append(_item(len(items), mi.FRAME_GLOBAL_RELATIVE_ALT, mi.NAV_WAYPOINT,
+                           [0, 0, 0, float("nan"), vals[0], vals[1], vals[2]], 1, f"{p}:{n}:1"))
+    if not items:
+        raise MissionFileError(f"{p}:1:1: no waypoints")
+    return items
+
+
+def _read(p: Path) -> str:
+    try:
+        return p.read_text()
+    except FileNotFoundError:
+        raise MissionFileError(f"{p}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise MissionFileError(f"{p}:1:{exc.start + 1}: not a text file") from None
+    except OSError as exc:
+        raise MissionFileError(f"{p}: {exc.strerror}") from None
+
+
+def read_mission(path) -> list[mi.MissionItem]:
+    """Read a .plan, QGC WPL 110 or CSV mission (by content, then by extension)."""
+    p = Path(path)
+    text = _read(p)
+    head = text.lstrip()[:20]
+    if head.startswith("{"):
+        items = read_plan(p)
+    elif head.startswith("QGC WPL"):
+        items = read_wpl(p)
+    else:
+        items = read_csv(p)
+    code, why = mi.check_mission(items)
+    if code != mi.ACCEPTED:
+        raise MissionFileError(f"{p}: {why}")
+    return items
+
+
+def write_plan(items, path, home=None, cruise_speed=10.0) -> None:
+    out = []
+    for i, it in enumerate(items):
+        lat = it.lat if it.is_nav else 0.0
+        lon = it.lon if it.is_nav else 0.0
+        out.append({"type": "SimpleItem", "command": it.command, "frame": it.frame,
+                    "params": [it.param1, it.param2, it.param3, it.param4, lat, lon, it.z],
+                    "autoContinue": bool(it.autocontinue), "doJumpId": i + 1, "AMSLAltAboveTerrain": None,
+                    "Altitude": it.z, "AltitudeMode": 1})
+    doc = {"fileType": "Plan", "version": 1, "groundStation": "zagi-gcs",
+           "mission": {"version": 2, "firmwareType": 0, "vehicleType": 1, "cruiseSpeed": cruise_speed,
+                       "hoverSpeed": 5, "plannedHomePosition": list(home) if home else [0, 0, 0], "items": out},
+           "geoFence": {"version": 2, "circles": [], "polygons": []},
+           "rallyPoints": {"version": 2, "points": []}}
+    Path(path).write_text(json.dumps(doc, indent=4))
+
+
+def write_wpl(items, path, home=None) -> None:
+    lines = ["QGC WPL 110"]
+    h = home or (0.0, 0.0, 0.0)
+    lines.append("\t".join(map(str, [0, 1, 0, 16, 0, 0, 0, 0, f"{h[0]:.7f}", f"{h[1]:.7f}", f"{h[2]:.2f}", 1])))
+    for i, it in enumerate(items, 1):
+        lines.append("\t".join(map(str, [i, 0, it.frame, it.command, it.param1, it.param2, it.param3, it.param4,
+                                         f"{it.lat:.7f}", f"{it.lon:.7f}", f"{it.z:.2f}", it.autocontinue])))
+    Path(path).write_text("\n".join(lines) + "\n")

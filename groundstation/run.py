@@ -1,0 +1,179 @@
+"""``zagi-run``: start zagi-sitl and zagi-autopilot together (like ArduPilot's sim_vehicle.py).
+
+Without ``--mission`` it runs until Ctrl-C and prints how to connect QGroundControl. With
+``--mission FILE`` (.plan, QGC WPL 110 or CSV) it uploads the mission, arms, takes off (ground
+start) or starts airborne, flies it in lockstep and exits 0 when the mission completes, or 1
+with the reason when it cannot. Every run writes into its own folder (runs/<UTC time>-<name>/):
+the tlog and flight record of the autopilot and the logs of both processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from autopilot.server import AUTOPILOT_GCS_PORT
+from contract.ports import GCS_API_PORT, GCS_QGC_PORT, port
+from sitl.world import DEFAULT_HOME
+
+from .client import GcsClient, LinkError
+from .missionfile import MissionFileError, read_mission
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog="zagi-run", description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog="Examples:\n  zagi-run\n  zagi-run --mission examples/square.plan\n"
+                                        "  zagi-run --mission m.plan --wind 0,4,0 --turbulence light --instance 3")
+    ap.add_argument("--mission", type=Path, metavar="FILE", help="fly this mission and exit when it completes")
+    ap.add_argument("--instance", type=int, default=0, help="add 10*N to every port (default 0)")
+    ap.add_argument("--name", default=None, help="name of the run folder (default: the mission's name or 'run')")
+    ap.add_argument("--run-dir", type=Path, help="run folder (default runs/<UTC time>-<name>)")
+    ap.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
+    ap.add_argument("--speedup", type=float, default=1.0, help="with --realtime: N times the wall clock")
+    ap.add_argument("--start", choices=("air", "ground"), default="air", help="airborne at trim or hand launch")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the SITL (default 0)")
+    ap.add_argument("--airframe", default="book", help="SITL airframe (default book)")
+    ap.add_argument("--sensors", default="default", help="SITL sensor preset (default default)")
+    ap.add_argument("--wind", default="0,0,0", metavar="N,E,D", help="steady wind, m/s (default 0,0,0)")
+    ap.add_argument("--turbulence", default="none", choices=("none", "light", "moderate"))
+    ap.add_argument("--faults", type=Path, help="SITL fault file (docs/faults.md)")
+    ap.add_argument("--params", type=Path, help="autopilot parameter file")
+    ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="generic")
+    ap.add_argument("--timeout", type=float, default=3600.0,
+                    help="give up when the mission has not completed after this many simulated seconds (default 3600)")
+    return ap
+
+
+def _popen(cmd, log_path):
+    f = open(log_path, "w")
+    return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, start_new_session=True), f
+
+
+def _stop(procs):
+    for p, _ in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    t_end = time.monotonic() + 5
+    for p, f in procs:
+        try:
+            p.wait(max(0.1, t_end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+        f.close()
+
+
+def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print) -> None:
+    """Upload, arm, start and wait for completion; raises LinkError with the reason."""
+    from contract import mission as mi
+    bar = {"last": -1}
+
+    def progress(done, total):
+        pct = int(100 * done / total)
+        if pct // 10 != bar["last"]:
+            bar["last"] = pct // 10
+            say(f"zagi-run: mission upload {done}/{total}")
+
+    client.upload_mission(items, progress)
+    say(f"zagi-run: mission of {len(items)} items accepted")
+    client.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", 30, "a position estimate (GPS fix)")
+    client.arm(True)
+    say("zagi-run: armed")
+    if start == "ground" and items[0].command != mi.NAV_TAKEOFF:
+        client.set_mode(2)                       # takeoff first, then the mission
+        client.wait(lambda m: m.get_type() == "STATUSTEXT" and "takeoff complete" in m.text, 600,
+                    "takeoff to complete")
+    client.command_ok(300, 0, 0, what="mission start")
+    say("zagi-run: mission started")
+    last = len(items) - 1
+    t0 = None
+    reported = set()
+    while True:
+        for m in client.recv(0.2):
+            kind = m.get_type()
+            if kind == "GLOBAL_POSITION_INT":
+                t = m.time_boot_ms * 1e-3
+                t0 = t if t0 is None else t0
+                if t - t0 > timeout:
+                    raise LinkError(f"mission not complete after {timeout:g} simulated seconds "
+                                    f"(at item {client.last.get('MISSION_CURRENT').seq if client.last.get('MISSION_CURRENT') else '?'})")
+            elif kind == "MISSION_ITEM_REACHED" and m.seq not in reported:
+                reported.add(m.seq)
+                say(f"zagi-run: reached item {m.seq} of {last}")
+            elif kind == "MISSION_CURRENT" and m.mission_state == 5:
+                say("zagi-run: mission complete")
+                return
+            elif kind == "STATUSTEXT" and m.severity <= 2:
+                say(f"zagi-run: autopilot: {m.text}")
+            elif kind == "HEARTBEAT" and not (m.base_mode & 128):
+                raise LinkError("the autopilot disarmed during the mission")
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    items = None
+    if args.mission:
+        try:
+            items = read_mission(args.mission)
+        except MissionFileError as exc:
+            print(f"zagi-run: {exc}", file=sys.stderr)
+            return 2
+    name = args.name or (args.mission.stem if args.mission else "run")
+    run_dir = args.run_dir or Path("runs") / f"{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-{name}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    home = ",".join(str(v) for v in DEFAULT_HOME)
+    sitl = [sys.executable, "-m", "sitl.cli", "run", "--instance", str(args.instance), "--seed", str(args.seed),
+            "--airframe", args.airframe, "--sensors", args.sensors, "--wind", args.wind,
+            "--turbulence", args.turbulence, "--start", args.start, "--home", home]
+    if args.faults:
+        sitl += ["--faults", str(args.faults)]
+    if args.realtime:
+        sitl += ["--realtime", "--speedup", str(args.speedup)]
+    ap = [sys.executable, "-m", "autopilot.cli", "--instance", str(args.instance), "--run-dir", str(run_dir),
+          "--home", home, "--autopilot-type", args.autopilot_type]
+    if args.params:
+        ap += ["--params", str(args.params)]
+    procs = []
+    client = None
+    try:
+        procs.append(_popen(ap, run_dir / "autopilot.log"))
+        # zagi-run's own client writes to the autopilot's port, leaving 14540 to MAVSDK / zagi-gcs
+        client = GcsClient(connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, args.instance)))
+        procs.append(_popen(sitl, run_dir / "sitl.log"))
+        print(f"zagi-run: SITL and autopilot started (instance {args.instance}); logs in {run_dir}")
+        print(f"zagi-run: QGroundControl connects by itself (it listens on UDP {port(GCS_QGC_PORT, args.instance)}); "
+              f"MAVSDK: udpin://0.0.0.0:{port(GCS_API_PORT, args.instance)}; "
+              f"MAVProxy: --master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, args.instance)}")
+        client.wait_heartbeat(15)
+        if items is None:
+            print("zagi-run: running; Ctrl-C stops both")
+            while all(p.poll() is None for p, _ in procs):
+                client.recv(0.5)
+            print("zagi-run: a process exited; see the logs", file=sys.stderr)
+            return 1
+        fly_mission(client, items, args.start, args.timeout)
+        print(f"zagi-run: done; tlog {run_dir / 'gcs.tlog'}, flight record {run_dir / 'flight.csv'}")
+        return 0
+    except LinkError as exc:
+        dead = [Path(p.args[2]).name for p, _ in procs if p.poll() is not None]
+        extra = f" ({', '.join(dead)} exited; see {run_dir})" if dead else ""
+        print(f"zagi-run: {exc}{extra}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("zagi-run: stopped")
+        return 130
+    finally:
+        if client:
+            client.close()
+        _stop(procs)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
