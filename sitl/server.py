@@ -2,7 +2,8 @@
 
 Lockstep (default, shared/DESIGN.md "Time"): send the sensors for time t, wait for the
 HIL_ACTUATOR_CONTROLS that carries t, apply it, step. Until the first reply the loop
-free-wheels at wall-clock pace (the world is frozen at its start anyway), resending nothing;
+free-wheels slowly, one frame per 0.1 s of wall clock (the world is frozen at its start anyway),
+so an autopilot that is already listening always answers frame 0 and the stream is repeatable;
 once lockstep has begun it waits as long as it takes, resending the frame every 0.5 s in case a
 datagram was lost, and says so after 2 s. ``realtime`` paces steps to the wall clock
 (``speedup`` times faster) and uses the newest command, without waiting.
@@ -21,6 +22,7 @@ from .world import World
 from .world_link import SEV_NOTICE, WorldLink
 
 RESEND_S = 0.5
+FREEWHEEL_S = 0.1      # wall seconds per frame before the first reply
 WARN_S = 2.0
 
 
@@ -66,7 +68,6 @@ class SitlServer:
         """Run until :meth:`stop`, SIGINT/SIGTERM, or ``duration`` simulated seconds."""
         w = self.world
         end_usec = None if duration is None else w.time_usec + int(round(duration * 1e6))
-        period = w.period_usec * 1e-6
         wall0 = time.perf_counter()
         sim0 = w.t
         step = 0
@@ -80,7 +81,7 @@ class SitlServer:
                     time.sleep(delay)
                 self.hil.poll(None)
             elif not self.lockstep:
-                if self.hil.wait(frame.time_usec, period):
+                if self.hil.wait(frame.time_usec, FREEWHEEL_S):
                     self.lockstep = True
                     self.log(f"zagi-sitl: t={w.t:.2f} s: autopilot answered, lockstep on")
             else:

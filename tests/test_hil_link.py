@@ -133,7 +133,7 @@ def test_world_endpoint_faults_and_truth(instance, peer):
     try:
         fly(peer, 5)
         world.heartbeat()
-        fly(peer, 20)
+        before = [m.pitch for _, ms in fly(peer, 20) for m in ms if m.get_msgId() == ATT][-1]
         world.poll()
         assert world.of_type("HIL_STATE_QUATERNION") and world.of_type("ZAGI_WORLD_STATE")
         assert world.of_type("HEARTBEAT")[0].get_srcComponent() == 200
@@ -149,7 +149,7 @@ def test_world_endpoint_faults_and_truth(instance, peer):
         world.poll()
         acks = world.of_type("COMMAND_ACK")
         assert acks and acks[-1].command == 420 and acks[-1].result == zagi.MAV_RESULT_ACCEPTED
-        assert pitch[-1] - pitch[0] == pytest.approx(0.2, abs=0.02)
+        assert pitch[-1] - before == pytest.approx(0.2, abs=0.02)
         listed = [m for m in world.of_type("ZAGI_FAULT_STATUS") if m.count == 1]
         assert listed and listed[-1].unit == 202 and listed[-1].kind == 1 and listed[-1].axis == 2
         # FAILURE_TYPE OK clears it
@@ -158,7 +158,7 @@ def test_world_endpoint_faults_and_truth(instance, peer):
         for _ in range(40):
             s, msgs = peer.step(TRIM_CH)
             pitch += [m.pitch for m in msgs if m.get_msgId() == ATT]
-        assert pitch[-1] - pitch[0] == pytest.approx(-0.2, abs=0.05)
+        assert pitch[-1] == pytest.approx(before, abs=0.05)
         # refused: instance out of range (DENIED + STATUSTEXT), unknown command (UNSUPPORTED),
         # another system's command (no answer at all)
         world.poll()
@@ -201,8 +201,8 @@ def test_realtime_paces_to_the_wall_clock(instance, peer):
 
 
 def test_sitl_free_wheels_before_the_autopilot_answers(instance, peer):
-    proc = start_sitl(instance, "--duration", 0.3)
-    # never answer: frames keep coming at about wall-clock pace and the process ends
+    proc = start_sitl(instance, "--duration", 0.1)
+    # never answer: frames keep coming, slowly (0.1 s of wall clock each), and the process ends
     times = []
     try:
         while True:
@@ -213,7 +213,7 @@ def test_sitl_free_wheels_before_the_autopilot_answers(instance, peer):
         pass
     rc, summary, _ = finish(proc)
     assert rc == 0 and summary["lockstep"] is False
-    assert times == sorted(set(times)) and len(times) == 30
+    assert times == sorted(set(times)) and len(times) == 10
 
 
 def test_port_in_use_is_a_clear_error(instance):
