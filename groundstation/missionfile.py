@@ -185,8 +185,9 @@ def write_plan(items, path, home=None, cruise_speed=10.0) -> None:
     for i, it in enumerate(items):
         lat = it.lat if it.is_nav else 0.0
         lon = it.lon if it.is_nav else 0.0
-        out.append({"type": "SimpleItem", "command": it.command, "frame": it.frame,
-                    "params": [it.param1, it.param2, it.param3, it.param4, lat, lon, it.z],
+        params = [None if isinstance(v, float) and math.isnan(v) else v
+                  for v in (it.param1, it.param2, it.param3, it.param4, lat, lon, it.z)]
+        out.append({"type": "SimpleItem", "command": it.command, "frame": it.frame, "params": params,
                     "autoContinue": bool(it.autocontinue), "doJumpId": i + 1, "AMSLAltAboveTerrain": None,
                     "Altitude": it.z, "AltitudeMode": 1})
     doc = {"fileType": "Plan", "version": 1, "groundStation": "zagi-gcs",

@@ -4,7 +4,8 @@ Without ``--mission`` it runs until Ctrl-C and prints how to connect QGroundCont
 ``--mission FILE`` (.plan, QGC WPL 110 or CSV) it uploads the mission, arms, takes off (ground
 start) or starts airborne, flies it in lockstep and exits 0 when the mission completes, or 1
 with the reason when it cannot. Every run writes into its own folder (runs/<UTC time>-<name>/):
-the tlog and flight record of the autopilot and the logs of both processes.
+the tlog and flight record of the autopilot, the ground truth of the SITL (truth.csv) and the
+logs of both processes.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from sitl.world import DEFAULT_HOME
 
 from .client import GcsClient, LinkError
 from .missionfile import MissionFileError, read_mission
+from .world import TruthRecorder, WorldClient
 
 
 def build_parser():
@@ -70,7 +72,7 @@ def _stop(procs):
         f.close()
 
 
-def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print) -> None:
+def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print, world=None, recorder=None) -> None:
     """Upload, arm, start and wait for completion; raises LinkError with the reason."""
     from contract import mission as mi
     bar = {"last": -1}
@@ -96,7 +98,11 @@ def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print)
     t0 = None
     reported = set()
     while True:
-        for m in client.recv(0.2):
+        if world is not None:
+            msgs = world.poll()
+            if recorder is not None:
+                recorder.feed(msgs)
+        for m in client.recv(0.05):
             kind = m.get_type()
             if kind == "GLOBAL_POSITION_INT":
                 t = m.time_boot_ms * 1e-3
@@ -141,7 +147,7 @@ def main(argv=None) -> int:
     if args.params:
         ap += ["--params", str(args.params)]
     procs = []
-    client = None
+    client = world = recorder = None
     try:
         procs.append(_popen(ap, run_dir / "autopilot.log"))
         # zagi-run's own client writes to the autopilot's port, leaving 14540 to MAVSDK / zagi-gcs
@@ -152,13 +158,16 @@ def main(argv=None) -> int:
               f"MAVSDK: udpin://0.0.0.0:{port(GCS_API_PORT, args.instance)}; "
               f"MAVProxy: --master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, args.instance)}")
         client.wait_heartbeat(15)
+        world = WorldClient(args.instance)
+        world.keepalive()
+        recorder = TruthRecorder(run_dir / "truth.csv")
         if items is None:
             print("zagi-run: running; Ctrl-C stops both")
             while all(p.poll() is None for p, _ in procs):
                 client.recv(0.5)
             print("zagi-run: a process exited; see the logs", file=sys.stderr)
             return 1
-        fly_mission(client, items, args.start, args.timeout)
+        fly_mission(client, items, args.start, args.timeout, world=world, recorder=recorder)
         print(f"zagi-run: done; tlog {run_dir / 'gcs.tlog'}, flight record {run_dir / 'flight.csv'}")
         return 0
     except LinkError as exc:
@@ -170,8 +179,9 @@ def main(argv=None) -> int:
         print("zagi-run: stopped")
         return 130
     finally:
-        if client:
-            client.close()
+        for c in (client, world, recorder):
+            if c:
+                c.close()
         _stop(procs)
 
 

@@ -159,7 +159,22 @@ class MissionExecutor:
         dn, de = n - sn, e - se
         leg = math.hypot(dn, de)
         dist = math.hypot(n - nav.pn, e - nav.pe)
-        passed = leg > 1e-6 and ((nav.pn - n) * dn + (nav.pe - e) * de) > 0
+        to_go = ((n - nav.pn) * dn + (e - nav.pe) * de) / leg if leg > 1e-6 else dist
+        passed = leg > 1e-6 and to_go < 0
+        if item.command == mi.NAV_WAYPOINT and leg > 1e-6:
+            # turn anticipation (Beard & McLain's fillets): leave the leg R tan(turn/2) early, with
+            # R the turn radius at the bank limit (x1.5 for the roll-in)
+            nxt = self._next_waypoint(home)
+            if nxt is not None:
+                qn, qe = nxt[0] - n, nxt[1] - e
+                q = math.hypot(qn, qe)
+                if q > 1e-6:
+                    cos_turn = max(-1.0, min(1.0, (dn * qn + de * qe) / (leg * q)))
+                    turn = min(math.acos(cos_turn), math.radians(120))
+                    va = max(nav.airspeed, 5.0)
+                    radius = 1.5 * va * va / (9.81 * math.tan(p["NAV_BANK_LIM"]))
+                    if to_go <= max(acc, radius * math.tan(turn / 2)) and abs(self._cross(nav, sn, se, dn, de, leg)) < 3 * acc:
+                        passed = True
         if dist <= acc or passed:
             if item.command == mi.NAV_RETURN_TO_LAUNCH:
                 self._advance(nav, t)
@@ -170,6 +185,20 @@ class MissionExecutor:
         if leg < 1e-6:
             sn, se = nav.pn, nav.pe
         return Target("line", n, e, h, start_n=sn, start_e=se, airspeed=self.speed)
+
+    @staticmethod
+    def _cross(nav, sn, se, dn, de, leg):
+        return ((nav.pe - se) * dn - (nav.pn - sn) * de) / leg
+
+    def _next_waypoint(self, home):
+        for k in range(self.current + 1, len(self.items)):
+            it = self.items[k]
+            if it.command == mi.NAV_WAYPOINT:
+                n, e, _ = self._local(it, home)
+                return (n, e)
+            if it.is_nav:
+                return None
+        return None
 
     def _previous_nav(self, home):
         for k in range(self.current - 1, -1, -1):
