@@ -45,6 +45,7 @@ class FlightCore:
         self.target: Target | None = None
         self.crosstrack = 0.0
         self.on_ground = None           # decided at the first frame with air data
+        self.setpoint: Command | None = None   # when set, bypasses guidance (step tests, analysis)
         self._hold: Target | None = None
         self._reposition: Target | None = None
         self._rtl_start: tuple | None = None
@@ -155,7 +156,7 @@ class FlightCore:
             self.surfaces = Surfaces()
             self.channels = [0.0, 0.0, 0.0, 0.0]
             return self.channels
-        cmd = self._guidance(nav, m.t)
+        cmd = self.setpoint if self.setpoint is not None else self._guidance(nav, m.t)
         self.command = cmd
         self.surfaces = self.controller.step(nav, cmd, dt)
         self.channels = to_channels(self.surfaces, p["CTRL_MAX_DEFL"])

@@ -27,7 +27,7 @@ from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_SYSID, GCS_API_PORT, GCS
 
 from .core import FlightCore
 from .logs import FlightRecord, TlogWriter
-from .navigation import Measurements
+from .hil_decode import measurements_from_messages
 from .services.command import CommandService
 from .services.mission import MissionService
 from .services.params import ParamService
@@ -36,10 +36,6 @@ from .services.telemetry import TelemetryService
 AUTOPILOT_GCS_PORT = 18570       # the autopilot's own GCS-side port (PX4 SITL uses the same)
 PEER_TIMEOUT_S = 10.0
 SPIN_S = 0.002
-
-
-def _finite(*vals) -> bool:
-    return all(math.isfinite(v) for v in vals)
 
 
 class GcsLink:
@@ -165,55 +161,17 @@ class AutopilotServer:
 
     # -- HIL ---------------------------------------------------------------------------------------
     def _measurements(self, msgs):
-        """Measurements from one datagram's messages (None without a HIL_SENSOR)."""
-        sensor = None
-        air = att = gps = None
-        for m in msgs:
-            mid = m.get_msgId()
-            if mid == zagi.MAVLINK_MSG_ID_HIL_SENSOR:
-                sensor = m
-            elif mid == zagi.MAVLINK_MSG_ID_ZAGI_AIR_DATA:
-                air = m
-            elif mid == zagi.MAVLINK_MSG_ID_ZAGI_ATTITUDE_UNIT:
-                att = m
-            elif mid == zagi.MAVLINK_MSG_ID_HIL_GPS:
-                gps = m
-            elif mid == zagi.MAVLINK_MSG_ID_BAD_DATA:
-                self.stats["hil_bad"] += 1
-        if sensor is None:
+        meas, usec, nan, gps = measurements_from_messages(msgs)
+        if meas is None:
+            self.stats["hil_bad"] += sum(m.get_msgId() == zagi.MAVLINK_MSG_ID_BAD_DATA for m in msgs)
             return None, None
-        s, f = sensor, sensor.fields_updated
-        gyro_ok = bool(f & 0x38) and _finite(s.xgyro, s.ygyro, s.zgyro)
-        acc_ok = bool(f & 0x7) and _finite(s.xacc, s.yacc, s.zacc)
-        mag_ok = bool(f & 0x1C0) and _finite(s.xmag, s.ymag, s.zmag)
-        baro_ok = bool(f & 0x200) and _finite(s.abs_pressure) and s.abs_pressure > 0
-        nan = (bool(f & 0x38) and not gyro_ok) or (bool(f & 0x7) and not acc_ok) or (bool(f & 0x200) and not baro_ok)
-        meas = Measurements(t=s.time_usec * 1e-6, gyro=(s.xgyro, s.ygyro, s.zgyro) if gyro_ok else (0.0, 0.0, 0.0),
-                            acc=(s.xacc, s.yacc, s.zacc) if acc_ok else (0.0, 0.0, 0.0),
-                            mag=(s.xmag, s.ymag, s.zmag), pressure=s.abs_pressure * 100.0,
-                            temperature=s.temperature, gyro_ok=gyro_ok, acc_ok=acc_ok, mag_ok=mag_ok,
-                            baro_ok=baro_ok, diff_pressure=s.diff_pressure * 100.0, diff_ok=bool(f & 0x400))
-        if air is not None and air.time_usec == s.time_usec:
-            valid = air.valid
-            for bit, v in enumerate(list(air.aoa) + list(air.aos) + list(air.tas)):   # bits 0-7
-                if not math.isfinite(v):
-                    valid &= ~(1 << bit)
-                    nan = True
-            meas.aoa, meas.aos, meas.tas, meas.airdata_valid = tuple(air.aoa), tuple(air.aos), tuple(air.tas), valid
-        if att is not None and att.time_usec == s.time_usec:
-            ok = bool(att.valid) and _finite(att.roll, att.pitch, att.yaw)
-            nan = nan or (bool(att.valid) and not ok)
-            meas.attitude, meas.attitude_ok = (att.roll, att.pitch, att.yaw), ok
         if gps is not None:
-            if gps.fix_type >= 2 and abs(gps.lat) <= 900_000_000 and abs(gps.lon) <= 1_800_000_000:
-                meas.gps = {"lat": gps.lat * 1e-7, "lon": gps.lon * 1e-7, "alt": gps.alt * 1e-3,
-                            "vn": gps.vn * 0.01, "ve": gps.ve * 0.01, "vd": gps.vd * 0.01, "fix_type": gps.fix_type}
-                self.telemetry.last_gps = gps
+            self.telemetry.last_gps = gps
         if nan:
             self.stats["hil_nan"] += 1
             if self.stats["hil_nan"] == 1 or self.stats["hil_nan"] % 1000 == 0:
                 self.gcs.statustext(4, f"HIL: non-finite sensor fields ignored ({self.stats['hil_nan']} frames)")
-        return meas, s.time_usec
+        return meas, usec
 
     def _service_hil(self) -> bool:
         """Process every waiting HIL datagram; True if something arrived."""

@@ -11,6 +11,7 @@ logs of both processes.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import signal
 import subprocess
@@ -25,6 +26,7 @@ from sitl.world import DEFAULT_HOME
 
 from .client import GcsClient, LinkError
 from .missionfile import MissionFileError, read_mission
+from .track import flight_figures, mission_polyline, read_truth
 from .world import TruthRecorder, WorldClient
 
 
@@ -48,6 +50,7 @@ def build_parser():
     ap.add_argument("--faults", type=Path, help="SITL fault file (docs/faults.md)")
     ap.add_argument("--params", type=Path, help="autopilot parameter file")
     ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="generic")
+    ap.add_argument("--json", action="store_true", help="print a JSON summary (times, flight figures) at the end")
     ap.add_argument("--timeout", type=float, default=3600.0,
                     help="give up when the mission has not completed after this many simulated seconds (default 3600)")
     return ap
@@ -72,8 +75,10 @@ def _stop(procs):
         f.close()
 
 
-def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print, world=None, recorder=None) -> None:
-    """Upload, arm, start and wait for completion; raises LinkError with the reason."""
+def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print, world=None, recorder=None) -> dict:
+    """Upload, arm, start and wait for completion; raises LinkError with the reason.
+
+    Returns the simulated and wall-clock duration of the flight (mission start to complete)."""
     from contract import mission as mi
     bar = {"last": -1}
 
@@ -96,6 +101,8 @@ def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print,
     say("zagi-run: mission started")
     last = len(items) - 1
     t0 = None
+    t_sim = None
+    wall0 = time.monotonic()
     reported = set()
     while True:
         if world is not None:
@@ -105,7 +112,7 @@ def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print,
         for m in client.recv(0.05):
             kind = m.get_type()
             if kind == "GLOBAL_POSITION_INT":
-                t = m.time_boot_ms * 1e-3
+                t = t_sim = m.time_boot_ms * 1e-3
                 t0 = t if t0 is None else t0
                 if t - t0 > timeout:
                     raise LinkError(f"mission not complete after {timeout:g} simulated seconds "
@@ -114,8 +121,11 @@ def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print,
                 reported.add(m.seq)
                 say(f"zagi-run: reached item {m.seq} of {last}")
             elif kind == "MISSION_CURRENT" and m.mission_state == 5:
-                say("zagi-run: mission complete")
-                return
+                wall = time.monotonic() - wall0
+                sim = (t_sim - t0) if t0 is not None else 0.0
+                say(f"zagi-run: mission complete: {sim:.0f} s simulated in {wall:.1f} s "
+                    f"({sim / wall if wall > 0 else 0:.1f}x real time)")
+                return {"sim_time": sim, "wall_time": wall, "realtime_factor": sim / wall if wall > 0 else 0.0}
             elif kind == "STATUSTEXT" and m.severity <= 2:
                 say(f"zagi-run: autopilot: {m.text}")
             elif kind == "HEARTBEAT" and not (m.base_mode & 128):
@@ -167,8 +177,17 @@ def main(argv=None) -> int:
                 client.recv(0.5)
             print("zagi-run: a process exited; see the logs", file=sys.stderr)
             return 1
-        fly_mission(client, items, args.start, args.timeout, world=world, recorder=recorder)
-        print(f"zagi-run: done; tlog {run_dir / 'gcs.tlog'}, flight record {run_dir / 'flight.csv'}")
+        times = fly_mission(client, items, args.start, args.timeout, world=world, recorder=recorder)
+        recorder.close()
+        recorder = None
+        figures = flight_figures(read_truth(run_dir / "truth.csv"), mission_polyline(items, DEFAULT_HOME))
+        print(f"zagi-run: on ground truth: cross-track RMS {figures['crosstrack_rms']:.2f} m "
+              f"(max {figures['crosstrack_max']:.1f} m), altitude RMS {figures['altitude_rms']:.2f} m and "
+              f"airspeed error max {figures['airspeed_err_max']:.2f} m/s on level legs")
+        print(f"zagi-run: done; tlog {run_dir / 'gcs.tlog'}, flight record {run_dir / 'flight.csv'}, "
+              f"truth {run_dir / 'truth.csv'}")
+        if args.json:
+            print(json.dumps({"result": "complete", "run_dir": str(run_dir), **times, "figures": figures}))
         return 0
     except LinkError as exc:
         dead = [Path(p.args[2]).name for p, _ in procs if p.poll() is not None]

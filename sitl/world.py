@@ -7,7 +7,9 @@ A plain object with no sockets, threads or clocks: :mod:`sitl.hil_link` drives i
 Start modes (shared/DESIGN.md, "Time"):
 
 - ``air``: at trim (default 10 m/s, 100 m above home, heading north), frozen until the first
-  armed control command, so the autopilot can arm and take over without a fall;
+  armed control command, so the autopilot can arm and take over without a fall. While frozen
+  the aircraft is held still in the trim airflow, as in a wind tunnel: the sensors see no
+  ground velocity and no rotation, the trim air data, and the specific force of being held;
 - ``ground``: held in the hand 1.8 m above home at the trim pitch attitude until armed with
   throttle > 0.5, then launched at the trim airspeed.
 
@@ -172,21 +174,30 @@ class World:
         wv = c[0][1] * wn + c[1][1] * we + c[2][1] * wd + gv
         ww = c[0][2] * wn + c[1][2] * we + c[2][2] * wd + gw
         g = self.af.g
+        held = self.frozen
         if self.frozen and (self.start == "ground" or self.landed is not None):
             # held in the hand or resting on the ground: the reaction cancels gravity
             fx, fy, fz = -g * c[2][0], -g * c[2][1], -g * c[2][2]
             va, alpha, beta = air_data(-wu, -wv, -ww)
+        elif self.frozen:
+            # airborne start, before release: held still in the trim airflow (a wind tunnel), so
+            # every sensor agrees -- no ground velocity, the trim air data, the reaction cancels gravity
+            fx, fy, fz = -g * c[2][0], -g * c[2][1], -g * c[2][2]
+            va, alpha, beta = air_data(u - wu, v - wv, w - ww)
         else:
             eff = self.actuators.effective
             f = forces_moments(self.af, u - wu, v - wv, w - ww, p, q, r, eff[0], eff[1], eff[2],
                                eff[3], self.actuators.thrust_scale)
             m = self.af.mass
             fx, fy, fz, va, alpha, beta = f[0] / m, f[1] / m, f[2] / m, f[6], f[7], f[8]
-        return Truth(self.t, pn, pe, pd,
-                     c[0][0] * u + c[0][1] * v + c[0][2] * w,
-                     c[1][0] * u + c[1][1] * v + c[1][2] * w,
-                     c[2][0] * u + c[2][1] * v + c[2][2] * w,
-                     phi, theta, psi, p, q, r, fx, fy, fz, va, alpha, beta, c)
+        if held:
+            vn = ve = vd = 0.0
+            p = q = r = 0.0
+        else:
+            vn = c[0][0] * u + c[0][1] * v + c[0][2] * w
+            ve = c[1][0] * u + c[1][1] * v + c[1][2] * w
+            vd = c[2][0] * u + c[2][1] * v + c[2][2] * w
+        return Truth(self.t, pn, pe, pd, vn, ve, vd, phi, theta, psi, p, q, r, fx, fy, fz, va, alpha, beta, c)
 
     def sample(self) -> SensorFrame:
         """Every sensor reading at the current time."""

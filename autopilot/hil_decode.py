@@ -1,0 +1,66 @@
+"""HIL messages -> :class:`~autopilot.navigation.Measurements` (a pure function).
+
+One datagram carries HIL_SENSOR and, for the same ``time_usec``, ZAGI_AIR_DATA,
+ZAGI_ATTITUDE_UNIT and maybe HIL_GPS. Fields flagged valid but not finite are treated as not
+valid (and reported), so a NaN never reaches the estimator.
+"""
+
+from __future__ import annotations
+
+import math
+
+from contract.dialect import zagi
+
+from .navigation import Measurements
+
+
+def _finite(*vals) -> bool:
+    return all(math.isfinite(v) for v in vals)
+
+
+def measurements_from_messages(msgs):
+    """Returns ``(measurements, time_usec, had_non_finite, hil_gps_message)``; ``(None, None,
+    False, None)`` without a HIL_SENSOR."""
+    sensor = None
+    air = att = gps = None
+    for m in msgs:
+        mid = m.get_msgId()
+        if mid == zagi.MAVLINK_MSG_ID_HIL_SENSOR:
+            sensor = m
+        elif mid == zagi.MAVLINK_MSG_ID_ZAGI_AIR_DATA:
+            air = m
+        elif mid == zagi.MAVLINK_MSG_ID_ZAGI_ATTITUDE_UNIT:
+            att = m
+        elif mid == zagi.MAVLINK_MSG_ID_HIL_GPS:
+            gps = m
+    if sensor is None:
+        return None, None, False, None
+    s, f = sensor, sensor.fields_updated
+    gyro_ok = bool(f & 0x38) and _finite(s.xgyro, s.ygyro, s.zgyro)
+    acc_ok = bool(f & 0x7) and _finite(s.xacc, s.yacc, s.zacc)
+    mag_ok = bool(f & 0x1C0) and _finite(s.xmag, s.ymag, s.zmag)
+    baro_ok = bool(f & 0x200) and _finite(s.abs_pressure) and s.abs_pressure > 0
+    nan = (bool(f & 0x38) and not gyro_ok) or (bool(f & 0x7) and not acc_ok) or (bool(f & 0x200) and not baro_ok)
+    meas = Measurements(t=s.time_usec * 1e-6, gyro=(s.xgyro, s.ygyro, s.zgyro) if gyro_ok else (0.0, 0.0, 0.0),
+                        acc=(s.xacc, s.yacc, s.zacc) if acc_ok else (0.0, 0.0, 0.0),
+                        mag=(s.xmag, s.ymag, s.zmag), pressure=s.abs_pressure * 100.0,
+                        temperature=s.temperature, gyro_ok=gyro_ok, acc_ok=acc_ok, mag_ok=mag_ok,
+                        baro_ok=baro_ok, diff_pressure=s.diff_pressure * 100.0, diff_ok=bool(f & 0x400))
+    if air is not None and air.time_usec == s.time_usec:
+        valid = air.valid
+        for bit, v in enumerate(list(air.aoa) + list(air.aos) + list(air.tas)):   # bits 0-7
+            if not math.isfinite(v):
+                valid &= ~(1 << bit)
+                nan = True
+        meas.aoa, meas.aos, meas.tas, meas.airdata_valid = tuple(air.aoa), tuple(air.aos), tuple(air.tas), valid
+    if att is not None and att.time_usec == s.time_usec:
+        ok = bool(att.valid) and _finite(att.roll, att.pitch, att.yaw)
+        nan = nan or (bool(att.valid) and not ok)
+        meas.attitude, meas.attitude_ok = (att.roll, att.pitch, att.yaw), ok
+    if gps is not None:
+        if gps.fix_type >= 2 and abs(gps.lat) <= 900_000_000 and abs(gps.lon) <= 1_800_000_000:
+            meas.gps = {"lat": gps.lat * 1e-7, "lon": gps.lon * 1e-7, "alt": gps.alt * 1e-3,
+                        "vn": gps.vn * 0.01, "ve": gps.ve * 0.01, "vd": gps.vd * 0.01, "fix_type": gps.fix_type}
+        else:
+            gps = None
+    return meas, s.time_usec, nan, gps

@@ -1,0 +1,47 @@
+"""The SITL world and the autopilot's flight core in one process, in lockstep, without sockets.
+
+For analysis scripts (step responses, controller comparisons, parameter sweeps) and tests of the
+flight code: the sensor frames go through the same MAVLink messages the HIL link carries
+(:func:`sitl.hil_link.sensor_messages` -> :func:`autopilot.hil_decode.measurements_from_messages`),
+only not through a socket. Everything is seeded and runs on simulation time.
+"""
+
+from __future__ import annotations
+
+from autopilot.core import FlightCore
+from autopilot.hil_decode import measurements_from_messages
+from autopilot.params import ParamStore
+from contract.dialect import new_mavlink
+from sitl.hil_link import sensor_messages
+from sitl.world import World
+
+
+class Bench:
+    """A World and a FlightCore wired back to back. ``step()`` is one 100 Hz frame."""
+
+    def __init__(self, params: dict | None = None, **world_options):
+        self.world = World(**world_options)
+        self.params = ParamStore()
+        for k, v in (params or {}).items():
+            self.params.set(k, v)
+        self.core = FlightCore(self.params, home=self.world.home)
+        self._mav = new_mavlink(1, 200)
+
+    def step(self, controls=None):
+        """One frame: sensors -> core (or the given HIL channels) -> world."""
+        frame = self.world.sample()
+        meas, _, _, _ = measurements_from_messages(sensor_messages(self._mav, frame))
+        channels = self.core.step(meas)
+        if controls is not None:
+            channels = controls
+        self.world.set_controls(channels, self.core.armed)
+        self.world.step()
+        return channels
+
+    def run(self, seconds: float, every=None):
+        """Run ``seconds`` of simulation time; ``every(bench)`` after each frame."""
+        end = self.world.t + seconds
+        while self.world.t < end - 1e-9:
+            self.step()
+            if every is not None:
+                every(self)
