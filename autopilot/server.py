@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from contract.channels import HIL_ACTUATOR_LOCKSTEP_FLAG
-from contract.dialect import new_mavlink, statustext_messages, zagi
+from contract.dialect import new_mavlink, parse_datagram, statustext_messages, zagi
 from contract.modes import Mode, base_mode
 from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_SYSID, GCS_API_PORT, GCS_QGC_PORT, HIL_PORT,
                             HOST, port)
@@ -91,10 +91,7 @@ class GcsLink:
                 return
             except OSError:
                 continue
-            try:
-                msgs = self.rx.parse_buffer(data) or []
-            except Exception:
-                msgs = []
+            msgs = parse_datagram(self.rx, data)
             if not msgs:
                 self.bad += 1
                 continue
@@ -184,10 +181,7 @@ class AutopilotServer:
             except OSError:
                 continue
             got = True
-            try:
-                msgs = self.hil_rx.parse_buffer(data) or []
-            except Exception:
-                msgs = []
+            msgs = parse_datagram(self.hil_rx, data)
             if not msgs:
                 self.stats["hil_bad"] += 1
                 continue
@@ -204,7 +198,8 @@ class AutopilotServer:
                 self.hil.sendto(self._last_reply, addr)
                 continue
             if self._last_usec is not None and usec < self._last_usec:
-                self.gcs.statustext(4, "HIL: simulation time went backwards; restarting the estimator clock")
+                self.gcs.statustext(4, "HIL: simulation time went backwards; restarting the stream clocks")
+                self.telemetry.next_usec = {mid: 0 for mid in self.telemetry.next_usec}
             self._last_usec = usec
             channels = self.core.step(meas)
             controls = list(channels) + [0.0] * 12

@@ -14,7 +14,7 @@ import socket
 import time
 
 from contract import mission as mi
-from contract.dialect import new_mavlink, zagi
+from contract.dialect import new_mavlink, parse_datagram, zagi
 from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_SYSID, GCS_API_PORT, GCS_COMPID, GCS_SYSID,
                             HOST, port)
 
@@ -43,6 +43,8 @@ class GcsClient:
         self.statustexts: list[str] = []
         self.reached: list[int] = []
         self.params: dict[str, float] = {}
+        self.send_heartbeats = True
+        self._chunks: dict[int, list] = {}
         self._next_hb = 0.0
 
     def close(self):
@@ -56,7 +58,7 @@ class GcsClient:
 
     def _heartbeat(self):
         now = time.monotonic()
-        if self.vehicle is not None and now >= self._next_hb:
+        if self.send_heartbeats and self.vehicle is not None and now >= self._next_hb:
             self._next_hb = now + 1.0
             self.sock.sendto(self.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, zagi.MAV_AUTOPILOT_INVALID, 0, 0,
                                                        zagi.MAV_STATE_ACTIVE).pack(self.mav), self.vehicle)
@@ -72,7 +74,7 @@ class GcsClient:
             except socket.timeout:
                 data = None
             if data:
-                for m in self.rx.parse_buffer(data) or []:
+                for m in parse_datagram(self.rx, data):
                     if m.get_msgId() == zagi.MAVLINK_MSG_ID_BAD_DATA:
                         continue
                     if m.get_srcSystem() != AUTOPILOT_SYSID or m.get_srcComponent() != AUTOPILOT_COMPID:
@@ -88,7 +90,14 @@ class GcsClient:
         kind = m.get_type()
         self.last[kind] = m
         if kind == "STATUSTEXT":
-            self.statustexts.append(m.text)
+            # reassemble chunked texts (STATUSTEXT id/chunk_seq): a chunk under 50 bytes ends one
+            sid = getattr(m, "id", 0)
+            if sid:
+                self._chunks.setdefault(sid, []).append(m.text)
+                if len(m.text.encode()) < 50:
+                    self.statustexts.append("".join(self._chunks.pop(sid)))
+            else:
+                self.statustexts.append(m.text)
         elif kind == "MISSION_ITEM_REACHED":
             self.reached.append(m.seq)
 

@@ -11,7 +11,7 @@ import socket
 import time
 from pathlib import Path
 
-from contract.dialect import new_mavlink, zagi
+from contract.dialect import new_mavlink, parse_datagram, zagi
 from contract.ports import GCS_COMPID, GCS_SYSID, HOST, SITL_COMPID, SITL_SYSID, WORLD_PORT, port
 
 TRUTH_FIELDS = ["t", "pn", "pe", "pd", "vn", "ve", "vd", "airspeed", "alpha", "beta", "wind_n", "wind_e",
@@ -60,7 +60,7 @@ class WorldClient:
                 return out
             except OSError:
                 return out
-            for m in self.rx.parse_buffer(data) or []:
+            for m in parse_datagram(self.rx, data):
                 if m.get_msgId() == zagi.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
                     self.attitude = m
                 out.append(m)

@@ -13,7 +13,7 @@ import socket
 import sys
 
 from contract.channels import HIL_ACTUATOR_LOCKSTEP_FLAG, MAV_MODE_FLAG_SAFETY_ARMED
-from contract.dialect import new_mavlink, zagi
+from contract.dialect import new_mavlink, parse_datagram, zagi
 from contract.ports import AUTOPILOT_COMPID, AUTOPILOT_SYSID, HIL_PORT, HOST, port
 
 
@@ -44,7 +44,7 @@ def run(instance: int = 0, channels=None, armed: bool = True, count: int | None 
             data, addr = sock.recvfrom(65535)      # busy-poll, as a lockstep peer should
         except BlockingIOError:
             continue
-        for m in rx.parse_buffer(data) or []:
+        for m in parse_datagram(rx, data):
             if m.get_msgId() == sensor_id:
                 reply = tx.hil_actuator_controls_encode(m.time_usec, controls, mode,
                                                         HIL_ACTUATOR_LOCKSTEP_FLAG)

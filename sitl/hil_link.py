@@ -18,7 +18,7 @@ import socket
 import time
 
 from contract.channels import HIL_ACTUATOR_LOCKSTEP_FLAG, MAV_MODE_FLAG_SAFETY_ARMED
-from contract.dialect import new_mavlink, zagi
+from contract.dialect import new_mavlink, parse_datagram, zagi
 from contract.ports import SITL_COMPID, SITL_SYSID
 
 from .sensors import SensorFrame
@@ -121,11 +121,7 @@ class HilLink:
                 return got
             except OSError:          # ICMP errors from an earlier send
                 continue
-            try:
-                msgs = self.rx.parse_buffer(data) or []
-            except Exception:        # pymavlink raises on some malformed input even when robust
-                self.stats.bad += 1
-                continue
+            msgs = parse_datagram(self.rx, data)
             if not msgs:             # a partial or non-MAVLink datagram
                 self.stats.bad += 1
                 continue

@@ -15,7 +15,7 @@ import socket
 import time
 
 from contract import geodesy
-from contract.dialect import new_mavlink, statustext_messages, zagi
+from contract.dialect import new_mavlink, parse_datagram, statustext_messages, zagi
 from contract.faults import (ACTUATOR_TYPE_TO_KIND, ACTUATOR_UNITS, INSTANCES, TYPE_TO_KIND,
                              FailureType, Kind, Unit, decode_kind_axis)
 from contract.ports import SITL_COMPID, SITL_SYSID, WORLD_PEER_TIMEOUT_S
@@ -116,10 +116,7 @@ class WorldLink:
             except OSError:
                 continue
             self.peers[addr] = now
-            try:
-                msgs = self.rx.parse_buffer(data) or []
-            except Exception:
-                msgs = []
+            msgs = parse_datagram(self.rx, data)
             if not msgs:
                 self.bad += 1
             for m in msgs:

@@ -34,7 +34,7 @@ class PidFamily:
 
     def __init__(self, params):
         self.params = params
-        self.i_h = Integrator(0.3)
+        self.i_h = Integrator(0.3)      # limits: the largest correction each may make
         self.i_theta = Integrator(0.2)
         self.i_v = Integrator(0.3)
         self.i_phi = Integrator(0.2)
@@ -42,21 +42,14 @@ class PidFamily:
         self.last = Surfaces()
         self.theta_ref = 0.0
         self.phi_ref = 0.0
+        self._takeover: Surfaces | None = None
 
     def engage(self, nav, last: Surfaces | None) -> None:
-        """Start from the outputs in use (``last``): the integrators absorb the difference, so
-        switching families does not jump (bumpless). ``None`` starts fresh at trim (arming)."""
-        p = self.params
-        self.i_h.value = self.i_phi.value = 0.0
+        """Take over from the outputs in use (``last``): at the next step the integrators are
+        set so the outputs equal ``last`` (bumpless transfer). ``None`` starts fresh at trim."""
+        self.i_h.value = self.i_phi.value = self.i_theta.value = self.i_v.value = 0.0
         self.washout.z = 0.0
-        if last is None:
-            self.i_theta.value = self.i_v.value = 0.0
-            self.last = Surfaces(p["CTRL_TRIM_DE"], p["CTRL_TRIM_DT"], 0.0, 0.0)
-            return
-        self.i_theta.value = clamp(last.elevator - p["CTRL_TRIM_DE"]
-                                   - p["PID_THETA_P"] * (self.theta_ref - nav.theta), -0.2, 0.2)
-        self.i_v.value = clamp(last.throttle - p["CTRL_TRIM_DT"], -0.3, 0.3)
-        self.last = last
+        self._takeover = last
 
     def step(self, nav, cmd: Command, dt: float) -> Surfaces:
         p = self.params
@@ -75,12 +68,19 @@ class PidFamily:
         self.theta_ref = theta_ref
         e_th = theta_ref - nav.theta
         de_raw = p["CTRL_TRIM_DE"] + p["PID_THETA_P"] * e_th - p["PID_Q_P"] * nav.q + self.i_theta.value
+        take = self._takeover
+        if take is not None:
+            self.i_theta.value = clamp(self.i_theta.value + take.elevator - de_raw, -0.2, 0.2)
+            de_raw = p["CTRL_TRIM_DE"] + p["PID_THETA_P"] * e_th - p["PID_Q_P"] * nav.q + self.i_theta.value
         self.i_theta.step(p["PID_THETA_I"] * e_th * dt, de_raw > lim_e, de_raw < -lim_e)
         de = clamp(de_raw, -lim_e, lim_e)
         # -- airspeed -> throttle --
         if cmd.throttle is None:
             e_v = cmd.airspeed - nav.airspeed
             dt_raw = p["CTRL_TRIM_DT"] + p["PID_V_P"] * e_v + self.i_v.value
+            if take is not None:
+                self.i_v.value = clamp(self.i_v.value + take.throttle - dt_raw, -0.3, 0.3)
+                dt_raw = p["CTRL_TRIM_DT"] + p["PID_V_P"] * e_v + self.i_v.value
             self.i_v.step(p["PID_V_I"] * e_v * dt, dt_raw > 1.0, dt_raw < 0.0)
             thr = clamp(dt_raw, 0.0, 1.0)
         else:
@@ -94,6 +94,10 @@ class PidFamily:
         self.phi_ref = phi_ref
         e_phi = phi_ref - nav.phi
         da_raw = p["PID_PHI_P"] * e_phi - p["PID_P_P"] * nav.p + self.i_phi.value
+        if take is not None:
+            self.i_phi.value = clamp(self.i_phi.value + take.aileron - da_raw, -0.2, 0.2)
+            da_raw = p["PID_PHI_P"] * e_phi - p["PID_P_P"] * nav.p + self.i_phi.value
+            self._takeover = None
         self.i_phi.step(p["PID_PHI_I"] * e_phi * dt, da_raw > lim_a, da_raw < -lim_a)
         da = clamp(da_raw, -lim_a, lim_a)
         # -- yaw damper --

@@ -14,6 +14,19 @@ def new_mavlink(system: int, component: int):
     return m
 
 
+def parse_datagram(mav, data: bytes) -> list:
+    """The messages of one UDP datagram. A datagram is self-contained, so the parser's state is
+    cleared first: a truncated or garbage datagram must not swallow the next good one."""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = zagi.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
+    try:
+        return mav.parse_buffer(data) or []
+    except Exception:            # pymavlink raises on some malformed input even when robust
+        return []
+
+
 _statustext_id = 0
 
 

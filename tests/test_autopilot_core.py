@@ -1,0 +1,217 @@
+"""The autopilot's flight code without sockets: parameters, mission rules and files, guidance
+laws, the PID family, mode logic, and closed-loop flights on the in-process SITL."""
+
+import math
+
+import pytest
+
+from autopilot.control import Command, Surfaces
+from autopilot.control.pid import PidFamily
+from autopilot.core import FlightCore
+from autopilot.guidance.path import follow_line, follow_orbit
+from autopilot.navigation import NavState
+from autopilot.params import ParamError, ParamStore
+from contract import geodesy
+from contract import mission as mi
+from contract.modes import Mode, custom_mode, decode, from_px4
+from groundstation.missionfile import MissionFileError, read_mission, write_plan, write_wpl
+from groundstation.simulate import Bench
+from groundstation.track import flight_figures, mission_polyline
+
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def wp(seq, n, e, h=100.0, command=mi.NAV_WAYPOINT, **kw):
+    lat, lon, _ = geodesy.ned_to_geodetic(n, e, 0, HOME)
+    return mi.MissionItem(seq, mi.FRAME_GLOBAL_RELATIVE_ALT, command, x=int(round(lat * 1e7)),
+                          y=int(round(lon * 1e7)), z=h, **kw)
+
+
+# -- parameters ---------------------------------------------------------------------------------
+def test_parameter_table_is_complete_and_valid():
+    p = ParamStore()
+    assert len(p.names) >= 40
+    for name, spec in p.specs.items():
+        assert len(name) <= 16 and name == name.upper() and spec.description
+        assert name.split("_")[0] in ("EST", "FDI", "CTRL", "PID", "LQR", "FZ", "NAV", "FS")
+    assert p["PID_H_P"] == 0.1794 and p["PID_H_D"] == 0.132 and p["PID_P_P"] == 0.165
+
+
+def test_parameter_refusals_change_nothing(tmp_path):
+    p = ParamStore()
+    for name, value, needle in (("PID_H_P", 99.0, "out of range"), ("NOPE", 1.0, "unknown"),
+                                ("CTRL_TYPE", 0.5, "integer"), ("CTRL_TYPE", 2, "not supported"),
+                                ("PID_H_P", float("nan"), "finite")):
+        before = dict(p.values)
+        with pytest.raises(ParamError, match=needle):
+            p.set(name, value)
+        assert p.values == before
+    f = tmp_path / "p.params"
+    f.write_text("PID_H_P 0.2\nPID_H_D 77\n")
+    with pytest.raises(ParamError, match=r"p.params:2: PID_H_D: 77 out of range"):
+        p.load_file(f)
+    assert p["PID_H_P"] == 0.1794               # all or nothing
+    p.set("PID_H_P", 0.25)
+    p.save_file(f)
+    q = ParamStore()
+    assert q.load_file(f) == len(q.names) and q["PID_H_P"] == 0.25
+
+
+# -- modes ----------------------------------------------------------------------------------------
+def test_mode_encoding_is_px4_layout():
+    assert custom_mode(Mode.MISSION) == (4 << 16) | (4 << 24)
+    assert decode(custom_mode(Mode.RTL)) == Mode.RTL and from_px4(4, 3) == Mode.HOLD
+    assert from_px4(1, 0) is None
+
+
+# -- missions ------------------------------------------------------------------------------------
+def test_mission_rules():
+    good = [wp(0, 300, 0), wp(1, 300, 300)]
+    assert mi.check_mission(good)[0] == mi.ACCEPTED
+    cases = [
+        ([wp(0, 300, 0, command=21)], mi.UNSUPPORTED),
+        ([mi.MissionItem(0, 1, mi.NAV_WAYPOINT, x=1, y=1, z=100)], mi.UNSUPPORTED_FRAME),
+        ([mi.MissionItem(0, 3, mi.NAV_WAYPOINT, x=950_000_000, y=1, z=100)], mi.INVALID_PARAM5_X),
+        ([mi.MissionItem(0, 3, mi.NAV_WAYPOINT, param1=float("nan"), x=47 * 10**7, y=8 * 10**7, z=100)],
+         mi.INVALID_PARAM1),
+        ([wp(0, 300, 0), mi.MissionItem(1, 2, mi.DO_JUMP, param1=5, param2=1)], mi.INVALID_PARAM1),
+        ([wp(1, 300, 0)], mi.INVALID_SEQUENCE),
+        ([wp(i, 300, i) for i in range(mi.MAX_ITEMS + 1)], mi.NO_SPACE),
+    ]
+    for items, code in cases:
+        assert mi.check_mission(items)[0] == code
+
+
+def test_mission_files_round_trip_and_refuse_with_the_place(tmp_path):
+    items = [wp(0, 300, 0), wp(1, 300, 300), wp(2, 0, 300)]
+    write_plan(items, tmp_path / "m.plan", HOME)
+    write_wpl(items, tmp_path / "m.waypoints", HOME)
+    (tmp_path / "m.csv").write_text("lat,lon,alt,speed\n" + "\n".join(
+        f"{it.lat:.7f},{it.lon:.7f},{it.z},11" for it in items) + "\n")
+    a = read_mission(tmp_path / "m.plan")
+    b = read_mission(tmp_path / "m.waypoints")
+    c = read_mission(tmp_path / "m.csv")
+    assert [(i.command, i.x, i.y, i.z) for i in a] == [(i.command, i.x, i.y, i.z) for i in b]
+    assert c[0].command == mi.DO_CHANGE_SPEED and [i.x for i in c[1:]] == [i.x for i in a]
+    bad = tmp_path / "bad.plan"
+    bad.write_text('{"fileType": "Plan",\n "mission": {"items": [\n  {"type": "SimpleItem" "command": 16}]}}')
+    with pytest.raises(MissionFileError, match=r"bad.plan:3:\d+: Expecting ','"):
+        read_mission(bad)
+    bad.write_text('{"fileType": "Plan", "mission": {"items": [{"type": "ComplexItem"}]}}')
+    with pytest.raises(MissionFileError, match="surveys"):
+        read_mission(bad)
+    w = tmp_path / "bad.waypoints"
+    w.write_text("QGC WPL 110\n0\t0\t3\t16\t0\t0\t0\t0\t47.4\tEIGHT\t100\t1\n")
+    with pytest.raises(MissionFileError, match=r"bad.waypoints:2:10: 'EIGHT' is not a number"):
+        read_mission(w)
+    cs = tmp_path / "bad.csv"
+    cs.write_text("47.4,8.5,100\n47.4,8.5\n")
+    with pytest.raises(MissionFileError, match=r"bad.csv:2:1: expected lat, lon, alt"):
+        read_mission(cs)
+    cs.write_text("95,8.5,100\n")
+    with pytest.raises(MissionFileError, match=r"bad.csv:1:1: latitude 95 out of range"):
+        read_mission(cs)
+
+
+# -- guidance laws -------------------------------------------------------------------------------
+def test_line_following_turns_towards_the_line():
+    chi, e = follow_line(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.05, 0.05)
+    assert chi == pytest.approx(0.0) and e == pytest.approx(0.0)
+    chi_r, e_r = follow_line(0.0, 20.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.05, 0.05)   # 20 m right of a north line
+    assert e_r == pytest.approx(20.0) and chi_r < 0                            # head left, back to it
+    chi_far, _ = follow_line(0.0, 1e6, 0.0, 0.0, 0.0, 1.0, 0.0, 1.05, 0.05)
+    assert chi_far == pytest.approx(-1.05, abs=1e-3)                           # at most chi_inf
+
+
+def test_orbit_following_is_tangent_on_the_circle():
+    chi, err = follow_orbit(0.0, 40.0, 0.0, 0.0, 0.0, 40.0, 1, 2.0)   # east of the centre, clockwise
+    assert err == pytest.approx(0.0) and chi == pytest.approx(math.pi, abs=1e-9)   # heading south
+    chi_out, _ = follow_orbit(0.0, 80.0, math.pi, 0.0, 0.0, 40.0, 1, 2.0)
+    assert chi_out > math.pi                                          # outside: turn in (to the west)
+
+
+# -- the PID family ------------------------------------------------------------------------------
+def test_pid_engage_is_bumpless_and_integrators_stop_at_saturation():
+    p = ParamStore()
+    nav = NavState(h=100.0, airspeed=10.0, theta=p["CTRL_TRIM_THETA"])
+    cmd = Command(h=100.0, airspeed=10.0, chi=0.0)
+    fam = PidFamily(p)
+    fam.engage(nav, Surfaces(0.2, 0.8, 0.0, 0.0))
+    out = fam.step(nav, cmd, 0.01)
+    assert out.elevator == pytest.approx(0.2, abs=0.01) and out.throttle == pytest.approx(0.8, abs=0.01)
+    fam.engage(nav, None)
+    far = Command(h=500.0, airspeed=20.0, chi=0.0)
+    for _ in range(3000):
+        out = fam.step(nav, far, 0.01)
+    assert out.throttle == 1.0 and fam.i_v.value < 0.3 + 1e-9
+    assert abs(out.elevator) <= p["CTRL_ELEV_LIM"] + 1e-12
+
+
+# -- mode logic and mission execution --------------------------------------------------------------
+def test_core_refuses_what_it_cannot_do():
+    core = FlightCore(ParamStore())
+    assert core.arm(True)[0] is False                      # no home yet
+    assert core.set_mode(Mode.MISSION)[0] is False         # no mission
+    assert core.set_mode(Mode.REPOSITION)[0] is False
+    core = FlightCore(ParamStore(), home=HOME)
+    assert core.arm(True)[0] is True
+    assert core.reposition(95.0, 0.0, 100.0)[0] is False
+    assert core.change_speed(30.0)[0] is False and core.params["NAV_CRUISE_SPD"] == 10.0
+
+
+def _fly(items, seconds, **bench_kw):
+    bench = Bench(sensors=bench_kw.pop("sensors", "default"), **bench_kw)
+    bench.core.set_mission(items)
+    bench.step()
+    assert bench.core.arm(True)[0]
+    assert bench.core.set_mode(Mode.MISSION)[0]
+    reached, truth = [], []
+
+    def every(b):
+        reached.extend(b.core.take_reached())
+        if int(round(b.world.t * 100)) % 4 == 0:
+            t = b.world.truth()
+            truth.append({"t": b.world.t, "pn": t.pn, "pe": t.pe, "pd": t.pd, "airspeed": t.va})
+    end = bench.world.t + seconds
+    while bench.world.t < end and not bench.core.executor.complete:
+        bench.step()
+        every(bench)
+    return bench, reached, truth
+
+
+def test_flies_a_square_mission_in_process():
+    items = [wp(0, 350, 0), wp(1, 350, 350), wp(2, 0, 350), wp(3, 0, 0), wp(4, 350, 0)]
+    bench, reached, truth = _fly(items, 400)
+    assert reached == [0, 1, 2, 3, 4] and bench.core.executor.complete
+    f = flight_figures(truth, mission_polyline(items, HOME))
+    assert f["crosstrack_rms"] < 5.0 and f["altitude_rms"] < 3.0 and f["airspeed_err_max"] < 1.0
+
+
+def test_do_change_speed_do_jump_and_loiter_time():
+    items = [wp(0, 200, 0), mi.MissionItem(1, mi.FRAME_MISSION, mi.DO_CHANGE_SPEED, param1=0, param2=12.0),
+             wp(2, 200, 200), mi.MissionItem(3, mi.FRAME_MISSION, mi.DO_JUMP, param1=0, param2=1),
+             wp(4, 0, 0, command=mi.NAV_LOITER_TIME, param1=30.0, param3=40.0)]
+    bench, reached, truth = _fly(items, 600)
+    assert reached == [0, 1, 2, 3, 0, 1, 2, 3, 4]          # the jump repeats 0..2 once, then passes
+    assert bench.core.executor.speed == 12.0
+    assert truth[-1]["airspeed"] == pytest.approx(12.0, abs=0.7)
+
+
+def test_rtl_and_hold_orbit_where_they_should():
+    bench, _, _ = _fly([wp(0, 400, 0)], 20)
+    assert bench.core.set_mode(Mode.RTL)[0]
+    bench.run(150)
+    t = bench.world.truth()
+    assert math.hypot(t.pn, t.pe) < 80 and -t.pd == pytest.approx(60.0, abs=5)   # NAV_RTL_ALT
+    bench.core.set_mode(Mode.HOLD)
+    here = (t.pn, t.pe)
+    bench.run(60)
+    t = bench.world.truth()
+    assert math.hypot(t.pn - here[0], t.pe - here[1]) < 100
+
+
+def test_hand_launch_takeoff_then_mission():
+    items = [mi.MissionItem(0, mi.FRAME_GLOBAL_RELATIVE_ALT, mi.NAV_TAKEOFF, z=30.0), wp(1, 300, 0, h=50.0)]
+    bench, reached, truth = _fly(items, 300, start="ground")
+    assert reached == [0, 1]
+    assert any("hand launch" in e for e in bench.world.events) and bench.world.landed is None

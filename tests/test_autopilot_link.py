@@ -1,0 +1,236 @@
+"""The real autopilot process on loopback, with pymavlink as the ground station: heartbeat and
+capabilities, parameters, the mission protocol and its refusals, commands, a mission flown in
+lockstep, link loss, bad input, logs."""
+
+import math
+import socket
+import time
+
+import pytest
+
+from autopilot.logs import read_tlog
+from autopilot.params import ParamStore
+from contract import geodesy
+from contract import mission as mi
+from contract.dialect import new_mavlink, zagi
+from contract.modes import Mode, custom_mode
+from contract.ports import HIL_PORT, port
+from groundstation.client import LinkError
+from stack import Stack
+
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def wp(seq, n, e, h=100.0, command=mi.NAV_WAYPOINT, **kw):
+    lat, lon, _ = geodesy.ned_to_geodetic(n, e, 0, HOME)
+    return mi.MissionItem(seq, mi.FRAME_GLOBAL_RELATIVE_ALT_INT, command, x=int(round(lat * 1e7)),
+                          y=int(round(lon * 1e7)), z=h, **kw)
+
+
+@pytest.fixture
+def stack(instance, tmp_path):
+    s = Stack(instance, tmp_path)
+    yield s
+    s.close()
+
+
+@pytest.fixture
+def lone(instance, tmp_path):
+    """The autopilot without a SITL (GCS services only)."""
+    s = Stack(instance, tmp_path, sitl=False)
+    yield s
+    s.close()
+
+
+def test_heartbeat_and_autopilot_version(lone):
+    c = lone.client
+    hb = c.last["HEARTBEAT"]
+    assert hb.type == zagi.MAV_TYPE_FIXED_WING and hb.autopilot == zagi.MAV_AUTOPILOT_GENERIC
+    assert hb.get_srcComponent() == 1 and hb.base_mode & 1 and hb.custom_mode == custom_mode(Mode.HOLD)
+    assert c.command(zagi.MAV_CMD_REQUEST_MESSAGE, zagi.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == zagi.MAV_RESULT_ACCEPTED
+    av = c.last.get("AUTOPILOT_VERSION") or c.wait(lambda m: m.get_type() == "AUTOPILOT_VERSION", 2, "AUTOPILOT_VERSION")
+    for cap in (zagi.MAV_PROTOCOL_CAPABILITY_MISSION_INT, zagi.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+                zagi.MAV_PROTOCOL_CAPABILITY_COMMAND_INT, zagi.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST):
+        assert av.capabilities & cap
+
+
+def test_px4_presentation(instance, tmp_path):
+    s = Stack(instance, tmp_path, sitl=False, ap_args=("--autopilot-type", "px4"))
+    try:
+        assert s.client.last["HEARTBEAT"].autopilot == zagi.MAV_AUTOPILOT_PX4
+    finally:
+        s.close()
+
+
+def test_parameters_list_set_and_refusals(lone, tmp_path):
+    c = lone.client
+    params = c.param_list()
+    table = ParamStore()
+    assert set(params) == set(table.names)
+    assert c.param_set("PID_H_P", 0.2) == pytest.approx(0.2)
+    assert c.param_get("PID_H_P") == pytest.approx(0.2)
+    with pytest.raises(LinkError, match="out of range"):
+        c.param_set("PID_H_P", 50.0)
+    assert c.param_get("PID_H_P") == pytest.approx(0.2)          # unchanged
+    with pytest.raises(LinkError, match="unknown parameter"):
+        c.param_set("NO_SUCH_PARAM", 1.0)
+    with pytest.raises(LinkError, match="unknown parameter"):
+        c.param_get("NO_SUCH_PARAM")
+
+
+def test_mission_upload_download_clear_and_set_current(lone):
+    c = lone.client
+    items = [wp(0, 300, 0), mi.MissionItem(1, mi.FRAME_MISSION, mi.DO_CHANGE_SPEED, param1=0, param2=11),
+             wp(2, 300, 300), wp(3, 0, 300, command=mi.NAV_LOITER_TIME, param1=10, param3=50)]
+    c.upload_mission(items)
+    back = c.download_mission()
+    key = lambda it: (it.seq, it.frame, it.command, it.param1, it.param2, it.param3, it.x, it.y, it.z)
+    assert [key(i) for i in back] == [key(i) for i in items]
+    c.send(c.mav.mission_set_current_encode(1, 1, 2))
+    cur = c.wait(lambda m: m.get_type() == "MISSION_CURRENT" and m.seq == 2, 3, "MISSION_CURRENT 2")
+    assert cur.total == 4
+    c.clear_mission()
+    assert c.download_mission() == []
+
+
+@pytest.mark.parametrize("bad,code", [
+    (mi.MissionItem(1, mi.FRAME_GLOBAL_RELATIVE_ALT, 21, x=473977420, y=85455940, z=0), mi.UNSUPPORTED),
+    (mi.MissionItem(1, 1, mi.NAV_WAYPOINT, x=473977420, y=85455940, z=100), mi.UNSUPPORTED_FRAME),
+    (mi.MissionItem(1, mi.FRAME_GLOBAL_RELATIVE_ALT, mi.NAV_WAYPOINT, x=999_000_000, y=85455940, z=100), mi.INVALID_PARAM5_X),
+    (mi.MissionItem(1, mi.FRAME_GLOBAL_RELATIVE_ALT, mi.NAV_WAYPOINT, param1=float("nan"), x=473977420, y=85455940, z=100), mi.INVALID_PARAM1),
+])
+def test_a_bad_item_refuses_the_upload_and_keeps_the_old_mission(lone, bad, code):
+    c = lone.client
+    old = [wp(0, 300, 0), wp(1, 300, 300)]
+    c.upload_mission(old)
+    with pytest.raises(LinkError, match=zagi.enums["MAV_MISSION_RESULT"][code].name):
+        c.upload_mission([wp(0, 100, 0), bad])
+    assert [i.x for i in c.download_mission()] == [i.x for i in old]
+    assert any("mission upload refused" in t for t in c.statustexts)
+
+
+def test_out_of_order_and_duplicate_items_are_re_requested(lone):
+    c = lone.client
+    items = [wp(0, 300, 0), wp(1, 300, 300), wp(2, 0, 300)]
+    c.send(c.mav.mission_count_encode(1, 1, 3, 0))
+    req = c.wait(lambda m: m.get_type() == "MISSION_REQUEST_INT", 2, "request 0")
+    assert req.seq == 0
+    send = lambda it: c.send(c.mav.mission_item_int_encode(1, 1, it.seq, it.frame, it.command, 0, 1, 0, 0, 0, 0,
+                                                           it.x, it.y, it.z, 0))
+    send(items[2])                                           # out of order
+    assert c.wait(lambda m: m.get_type() == "MISSION_REQUEST_INT", 2, "re-request").seq == 0
+    send(items[0])
+    assert c.wait(lambda m: m.get_type() == "MISSION_REQUEST_INT", 2, "request 1").seq == 1
+    send(items[0])                                           # duplicate
+    assert c.wait(lambda m: m.get_type() == "MISSION_REQUEST_INT", 2, "re-request 1").seq == 1
+    send(items[1])
+    c.wait(lambda m: m.get_type() == "MISSION_REQUEST_INT" and m.seq == 2, 2, "request 2")
+    send(items[2])
+    ack = c.wait(lambda m: m.get_type() == "MISSION_ACK", 2, "ack")
+    assert ack.type == mi.ACCEPTED and len(c.download_mission()) == 3
+
+
+def test_upload_limits_and_the_timeout(lone):
+    c = lone.client
+    c.send(c.mav.mission_count_encode(1, 1, mi.MAX_ITEMS + 1, 0))
+    assert c.wait(lambda m: m.get_type() == "MISSION_ACK", 2, "ack").type == mi.NO_SPACE
+    c.send(c.mav.mission_count_encode(1, 1, 2, 0))
+    # never answer: the request is repeated (1.5 s), then the upload is cancelled
+    reqs = []
+    t_end = time.monotonic() + 12
+    ack = None
+    while time.monotonic() < t_end and ack is None:
+        for m in c.recv(0.1):
+            if m.get_type() == "MISSION_REQUEST_INT":
+                reqs.append(time.monotonic())
+            elif m.get_type() == "MISSION_ACK":
+                ack = m
+    assert ack is not None and ack.type == mi.OPERATION_CANCELLED and len(reqs) == 6
+    assert all(b - a > 1.3 for a, b in zip(reqs, reqs[1:]))
+
+
+def test_commands_are_acknowledged_or_refused(lone):
+    c = lone.client
+    assert c.command(31000) == zagi.MAV_RESULT_UNSUPPORTED
+    assert c.command(zagi.MAV_CMD_MISSION_START) == zagi.MAV_RESULT_DENIED       # no mission
+    assert c.command(zagi.MAV_CMD_DO_SET_MODE, 1, 1, 0) == zagi.MAV_RESULT_DENIED  # manual: not ours
+    assert c.command(zagi.MAV_CMD_COMPONENT_ARM_DISARM, 2) == zagi.MAV_RESULT_DENIED   # param1 not 0/1
+    assert c.command(zagi.MAV_CMD_SET_MESSAGE_INTERVAL, zagi.MAVLINK_MSG_ID_ATTITUDE, 5) == zagi.MAV_RESULT_DENIED
+    # addressed to another system: no answer at all
+    c.send(c.mav.command_long_encode(42, 1, zagi.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    got = [m for m in c.recv(0.5) if m.get_type() == "COMMAND_ACK"]
+    assert got == []
+
+
+def test_flies_a_five_waypoint_mission_in_lockstep(stack):
+    c = stack.client
+    items = [wp(0, 300, 0), wp(1, 300, 300), wp(2, 0, 300), wp(3, 0, 0), wp(4, 300, 0)]
+    c.upload_mission(items)
+    stack.wait_position()
+    c.arm(True)
+    c.set_mode(4)                                            # AUTO.MISSION via DO_SET_MODE (PX4 encoding)
+    hb = c.wait(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == custom_mode(Mode.MISSION), 5, "mission mode")
+    assert hb.base_mode & 128
+    c.wait(lambda m: m.get_type() == "MISSION_CURRENT" and m.mission_state == 5, 120, "mission complete")
+    assert c.reached == [0, 1, 2, 3, 4]
+    sys_status = c.wait(lambda m: m.get_type() == "SYS_STATUS", 5, "SYS_STATUS")
+    assert sys_status.onboard_control_sensors_health & zagi.MAV_SYS_STATUS_SENSOR_GPS
+    for name in ("ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "WIND_COV", "ESTIMATOR_STATUS",
+                 "NAV_CONTROLLER_OUTPUT", "HOME_POSITION", "EXTENDED_SYS_STATE", "ALTITUDE", "GPS_RAW_INT"):
+        assert name in c.last, name
+    assert c.last["VFR_HUD"].airspeed == pytest.approx(10.0, abs=1.0)
+
+
+def test_sitl_loss_marks_sensors_unhealthy_and_the_gcs_side_keeps_serving(stack):
+    c = stack.client
+    stack.wait_position()
+    c.wait(lambda m: m.get_type() == "SYS_STATUS" and m.onboard_control_sensors_health & 1, 10, "healthy gyro")
+    stack.stop_sitl()
+    c.wait(lambda m: m.get_type() == "STATUSTEXT" and "SITL link lost" in m.text, 10, "link-lost text")
+    s = c.wait(lambda m: m.get_type() == "SYS_STATUS", 5, "SYS_STATUS")
+    assert s.onboard_control_sensors_present & 1 and not s.onboard_control_sensors_health & 1
+    assert c.param_get("PID_H_P") == pytest.approx(0.1794)       # still serving
+
+
+def test_gcs_heartbeat_loss_in_flight_triggers_the_failsafe(stack):
+    c = stack.client
+    c.param_set("FS_GCS_TIMEOUT", 1.0)
+    c.param_set("FS_GCS_ENABLE", 2)
+    c.upload_mission([wp(0, 2000, 0)])
+    stack.wait_position()
+    c.arm(True)
+    c.command_ok(zagi.MAV_CMD_MISSION_START, 0, 0)
+    c.recv(0.5)
+    c.send_heartbeats = False
+    c.wait(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == custom_mode(Mode.RTL), 10, "RTL failsafe")
+    assert any("failsafe rtl" in t for t in c.statustexts)
+
+
+def test_malformed_and_nan_input_is_survived(stack, instance):
+    c = stack.client
+    stack.wait_position()
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.sendto(b"\xfd\x09garbage" * 5, c.vehicle)                      # GCS port
+        mav = new_mavlink(1, 200)
+        nan = mav.hil_sensor_encode(10**12, *([float("nan")] * 13), 0x1FFF, 0).pack(mav)
+        s.sendto(nan, ("127.0.0.1", port(HIL_PORT, instance)))             # HIL port, NaN sensors
+    finally:
+        s.close()
+    c.wait(lambda m: m.get_type() == "STATUSTEXT" and "non-finite" in m.text, 5, "NaN report")
+    assert c.param_get("PID_H_P") == pytest.approx(0.1794), stack.log()
+    att = c.wait(lambda m: m.get_type() == "ATTITUDE", 5, "attitude")
+    assert all(math.isfinite(v) for v in (att.roll, att.pitch, att.yaw))
+
+
+def test_tlog_and_flight_record_are_written(instance, tmp_path):
+    s = Stack(instance, tmp_path)
+    try:
+        s.wait_position()
+        s.client.param_list()
+    finally:
+        s.close()
+    msgs = [m.get_type() for _, m in read_tlog(tmp_path / "gcs.tlog")]
+    assert "HEARTBEAT" in msgs and "PARAM_VALUE" in msgs and "PARAM_REQUEST_LIST" in msgs
+    lines = (tmp_path / "flight.csv").read_text().splitlines()
+    assert lines[0].startswith("t,mode,armed") and len(lines) > 10
