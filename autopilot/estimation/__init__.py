@@ -1,0 +1,54 @@
+"""State estimation of Chs. 4-7: the book's filters as a library (pure numpy, no I/O).
+
+``make_filter(kind, F, B, H, Q, R, x0, P0, **options)`` builds one; ``step(z, u)`` returns a
+:class:`StepResult` with ``x``, ``P``, ``innovation``, ``beta``, ``threshold``, ``fault``
+(``"none"``, ``"sensor"``, ``"actuator"``), ``scale`` (S*) and ``fading`` (Lambda*).
+
+=============  ===============================================  ===================
+kind           filter                                           book
+=============  ===============================================  ===================
+okf            optimal Kalman filter                            Table 4.1
+rkf_single     robust KF, single measurement-noise scale factor Eqs. 5.1-5.8
+rkf_multiple   robust KF, multiple MNSF                         Eqs. 5.9-5.13
+q_adaptive     Q-adaptation with multiple fading factors       Eqs. 6.1-6.6
+rakf           robust adaptive KF: detection, isolation, R/Q   Fig. 6.1, Eqs. 6.7-6.11
+iae, rae       innovation / residual based adaptive baselines  Sec. 4.6.2-4.6.3
+=============  ===============================================  ===================
+
+Options: ``alpha`` (significance of the chi-square test, default 0.01), ``window`` (mu, default
+10), ``q_r`` and ``V`` (RAKF isolation filter, Eq. 6.11), ``G`` (process-noise input matrix),
+and ``f``/``h`` for the EKF form (F, B, H may also be callables returning Jacobians).
+"""
+
+from .adaptive import FadingKalmanFilter, InnovationAdaptiveFilter, ResidualAdaptiveFilter, fading_factors
+from .kalman import KalmanFilter, StepResult, chi2_threshold, guard_covariance
+from .rakf import RobustAdaptiveKalmanFilter
+from .robust import RobustKalmanFilter, multiple_scale_factors, single_scale_factor
+from .stability import filter_poles, is_stable
+
+KINDS = ("okf", "rkf_single", "rkf_multiple", "q_adaptive", "rakf", "iae", "rae")
+
+
+def make_filter(kind: str, F, B, H, Q, R, x0, P0, **options):
+    """Build a filter of ``kind`` (see the module docstring)."""
+    if kind == "okf":
+        return KalmanFilter(F, B, H, Q, R, x0, P0, **options)
+    if kind == "rkf_single":
+        return RobustKalmanFilter(F, B, H, Q, R, x0, P0, multiple=False, **options)
+    if kind == "rkf_multiple":
+        return RobustKalmanFilter(F, B, H, Q, R, x0, P0, multiple=True, **options)
+    if kind == "q_adaptive":
+        return FadingKalmanFilter(F, B, H, Q, R, x0, P0, **options)
+    if kind == "rakf":
+        return RobustAdaptiveKalmanFilter(F, B, H, Q, R, x0, P0, **options)
+    if kind == "iae":
+        return InnovationAdaptiveFilter(F, B, H, Q, R, x0, P0, **options)
+    if kind == "rae":
+        return ResidualAdaptiveFilter(F, B, H, Q, R, x0, P0, **options)
+    raise ValueError(f"unknown filter kind {kind!r}; choose from {', '.join(KINDS)}")
+
+
+__all__ = ["KINDS", "make_filter", "StepResult", "KalmanFilter", "RobustKalmanFilter",
+           "FadingKalmanFilter", "RobustAdaptiveKalmanFilter", "InnovationAdaptiveFilter",
+           "ResidualAdaptiveFilter", "chi2_threshold", "guard_covariance", "single_scale_factor",
+           "multiple_scale_factors", "fading_factors", "filter_poles", "is_stable"]

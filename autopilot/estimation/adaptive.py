@@ -1,0 +1,103 @@
+"""Q-adaptation with multiple fading factors (Eqs. 6.1-6.6), and the innovation- and
+residual-based adaptive estimators of Sec. 4.6.2-4.6.3 as baselines.
+
+Fading matrix (Eq. 6.2; Eq. 6.3 when H = I)::
+
+    Lambda = H^-1 ((1/mu) sum e e^T - H F P F^T H^T - R) (G Q G^T H^T)^-1
+    Lambda* = diag(max(1, Lambda_ii)),   P_{k/k-1} = F P F^T + Lambda* G Q G^T   (6.4-6.6)
+
+H^-1 is the pseudo-inverse when H is not square.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kalman import KalmanFilter, StepResult
+
+
+def fading_factors(c_window, H, fpf, R, gqg) -> np.ndarray:
+    """Lambda* of Eqs. 6.2-6.5."""
+    h_inv = np.linalg.pinv(H)
+    lam = h_inv @ (c_window - H @ fpf @ H.T - R) @ np.linalg.pinv(gqg @ H.T)
+    return np.diag(np.maximum(1.0, np.diag(lam)))
+
+
+class FadingKalmanFilter(KalmanFilter):
+    """The Kalman filter with Q-adaptation by multiple fading factors when beta_k > chi^2."""
+
+    kind = "q_adaptive"
+
+    def step(self, z, u=None) -> StepResult:
+        x_pred, F, fpf = self.predict(u)
+        gqg = self.process_noise()
+        p_pred = fpf + gqg
+        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
+        self._innovations.append(e)
+        fading = np.eye(self.n)
+        fault = "none"
+        if beta > self.threshold:
+            fault = "actuator"
+            fading = fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
+            p_pred = fpf + fading @ gqg                            # Eq. 6.6
+        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R)
+        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, fault,
+                               np.eye(self.m), fading, K)
+        return self.last
+
+
+class InnovationAdaptiveFilter(KalmanFilter):
+    """Innovation-based adaptive estimation (IAE, Eqs. 4.41-4.43): R and Q re-estimated every
+    step from the covariance of the last N innovations."""
+
+    kind = "iae"
+
+    def step(self, z, u=None) -> StepResult:
+        x_pred, F, fpf = self.predict(u)
+        p_pred = fpf + self.process_noise()
+        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
+        self._innovations.append(e)
+        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R)
+        if len(self._innovations) == self.window:
+            c = self.window_covariance()                           # Eq. 4.41
+            r_hat = c - hph                                        # Eq. 4.42
+            self.R = np.diag(np.maximum(np.diag(r_hat), 1e-9))
+            q_hat = K @ c @ K.T                                    # Eq. 4.43
+            self.Q = np.diag(np.maximum(np.diag(q_hat), 1e-12))
+        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, "none",
+                               np.eye(self.m), np.eye(self.n), K)
+        return self.last
+
+
+class ResidualAdaptiveFilter(KalmanFilter):
+    """Residual-based adaptive estimation (RAE, Eqs. 4.44-4.48): R from the covariance of the
+    last N residuals v = z - H x_{k/k} plus H P_{k/k} H^T (Eq. 4.46); Q from the state
+    corrections dx = x_{k/k} - x_{k/k-1}: (1/N) sum dx dx^T + P_{k/k} - F P_{k-1/k-1} F^T (4.47)."""
+
+    kind = "rae"
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        from collections import deque
+        self._residuals = deque(maxlen=self.window)
+        self._corrections = deque(maxlen=self.window)
+
+    def step(self, z, u=None) -> StepResult:
+        x_pred, F, fpf = self.predict(u)
+        p_pred = fpf + self.process_noise()
+        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
+        self._innovations.append(e)
+        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R)
+        v = np.asarray(z, dtype=float) - self.model.measure(self.x)       # Eq. 4.44
+        self._residuals.append(v)
+        self._corrections.append(self.x - x_pred)                         # Eq. 4.48
+        if len(self._residuals) == self.window:
+            vs = np.array(self._residuals)
+            c = vs.T @ vs / len(vs)                                        # Eq. 4.45
+            self.R = np.diag(np.maximum(np.diag(c + H @ self.P @ H.T), 1e-9))   # Eq. 4.46
+            dx = np.array(self._corrections)
+            q_hat = dx.T @ dx / len(dx) + self.P - fpf                     # Eq. 4.47
+            self.Q = np.diag(np.maximum(np.diag(q_hat), 1e-12))
+        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, "none",
+                               np.eye(self.m), np.eye(self.n), K)
+        return self.last

@@ -1,0 +1,166 @@
+"""The optimal Kalman filter of Table 4.1 (Eqs. 4.3-4.11) and the pieces the robust and adaptive
+filters of Chs. 5-6 share.
+
+Linear model ``x_k = F x_{k-1} + B u_{k-1} + w``, ``z_k = H x_k + v`` (Eqs. 4.32-4.35). The
+model may also be given as callables (the EKF form): ``F(x, u)`` and ``H(x)`` return the Jacobians
+at the current estimate, and then ``f(x, u)`` / ``h(x)`` give the nonlinear prediction and
+measurement (when omitted, ``F x + B u`` and ``H x`` are used).
+
+The covariance update is the Joseph form ``(I - K H) P (I - K H)^T + K R K^T`` (Eq. 4.11 in a form
+that stays symmetric and positive definite); after every update P is symmetrised and, if an
+eigenvalue went below ``1e-12`` by round-off, clipped there.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import chi2
+
+FAULTS = ("none", "sensor", "actuator")
+
+
+def chi2_threshold(alpha: float, m: int) -> float:
+    """chi^2_{alpha, M}: P{chi^2 > threshold} = alpha with M degrees of freedom (Eq. 5.7/6.8)."""
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"significance alpha must be in (0, 1), got {alpha}")
+    return float(chi2.ppf(1.0 - alpha, m))
+
+
+@dataclass
+class StepResult:
+    """What every filter step returns."""
+    x: np.ndarray              # estimate x_{k/k}
+    P: np.ndarray              # covariance P_{k/k}
+    innovation: np.ndarray     # e_k = z_k - H x_{k/k-1} (Eq. 4.7)
+    beta: float                # e^T (H P H^T + R)^-1 e (Eq. 5.6 / 6.7), nominal R and Q
+    threshold: float           # chi^2_{alpha, M}
+    fault: str                 # "none", "sensor" or "actuator"
+    scale: np.ndarray          # S* (Eq. 5.11), identity when no R-adaptation
+    fading: np.ndarray         # Lambda* (Eq. 6.4), identity when no Q-adaptation
+    K: np.ndarray              # the gain used
+    beta_robust: float = float("nan")   # beta of the actuator-insensitive filter (RAKF only)
+
+    @property
+    def detected(self) -> bool:
+        return self.beta > self.threshold
+
+
+def guard_covariance(p: np.ndarray, floor: float = 1e-12) -> np.ndarray:
+    """Symmetrise and keep positive definite (eigenvalues clipped at ``floor``)."""
+    p = 0.5 * (p + p.T)
+    w = np.linalg.eigvalsh(p)
+    if w[0] < floor:
+        w_full, v = np.linalg.eigh(p)
+        p = (v * np.maximum(w_full, floor)) @ v.T
+        p = 0.5 * (p + p.T)
+    return p
+
+
+class LinearModel:
+    """F, B, H as matrices or callables (see the module docstring)."""
+
+    def __init__(self, F, B, H, f=None, h=None):
+        self._F, self._B, self._H, self._f, self._h = F, B, H, f, h
+
+    def F(self, x, u):
+        return self._F(x, u) if callable(self._F) else self._F
+
+    def B(self, x, u):
+        if self._B is None:
+            return None
+        return self._B(x, u) if callable(self._B) else self._B
+
+    def H(self, x):
+        return self._H(x) if callable(self._H) else self._H
+
+    def predict(self, x, u):
+        if self._f is not None:
+            return np.asarray(self._f(x, u), dtype=float)
+        out = self.F(x, u) @ x
+        b = self.B(x, u)
+        if b is not None and u is not None:
+            out = out + b @ u
+        return out
+
+    def measure(self, x):
+        if self._h is not None:
+            return np.asarray(self._h(x), dtype=float)
+        return self.H(x) @ x
+
+
+class KalmanFilter:
+    """The optimal Kalman filter (OKF), Table 4.1. ``step(z, u)`` is one predict + update."""
+
+    kind = "okf"
+
+    def __init__(self, F, B, H, Q, R, x0, P0, alpha: float = 0.01, window: int = 10, f=None, h=None, G=None):
+        self.model = LinearModel(F, B, H, f, h)
+        self.Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        self.R = np.atleast_2d(np.asarray(R, dtype=float))
+        self.G = None if G is None else np.atleast_2d(np.asarray(G, dtype=float))
+        self.x = np.asarray(x0, dtype=float).copy()
+        self.P = guard_covariance(np.atleast_2d(np.asarray(P0, dtype=float)).copy())
+        self.n = self.x.size
+        self.m = self.R.shape[0]
+        self.alpha = alpha
+        if window < 1:
+            raise ValueError(f"window must be >= 1, got {window}")
+        self.window = int(window)
+        self._innovations: deque = deque(maxlen=self.window)
+        if not callable(H):
+            self.m = np.atleast_2d(np.asarray(H, dtype=float)).shape[0]
+            if np.atleast_2d(np.asarray(H)).shape[1] != self.n:
+                raise ValueError(f"H must have {self.n} columns (the states), got {np.atleast_2d(np.asarray(H)).shape[1]}")
+        for name, mat, shape in (("Q", self.Q, (self.n, self.n)), ("R", self.R, (self.m, self.m)),
+                                 ("P0", self.P, (self.n, self.n))):
+            if mat.shape != shape:
+                raise ValueError(f"{name} must be {shape[0]}x{shape[1]}, got {mat.shape[0]}x{mat.shape[1]}")
+        self.threshold = chi2_threshold(alpha, self.m)
+        self.last: StepResult | None = None
+
+    # -- pieces ----------------------------------------------------------------------------------
+    def process_noise(self) -> np.ndarray:
+        """G Q G^T (G = I unless given)."""
+        return self.Q if self.G is None else self.G @ self.Q @ self.G.T
+
+    def predict(self, u):
+        """x_{k/k-1} (Eq. 4.3) and F P F^T (the first term of Eq. 4.4), with F."""
+        F = self.model.F(self.x, u)
+        x_pred = self.model.predict(self.x, u)
+        return x_pred, F, F @ self.P @ F.T
+
+    def innovation_stats(self, z, x_pred, p_pred):
+        H = self.model.H(x_pred)
+        e = np.asarray(z, dtype=float) - self.model.measure(x_pred)
+        hph = H @ p_pred @ H.T
+        s_nom = hph + self.R
+        beta = float(e @ np.linalg.solve(s_nom, e))                # Eq. 5.6 / 6.7
+        return H, e, hph, beta
+
+    def update(self, x_pred, p_pred, H, e, r_eff):
+        """Gain (Eq. 4.9 / 5.2 / 5.13 with the effective R) and Joseph update."""
+        s = H @ p_pred @ H.T + r_eff
+        K = np.linalg.solve(s.T, (p_pred @ H.T).T).T
+        x = x_pred + K @ e
+        ikh = np.eye(self.n) - K @ H
+        P = guard_covariance(ikh @ p_pred @ ikh.T + K @ r_eff @ K.T)
+        return x, P, K
+
+    def window_covariance(self):
+        """(1/mu) sum of e_j e_j^T over the moving window (Eqs. 5.9, 6.1)."""
+        es = np.array(self._innovations)
+        return es.T @ es / len(es)
+
+    # -- the step --------------------------------------------------------------------------------
+    def step(self, z, u=None) -> StepResult:
+        x_pred, F, fpf = self.predict(u)
+        p_pred = fpf + self.process_noise()                        # Eq. 4.4
+        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
+        self._innovations.append(e)
+        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R)
+        eye_m, eye_n = np.eye(self.m), np.eye(self.n)
+        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, "none", eye_m, eye_n, K)
+        return self.last

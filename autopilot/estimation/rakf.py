@@ -1,0 +1,104 @@
+"""The robust adaptive Kalman filter (RAKF) of Ch. 6, Fig. 6.1: detection, isolation, adaptation.
+
+1. **Detection** (Eqs. 6.7-6.9): the statistic ``beta_k`` of the nominal filter against
+   ``chi^2_{alpha, M}``. Below it, the step is the optimal Kalman filter's.
+2. **Isolation** (Eqs. 6.10-6.11): a second filter, robust to actuator faults, runs alongside
+   with ``Q(q_r) = Q + q_r^2 B V B^T``: as q_r grows it approaches the Doyle-Stein condition
+   ``K (I + H phi K)^-1 = B (H phi B)^-1`` and stops seeing the control inputs' errors. If its own
+   ``beta`` also exceeds the threshold the fault is in a **sensor**; if not, in an **actuator**.
+3. **Adaptation**: a sensor fault scales R with the multiple MNSF (Eqs. 5.9-5.13); an actuator
+   fault fades Q with the multiple fading factors (Eqs. 6.1-6.6). When beta falls back below the
+   threshold the filter is optimal again.
+
+Three decisions the book leaves open. Isolation is decided at the onset of a fault episode, by
+the majority of the robust filter's verdicts on its first ``decide`` detections (default 3), and
+then held: later in a sensor-bias episode the robust filter has absorbed the bias through the
+states its enlarged Q frees (theta through q), and its verdict would turn. An episode ends when
+beta has stayed below the threshold for ``release`` steps (default 2). The isolation filter is
+made robust to the elevator column by default (V = diag(1, 1e-4, 1e-4, 1e-4)): the actuator
+whose failure Ch. 6 studies; with V = I it would also be blind to sensor faults on every state an
+input drives directly (u through the throttle, p and r through the aileron and rudder).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .adaptive import fading_factors
+from .kalman import KalmanFilter, StepResult, guard_covariance
+from .robust import multiple_scale_factors
+
+
+class RobustAdaptiveKalmanFilter(KalmanFilter):
+    kind = "rakf"
+
+    def __init__(self, F, B, H, Q, R, x0, P0, alpha: float = 0.01, window: int = 10, q_r: float = 10.0,
+                 V=None, f=None, h=None, G=None, release: int = 2, decide: int = 3):
+        super().__init__(F, B, H, Q, R, x0, P0, alpha=alpha, window=window, f=f, h=h, G=G)
+        if B is None:
+            raise ValueError("the RAKF needs the control matrix B (its isolation filter is built on it)")
+        self.q_r = float(q_r)
+        self.V = None if V is None else np.atleast_2d(np.asarray(V, dtype=float))
+        self.x_r = self.x.copy()                      # the actuator-insensitive filter (Eq. 6.11)
+        self.P_r = self.P.copy()
+        self.release = int(release)
+        self.decide = int(decide)
+        self._votes = [0, 0]                          # sensor, actuator verdicts in this episode
+        self._quiet = 0                               # steps below the threshold in an episode
+
+    def robust_process_noise(self, u) -> np.ndarray:
+        """Q(q_r) = Q + q_r^2 B V B^T (Eq. 6.11)."""
+        b = self.model.B(self.x_r, u)
+        if self.V is None:
+            v = np.eye(b.shape[1]) * 1e-4
+            v[0, 0] = 1.0
+        else:
+            v = self.V
+        return self.process_noise() + self.q_r ** 2 * b @ v @ b.T
+
+    def _isolation_step(self, z, u) -> float:
+        """Advance the robust filter; returns its beta."""
+        F = self.model.F(self.x_r, u)
+        x_pred = self.model.predict(self.x_r, u)
+        p_pred = F @ self.P_r @ F.T + self.robust_process_noise(u)
+        H = self.model.H(x_pred)
+        e = np.asarray(z, dtype=float) - self.model.measure(x_pred)
+        s = H @ p_pred @ H.T + self.R
+        beta = float(e @ np.linalg.solve(s, e))
+        K = np.linalg.solve(s.T, (p_pred @ H.T).T).T
+        ikh = np.eye(self.n) - K @ H
+        self.x_r = x_pred + K @ e
+        self.P_r = guard_covariance(ikh @ p_pred @ ikh.T + K @ self.R @ K.T)
+        return beta
+
+    def step(self, z, u=None) -> StepResult:
+        beta_r = self._isolation_step(z, u)
+        x_pred, F, fpf = self.predict(u)
+        gqg = self.process_noise()
+        p_pred = fpf + gqg
+        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
+        self._innovations.append(e)
+        scale, fading, fault = np.eye(self.m), np.eye(self.n), "none"
+        r_eff = self.R
+        in_episode = sum(self._votes) > 0
+        if beta > self.threshold:                                  # detection (6.7-6.9)
+            self._quiet = 0
+            if sum(self._votes) < self.decide:                     # isolation (6.10-6.11)
+                self._votes[0 if beta_r > self.threshold else 1] += 1
+        elif in_episode:
+            self._quiet += 1
+            if self._quiet >= self.release:
+                self._votes = [0, 0]
+        if sum(self._votes) > 0:
+            if self._votes[0] >= self._votes[1]:
+                fault = "sensor"
+                scale = multiple_scale_factors(self.window_covariance(), hph, self.R)
+                r_eff = scale @ self.R
+            else:
+                fault = "actuator"
+                fading = fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
+                p_pred = fpf + fading @ gqg
+        self.x, self.P, K = self.update(x_pred, p_pred, H, e, r_eff)
+        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, fault, scale,
+                               fading, K, beta_r)
+        return self.last

@@ -1,0 +1,56 @@
+"""Robust Kalman filters with measurement-noise scale factors (Ch. 5): R-adaptation.
+
+- single factor (SMNSF, Eqs. 5.1-5.5): ``S = max(1, (e^T e - tr(H P H^T)) / tr(R))``, one scalar
+  multiplying all of R;
+- multiple factors (MMNSF, Eqs. 5.9-5.13): ``S = ((1/mu) sum e e^T - H P H^T) R^-1`` over a moving
+  window of mu innovations, ``S* = diag(max(1, S_ii))``, each measurement's R scaled by its own
+  factor.
+
+Both run the optimal filter while the statistic ``beta_k`` (Eq. 5.6) stays within
+``chi^2_{alpha, M}`` (Eqs. 5.7-5.8) and adapt only when it exceeds it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kalman import KalmanFilter, StepResult
+
+
+def single_scale_factor(e, hph, R) -> float:
+    """Eq. 5.5, floored at 1."""
+    return max(1.0, float((e @ e - np.trace(hph)) / np.trace(R)))
+
+
+def multiple_scale_factors(c_window, hph, R) -> np.ndarray:
+    """Eqs. 5.10-5.12: S* = diag(max(1, S_ii)) with S = (C - H P H^T) R^-1."""
+    s = (c_window - hph) @ np.linalg.inv(R)
+    return np.diag(np.maximum(1.0, np.diag(s)))
+
+
+class RobustKalmanFilter(KalmanFilter):
+    """RKF with a single (``multiple=False``) or multiple (``multiple=True``) MNSF."""
+
+    def __init__(self, *args, multiple: bool = True, **kw):
+        super().__init__(*args, **kw)
+        self.multiple = multiple
+        self.kind = "rkf_multiple" if multiple else "rkf_single"
+
+    def step(self, z, u=None) -> StepResult:
+        x_pred, F, fpf = self.predict(u)
+        p_pred = fpf + self.process_noise()
+        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
+        self._innovations.append(e)
+        scale = np.eye(self.m)
+        fault = "none"
+        if beta > self.threshold:
+            fault = "sensor"
+            if self.multiple:
+                scale = multiple_scale_factors(self.window_covariance(), hph, self.R)
+            else:
+                scale = single_scale_factor(e, hph, self.R) * np.eye(self.m)
+        r_eff = scale @ self.R                                     # S R (Eq. 5.1 / 5.13)
+        self.x, self.P, K = self.update(x_pred, p_pred, H, e, r_eff)
+        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, fault, scale,
+                               np.eye(self.n), K)
+        return self.last

@@ -1,0 +1,147 @@
+"""The estimation library (Chs. 4-6) on the pure math and on the book's own cases."""
+
+import numpy as np
+import pytest
+
+from autopilot.estimation import (KINDS, chi2_threshold, filter_poles, is_stable, make_filter,
+                                  multiple_scale_factors, single_scale_factor)
+from autopilot.estimation import book_model as bm
+from autopilot.estimation import bookcases as bc
+
+SEEDS = range(5)
+
+
+def test_chi2_thresholds_are_the_books():
+    assert chi2_threshold(0.05, 9) == pytest.approx(16.919, abs=1e-3)     # Sec. 5.4
+    assert chi2_threshold(0.01, 9) == pytest.approx(21.666, abs=1e-3)     # Sec. 6.4 (21.7)
+    with pytest.raises(ValueError):
+        chi2_threshold(1.5, 9)
+
+
+def test_okf_equals_the_textbook_equations():
+    rng = np.random.default_rng(1)
+    F, B = bm.discrete()
+    H, Q, R = np.eye(9), 1e-3 * np.eye(9), np.diag(bm.SIGMA ** 2)
+    f = make_filter("okf", F, B, H, Q, R, np.zeros(9), np.eye(9))
+    x, P = np.zeros(9), np.eye(9)
+    for _ in range(50):
+        z, u = rng.standard_normal(9), rng.standard_normal(4) * 0.1
+        xp, pp = F @ x + B @ u, F @ P @ F.T + Q                            # (4.3), (4.4)
+        e = z - H @ xp                                                     # (4.7)
+        K = pp @ H.T @ np.linalg.inv(H @ pp @ H.T + R)                     # (4.9)
+        x, P = xp + K @ e, (np.eye(9) - K @ H) @ pp                        # (4.10), (4.11)
+        r = f.step(z, u)
+        assert r.beta == pytest.approx(float(e @ np.linalg.inv(H @ pp @ H.T + R) @ e))   # (5.6)
+    assert np.allclose(r.x, x, atol=1e-9) and np.allclose(r.P, P, atol=1e-9)
+    assert np.allclose(r.P, r.P.T) and np.all(np.linalg.eigvalsh(r.P) > 0)
+
+
+def test_false_alarms_match_the_significance():
+    case = bc.Case("clean", "no fault", "", [], filters=("okf",))
+    rates = [np.mean(bc.simulate(case, seed=s)["filters"]["okf"]["beta"][50:] > chi2_threshold(0.01, 9)) for s in SEEDS]
+    assert 0.003 < np.mean(rates) < 0.02               # alpha = 1 %
+
+
+def test_scale_factors():
+    R = np.diag(bm.SIGMA ** 2)
+    hph = 0.01 * np.eye(9)
+    e = np.zeros(9)
+    e[3] = 5.0
+    assert single_scale_factor(np.zeros(9), hph, R) == 1.0
+    assert single_scale_factor(e, hph, R) == pytest.approx((25 - 0.09) / np.trace(R))
+    s = multiple_scale_factors(np.outer(e, e), hph, R)
+    assert s[3, 3] == pytest.approx((25 - 0.01) / 0.17 ** 2) and np.allclose(np.delete(np.diag(s), 3), 1.0)
+
+
+def _ratios(name, kind, states=None):
+    case = bc.BY_NAME[name]
+    out = []
+    for s in SEEDS:
+        run = bc.simulate(case, seed=s)
+        out.append(bc.mean_abs_errors(run, kind, case.fault_window) / bc.mean_abs_errors(run, kind, case.normal_window))
+    r = np.mean(out, axis=0)
+    return r if states is None else r[[bc.IDX[x] for x in states]]
+
+
+@pytest.mark.parametrize("name,channel", [("ch5_bias", "theta"), ("ch5_noise", "u"), ("ch5_zero", "h")])
+def test_okf_degrades_and_mmnsf_does_not(name, channel):
+    assert _ratios(name, "okf", [channel])[0] >= 5.0
+    mm = _ratios(name, "rkf_multiple")
+    measured = [i for i, s in enumerate(bm.STATES) if not (name == "ch5_zero" and s == "h")]
+    assert np.all(mm[measured] <= 2.0)
+
+
+@pytest.mark.parametrize("name", ["ch5_bias", "ch5_zero"])
+def test_multiple_factors_beat_the_single_factor(name):
+    case = bc.BY_NAME[name]
+    single, multiple = [], []
+    for s in SEEDS:
+        run = bc.simulate(case, seed=s)
+        single.append(bc.mean_abs_errors(run, "rkf_single", case.fault_window).mean())
+        multiple.append(bc.mean_abs_errors(run, "rkf_multiple", case.fault_window).mean())
+    assert np.mean(multiple) < np.mean(single)
+
+
+def test_abrupt_faults_are_detected_in_their_step():
+    case = bc.BY_NAME["ch5_abnormal"]
+    run = bc.simulate(case, seed=0)
+    for kind in case.filters:
+        beta = run["filters"][kind]["beta"]
+        assert np.all(beta[run["sensor"]] > run["threshold"])
+        assert np.all(run["filters"][kind]["fault"][run["sensor"]] == "sensor") or kind == "okf"
+
+
+@pytest.mark.parametrize("name", ["ch6_bias_actuator", "ch6_noise_actuator"])
+def test_rakf_isolates_sensor_and_actuator_faults(name):
+    case = bc.BY_NAME[name]
+    sensor_ok, actuator_ok, false_alarm, act_ratio, sens_ratio = [], [], [], [], []
+    for s in SEEDS:
+        run = bc.simulate(case, seed=s)
+        f = run["filters"]["rakf"]["fault"]
+        sm, am = run["sensor"], run["actuator"]
+        sensor_ok.append(np.mean(f[sm] == "sensor"))
+        actuator_ok.append(np.mean(f[am] == "actuator"))
+        false_alarm.append(np.mean(f[~(sm | am)] != "none"))
+        lon = slice(0, 5)
+        act_ratio.append(bc.mean_abs_errors(run, "rakf", (80, 90))[lon].mean()
+                         / bc.mean_abs_errors(run, "okf", (80, 90))[lon].mean())
+        sens_ratio.append(bc.mean_abs_errors(run, "rakf", case.fault_window)
+                          / bc.mean_abs_errors(run, "rakf", case.normal_window))
+    assert np.mean(sensor_ok) >= 0.95 and np.mean(actuator_ok) >= 0.95
+    assert np.mean(false_alarm) <= 0.02
+    assert np.mean(act_ratio) <= 1 / 3
+    assert np.all(np.mean(sens_ratio, axis=0) <= 2.0)
+
+
+def test_stability_of_the_steady_filter():
+    case = bc.Case("clean", "no fault", "", [], filters=("okf",))
+    F, B = bm.discrete()
+    f = make_filter("okf", F, B, np.eye(9), bc.Q_BOOK, np.diag(bm.SIGMA ** 2), np.zeros(9), np.eye(9))
+    for z in np.zeros((300, 9)):
+        r = f.step(z, bm.U_BOOK)
+    assert is_stable(F, np.eye(9), r.K) and np.max(np.abs(filter_poles(F, np.eye(9), r.K))) < 1
+
+
+def test_ekf_form_with_callables():
+    dt = 0.01
+    f = lambda x, u: np.array([x[0] + dt * x[1], x[1] - dt * 9.81 * np.sin(x[0])])
+    F = lambda x, u: np.array([[1.0, dt], [-dt * 9.81 * np.cos(x[0]), 1.0]])
+    h = lambda x: np.array([np.sin(x[0])])
+    H = lambda x: np.array([[np.cos(x[0]), 0.0]])
+    kf = make_filter("okf", F, None, H, 1e-6 * np.eye(2), [[1e-4]], [0.0, 0.0], np.eye(2), f=f, h=h)
+    rng = np.random.default_rng(0)
+    x = np.array([0.5, 0.0])
+    for _ in range(2000):
+        x = f(x, None)
+        r = kf.step(h(x) + 0.01 * rng.standard_normal(1))
+    assert np.abs(r.x - x).max() < 0.05
+
+
+def test_bad_construction_is_refused():
+    with pytest.raises(ValueError, match="unknown filter kind"):
+        make_filter("magic", np.eye(2), None, np.eye(2), np.eye(2), np.eye(2), np.zeros(2), np.eye(2))
+    with pytest.raises(ValueError, match="R must be 2x2"):
+        make_filter("okf", np.eye(2), None, np.eye(2), np.eye(2), np.eye(3), np.zeros(2), np.eye(2))
+    with pytest.raises(ValueError, match="control matrix"):
+        make_filter("rakf", np.eye(2), None, np.eye(2), np.eye(2), np.eye(2), np.zeros(2), np.eye(2))
+    assert set(KINDS) >= {"okf", "rkf_single", "rkf_multiple", "rakf"}
