@@ -15,11 +15,14 @@ rakf           robust adaptive KF: detection, isolation, R/Q   Fig. 6.1, Eqs. 6.
 iae, rae       innovation / residual based adaptive baselines  Sec. 4.6.2-4.6.3
 =============  ===============================================  ===================
 
+Chapter 7's air-data FDI with federated fusion is :class:`AirDataFDI` (:mod:`.airdata`).
+
 Options: ``alpha`` (significance of the chi-square test, default 0.01), ``window`` (mu, default
 10), ``q_r`` and ``V`` (RAKF isolation filter, Eq. 6.11), ``G`` (process-noise input matrix),
 and ``f``/``h`` for the EKF form (F, B, H may also be callables returning Jacobians).
 """
 
+from .airdata import AirDataFDI, AirDataResult
 from .adaptive import FadingKalmanFilter, InnovationAdaptiveFilter, ResidualAdaptiveFilter, fading_factors
 from .kalman import KalmanFilter, StepResult, chi2_threshold, guard_covariance
 from .rakf import RobustAdaptiveKalmanFilter
@@ -48,7 +51,7 @@ def make_filter(kind: str, F, B, H, Q, R, x0, P0, **options):
     raise ValueError(f"unknown filter kind {kind!r}; choose from {', '.join(KINDS)}")
 
 
-__all__ = ["KINDS", "make_filter", "StepResult", "KalmanFilter", "RobustKalmanFilter",
+__all__ = ["AirDataFDI", "AirDataResult", "KINDS", "make_filter", "StepResult", "KalmanFilter", "RobustKalmanFilter",
            "FadingKalmanFilter", "RobustAdaptiveKalmanFilter", "InnovationAdaptiveFilter",
            "ResidualAdaptiveFilter", "chi2_threshold", "guard_covariance", "single_scale_factor",
            "multiple_scale_factors", "fading_factors", "filter_poles", "is_stable"]

@@ -1,0 +1,179 @@
+"""Chapter 7: air-data fault detection and isolation with federated fusion.
+
+Three air-data sets (Sec. 7.5): set 1 = AoA1, AoS1, TAS1; set 2 = AoA2, AoS2, TAS2; set 3 = AoA3,
+AoS2, TAS3. For each set a local indirect Kalman filter estimates the error of its air-data
+velocity against the GPS/INS velocity -- which is the wind (Eqs. 7.1-7.7). We keep the state in
+NED and define it as the wind itself, ``x = V_gps - V_ads`` (the book's ``V_ads - V_gps`` with
+the opposite sign), so a constant wind is a constant state:
+
+- model (Eq. 7.2/7.6): ``x_{k+1} = (1 - b T) x_k + (b T - b^2 T^2 / 2) w``, b = 1 / correlation time;
+- measurement (Eq. 7.3/7.4): ``z = V_gps - C_b^n V_ads(TAS, AoA, AoS)`` with Eq. 3.7 in body axes;
+- federated fusion of the local estimates (Eqs. 7.8/7.9): ``P_m = (sum P_i^-1)^-1``,
+  ``x_m = P_m sum P_i^-1 x_i``;
+- detection (Eqs. 7.10-7.13): ``beta_i(k) = sum over the last M steps of the normalised innovation
+  norm^2`` against ``chi^2_{alpha, M s}`` (s = 3);
+- isolation (Eqs. 7.14-7.15): the normalised innovation is taken into body axes, where a TAS error
+  shows along x, an AoS error along y and an AoA error along z; ``v_i = sum of the squared
+  normalised component over the window`` against ``chi^2_{alpha, M-1}``; the largest that exceeds it
+  names the faulty sensor of the set;
+- replacement (Sec. 7.5): the faulty sensor is replaced by its redundant twin (TAS1 -> TAS2,
+  AoA3 -> AoA1, AoS1 -> AoS2, ...) and taken back when it agrees with the twin again for a whole
+  window.
+
+The fused air data is the mean of the sets' (replaced) TAS, AoA and AoS; the fused wind the
+federated estimate.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .kalman import chi2_threshold
+
+SETS = (("aoa", 0, "aos", 0, "tas", 0), ("aoa", 1, "aos", 1, "tas", 1), ("aoa", 2, "aos", 1, "tas", 2))
+COUNTS = {"tas": 3, "aoa": 3, "aos": 2}
+#: body axis that shows each sensor's error: x TAS, y AoS, z AoA
+AXIS = {"tas": 0, "aos": 1, "aoa": 2}
+TWINS = {("tas", 0): [1, 2], ("tas", 1): [0, 2], ("tas", 2): [1, 0],
+         ("aoa", 0): [1, 2], ("aoa", 1): [0, 2], ("aoa", 2): [0, 1],
+         ("aos", 0): [1], ("aos", 1): [0]}
+
+
+def air_velocity_body(tas, aoa, aos):
+    """Eq. 3.7 in body axes (z down): [V cos(a) cos(b), V sin(b), V sin(a) cos(b)]."""
+    ca, sa, cb, sb = np.cos(aoa), np.sin(aoa), np.cos(aos), np.sin(aos)
+    return np.array([tas * ca * cb, tas * sb, tas * sa * cb])
+
+
+@dataclass
+class AirDataResult:
+    wind: np.ndarray                 # fused wind, NED (m/s)
+    wind_P: np.ndarray
+    airspeed: float                  # fused air data
+    alpha: float
+    beta: float
+    set_beta: list                   # detection statistic per set (Eq. 7.10)
+    threshold: float
+    detected: list                   # per set
+    isolated: dict                   # ("tas", 0) -> twin index in use
+    events: list = field(default_factory=list)   # ("isolated"|"restored", sensor name, twin name)
+
+
+def sensor_name(kind, i):
+    return f"{kind.upper() if kind != 'aoa' and kind != 'aos' else kind[:2].upper() + kind[2].upper()}{i + 1}"
+
+
+class AirDataFDI:
+    """The Ch. 7 air-data FDI. ``step(...)`` once per air-data sample with a GPS/INS velocity."""
+
+    def __init__(self, sigma_tas: float, sigma_aoa: float, sigma_aos: float, sigma_gps_vel: float,
+                 dt: float, airspeed: float = 10.0, alpha: float = 0.01, window: int = 20,
+                 correlation_time: float = 100.0, wind_sigma: float = 2.0, isolate: bool = True,
+                 sigma_attitude=(0.0, 0.0, 0.0)):
+        self.dt = dt
+        self.isolate = isolate
+        self.window = int(window)
+        self.b = 1.0 / correlation_time
+        self.phi = (1.0 - self.b * dt) * np.eye(3)                          # Eq. 7.6
+        g = self.b * dt - 0.5 * (self.b * dt) ** 2
+        # Q: the stationary variance of the first-order model is wind_sigma^2
+        q = wind_sigma ** 2 * (1 - (1 - self.b * dt) ** 2)
+        self.Q = max(q, (g * wind_sigma) ** 2) * np.eye(3)
+        va = airspeed
+        self.R_body = np.diag([sigma_tas ** 2, (va * sigma_aos) ** 2, (va * sigma_aoa) ** 2])
+        self.r_gps = sigma_gps_vel ** 2 * np.eye(3)
+        self.att_cov = np.diag(np.asarray(sigma_attitude, float) ** 2)     # attitude used to rotate
+        self.x = [np.zeros(3) for _ in SETS]
+        self.P = [np.eye(3) * wind_sigma ** 2 for _ in SETS]
+        self._norm = [deque(maxlen=self.window) for _ in SETS]            # normalised innovations (body)
+        self.threshold = chi2_threshold(alpha, self.window * 3)            # chi^2_{alpha, M s}
+        self.iso_threshold = chi2_threshold(alpha, self.window - 1)        # chi^2_{alpha, M-1}
+        self.replaced: dict = {}                                           # (kind, i) -> twin index
+        self._heal = {}                                                    # (kind, i) -> deque
+        self.sigmas = {"tas": sigma_tas, "aoa": sigma_aoa, "aos": sigma_aos}
+
+    def _value(self, meas, kind, i, valid):
+        j = self.replaced.get((kind, i), i) if self.isolate else i
+        if not valid.get((kind, j), True):
+            for t in TWINS[(kind, i)]:
+                if valid.get((kind, t), True) and (kind, t) not in self.replaced:
+                    j = t
+                    break
+        return meas[kind][j]
+
+    def step(self, tas, aoa, aos, v_gps, c_bn, valid_mask: int = 0xFF) -> AirDataResult:
+        """One sample. ``c_bn`` rotates body to NED (the attitude estimate); ``valid_mask`` bits as
+        ZAGI_AIR_DATA.valid (0-2 AoA, 3-4 AoS, 5-7 TAS)."""
+        meas = {"tas": np.asarray(tas, float), "aoa": np.asarray(aoa, float), "aos": np.asarray(aos, float)}
+        valid = {("aoa", i): bool(valid_mask & (1 << i)) for i in range(3)}
+        valid.update({("aos", i): bool(valid_mask & (1 << (3 + i))) for i in range(2)})
+        valid.update({("tas", i): bool(valid_mask & (1 << (5 + i))) for i in range(3)})
+        c_bn = np.asarray(c_bn, float)
+        v_gps = np.asarray(v_gps, float)
+        events = []
+        set_beta, detected = [], []
+        values = []
+        for s, (ka, ia, kb, ib, kt, it) in enumerate(SETS):
+            a = self._value(meas, ka, ia, valid)
+            b = self._value(meas, kb, ib, valid)
+            v = self._value(meas, kt, it, valid)
+            values.append((v, a, b))
+            v_b = air_velocity_body(v, a, b)
+            v_air_n = c_bn @ v_b
+            z = v_gps - v_air_n                                               # wind measurement
+            # R: air-data noise in body axes, attitude error (d v = d att x v_b), GPS velocity
+            vx = np.array([[0, -v_b[2], v_b[1]], [v_b[2], 0, -v_b[0]], [-v_b[1], v_b[0], 0]])
+            r = c_bn @ (self.R_body + vx @ self.att_cov @ vx.T) @ c_bn.T + self.r_gps
+            xp = self.phi @ self.x[s]
+            pp = self.phi @ self.P[s] @ self.phi.T + self.Q
+            e = z - xp                                                        # innovation (7.5)
+            S = pp + r
+            K = pp @ np.linalg.inv(S)
+            self.x[s] = xp + K @ e
+            ikh = np.eye(3) - K
+            self.P[s] = ikh @ pp @ ikh.T + K @ r @ K.T
+            # normalised innovation (7.11) in body axes: S_b = C^T S C
+            s_b = c_bn.T @ S @ c_bn
+            w, vecs = np.linalg.eigh(s_b)
+            n_b = (vecs / np.sqrt(w)) @ vecs.T @ (c_bn.T @ e)
+            self._norm[s].append(n_b)
+            arr = np.array(self._norm[s])
+            beta = float(np.sum(arr * arr))                                  # (7.10)
+            set_beta.append(beta)
+            full = len(arr) == self.window
+            det = full and beta > self.threshold
+            detected.append(det)
+            if det and self.isolate:
+                stats = np.sum(arr * arr, axis=0)                            # v_i per body axis (7.15)
+                sensors = {AXIS[kt]: (kt, it), AXIS[kb]: (kb, ib), AXIS[ka]: (ka, ia)}
+                worst = int(np.argmax(stats))
+                if stats[worst] > self.iso_threshold:
+                    key = sensors[worst]
+                    if key not in self.replaced:
+                        twin = next((t for t in TWINS[key] if (key[0], t) not in self.replaced), None)
+                        if twin is not None:
+                            self.replaced[key] = twin
+                            self._heal[key] = deque(maxlen=self.window)
+                            events.append(("isolated", sensor_name(*key), sensor_name(key[0], twin)))
+                            self._norm[s].clear()                              # restart the window
+        # healing: an isolated sensor is taken back after a whole window of agreeing with its twin
+        for key, twin in list(self.replaced.items()):
+            kind, i = key
+            d = (meas[kind][i] - meas[kind][twin]) / (np.sqrt(2.0) * self.sigmas[kind])
+            self._heal[key].append(d * d)
+            h = self._heal[key]
+            if len(h) == self.window and sum(h) < self.iso_threshold:
+                del self.replaced[key]
+                del self._heal[key]
+                events.append(("restored", sensor_name(*key), sensor_name(kind, twin)))
+        # federated fusion (7.9)
+        infos = [np.linalg.inv(p) for p in self.P]
+        p_m = np.linalg.inv(sum(infos))
+        x_m = p_m @ sum(i @ x for i, x in zip(infos, self.x))
+        vals = np.array(values)
+        return AirDataResult(x_m, p_m, float(vals[:, 0].mean()), float(vals[:, 1].mean()),
+                             float(vals[:, 2].mean()), set_beta, self.threshold, detected,
+                             dict(self.replaced), events)
