@@ -1,0 +1,61 @@
+#!/usr/bin/env python3
+"""Cost of one estimator step on this machine: the RAKF on the book's 9 states (with its
+isolation filter) plus the Ch. 7 air-data FDI (three local filters, federated fusion). Prints
+microseconds per step. Target (issue 4): <= 1 ms for both together.
+
+Usage: ``python scripts/bench_estimation.py [--steps 3000] [--json]``.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from autopilot.estimation import AirDataFDI, make_filter  # noqa: E402
+from autopilot.estimation import book_model as bm  # noqa: E402
+from autopilot.estimation import bookcases as bc  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(0)
+    F, B = bm.discrete()
+    R = np.diag(bm.SIGMA ** 2)
+    results = {}
+    for kind in ("okf", "rkf_multiple", "rakf"):
+        f = make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, R, np.zeros(9), np.eye(9), window=bc.WINDOW)
+        zs = rng.standard_normal((args.steps, 9)) * bm.SIGMA
+        t0 = time.perf_counter()
+        for z in zs:
+            f.step(z, bm.U_BOOK)
+        results[kind] = (time.perf_counter() - t0) / args.steps * 1e6
+    fdi = AirDataFDI(0.2, 0.0087, 0.0087, 0.1, 0.01, sigma_attitude=(0.0087, 0.0087, 0.0175))
+    c = np.eye(3)
+    tas = 10 + 0.2 * rng.standard_normal((args.steps, 3))
+    aoa = 0.2 + 0.0087 * rng.standard_normal((args.steps, 3))
+    aos = 0.0087 * rng.standard_normal((args.steps, 2))
+    v = np.array([9.8, 0.0, 0.0])
+    t0 = time.perf_counter()
+    for i in range(args.steps):
+        fdi.step(tas[i], aoa[i], aos[i], v, c)
+    results["airdata_fdi"] = (time.perf_counter() - t0) / args.steps * 1e6
+    results["rakf_plus_airdata"] = results["rakf"] + results["airdata_fdi"]
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        for k, v in results.items():
+            print(f"{k:20s} {v:8.1f} us/step")
+        print(f"target: rakf + air-data FDI <= 1000 us/step -> {'met' if results['rakf_plus_airdata'] <= 1000 else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
