@@ -1,0 +1,40 @@
+"""The scripts users run: --help, and the reproduction and control analysis on small inputs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("*.py"))
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_every_script_has_help(script):
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--help"], capture_output=True, text=True)
+    assert p.returncode == 0 and "usage:" in p.stdout
+
+
+def test_reproduce_book_writes_tables_csv_json_and_figures(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_book.py"), "--monte-carlo", "1",
+                        "--cases", "ch5_bias", "--out", str(tmp_path), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout[p.stdout.index("{"):])
+    assert set(res["ch5_bias"]) == {"okf", "rkf_single", "rkf_multiple"}
+    for name in ("tables.md", "ch5_bias.csv", "results.json", "ch5_bias.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert "[23.091]" in (tmp_path / "tables.md").read_text()          # the book's number beside ours
+
+
+def test_control_analysis_finds_our_loops_stable():
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "control_analysis.py"), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    loops = {r["loop"]: r for r in res["ours"]}
+    for name in ("pitch", "altitude", "speed", "roll", "heading"):
+        assert loops[name]["stable"], name
+        assert loops[name]["phase_margin_deg"] > 30, name
