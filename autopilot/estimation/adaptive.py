@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kalman import KalmanFilter, StepResult
+from .kalman import KalmanFilter
 
 
 def fading_factors(c_window, H, fpf, R, gqg) -> np.ndarray:
@@ -28,22 +28,10 @@ class FadingKalmanFilter(KalmanFilter):
 
     kind = "q_adaptive"
 
-    def step(self, z, u=None) -> StepResult:
-        x_pred, F, fpf = self.predict(u)
-        gqg = self.process_noise()
-        p_pred = fpf + gqg
-        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
-        self._innovations.append(e)
-        fading = np.eye(self.n)
-        fault = "none"
-        if beta > self.threshold:
-            fault = "actuator"
-            fading = fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
-            p_pred = fpf + fading @ gqg                            # Eq. 6.6
-        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R)
-        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, fault,
-                               np.eye(self.m), fading, K)
-        return self.last
+    def adapt(self, beta, e, H, hph, fpf, gqg, u):
+        if beta <= self.threshold:
+            return "none", np.eye(self.m), np.eye(self.n)
+        return "actuator", np.eye(self.m), fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
 
 
 class InnovationAdaptiveFilter(KalmanFilter):
@@ -52,21 +40,13 @@ class InnovationAdaptiveFilter(KalmanFilter):
 
     kind = "iae"
 
-    def step(self, z, u=None) -> StepResult:
-        x_pred, F, fpf = self.predict(u)
-        p_pred = fpf + self.process_noise()
-        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
-        self._innovations.append(e)
-        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R)
-        if len(self._innovations) == self.window:
-            c = self.window_covariance()                           # Eq. 4.41
-            r_hat = c - hph                                        # Eq. 4.42
-            self.R = np.diag(np.maximum(np.diag(r_hat), 1e-9))
-            q_hat = K @ c @ K.T                                    # Eq. 4.43
-            self.Q = np.diag(np.maximum(np.diag(q_hat), 1e-12))
-        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, "none",
-                               np.eye(self.m), np.eye(self.n), K)
-        return self.last
+    def after_update(self, z, x_pred, fpf, H, K) -> None:
+        if len(self._innovations) < self.window:
+            return
+        c = self.window_covariance()                                      # Eq. 4.41
+        hph = H @ (fpf + self.process_noise()) @ H.T
+        self.R = np.diag(np.maximum(np.diag(c - hph), 1e-9))             # Eq. 4.42
+        self.Q = np.diag(np.maximum(np.diag(K @ c @ K.T), 1e-12))        # Eq. 4.43
 
 
 class ResidualAdaptiveFilter(KalmanFilter):
@@ -82,22 +62,13 @@ class ResidualAdaptiveFilter(KalmanFilter):
         self._residuals = deque(maxlen=self.window)
         self._corrections = deque(maxlen=self.window)
 
-    def step(self, z, u=None) -> StepResult:
-        x_pred, F, fpf = self.predict(u)
-        p_pred = fpf + self.process_noise()
-        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
-        self._innovations.append(e)
-        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R)
-        v = np.asarray(z, dtype=float) - self.model.measure(self.x)       # Eq. 4.44
-        self._residuals.append(v)
-        self._corrections.append(self.x - x_pred)                         # Eq. 4.48
-        if len(self._residuals) == self.window:
-            vs = np.array(self._residuals)
-            c = vs.T @ vs / len(vs)                                        # Eq. 4.45
-            self.R = np.diag(np.maximum(np.diag(c + H @ self.P @ H.T), 1e-9))   # Eq. 4.46
-            dx = np.array(self._corrections)
-            q_hat = dx.T @ dx / len(dx) + self.P - fpf                     # Eq. 4.47
-            self.Q = np.diag(np.maximum(np.diag(q_hat), 1e-12))
-        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, "none",
-                               np.eye(self.m), np.eye(self.n), K)
-        return self.last
+    def after_update(self, z, x_pred, fpf, H, K) -> None:
+        self._residuals.append(np.asarray(z, dtype=float) - self.model.measure(self.x))   # Eq. 4.44
+        self._corrections.append(self.x - x_pred)                                         # Eq. 4.48
+        if len(self._residuals) < self.window:
+            return
+        vs = np.array(self._residuals)
+        c = vs.T @ vs / len(vs)                                                            # Eq. 4.45
+        self.R = np.diag(np.maximum(np.diag(c + H @ self.P @ H.T), 1e-9))                 # Eq. 4.46
+        dx = np.array(self._corrections)
+        self.Q = np.diag(np.maximum(np.diag(dx.T @ dx / len(dx) + self.P - fpf), 1e-12))  # Eq. 4.47

@@ -155,12 +155,24 @@ class KalmanFilter:
         return es.T @ es / len(es)
 
     # -- the step --------------------------------------------------------------------------------
+    def adapt(self, beta, e, H, hph, fpf, gqg, u):
+        """The adaptation of a step: returns ``(fault, scale S*, fading Lambda*)``. The optimal
+        filter never adapts; the robust and adaptive filters override this."""
+        return "none", np.eye(self.m), np.eye(self.n)
+
+    def after_update(self, z, x_pred, fpf, H, K) -> None:
+        """Hook after the measurement update (the adaptive baselines re-estimate R and Q here)."""
+
     def step(self, z, u=None) -> StepResult:
+        """One prediction (Eqs. 4.3-4.4, with Lambda* G Q G^T, Eq. 6.6) and update (4.7-4.11 with
+        S* R, Eq. 5.13), adapted as :meth:`adapt` decides."""
         x_pred, F, fpf = self.predict(u)
-        p_pred = fpf + self.process_noise()                        # Eq. 4.4
-        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
+        gqg = self.process_noise()
+        H, e, hph, beta = self.innovation_stats(z, x_pred, fpf + gqg)
         self._innovations.append(e)
-        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R)
-        eye_m, eye_n = np.eye(self.m), np.eye(self.n)
-        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, "none", eye_m, eye_n, K)
+        fault, scale, fading = self.adapt(beta, e, H, hph, fpf, gqg, u)
+        p_pred = fpf + fading @ gqg
+        self.x, self.P, K = self.update(x_pred, p_pred, H, e, scale @ self.R)
+        self.after_update(z, x_pred, fpf, H, K)
+        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, fault, scale, fading, K)
         return self.last

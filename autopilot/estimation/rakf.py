@@ -45,6 +45,7 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
         self.decide = int(decide)
         self._votes = [0, 0]                          # sensor, actuator verdicts in this episode
         self._quiet = 0                               # steps below the threshold in an episode
+        self._beta_r = 0.0
 
     def robust_process_noise(self, u) -> np.ndarray:
         """Q(q_r) = Q + q_r^2 B V B^T (Eq. 6.11)."""
@@ -71,15 +72,8 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
         self.P_r = guard_covariance(ikh @ p_pred @ ikh.T + K @ self.R @ K.T)
         return beta
 
-    def step(self, z, u=None) -> StepResult:
-        beta_r = self._isolation_step(z, u)
-        x_pred, F, fpf = self.predict(u)
-        gqg = self.process_noise()
-        p_pred = fpf + gqg
-        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
-        self._innovations.append(e)
-        scale, fading, fault = np.eye(self.m), np.eye(self.n), "none"
-        r_eff = self.R
+    def adapt(self, beta, e, H, hph, fpf, gqg, u):
+        beta_r = self._beta_r
         in_episode = sum(self._votes) > 0
         if beta > self.threshold:                                  # detection (6.7-6.9)
             self._quiet = 0
@@ -89,16 +83,14 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
             self._quiet += 1
             if self._quiet >= self.release:
                 self._votes = [0, 0]
-        if sum(self._votes) > 0:
-            if self._votes[0] >= self._votes[1]:
-                fault = "sensor"
-                scale = multiple_scale_factors(self.window_covariance(), hph, self.R)
-                r_eff = scale @ self.R
-            else:
-                fault = "actuator"
-                fading = fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
-                p_pred = fpf + fading @ gqg
-        self.x, self.P, K = self.update(x_pred, p_pred, H, e, r_eff)
-        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, fault, scale,
-                               fading, K, beta_r)
-        return self.last
+        if sum(self._votes) == 0:
+            return "none", np.eye(self.m), np.eye(self.n)
+        if self._votes[0] >= self._votes[1]:                       # R-adaptation (5.9-5.13)
+            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), np.eye(self.n)
+        return "actuator", np.eye(self.m), fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
+
+    def step(self, z, u=None) -> StepResult:
+        self._beta_r = self._isolation_step(z, u)                  # the robust filter runs alongside
+        result = super().step(z, u)
+        result.beta_robust = self._beta_r
+        return result

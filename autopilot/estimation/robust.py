@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kalman import KalmanFilter, StepResult
+from .kalman import KalmanFilter
 
 
 def single_scale_factor(e, hph, R) -> float:
@@ -36,21 +36,11 @@ class RobustKalmanFilter(KalmanFilter):
         self.multiple = multiple
         self.kind = "rkf_multiple" if multiple else "rkf_single"
 
-    def step(self, z, u=None) -> StepResult:
-        x_pred, F, fpf = self.predict(u)
-        p_pred = fpf + self.process_noise()
-        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
-        self._innovations.append(e)
-        scale = np.eye(self.m)
-        fault = "none"
-        if beta > self.threshold:
-            fault = "sensor"
-            if self.multiple:
-                scale = multiple_scale_factors(self.window_covariance(), hph, self.R)
-            else:
-                scale = single_scale_factor(e, hph, self.R) * np.eye(self.m)
-        r_eff = scale @ self.R                                     # S R (Eq. 5.1 / 5.13)
-        self.x, self.P, K = self.update(x_pred, p_pred, H, e, r_eff)
-        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, fault, scale,
-                               np.eye(self.n), K)
-        return self.last
+    def adapt(self, beta, e, H, hph, fpf, gqg, u):
+        if beta <= self.threshold:                                  # Eq. 5.8: operating normally
+            return "none", np.eye(self.m), np.eye(self.n)
+        if self.multiple:
+            scale = multiple_scale_factors(self.window_covariance(), hph, self.R)
+        else:
+            scale = single_scale_factor(e, hph, self.R) * np.eye(self.m)
+        return "sensor", scale, np.eye(self.n)
