@@ -147,6 +147,9 @@ class FlightCore:
             self.controller.engage(self.nav, self.surfaces)
             self.events.append((SEV_INFO, f"controller {self.controller.name}"))
         nav = self.estimator.step(m)
+        if getattr(self.estimator, "events", None):
+            self.events.extend(self.estimator.events)
+            self.estimator.events.clear()
         if self.on_ground is None and m.airdata_valid:
             self.on_ground = nav.airspeed < 4.0
         elif self.on_ground and (nav.airspeed > 7.0 or nav.h > 3.0):

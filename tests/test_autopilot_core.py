@@ -215,3 +215,30 @@ def test_hand_launch_takeoff_then_mission():
     bench, reached, truth = _fly(items, 300, start="ground")
     assert reached == [0, 1]
     assert any("hand launch" in e for e in bench.world.events) and bench.world.landed is None
+
+
+def test_air_data_fdi_in_flight_isolates_a_biased_tas_and_keeps_the_true_airspeed():
+    from sitl.faults import make_fault
+    items = [wp(0, 500, 0), wp(1, 500, 500), wp(2, 0, 500)]
+
+    def flight(fdi):
+        bench = Bench(sensors="default", params={"FDI_ENABLE": fdi})
+        bench.world.faults.add(make_fault("airspeed", 1, "bias", 5.144, start=30.0))   # TAS1 +10 kn
+        bench.core.set_mission(items)
+        bench.step()
+        bench.core.arm(True)
+        bench.core.set_mode(Mode.MISSION)
+        events, speeds = [], []
+        while bench.world.t < 120:
+            bench.step()
+            events += bench.core.events[-1:] if bench.core.events and bench.core.events[-1] not in events else []
+            if bench.world.t > 40:
+                speeds.append(bench.world.truth().va)
+        return bench, events, sum(speeds) / len(speeds)
+
+    bench, events, va = flight(1)
+    assert any("TAS1 faulty" in text for _, text in events)
+    assert va == pytest.approx(10.0, abs=0.5)                 # flies the commanded airspeed
+    assert not bench.core.nav.healthy["airspeed"]             # SYS_STATUS: the pitot is unhealthy
+    _, _, va_plain = flight(0)
+    assert va_plain < va - 1.0                                # the mean of the three is pulled by TAS1

@@ -104,13 +104,28 @@ class AirDataFDI:
                     break
         return meas[kind][j]
 
+    @staticmethod
+    def _valid(valid_mask: int) -> dict:
+        valid = {("aoa", i): bool(valid_mask & (1 << i)) for i in range(3)}
+        valid.update({("aos", i): bool(valid_mask & (1 << (3 + i))) for i in range(2)})
+        valid.update({("tas", i): bool(valid_mask & (1 << (5 + i))) for i in range(3)})
+        return valid
+
+    def fused(self, tas, aoa, aos, valid_mask: int = 0xFF) -> tuple[float, float, float]:
+        """(airspeed, alpha, beta): the mean over the sets of the sensors in use now, between
+        FDI updates (the FDI can run at a lower rate than the air data)."""
+        meas = {"tas": tas, "aoa": aoa, "aos": aos}
+        valid = self._valid(valid_mask)
+        vals = [(self._value(meas, kt, it, valid), self._value(meas, ka, ia, valid), self._value(meas, kb, ib, valid))
+                for ka, ia, kb, ib, kt, it in SETS]
+        n = len(vals)
+        return (sum(v[0] for v in vals) / n, sum(v[1] for v in vals) / n, sum(v[2] for v in vals) / n)
+
     def step(self, tas, aoa, aos, v_gps, c_bn, valid_mask: int = 0xFF) -> AirDataResult:
         """One sample. ``c_bn`` rotates body to NED (the attitude estimate); ``valid_mask`` bits as
         ZAGI_AIR_DATA.valid (0-2 AoA, 3-4 AoS, 5-7 TAS)."""
         meas = {"tas": np.asarray(tas, float), "aoa": np.asarray(aoa, float), "aos": np.asarray(aos, float)}
-        valid = {("aoa", i): bool(valid_mask & (1 << i)) for i in range(3)}
-        valid.update({("aos", i): bool(valid_mask & (1 << (3 + i))) for i in range(2)})
-        valid.update({("tas", i): bool(valid_mask & (1 << (5 + i))) for i in range(3)})
+        valid = self._valid(valid_mask)
         c_bn = np.asarray(c_bn, float)
         v_gps = np.asarray(v_gps, float)
         events = []

@@ -7,8 +7,11 @@
   velocity (north, east) and by barometric height and GPS vertical velocity (down);
 - height above home from the barometer: pressure altitude (Eq. 3.15, standard setting) minus
   the home altitude (given, or the first GPS fix's);
-- air data: the mean of the valid TAS, AoA and AoS sensors, and u, v, w by Eq. 3.7;
-- wind: ground velocity minus air velocity in NED, low-passed (``EST_WIND_TAU``).
+- air data: the Ch. 7 air-data FDI with federated fusion (:class:`autopilot.estimation.AirDataFDI`,
+  ``FDI_*`` parameters) against the velocity estimate: a faulty TAS, AoA or AoS sensor is
+  isolated and replaced by its twin, and the fused air data and wind feed the controllers; with
+  ``FDI_ENABLE = 0`` or without a GPS fix, the mean of the valid sensors and a low-passed wind
+  (``EST_WIND_TAU``); u, v, w by Eq. 3.7.
 
 This is the navigation core the fault-tolerant filters of Chs. 4-7 (EST_TYPE 0-3) sit on.
 """
@@ -76,6 +79,9 @@ class NavEstimator:
         self._kf = [AxisKF(params["EST_ACC_SD"]) for _ in range(3)]
         self._gps_init = False
         self._baro_init = False
+        self.fdi = None                 # built at the first air-data frame (parameters may change before)
+        self.fdi_result = None
+        self.events: list[tuple[int, str]] = []
         self._last_ok: dict = {}
 
     def _health(self, name: str, ok: bool, t: float):
@@ -95,6 +101,8 @@ class NavEstimator:
         if m.gps is not None and m.gps.get("fix_type", 0) >= 3:
             self._last_ok["gps_fix"] = m.t
         nav.healthy["gps"] = m.t - self._last_ok.get("gps_fix", -1e9) < 1.0
+        if self.fdi is not None and ("tas", 0) in self.fdi.replaced:
+            nav.healthy["airspeed"] = False          # the pitot (TAS1) is isolated by the FDI
         # -- attitude: complementary filter (Eq. 2.26b + attitude unit) --
         if m.gyro_ok:
             nav.p, nav.q, nav.r = m.gyro
@@ -167,25 +175,53 @@ class NavEstimator:
         tas = [m.tas[i] for i in range(3) if valid & (1 << (5 + i))]
         aoa = [m.aoa[i] for i in range(3) if valid & (1 << i)]
         aos = [m.aos[i] for i in range(2) if valid & (1 << (3 + i))]
-        if aoa:
-            nav.alpha = sum(aoa) / len(aoa)
-        if aos:
-            nav.beta = sum(aos) / len(aos)
-        if tas:
-            nav.airspeed = sum(tas) / len(tas)
-        else:                           # no airspeed: ground velocity minus the wind estimate
-            vb = [c[0][i] * (nav.vn - nav.wind_n) + c[1][i] * (nav.ve - nav.wind_e)
-                  + c[2][i] * (nav.vd - nav.wind_d) for i in range(3)]
-            nav.airspeed = math.sqrt(vb[0] ** 2 + vb[1] ** 2 + vb[2] ** 2)
+        fused = False
+        if tas and aoa and aos and prm["FDI_ENABLE"] and nav.healthy.get("gps") and self._gps_init:
+            self._fdi_count = getattr(self, "_fdi_count", -1) + 1
+            div = int(prm["FDI_DIV"])
+            if self.fdi is None or self._fdi_count % div == 0:
+                r = self._airdata_fdi(m, c, dt * div)
+                nav.wind_n, nav.wind_e, nav.wind_d = (float(v) for v in r.wind)
+            nav.airspeed, nav.alpha, nav.beta = self.fdi.fused(m.tas, m.aoa, m.aos, m.airdata_valid)
+            fused = True
+        else:
+            if aoa:
+                nav.alpha = sum(aoa) / len(aoa)
+            if aos:
+                nav.beta = sum(aos) / len(aos)
+            if tas:
+                nav.airspeed = sum(tas) / len(tas)
+            else:                       # no airspeed: ground velocity minus the wind estimate
+                vb = [c[0][i] * (nav.vn - nav.wind_n) + c[1][i] * (nav.ve - nav.wind_e)
+                      + c[2][i] * (nav.vd - nav.wind_d) for i in range(3)]
+                nav.airspeed = math.sqrt(vb[0] ** 2 + vb[1] ** 2 + vb[2] ** 2)
         va, ca, cb = nav.airspeed, math.cos(nav.alpha), math.cos(nav.beta)
         nav.u, nav.v, nav.w = va * ca * cb, va * math.sin(nav.beta), va * math.sin(nav.alpha) * cb
-        if tas:
+        if tas and not fused:
             k = min(1.0, dt / prm["EST_WIND_TAU"])
             air = [c[i][0] * nav.u + c[i][1] * nav.v + c[i][2] * nav.w for i in range(3)]
             nav.wind_n += k * (nav.vn - air[0] - nav.wind_n)
             nav.wind_e += k * (nav.ve - air[1] - nav.wind_e)
             nav.wind_d += k * (nav.vd - air[2] - nav.wind_d)
         return nav
+
+    def _airdata_fdi(self, m, c, dt):
+        prm = self.params
+        if self.fdi is None:
+            from autopilot.estimation import AirDataFDI
+            self.fdi = AirDataFDI(prm["FDI_TAS_SD"], prm["FDI_AOA_SD"], prm["FDI_AOS_SD"], prm["FDI_VEL_SD"],
+                                  dt, airspeed=prm["NAV_CRUISE_SPD"], alpha=prm["FDI_ALPHA"],
+                                  window=int(prm["FDI_WINDOW"]), sigma_attitude=(prm["FDI_ATT_SD"],) * 3)
+        nav = self.nav
+        r = self.fdi.step(m.tas, m.aoa, m.aos, (nav.vn, nav.ve, nav.vd), c, m.airdata_valid)
+        for what, sensor, twin in r.events:
+            if what == "isolated":
+                self.events.append((2, f"air-data FDI: {sensor} faulty, isolated; using {twin}"))
+            else:
+                self.events.append((5, f"air-data FDI: {sensor} healthy again, restored"))
+        self.fdi_result = r
+        self.test_ratios = {"tas": max(r.set_beta) / r.threshold}
+        return r
 
 
 ESTIMATORS = {9: NavEstimator}
