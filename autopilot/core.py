@@ -32,6 +32,7 @@ class FlightCore:
         if home is not None:
             self.nav.home = tuple(home)
         self.home_fixed = home is not None
+        self.est_type = int(params["EST_TYPE"])
         self.ctrl_type = int(params["CTRL_TYPE"])
         self.controller = make_controller(self.ctrl_type, params)
         self.mode = Mode.HOLD
@@ -141,11 +142,15 @@ class FlightCore:
         dt = 0.01 if self._t is None else max(1e-4, min(0.1, m.t - self._t))
         self._t = m.t
         p = self.params
+        if int(p["EST_TYPE"]) != self.est_type:
+            self._switch_estimator(int(p["EST_TYPE"]))
         if int(p["CTRL_TYPE"]) != self.ctrl_type:
             self.ctrl_type = int(p["CTRL_TYPE"])
             self.controller = make_controller(self.ctrl_type, p)
             self.controller.engage(self.nav, self.surfaces)
             self.events.append((SEV_INFO, f"controller {self.controller.name}"))
+        if hasattr(self.estimator, "inputs"):
+            self.estimator.inputs = self.surfaces.as_tuple()       # what the model is driven by
         nav = self.estimator.step(m)
         if getattr(self.estimator, "events", None):
             self.events.extend(self.estimator.events)
@@ -164,6 +169,22 @@ class FlightCore:
         self.surfaces = self.controller.step(nav, cmd, dt)
         self.channels = to_channels(self.surfaces, p["CTRL_MAX_DEFL"])
         return self.channels
+
+    def _switch_estimator(self, kind: int) -> None:
+        """EST_TYPE changed in flight: the navigation filter carries on, the book filter starts
+        afresh on the current estimate."""
+        old = self.estimator
+        if getattr(old, "_raw", None) is not None:
+            old._set(old._raw)                      # hand over the navigation filter's own values
+        new = make_estimator(self.params)
+        for key in ("nav", "_t", "_att_init", "_kf", "_last_ok", "_gps_init", "_baro_init", "fdi",
+                    "fdi_result", "_fdi_count"):
+            if hasattr(old, key):
+                setattr(new, key, getattr(old, key))
+        self.estimator = new
+        self.nav = new.nav
+        self.est_type = kind
+        self.events.append((SEV_INFO, f"estimator {getattr(new, 'kind', 'nav')}"))
 
     def _orbit_here(self, nav) -> Target:
         h = max(nav.h, self.params["NAV_MIN_ALT"])

@@ -242,3 +242,38 @@ def test_air_data_fdi_in_flight_isolates_a_biased_tas_and_keeps_the_true_airspee
     assert not bench.core.nav.healthy["airspeed"]             # SYS_STATUS: the pitot is unhealthy
     _, _, va_plain = flight(0)
     assert va_plain < va - 1.0                                # the mean of the three is pulled by TAS1
+
+
+def _bias_flight(est, switch_at=None):
+    from sitl.faults import make_fault
+    items = [wp(0, 600, 0), wp(1, 600, 600), wp(2, 0, 600), wp(3, 0, 0)]
+    bench = Bench(sensors="default", params={"EST_TYPE": 9 if switch_at else est})
+    bench.world.faults.add(make_fault("attitude", 1, "bias", 0.2, "pitch", start=40.0))   # Chs. 5-6
+    bench.core.set_mission(items)
+    bench.step()
+    bench.core.arm(True)
+    bench.core.set_mode(Mode.MISSION)
+    truth = []
+    while not bench.core.executor.complete and bench.world.t < 400 and bench.world.landed is None:
+        if switch_at is not None and abs(bench.world.t - switch_at) < 0.005:
+            bench.params.set("EST_TYPE", est)
+        bench.step()
+        if int(round(bench.world.t * 100)) % 4 == 0:
+            t = bench.world.truth()
+            truth.append({"t": bench.world.t, "pn": t.pn, "pe": t.pe, "pd": t.pd, "airspeed": t.va})
+    return bench, flight_figures(truth, mission_polyline(items, HOME))
+
+
+def test_rakf_in_flight_rejects_an_attitude_pitch_bias_the_okf_follows():
+    okf, f_okf = _bias_flight(0)
+    rakf, f_rakf = _bias_flight(3)
+    assert okf.core.executor.complete and rakf.core.executor.complete
+    assert f_rakf["altitude_rms"] < 0.5 * f_okf["altitude_rms"]
+    assert any("RAKF: sensor fault detected" in text for _, text in rakf.core.events)
+
+
+def test_est_type_switches_live():
+    bench, f = _bias_flight(3, switch_at=20.0)
+    assert bench.core.estimator.kind == "rakf" and bench.core.executor.complete
+    assert any("estimator rakf" in text for _, text in bench.core.events)
+    assert f["altitude_rms"] < 1.0

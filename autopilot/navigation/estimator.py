@@ -165,6 +165,7 @@ class NavEstimator:
                     kd.x, kd.p11 = -(alt_p - nav.home[2]), 1.0
                 kd.update_pos(-(alt_p - nav.home[2]), 0.5 ** 2)
         nav.pn, nav.pe, nav.h = kn.x, ke.x, -kd.x
+        nav.h_baro = nav.h
         nav.vn, nav.ve, nav.vd = kn.v, ke.v, kd.v
         if nav.home is not None:
             nav.lat, nav.lon, nav.alt = geodesy.ned_to_geodetic(nav.pn, nav.pe, kd.x, nav.home)
@@ -224,12 +225,13 @@ class NavEstimator:
         return r
 
 
-ESTIMATORS = {9: NavEstimator}
-
-
 def make_estimator(params):
-    """The estimator ``EST_TYPE`` selects (9: the navigation filter alone)."""
+    """The estimator ``EST_TYPE`` selects: 0-3 the book's filters on top of the navigation filter
+    (:mod:`autopilot.navigation.book_filter`), 9 the navigation filter alone."""
     kind = int(params["EST_TYPE"])
-    if kind not in ESTIMATORS:
-        raise ValueError(f"EST_TYPE {kind} is not available (have {sorted(ESTIMATORS)})")
-    return ESTIMATORS[kind](params)
+    if kind == 9:
+        return NavEstimator(params)
+    if kind in (0, 1, 2, 3):
+        from .book_filter import BookStateEstimator
+        return BookStateEstimator(params)
+    raise ValueError(f"EST_TYPE {kind} is not available (0-3, 9)")

@@ -43,6 +43,7 @@ class NavState:
     pn: float = 0.0
     pe: float = 0.0
     h: float = 0.0
+    h_baro: float = 0.0               # the navigation filter's height, before the book filter
     vn: float = 0.0
     ve: float = 0.0
     vd: float = 0.0

@@ -1,0 +1,130 @@
+"""The book's filters flying: the nine states of Eq. 4.30 estimated in flight (EST_TYPE 0-3).
+
+On top of the navigation estimator, a filter of :mod:`autopilot.estimation` (0 OKF, 1 RKF with a
+single MNSF, 2 RKF with multiple MNSF, 3 RAKF) runs at 10 Hz (the book's dt) on
+``x = [u, w, q, theta, h, beta, p, r, phi]`` in the EKF form: the prediction is one step of the
+airframe's nonlinear equations (the same Tables 2.1/2.2 model the SITL is built on, as an
+autopilot knows its airframe), re-linearised every step by finite differences, so turns and
+climbs are inside the model. The measurements are the sensors' own readings of the nine states:
+u, w from the air data by Eq. 3.7, p, q, r from the gyros, theta, phi from the attitude unit, h
+from the barometer, beta from the sideslip vanes.
+
+Between filter steps the controllers get the 100 Hz navigation values plus the filter's last
+correction (x_filter - x_nav at the filter step): a sensor the filter has isolated (a biased
+theta, say) is then replaced by the model's estimate at the full rate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .estimator import NavEstimator
+
+KINDS = {0: "okf", 1: "rkf_single", 2: "rkf_multiple", 3: "rakf"}
+NAMES = ("u", "w", "q", "theta", "h", "beta", "p", "r", "phi")
+DIV = 10
+
+
+class BookStateEstimator(NavEstimator):
+    def __init__(self, params, airframe="book"):
+        super().__init__(params)
+        from sitl.airframe import load_airframe
+        from sitl.dynamics import euler_derivative
+        self.af = load_airframe(airframe)
+        self._deriv = euler_derivative
+        self.kind = KINDS[int(params["EST_TYPE"])]
+        self.name = self.kind
+        self.inputs = (params["CTRL_TRIM_DE"], params["CTRL_TRIM_DT"], 0.0, 0.0)
+        self.filter = None
+        self.correction = np.zeros(9)
+        self.result = None
+        self._count = -1
+        self._last_fault = "none"
+        self._raw = None
+        self.test_ratios = {}
+
+    # the model: one dt step of the nonlinear equations on the nine states
+    def _f(self, x, u, dt=0.1):
+        uu, w, q, th, h, beta, p, r, phi = x
+        v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
+        s = [0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r]
+        d = self._deriv(self.af, s, tuple(u))
+        s2 = [a + dt * b for a, b in zip(s, d)]
+        u2, v2, w2 = s2[3], s2[4], s2[5]
+        beta2 = math.atan2(v2, math.hypot(u2, w2))
+        return np.array([u2, w2, s2[10], s2[7], -s2[2], beta2, s2[9], s2[11], s2[6]])
+
+    def _jac(self, fun, x, eps):
+        fx = fun(x)
+        out = np.empty((fx.size, x.size))
+        for j in range(x.size):
+            xp = x.copy()
+            xp[j] += eps[j]
+            out[:, j] = (fun(xp) - fx) / eps[j]
+        return out
+
+    def _z(self, nav, m):
+        valid = m.airdata_valid
+        va, a, b = nav.airspeed, nav.alpha, nav.beta          # fused air data (Ch. 7 FDI)
+        return np.array([va * math.cos(a) * math.cos(b), va * math.sin(a) * math.cos(b), m.gyro[1],
+                         m.attitude[1], nav.h_baro, b, m.gyro[0], m.gyro[2], m.attitude[0]])
+
+    def _build(self, x0):
+        from autopilot.estimation import make_filter
+        p = self.params
+        sig = np.array([p["FDI_TAS_SD"], p["NAV_CRUISE_SPD"] * p["FDI_AOA_SD"], p["EST_GYRO_SD"], p["EST_ATTU_SD"],
+                        p["EST_BARO_SD"], p["FDI_AOS_SD"], p["EST_GYRO_SD"], p["EST_GYRO_SD"], p["EST_ATTU_SD"]])
+        R = np.diag(sig ** 2)
+        # model error per 0.1 s: gusts in u, w, beta and the rates; theta, phi and h are kinematic
+        Q = np.diag(np.array([0.3, 0.3, 0.05, 3e-4, 0.05, 0.01, 0.05, 0.05, 3e-4]) ** 2) * p["EST_Q_SCALE"]
+        eps_x = np.array([1e-3, 1e-3, 1e-4, 1e-4, 1e-3, 1e-4, 1e-4, 1e-4, 1e-4])
+        self._eps_x = eps_x
+        # the Jacobians are taken once per step, at the filter's estimate, and shared by the
+        # RAKF's isolation filter (the standard EKF linearisation point)
+        F = lambda x, u: self._F
+        B = lambda x, u: self._B
+        f = lambda x, u: self._f(np.asarray(x, float), u)
+        opts = {"alpha": p["EST_ALPHA"], "window": int(p["EST_WINDOW"])}
+        self.filter = make_filter(self.kind, F, B, np.eye(9), Q, R, x0, np.diag(sig ** 2), f=f, **opts)
+
+    def _set(self, x):
+        nav = self.nav
+        nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi = (float(v) for v in x)
+
+    def step(self, m):
+        if self._raw is not None:
+            self._set(self._raw)            # the navigation filter's own state, not our output
+        nav = super().step(m)
+        nav_x = np.array([nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi])
+        self._raw = nav_x
+        ready = m.attitude_ok and m.gyro_ok and m.baro_ok and nav.home is not None and nav.airspeed > 3.0
+        self._count += 1
+        if ready and self._count % DIV == 0:
+            z = self._z(nav, m)
+            if self.filter is None:
+                self._build(z)
+            u = np.asarray(self.inputs, float)
+            x0 = self.filter.x
+            self._F = self._jac(lambda xx: self._f(xx, u), x0, self._eps_x)
+            self._B = self._jac(lambda uu: self._f(x0, uu), u, np.full(4, 1e-3))
+            r = self.filter.step(z, u)
+            self.result = r
+            self.correction = r.x - nav_x
+            self.test_ratios = {"vel": r.beta / r.threshold, "tas": self.test_ratios.get("tas", 0.0)}
+            if r.fault != self._last_fault:
+                if r.fault == "none":
+                    self.events.append((5, f"{self.kind.upper()}: fault cleared"))
+                else:
+                    worst = NAMES[int(np.argmax(np.diag(r.scale)))] if r.fault == "sensor" else ""
+                    self.events.append((2, f"{self.kind.upper()}: {r.fault} fault detected"
+                                           + (f" (worst channel {worst})" if worst else "")))
+                self._last_fault = r.fault
+        if self.filter is not None:
+            self._set(nav_x + self.correction)
+            if self._last_fault == "sensor" and self.result is not None:
+                s = np.diag(self.result.scale)
+                if s[3] > 10 or s[8] > 10:
+                    nav.healthy["attitude"] = False
+        return nav
