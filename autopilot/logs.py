@@ -71,7 +71,7 @@ class FlightRecord:
                n.vn, n.ve, n.vd, n.airspeed, n.alpha, n.beta, n.wind_n, n.wind_e, c.h, c.airspeed, c.chi,
                getattr(ctrl, "phi_ref", math.nan), getattr(ctrl, "theta_ref", math.nan), core.crosstrack,
                core.executor.current, s.elevator, s.throttle, s.aileron, s.rudder, *core.channels]
-        self.w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in row])
+        self.w.writerow(row)          # floats as repr: exact, and about three times faster than formatting
 
     def close(self):
         self.f.close()

@@ -122,13 +122,13 @@ def rk4_step(af, x, h, de, dt, da, dr, wind_ned=(0.0, 0.0, 0.0), gust_body=(0.0,
              thrust_scale=1.0):
     """One classical Runge-Kutta step of length ``h``; the quaternion is renormalised."""
     f = derivative_function(af)
-    args = (de, dt, da, dr, wind_ned[0], wind_ned[1], wind_ned[2],
-            gust_body[0], gust_body[1], gust_body[2], thrust_scale)
-    k1 = f(x, *args)[0]
+    wn, we, wd = wind_ned
+    gu, gv, gw = gust_body
+    k1 = f(x, de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
     h2 = 0.5 * h
-    k2 = f([a + h2 * b for a, b in zip(x, k1)], *args)[0]
-    k3 = f([a + h2 * b for a, b in zip(x, k2)], *args)[0]
-    k4 = f([a + h * b for a, b in zip(x, k3)], *args)[0]
+    k2 = f([a + h2 * b for a, b in zip(x, k1)], de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
+    k3 = f([a + h2 * b for a, b in zip(x, k2)], de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
+    k4 = f([a + h * b for a, b in zip(x, k3)], de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
     h6 = h / 6.0
     out = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
     n = 1.0 / math.sqrt(out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9])

@@ -4,8 +4,8 @@ On top of the navigation estimator, a filter of :mod:`autopilot.estimation` (0 O
 single MNSF, 2 RKF with multiple MNSF, 3 RAKF) runs at 10 Hz (the book's dt) on
 ``x = [u, w, q, theta, h, beta, p, r, phi]`` in the EKF form: the prediction is one step of the
 airframe's nonlinear equations (the same Tables 2.1/2.2 model the SITL is built on, as an
-autopilot knows its airframe), re-linearised every step by finite differences, so turns and
-climbs are inside the model. The measurements are the sensors' own readings of the nine states:
+autopilot knows its airframe); the covariance uses Jacobians by finite differences, refreshed at
+2 Hz (every 5th step), so turns and climbs are inside the model. The measurements are the sensors' own readings of the nine states:
 u, w from the air data by Eq. 3.7, p, q, r from the gyros, theta, phi from the attitude unit, h
 from the barometer, beta from the sideslip vanes.
 
@@ -25,6 +25,7 @@ from .estimator import NavEstimator
 KINDS = {0: "okf", 1: "rkf_single", 2: "rkf_multiple", 3: "rakf"}
 NAMES = ("u", "w", "q", "theta", "h", "beta", "p", "r", "phi")
 DIV = 10
+JAC_EVERY = 5         # re-linearise every 5th filter step (2 Hz): the Jacobians change over seconds
 
 
 class BookStateEstimator(NavEstimator):
@@ -43,6 +44,7 @@ class BookStateEstimator(NavEstimator):
         self._count = -1
         self._last_fault = "none"
         self._raw = None
+        self._F = self._B = None
         self.test_ratios = {}
 
     # the model: one dt step of the nonlinear equations on the nine states
@@ -106,9 +108,10 @@ class BookStateEstimator(NavEstimator):
             if self.filter is None:
                 self._build(z)
             u = np.asarray(self.inputs, float)
-            x0 = self.filter.x
-            self._F = self._jac(lambda xx: self._f(xx, u), x0, self._eps_x)
-            self._B = self._jac(lambda uu: self._f(x0, uu), u, np.full(4, 1e-3))
+            if self._count % (DIV * JAC_EVERY) == 0 or self._F is None:
+                x0 = self.filter.x
+                self._F = self._jac(lambda xx: self._f(xx, u), x0, self._eps_x)
+                self._B = self._jac(lambda uu: self._f(x0, uu), u, np.full(4, 1e-3))
             r = self.filter.step(z, u)
             self.result = r
             self.correction = r.x - nav_x

@@ -185,6 +185,7 @@ class SensorSuite:
         self.home = tuple(home)
         self.rho = rho
         self._streams = {key: NoiseStream(seed, sid) for key, sid in _STREAM.items()}
+        self._normal = {key: stream.normal for key, stream in self._streams.items()}
         self._gyro_bias = list(config["gyro"]["bias"])
         self._acc_bias = list(config["accel"]["bias"])
         mag = config["mag"]
@@ -211,16 +212,23 @@ class SensorSuite:
     # -- helpers ---------------------------------------------------------------------------------
     def _read(self, unit, inst, t, clean, sigmas):
         """One reading: clean part + seeded noise, through the fault table; holds when dropped."""
-        normal = self._streams[(unit, inst)].normal
-        noise = [sig * normal() for sig in sigmas]
+        normal = self._normal[(unit, inst)]
         if not self.faults.faults:                  # fast path: no fault anywhere
-            return [c + n for c, n in zip(clean, noise)], True
+            return [c + sig * normal() for c, sig in zip(clean, sigmas)], True
+        noise = [sig * normal() for sig in sigmas]
         vals, ok = self.faults.apply_sensor(unit, inst, t, clean, noise)
         if ok:
             self._hold[(unit, inst)] = vals
         else:
             vals = self._hold.get((unit, inst), clean)
         return vals, ok
+
+    def _read1(self, unit, inst, t, clean: float, sigma: float):
+        """A one-axis reading (the air-data sensors, the barometer): (value, valid)."""
+        if not self.faults.faults:
+            return clean + sigma * self._normal[(unit, inst)](), True
+        (v,), ok = self._read(unit, inst, t, [clean], [sigma])
+        return v, ok
 
     def sample(self, time_usec: int, tr: Truth) -> SensorFrame:
         """All sensor readings at ``time_usec`` (simulation time)."""
@@ -255,7 +263,7 @@ class SensorSuite:
         if b["sigma_altitude"] > 0:  # sigma given as height: sigma_p = sigma_h rho g (dp/dh)
             sigma_p = b["sigma_altitude"] * atmosphere.G_ISA * p_true / (
                 atmosphere.R_AIR * atmosphere.temperature_at(alt_msl, b["sea_level_temperature"]))
-        (p_meas,), ok = self._read(Unit.BARO, 1, t, [p_true], [sigma_p])
+        p_meas, ok = self._read1(Unit.BARO, 1, t, p_true, sigma_p)
         temp = atmosphere.temperature_at(alt_msl, b["sea_level_temperature"]) - 273.15
         temp += b["temperature_sigma"] * self._streams[(Unit.BARO, 1)].normal()
         updated |= (ABS_PRESSURE | PRESSURE_ALT | TEMPERATURE) if ok else 0
@@ -265,16 +273,18 @@ class SensorSuite:
         # air data (Ch. 7): three TAS, three AoA vanes, two AoS vanes
         valid = 0
         tas, aoa, aos = [], [], []
+        s_tas, s_aoa, s_aos = cfg["airspeed"]["sigma"], cfg["aoa"]["sigma"], cfg["aos"]["sigma"]
+        read1 = self._read1
         for i in range(3):
-            (v,), ok = self._read(Unit.AIRSPEED, i + 1, t, [tr.va], [cfg["airspeed"]["sigma"]])
+            v, ok = read1(Unit.AIRSPEED, i + 1, t, tr.va, s_tas)
             tas.append(v)
             valid |= (1 << (5 + i)) if ok else 0
         for i in range(3):
-            (v,), ok = self._read(Unit.AOA, i + 1, t, [tr.alpha], [cfg["aoa"]["sigma"]])
+            v, ok = read1(Unit.AOA, i + 1, t, tr.alpha, s_aoa)
             aoa.append(v)
             valid |= (1 << i) if ok else 0
         for i in range(2):
-            (v,), ok = self._read(Unit.AOS, i + 1, t, [tr.beta], [cfg["aos"]["sigma"]])
+            v, ok = read1(Unit.AOS, i + 1, t, tr.beta, s_aos)
             aos.append(v)
             valid |= (1 << (3 + i)) if ok else 0
         # pitot of HIL_SENSOR = TAS1: q_c = 1/2 rho V^2 (incompressible at these speeds)
