@@ -105,17 +105,26 @@ def read_wpl(path) -> list[mi.MissionItem]:
         fields = line.split("\t") if "\t" in line else line.split()
         if len(fields) != 12:
             raise MissionFileError(f"{p}:{n}:1: expected 12 fields, got {len(fields)}")
-        vals = []
-        for col, f in enumerate(fields, 1):
-            try:
-                vals.append(float(f))
-            except ValueError:
-                raise MissionFileError(f"{p}:{n}:{col}: {f!r} is not a number") from None
+        vals = _numbers(fields, f"{p}:{n}", finite=False)
         index, current, frame, command = (int(v) for v in vals[:4])
         if not items and index == 0 and current == 1:
             continue                                   # home line
         items.append(_item(len(items), frame, command, vals[4:11], int(vals[11]), f"{p}:{n}:1"))
     return items
+
+
+def _numbers(fields, where: str, finite: bool) -> list[float]:
+    """The fields of one line as floats; the error names the line and column (field number)."""
+    vals = []
+    for col, f in enumerate(fields, 1):
+        try:
+            v = float(f)
+        except ValueError:
+            raise MissionFileError(f"{where}:{col}: {f!r} is not a number") from None
+        if finite and not math.isfinite(v):
+            raise MissionFileError(f"{where}:{col}: {f!r} is not finite")
+        vals.append(v)
+    return vals
 
 
 def read_csv(path) -> list[mi.MissionItem]:
@@ -131,14 +140,7 @@ def read_csv(path) -> list[mi.MissionItem]:
             continue
         if len(fields) not in (3, 4):
             raise MissionFileError(f"{p}:{n}:1: expected lat, lon, alt[, speed], got {len(fields)} fields")
-        vals = []
-        for col, f in enumerate(fields, 1):
-            try:
-                vals.append(float(f))
-            except ValueError:
-                raise MissionFileError(f"{p}:{n}:{col}: {f!r} is not a number") from None
-            if not math.isfinite(vals[-1]):
-                raise MissionFileError(f"{p}:{n}:{col}: {f!r} is not finite")
+        vals = _numbers(fields, f"{p}:{n}", finite=True)
         if len(vals) == 4 and vals[3] != speed:
             speed = vals[3]
             if not 0 < speed <= 40:
