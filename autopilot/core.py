@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 from contract import geodesy
-from contract import mission as mi
 from contract.modes import Mode
 
 from .control import Command, Surfaces, make_controller

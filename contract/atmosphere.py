@@ -5,8 +5,6 @@ book defines it; g = 9.80665 m/s^2 (the ISA's own). The barometer of the SITL pr
 pressure with :func:`pressure_at`; the autopilot recovers height with :func:`altitude_from_pressure`.
 """
 
-import math
-
 R_AIR = 287.0
 P0 = 101325.0
 T0 = 288.15

@@ -14,8 +14,6 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from contract.states import LAT_INPUTS, LAT_STATES, LON_INPUTS, LON_STATES  # noqa: E402

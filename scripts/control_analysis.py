@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(res, indent=2, default=lambda v: None))
         return 0
-    print(f"| loop | gains | gain margin (dB) | phase margin (deg) | crossover (rad/s) | stable | slowest closed-loop poles |")
+    print("| loop | gains | gain margin (dB) | phase margin (deg) | crossover (rad/s) | stable | slowest closed-loop poles |")
     print("|---|---|---|---|---|---|---|")
     for i in range(len(res["book"])):
         for who in ("book", "ours"):

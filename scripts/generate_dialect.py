@@ -6,7 +6,6 @@ matches the MAVLink that pymavlink speaks. Usage: ``python scripts/generate_dial
 """
 
 import argparse
-import os
 import shutil
 import sys
 import tempfile

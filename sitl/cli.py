@@ -178,7 +178,7 @@ def cmd_linearize(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .faults import FaultError, load_fault_file
+    from .faults import load_fault_file
     from .server import serve
     from .world import DEFAULT_HOME, World
     faults = load_fault_file(args.faults) if args.faults else None

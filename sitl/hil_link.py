@@ -17,7 +17,7 @@ import select
 import socket
 import time
 
-from contract.channels import HIL_ACTUATOR_LOCKSTEP_FLAG, MAV_MODE_FLAG_SAFETY_ARMED
+from contract.channels import MAV_MODE_FLAG_SAFETY_ARMED
 from contract.dialect import new_mavlink, parse_datagram, zagi
 from contract.ports import SITL_COMPID, SITL_SYSID
 
@@ -160,6 +160,3 @@ class HilLink:
             if now >= spin_end:
                 select.select([self.sock], [], [], min(0.05, t_end - now))
 
-
-#: What a lockstep HIL_ACTUATOR_CONTROLS carries in ``flags`` (bit 1 = lockstep).
-LOCKSTEP_FLAG = HIL_ACTUATOR_LOCKSTEP_FLAG

@@ -12,7 +12,6 @@ datagram was lost, and says so after 2 s. ``realtime`` paces steps to the wall c
 from __future__ import annotations
 
 import signal
-import sys
 import time
 
 from contract.ports import HIL_PORT, HOST, WORLD_PORT, port

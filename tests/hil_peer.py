@@ -4,7 +4,6 @@ import json
 import socket
 import subprocess
 import sys
-import time
 
 from contract.channels import HIL_ACTUATOR_LOCKSTEP_FLAG, MAV_MODE_FLAG_SAFETY_ARMED
 from contract.dialect import new_mavlink, zagi

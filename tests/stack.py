@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-import time
 
 from groundstation.client import GcsClient
 

@@ -114,7 +114,6 @@ def test_rakf_isolates_sensor_and_actuator_faults(name):
 
 
 def test_stability_of_the_steady_filter():
-    case = bc.Case("clean", "no fault", "", [], filters=("okf",))
     F, B = bm.discrete()
     f = make_filter("okf", F, B, np.eye(9), bc.Q_BOOK, np.diag(bm.SIGMA ** 2), np.zeros(9), np.eye(9))
     for z in np.zeros((300, 9)):

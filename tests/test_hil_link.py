@@ -4,7 +4,6 @@ fast this machine is."""
 
 import hashlib
 import math
-import struct
 import subprocess
 import sys
 import time
@@ -186,7 +185,6 @@ def test_world_endpoint_faults_and_truth(instance, peer):
 
 def test_realtime_paces_to_the_wall_clock(instance, peer):
     proc = start_sitl(instance, "--realtime", "--speedup", 10, "--duration", 1)
-    t0 = time.monotonic()
     n = 0
     try:
         while True:

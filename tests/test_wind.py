@@ -1,7 +1,5 @@
 """Dryden turbulence: standard deviations as configured, independent of the step; steady wind."""
 
-import math
-
 import numpy as np
 import pytest
 

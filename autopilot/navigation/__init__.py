@@ -5,5 +5,7 @@ stream of them into :class:`NavState`. ``make_estimator(params)`` picks the esti
 ``EST_TYPE`` parameter names (see :mod:`autopilot.navigation.estimator`).
 """
 
-from .state import Measurements, NavState  # noqa: F401
-from .estimator import NavEstimator, make_estimator  # noqa: F401
+from .estimator import NavEstimator, make_estimator
+from .state import Measurements, NavState
+
+__all__ = ["Measurements", "NavEstimator", "NavState", "make_estimator"]

@@ -68,7 +68,6 @@ class BookStateEstimator(NavEstimator):
         return out
 
     def _z(self, nav, m):
-        valid = m.airdata_valid
         va, a, b = nav.airspeed, nav.alpha, nav.beta          # fused air data (Ch. 7 FDI)
         return np.array([va * math.cos(a) * math.cos(b), va * math.sin(a) * math.cos(b), m.gyro[1],
                          m.attitude[1], nav.h_baro, b, m.gyro[0], m.gyro[2], m.attitude[0]])
