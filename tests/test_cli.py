@@ -34,3 +34,20 @@ def test_run_help_documents_every_option():
 def test_bad_options_are_refused(args, needle):
     p = subprocess.run(CLI + args, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and needle in p.stderr
+
+
+def test_every_data_file_is_packaged():
+    """A non-editable install must carry every data file the code reads (airframes, sensor presets,
+    the parameter table, the dialect XML): each must match a package-data pattern."""
+    from pathlib import Path
+    try:
+        import tomllib
+    except ModuleNotFoundError:
+        import tomli as tomllib
+    root = Path(__file__).resolve().parents[1]
+    data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    for package in ("sitl", "autopilot", "contract", "groundstation"):
+        for f in (root / package).rglob("*"):
+            if f.suffix in (".toml", ".xml", ".json") and "__pycache__" not in f.parts:
+                rel = f.relative_to(root / package)
+                assert any(rel.match(pat) for pat in data.get(package, [])), f"{package}/{rel} is not in package-data"
