@@ -21,6 +21,9 @@ from .guidance.path import follow_line, follow_orbit
 from .navigation import Measurements, make_estimator
 
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+#: Sensors whose loss of valid data is reported as a fault (air data: by the Ch. 7 FDI; the
+#: attitude unit: by the book filter).
+HEALTH_REPORTED = ("gyro", "accel", "mag", "baro", "gps")
 
 
 class FlightCore:
@@ -39,6 +42,8 @@ class FlightCore:
         self.executor = MissionExecutor([], params)
         self.mission_started = False
         self.events: list[tuple[int, str]] = []
+        self._health: dict[str, bool] = {}
+        self._health_lost: set[str] = set()
         self.surfaces = Surfaces()
         self.channels = [0.0, 0.0, 0.0, 0.0]
         self.command = Command()
@@ -61,6 +66,8 @@ class FlightCore:
                 return False, "arming refused: no GPS fix yet (home unknown)"
             self.armed = True
             self.controller.engage(self.nav, None)
+            if hasattr(self.estimator, "restart_fdi"):
+                self.estimator.restart_fdi(self.nav.t)
             self.events.append((SEV_NOTICE, "armed"))
             if self.mode == Mode.HOLD:
                 self._hold = None
@@ -151,6 +158,7 @@ class FlightCore:
         if hasattr(self.estimator, "inputs"):
             self.estimator.inputs = self.surfaces.as_tuple()       # what the model is driven by
         nav = self.estimator.step(m)
+        self._watch_health(nav)
         if getattr(self.estimator, "events", None):
             self.events.extend(self.estimator.events)
             self.estimator.events.clear()
@@ -169,6 +177,20 @@ class FlightCore:
         self.channels = to_channels(self.surfaces, p["CTRL_MAX_DEFL"])
         return self.channels
 
+    def _watch_health(self, nav) -> None:
+        """A sensor that stops giving valid data after it had given some is a detected fault
+        (zero output, dropout, freeze of the GPS): say so once, and once when it is back."""
+        for name in HEALTH_REPORTED:
+            ok = bool(nav.healthy.get(name, True))
+            was = self._health.get(name)
+            if was and not ok:
+                self.events.append((SEV_CRITICAL, f"{name}: no valid data, sensor fault detected"))
+            elif was is False and ok and name in self._health_lost:
+                self.events.append((SEV_NOTICE, f"{name}: valid data again"))
+            if was and not ok:
+                self._health_lost.add(name)
+            self._health[name] = ok
+
     def _switch_estimator(self, kind: int) -> None:
         """EST_TYPE changed in flight: the navigation filter carries on, the book filter starts
         afresh on the current estimate."""
@@ -177,9 +199,11 @@ class FlightCore:
             old._set(old._raw)                      # hand over the navigation filter's own values
         new = make_estimator(self.params)
         for key in ("nav", "_t", "_att_init", "_kf", "_last_ok", "_gps_init", "_baro_init", "fdi",
-                    "fdi_result", "_fdi_count"):
+                    "fdi_result", "_fdi_count", "_fdi_hold"):
             if hasattr(old, key):
                 setattr(new, key, getattr(old, key))
+        if hasattr(new, "_hold_until"):              # the book filter runs once armed
+            new._hold_until = min(getattr(old, "_hold_until", math.inf), self.nav.t if self.armed else math.inf)
         self.estimator = new
         self.nav = new.nav
         self.est_type = kind

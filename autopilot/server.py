@@ -25,7 +25,7 @@ from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_SYSID, GCS_API_PORT, GCS
                             HOST, port)
 
 from .core import FlightCore
-from .logs import FlightRecord, TlogWriter
+from .logs import EventLog, FlightRecord, TlogWriter
 from .hil_decode import measurements_from_messages
 from .services.command import CommandService
 from .services.mission import MissionService
@@ -114,9 +114,11 @@ class AutopilotServer:
         self.run_dir = Path(run_dir) if run_dir else None
         tlog = None
         self.record = None
+        self.event_log = None
         if self.run_dir:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             tlog = TlogWriter(self.run_dir / "gcs.tlog")
+            self.event_log = EventLog(self.run_dir / "events.csv")
             if record:
                 self.record = FlightRecord(self.run_dir / "flight.csv")
         self.hil = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -143,7 +145,7 @@ class AutopilotServer:
         self._stop = True
 
     def close(self):
-        for c in (self.record, self.gcs.tlog):
+        for c in (self.record, self.gcs.tlog, self.event_log):
             if c:
                 c.close()
         self.hil.close()
@@ -217,6 +219,8 @@ class AutopilotServer:
         while core.events:
             severity, text = core.events.pop(0)
             self.log(f"zagi-autopilot: t={core.nav.t:.2f} s: {text}")
+            if self.event_log:
+                self.event_log.write(core.nav.t, severity, text)
             self.gcs.statustext(severity, text)
         self.telemetry.stream(usec)
         if self.record:
@@ -262,6 +266,8 @@ class AutopilotServer:
         self.missions.tick(now)
         while self.core.events and (self._sitl_lost or self._last_hil_wall is None):
             severity, text = self.core.events.pop(0)
+            if self.event_log:
+                self.event_log.write(self.core.nav.t, severity, text)
             self.gcs.statustext(severity, text)
 
     def run(self, duration_wall: float | None = None) -> dict:

@@ -64,14 +64,17 @@ class GcsClient:
                                                        zagi.MAV_STATE_ACTIVE).pack(self.mav), self.vehicle)
 
     def recv(self, timeout: float = 0.1):
-        """Messages that arrived within ``timeout`` seconds (at least one read)."""
+        """Messages that arrived within ``timeout`` seconds (0: only what is already there)."""
         out = []
         t_end = time.monotonic() + timeout
         while True:
             self._heartbeat()
+            self.sock.settimeout(max(0.0, min(0.05, t_end - time.monotonic())))
             try:
                 data, addr = self.sock.recvfrom(65535)
-            except socket.timeout:
+            except (socket.timeout, BlockingIOError):
+                data = None
+            except OSError:
                 data = None
             if data:
                 for m in parse_datagram(self.rx, data):
@@ -83,7 +86,8 @@ class GcsClient:
                         self.vehicle = addr
                     self._note(m)
                     out.append(m)
-            if time.monotonic() >= t_end:
+            now = time.monotonic()
+            if now >= t_end and (data is None or now >= t_end + 0.05):
                 return out
 
     def _note(self, m):
@@ -127,10 +131,32 @@ class GcsClient:
                 continue
         raise LinkError(f"command {cmd}: no COMMAND_ACK after {retries + 1} tries")
 
+    def command_int(self, cmd: int, frame: int, p1, p2, p3, p4, x: int, y: int, z: float,
+                    timeout: float = 1.0, retries: int = 3) -> int:
+        """COMMAND_INT (positions as degE7) with retries; returns the MAV_RESULT."""
+        for _ in range(retries + 1):
+            self.send(self.mav.command_int_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, frame, cmd, 0, 0,
+                                                  p1, p2, p3, p4, x, y, z))
+            try:
+                return self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd, timeout, "").result
+            except LinkError:
+                continue
+        raise LinkError(f"command {cmd}: no COMMAND_ACK after {retries + 1} tries")
+
+    def command_int_ok(self, cmd: int, frame: int, *params, what: str = "") -> None:
+        n = len(self.statustexts)
+        result = self.command_int(cmd, frame, *params)
+        if result != zagi.MAV_RESULT_ACCEPTED:
+            self.recv(0.05)                     # the STATUSTEXT that says why follows the ACK
+            why = self.statustexts[-1] if len(self.statustexts) > n else ""
+            raise LinkError(f"{what or cmd}: {RESULT_NAMES.get(result, result)}" + (f" ({why})" if why else ""))
+
     def command_ok(self, cmd: int, *params, what: str = "") -> None:
+        n = len(self.statustexts)
         result = self.command(cmd, *params)
         if result != zagi.MAV_RESULT_ACCEPTED:
-            why = self.statustexts[-1] if self.statustexts else ""
+            self.recv(0.05)                     # the STATUSTEXT that says why follows the ACK
+            why = self.statustexts[-1] if len(self.statustexts) > n else ""
             raise LinkError(f"{what or cmd}: {RESULT_NAMES.get(result, result)}" + (f" ({why})" if why else ""))
 
     def arm(self, arm: bool = True):

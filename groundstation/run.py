@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import signal
-import subprocess
 import sys
 import time
 from datetime import datetime, timezone
@@ -25,6 +24,7 @@ from sitl.world import DEFAULT_HOME
 
 from .client import GcsClient, LinkError
 from .missionfile import MissionFileError, read_mission
+from .stack import Stack, StackOptions
 from .track import flight_figures, mission_polyline, read_truth
 from .world import TruthRecorder, WorldClient
 
@@ -53,25 +53,6 @@ def build_parser():
     ap.add_argument("--timeout", type=float, default=3600.0,
                     help="give up when the mission has not completed after this many simulated seconds (default 3600)")
     return ap
-
-
-def _popen(cmd, log_path):
-    f = open(log_path, "w")
-    return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, start_new_session=True), f
-
-
-def _stop(procs):
-    for p, _ in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    t_end = time.monotonic() + 5
-    for p, f in procs:
-        try:
-            p.wait(max(0.1, t_end - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-        f.close()
 
 
 def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print, world=None, recorder=None) -> dict:
@@ -133,6 +114,7 @@ def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print,
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))   # stop the stack's processes too
     items = None
     if args.mission:
         try:
@@ -143,25 +125,24 @@ def main(argv=None) -> int:
     name = args.name or (args.mission.stem if args.mission else "run")
     run_dir = args.run_dir or Path("runs") / f"{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-{name}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    home = ",".join(str(v) for v in DEFAULT_HOME)
-    sitl = [sys.executable, "-m", "sitl.cli", "run", "--instance", str(args.instance), "--seed", str(args.seed),
-            "--airframe", args.airframe, "--sensors", args.sensors, "--wind", args.wind,
-            "--turbulence", args.turbulence, "--start", args.start, "--home", home]
-    if args.faults:
-        sitl += ["--faults", str(args.faults)]
-    if args.realtime:
-        sitl += ["--realtime", "--speedup", str(args.speedup)]
-    ap = [sys.executable, "-m", "autopilot.cli", "--instance", str(args.instance), "--run-dir", str(run_dir),
-          "--home", home, "--autopilot-type", args.autopilot_type]
-    if args.params:
-        ap += ["--params", str(args.params)]
-    procs = []
+    try:
+        wind = tuple(float(v) for v in args.wind.split(","))
+        if len(wind) != 3:
+            raise ValueError
+    except ValueError:
+        print(f"zagi-run: --wind {args.wind!r}: give three numbers N,E,D in m/s", file=sys.stderr)
+        return 2
+    options = StackOptions(instance=args.instance, seed=args.seed, airframe=args.airframe, sensors=args.sensors,
+                           wind=wind, turbulence=args.turbulence, start=args.start, faults=args.faults,
+                           params=args.params, realtime=args.realtime, speedup=args.speedup,
+                           autopilot_type=args.autopilot_type)
+    stack = Stack(options, run_dir)
     client = world = recorder = None
     try:
-        procs.append(_popen(ap, run_dir / "autopilot.log"))
+        stack.start_autopilot()
         # zagi-run's own client writes to the autopilot's port, leaving 14540 to MAVSDK / zagi-gcs
         client = GcsClient(connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, args.instance)))
-        procs.append(_popen(sitl, run_dir / "sitl.log"))
+        stack.start_sitl()
         print(f"zagi-run: SITL and autopilot started (instance {args.instance}); logs in {run_dir}")
         print(f"zagi-run: QGroundControl connects by itself (it listens on UDP {port(GCS_QGC_PORT, args.instance)}); "
               f"MAVSDK: udpin://0.0.0.0:{port(GCS_API_PORT, args.instance)}; "
@@ -172,7 +153,7 @@ def main(argv=None) -> int:
         recorder = TruthRecorder(run_dir / "truth.csv")
         if items is None:
             print("zagi-run: running; Ctrl-C stops both")
-            while all(p.poll() is None for p, _ in procs):
+            while not stack.dead():
                 client.recv(0.5)
             print("zagi-run: a process exited; see the logs", file=sys.stderr)
             return 1
@@ -189,7 +170,7 @@ def main(argv=None) -> int:
             print(json.dumps({"result": "complete", "run_dir": str(run_dir), **times, "figures": figures}))
         return 0
     except LinkError as exc:
-        dead = [Path(p.args[2]).name for p, _ in procs if p.poll() is not None]
+        dead = stack.dead()
         extra = f" ({', '.join(dead)} exited; see {run_dir})" if dead else ""
         print(f"zagi-run: {exc}{extra}", file=sys.stderr)
         return 1
@@ -200,7 +181,7 @@ def main(argv=None) -> int:
         for c in (client, world, recorder):
             if c:
                 c.close()
-        _stop(procs)
+        stack.stop()
 
 
 if __name__ == "__main__":

@@ -1,12 +1,13 @@
 """Client of the SITL's world endpoint: ground truth in, fault commands out.
 
-Test harnesses, ``zagi-run`` and (later) ``zagi-gcs fault`` use it; the autopilot never does.
-:class:`TruthRecorder` writes the ZAGI_WORLD_STATE stream as CSV for the run folder.
+Test harnesses, ``zagi-run``, ``zagi-gcs fault`` and the scenario runner use it; the autopilot
+never does. :class:`TruthRecorder` writes the ZAGI_WORLD_STATE stream as CSV for the run folder.
 """
 
 from __future__ import annotations
 
 import csv
+import select
 import socket
 import time
 from pathlib import Path
@@ -14,20 +15,40 @@ from pathlib import Path
 from contract.dialect import new_mavlink, parse_datagram, zagi
 from contract.ports import GCS_COMPID, GCS_SYSID, HOST, SITL_COMPID, SITL_SYSID, WORLD_PORT, port
 
+from .client import LinkError
+
 TRUTH_FIELDS = ["t", "pn", "pe", "pd", "vn", "ve", "vd", "airspeed", "alpha", "beta", "wind_n", "wind_e",
                 "wind_d", "elevator", "throttle", "aileron", "rudder", "state", "faults", "roll", "pitch", "yaw"]
 
 
+RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_RESULT"].items()}
+
+
 class WorldClient:
-    def __init__(self, instance: int = 0):
+    """``instance`` picks the port of DESIGN.md; ``addr`` overrides it (host, port).
+
+    ``statustexts`` collects (simulation time of the latest truth, text) of the SITL's events;
+    ``faults`` is the latest complete ZAGI_FAULT_STATUS list.
+    """
+
+    def __init__(self, instance: int = 0, addr: tuple[str, int] | None = None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((HOST, 0))
         self.sock.setblocking(False)
-        self.addr = (HOST, port(WORLD_PORT, instance))
+        self.addr = addr or (HOST, port(WORLD_PORT, instance))
         self.mav = new_mavlink(GCS_SYSID, GCS_COMPID)
         self.rx = new_mavlink(GCS_SYSID, GCS_COMPID)
         self._next_hb = 0.0
         self.attitude = None           # last HIL_STATE_QUATERNION
+        self.state = None              # last ZAGI_WORLD_STATE
+        self.t = 0.0                   # simulation time of the last truth message
+        self.heard = False
+        self.statustexts: list[tuple[float, str]] = []
+        self.faults: list = []
+        self._fault_buf: dict[int, object] = {}
+        self.acks: list = []
+        self.recorder = None           # a TruthRecorder fed with everything polled
+        self.idle = None               # called while a command waits (the runner drains the GCS link)
 
     def close(self):
         self.sock.close()
@@ -56,14 +77,114 @@ class WorldClient:
         while True:
             try:
                 data = self.sock.recv(65535)
-            except (BlockingIOError, InterruptedError):
-                return out
-            except OSError:
-                return out
+            except OSError:               # BlockingIOError: nothing more to read
+                break
             for m in parse_datagram(self.rx, data):
-                if m.get_msgId() == zagi.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
-                    self.attitude = m
+                if m.get_srcSystem() != SITL_SYSID or m.get_srcComponent() != SITL_COMPID:
+                    continue
+                self._note(m)
                 out.append(m)
+        if self.recorder is not None and out:
+            self.recorder.feed(out)          # each truth pair arrives in one datagram
+        return out
+
+    def _note(self, m):
+        self.heard = True
+        mid = m.get_msgId()
+        if mid == zagi.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+            self.attitude = m
+        elif mid == zagi.MAVLINK_MSG_ID_ZAGI_WORLD_STATE:
+            self.state = m
+            self.t = m.time_usec * 1e-6
+        elif mid == zagi.MAVLINK_MSG_ID_STATUSTEXT:
+            self.statustexts.append((self.t, m.text))
+        elif mid == zagi.MAVLINK_MSG_ID_COMMAND_ACK:
+            self.acks.append(m)
+        elif mid == zagi.MAVLINK_MSG_ID_ZAGI_FAULT_STATUS:
+            if m.count == 0:
+                self.faults, self._fault_buf = [], {}
+            else:
+                self._fault_buf[m.index] = m
+                if len(self._fault_buf) >= m.count:
+                    self.faults = [self._fault_buf[i] for i in sorted(self._fault_buf)][:m.count]
+                    self._fault_buf = {}
+
+    def _wait(self, predicate, timeout: float, what: str):
+        t_end = time.monotonic() + timeout
+        while True:
+            for m in self.poll():
+                if predicate(m):
+                    return m
+            if time.monotonic() >= t_end:
+                raise LinkError(f"timed out after {timeout:g} s waiting for {what}")
+            if self.idle is not None:
+                self.idle()
+            select.select([self.sock], [], [], 0.002)
+
+    def wait_heartbeat(self, timeout: float = 5.0):
+        """Wait until the endpoint answers (a HEARTBEAT or any message); LinkError if it does not."""
+        self._next_hb = 0.0
+        return self._wait(lambda m: True, timeout,
+                          f"the SITL world endpoint on {self.addr[0]}:{self.addr[1]} "
+                          f"(is zagi-sitl running on this instance?)")
+
+    def command(self, cmd: int, *params, timeout: float = 1.0, retries: int = 3, final: bool = True) -> int:
+        """COMMAND_LONG to the SITL with retries; returns the final MAV_RESULT (IN_PROGRESS is
+        followed to the end when ``final``). LinkError on no answer."""
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        for attempt in range(retries + 1):
+            self.send(self.mav.command_long_encode(SITL_SYSID, SITL_COMPID, cmd, attempt, *p))
+            try:
+                ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK and m.command == cmd,
+                                 timeout, "")
+            except LinkError:
+                continue
+            if ack.result == zagi.MAV_RESULT_IN_PROGRESS and final:
+                while True:
+                    ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK
+                                     and m.command == cmd, 3600.0, "")
+                    if ack.result != zagi.MAV_RESULT_IN_PROGRESS:
+                        break
+            return ack.result
+        raise LinkError(f"SITL world endpoint: command {cmd}: no COMMAND_ACK after {retries + 1} tries")
+
+    def command_ok(self, cmd: int, *params, what: str = "") -> None:
+        n = len(self.statustexts)
+        result = self.command(cmd, *params)
+        if result != zagi.MAV_RESULT_ACCEPTED:
+            time.sleep(0.02)
+            self.poll()
+            why = self.statustexts[-1][1] if len(self.statustexts) > n else ""
+            raise LinkError(f"{what or cmd}: {RESULT_NAMES.get(result, result)}" + (f" ({why})" if why else ""))
+
+    def inject_fault(self, unit, instance: int, kind, axis=0, magnitude=float("nan"), duration=0.0) -> None:
+        """MAV_CMD_INJECT_FAILURE with the book's kind in param5 (docs/faults.md); LinkError if refused."""
+        from contract.faults import FailureType, encode_kind_axis
+        self.command_ok(420, int(unit), int(FailureType.WRONG), int(instance), 0, encode_kind_axis(kind, axis),
+                        magnitude, duration, what="fault inject")
+
+    def clear_faults(self, unit=None, instance: int = 0) -> None:
+        """FAILURE_TYPE OK: clears the unit's faults (every unit when ``unit`` is None)."""
+        from contract.faults import Unit
+        for u in ([unit] if unit is not None else list(Unit)):
+            self.command_ok(420, int(u), 0, int(instance), 0, 0, 0, 0, what="fault clear")
+
+    def run_until(self, t: float) -> None:
+        """Hold the lockstep simulation at time ``t`` (MAV_CMD_ZAGI_SIM_RUN_UNTIL); returns
+        when it holds there. ``math.inf`` lets it run freely."""
+        self.command_ok(zagi.MAV_CMD_ZAGI_SIM_RUN_UNTIL, t, what="run until")
+
+    def set_wind(self, wind_ned) -> None:
+        """Steady wind N, E, D in m/s via the SITL's SIM_WIND_* parameters."""
+        for name, value in zip(("SIM_WIND_N", "SIM_WIND_E", "SIM_WIND_D"), wind_ned):
+            n = len(self.statustexts)
+            self.send(self.mav.param_set_encode(SITL_SYSID, SITL_COMPID, name.encode(), float(value),
+                                                zagi.MAV_PARAM_TYPE_REAL32))
+            m = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_PARAM_VALUE and m.param_id == name,
+                           2.0, f"{name} from the SITL")
+            if abs(m.param_value - float(value)) > 1e-4:
+                why = self.statustexts[-1][1] if len(self.statustexts) > n else "refused"
+                raise LinkError(f"wind: {why}")
 
 
 class TruthRecorder:

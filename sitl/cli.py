@@ -90,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--start", choices=("air", "ground"), default="air",
                      help="air: at trim, frozen until armed; ground: hand launch when armed "
                           "with throttle > 0.5 (default air)")
+    run.add_argument("--hold", action="store_true",
+                     help="start held at t = 0 until a world-endpoint client sends "
+                          "MAV_CMD_ZAGI_SIM_RUN_UNTIL (scripted, repeatable runs)")
     run.add_argument("--home", type=_home, default=None, metavar="LAT,LON,ALT",
                      help="home position, deg, deg, m MSL (default 47.397742,8.545594,488)")
     run.add_argument("--airspeed", type=_positive, default=10.0, help="start/launch airspeed, m/s (default 10)")
@@ -196,7 +199,7 @@ def cmd_run(args) -> int:
         log(f"zagi-sitl: scheduled fault: {f.describe()}")
     try:
         summary = serve(world, args.instance, args.realtime, args.speedup, args.duration,
-                        args.truth_rate, log=log)
+                        args.truth_rate, log=log, hold=args.hold)
     except OSError as exc:
         print(f"zagi-sitl: cannot open the links: {exc} (is another instance running? try --instance N)",
               file=sys.stderr)

@@ -7,6 +7,12 @@ so an autopilot that is already listening always answers frame 0 and the stream 
 once lockstep has begun it waits as long as it takes, resending the frame every 0.5 s in case a
 datagram was lost, and says so after 2 s. ``realtime`` paces steps to the wall clock
 (``speedup`` times faster) and uses the newest command, without waiting.
+
+A world-endpoint client can hold the simulation at a given time with
+MAV_CMD_ZAGI_SIM_RUN_UNTIL (``hold=True`` starts held at t = 0): no frame is sent while it holds,
+so whatever the client does there (inject a fault, command the autopilot) takes effect at
+exactly that frame, whatever the wall clock did -- scripted runs are repeatable. Held runs are
+in lockstep from frame 0.
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ class SitlServer:
     """Runs a world against the HIL and world links until stopped or ``duration`` elapses."""
 
     def __init__(self, world: World, instance: int = 0, host: str = HOST, realtime: bool = False,
-                 speedup: float = 1.0, truth_rate: float = 25.0, log=print):
+                 speedup: float = 1.0, truth_rate: float = 25.0, log=print, hold: bool = False):
         self.world = world
         self.realtime = realtime
         self.speedup = speedup
@@ -37,6 +43,11 @@ class SitlServer:
         self.hil = HilLink((host, port(HIL_PORT, instance)))
         self.world_link = WorldLink((host, port(WORLD_PORT, instance)), world, truth_rate)
         self.world_link.log = log
+        if hold:
+            # a scripted run: the client has the autopilot listening before it lets time run,
+            # so lockstep holds from frame 0 (no free-wheeling frames whose count would vary)
+            self.world_link.hold_usec = world.time_usec
+            self.lockstep = True
         self.lockstep = False          # becomes True at the first matching reply
         self._stop = False
         self._events_seen = 0
@@ -63,18 +74,31 @@ class SitlServer:
             self.log(f"zagi-sitl: {text}")
             self.world_link.statustext(text, 4)
 
+    def _hold(self):
+        """Wait, serving the world endpoint, until a client moves the hold time on."""
+        wl = self.world_link
+        while not self._stop and wl.holding():
+            wl.poll()
+            wl.stream()
+            time.sleep(0.0005)
+        if self.realtime:
+            self._wall0 = time.perf_counter() - (self.world.t - self._sim0) / self.speedup
+
     def run(self, duration: float | None = None) -> dict:
         """Run until :meth:`stop`, SIGINT/SIGTERM, or ``duration`` simulated seconds."""
         w = self.world
         end_usec = None if duration is None else w.time_usec + int(round(duration * 1e6))
-        wall0 = time.perf_counter()
-        sim0 = w.t
+        wall0 = self._wall0 = time.perf_counter()
+        sim0 = self._sim0 = w.t
         step = 0
         while not self._stop and (end_usec is None or w.time_usec < end_usec):
+            if self.world_link.holding():
+                self._hold()
+                continue
             frame = w.sample()
             self.hil.send_frame(frame)
             if self.realtime:
-                target = wall0 + (w.t - sim0) / self.speedup
+                target = self._wall0 + (w.t - sim0) / self.speedup
                 delay = target - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
@@ -115,10 +139,10 @@ class SitlServer:
 
 
 def serve(world: World, instance: int = 0, realtime: bool = False, speedup: float = 1.0,
-          duration: float | None = None, truth_rate: float = 25.0, log=print) -> dict:
+          duration: float | None = None, truth_rate: float = 25.0, log=print, hold: bool = False) -> dict:
     """Start the links, run, and close them; SIGINT and SIGTERM stop the loop cleanly."""
     server = SitlServer(world, instance, realtime=realtime, speedup=speedup,
-                        truth_rate=truth_rate, log=log)
+                        truth_rate=truth_rate, log=log, hold=hold)
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     for s in old:
         signal.signal(s, server.stop)

@@ -4,7 +4,9 @@ Bound on 127.0.0.1:14600 (+10 N). Any peer that has written to it in the last 5 
 HEARTBEAT is enough) receives HEARTBEAT (1 Hz wall clock), HIL_STATE_QUATERNION and
 ZAGI_WORLD_STATE (``truth_rate`` Hz of simulation time), ZAGI_FAULT_STATUS (1 Hz and on every
 change) and STATUSTEXT for events. MAV_CMD_INJECT_FAILURE (COMMAND_LONG) is answered with
-COMMAND_ACK, and with a STATUSTEXT that says why when it is not ACCEPTED. The autopilot never
+COMMAND_ACK, and with a STATUSTEXT that says why when it is not ACCEPTED.
+MAV_CMD_ZAGI_SIM_RUN_UNTIL holds the simulation at a time (see :mod:`sitl.server`); the steady
+wind is the parameters SIM_WIND_N/E/D (PARAM_SET, PARAM_REQUEST_READ). The autopilot never
 talks to this endpoint.
 """
 
@@ -24,6 +26,8 @@ from .faults import FaultError, make_fault
 from .world import World
 
 MAV_CMD_INJECT_FAILURE = 420
+MAV_CMD_ZAGI_SIM_RUN_UNTIL = zagi.MAV_CMD_ZAGI_SIM_RUN_UNTIL
+SIM_PARAMS = ("SIM_WIND_N", "SIM_WIND_E", "SIM_WIND_D")     # steady wind, m/s (PARAM_SET / _REQUEST_READ)
 ACCEPTED, DENIED, UNSUPPORTED, FAILED = (zagi.MAV_RESULT_ACCEPTED, zagi.MAV_RESULT_DENIED,
                                          zagi.MAV_RESULT_UNSUPPORTED, zagi.MAV_RESULT_FAILED)
 SEV_ERROR, SEV_WARNING, SEV_NOTICE, SEV_INFO = 3, 4, 5, 6
@@ -101,6 +105,10 @@ class WorldLink:
         self._fault_version = -1
         self.bad = 0
         self.log = print
+        # MAV_CMD_ZAGI_SIM_RUN_UNTIL: hold the simulation at this time (None: run freely), and
+        # who waits for the final ACK once it holds there
+        self.hold_usec: int | None = None
+        self._hold_waiters: list[tuple] = []
 
     def close(self):
         self.sock.close()
@@ -125,6 +133,8 @@ class WorldLink:
                     self.bad += 1
                 elif mid == zagi.MAVLINK_MSG_ID_COMMAND_LONG:
                     self._command_long(m, addr)
+                elif mid in (zagi.MAVLINK_MSG_ID_PARAM_SET, zagi.MAVLINK_MSG_ID_PARAM_REQUEST_READ):
+                    self._param(m, addr)
                 elif mid == zagi.MAVLINK_MSG_ID_COMMAND_INT:
                     if self._for_us(m):
                         self._ack(addr, m, UNSUPPORTED, "send MAV_CMD_INJECT_FAILURE as COMMAND_LONG")
@@ -138,6 +148,9 @@ class WorldLink:
     def _command_long(self, m, addr):
         if not self._for_us(m):
             return                    # addressed to another system: not ours to answer
+        if m.command == MAV_CMD_ZAGI_SIM_RUN_UNTIL:
+            self._run_until(m, addr)
+            return
         if m.command != MAV_CMD_INJECT_FAILURE:
             self._ack(addr, m, UNSUPPORTED, f"SITL world endpoint: command {m.command} unsupported")
             return
@@ -157,6 +170,58 @@ class WorldLink:
         else:
             self.log(f"zagi-sitl: t={self.world.t:.2f} s: refused: {text}")
             self._ack(addr, m, result, text)
+
+    def _param(self, m, addr):
+        """The steady wind as parameters SIM_WIND_N/E/D (m/s), as ArduPilot's SITL has SIM_WIND_*."""
+        if not self._for_us(m):
+            return
+        name = m.param_id
+        if name not in SIM_PARAMS:
+            self._sendto(addr, b"".join(x.pack(self.mav) for x in statustext_messages(
+                self.mav, SEV_WARNING, f"SITL world endpoint: no parameter {name!r}; "
+                                       f"it has {', '.join(SIM_PARAMS)}")))
+            return
+        axis = SIM_PARAMS.index(name)
+        wind = list(self.world.wind.steady_ned)
+        if m.get_msgId() == zagi.MAVLINK_MSG_ID_PARAM_SET:
+            value = float(m.param_value)
+            if not (math.isfinite(value) and abs(value) <= 30.0):
+                self._sendto(addr, b"".join(x.pack(self.mav) for x in statustext_messages(
+                    self.mav, SEV_WARNING, f"SITL world endpoint: {name} {value:g} not in -30..30 m/s")))
+            else:
+                wind[axis] = value
+                self.world.wind.set_steady(wind)
+                self.log(f"zagi-sitl: t={self.world.t:.2f} s: steady wind now {wind} m/s")
+        self._sendto(addr, self.mav.param_value_encode(name.encode(), float(self.world.wind.steady_ned[axis]),
+                                                       zagi.MAV_PARAM_TYPE_REAL32, len(SIM_PARAMS),
+                                                       axis).pack(self.mav))
+
+    def _run_until(self, m, addr):
+        t = float(m.param1)
+        if math.isnan(t) or t == math.inf:
+            self.hold_usec = None
+            self._hold_waiters = []
+            self._ack(addr, m, ACCEPTED, None)
+            return
+        if not math.isfinite(t) or t < 0:
+            self._ack(addr, m, DENIED, f"run until: time {t:g} s is not a simulation time")
+            return
+        self.hold_usec = max(int(round(t * 1e6)), self.world.time_usec)
+        self._hold_waiters = [(addr, m)]
+        self._ack(addr, m, zagi.MAV_RESULT_IN_PROGRESS, None)
+
+    def holding(self) -> bool:
+        """True when the simulation has reached the time of MAV_CMD_ZAGI_SIM_RUN_UNTIL; the
+        first call there sends the final ACK (with the truth at that time) to whoever asked."""
+        if self.hold_usec is None or self.world.time_usec < self.hold_usec:
+            return False
+        if self._hold_waiters:
+            for addr, m in self._hold_waiters:
+                msgs = self.truth_messages() + [self.mav.command_ack_encode(
+                    m.command, ACCEPTED, 100, 0, m.get_srcSystem(), m.get_srcComponent())]
+                self._sendto(addr, b"".join(x.pack(self.mav) for x in msgs))
+            self._hold_waiters = []
+        return True
 
     def _ack(self, addr, m, result, text):
         out = [self.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())]

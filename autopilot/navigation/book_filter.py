@@ -46,17 +46,41 @@ class BookStateEstimator(NavEstimator):
         self._raw = None
         self._F = self._B = None
         self.test_ratios = {}
+        self._u_sum = np.zeros(4)         # the inputs of the last filter interval, averaged:
+        self._u_n = 0                     # the surfaces move at 100 Hz, the filter steps at 10 Hz
+        self._hold_until = math.inf       # the filter starts at arming (restart_fdi)
+        self._u_eff = np.asarray(self.inputs, float)
+        taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
+        self._lag = np.array([min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus])
 
     # the model: one dt step of the nonlinear equations on the nine states
     def _f(self, x, u, dt=0.1):
         uu, w, q, th, h, beta, p, r, phi = x
         v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
         s = [0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r]
-        d = self._deriv(self.af, s, tuple(u))
-        s2 = [a + dt * b for a, b in zip(s, d)]
+        # one RK4 step over the filter's 0.1 s: an Euler step misplaces the short-period and
+        # roll modes (|lambda dt| ~ 0.75), which the chi-square test then reads as faults
+        u = tuple(u)
+        k1 = self._deriv(self.af, s, u)
+        k2 = self._deriv(self.af, [a + 0.5 * dt * b for a, b in zip(s, k1)], u)
+        k3 = self._deriv(self.af, [a + 0.5 * dt * b for a, b in zip(s, k2)], u)
+        k4 = self._deriv(self.af, [a + dt * b for a, b in zip(s, k3)], u)
+        s2 = [a + dt / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
         u2, v2, w2 = s2[3], s2[4], s2[5]
         beta2 = math.atan2(v2, math.hypot(u2, w2))
         return np.array([u2, w2, s2[10], s2[7], -s2[2], beta2, s2[9], s2[11], s2[6]])
+
+    def restart_fdi(self, t: float, hold: float = 2.0) -> None:
+        """At arming: the air-data FDI and the book filter start afresh ``hold`` s later. Before
+        release the surfaces are idle and the aircraft is held (or in the hand), which no model
+        of free flight predicts."""
+        super().restart_fdi(t, hold)
+        self.filter = None
+        self.result = None
+        self.correction = np.zeros(9)
+        self._F = self._B = None
+        self._last_fault = "none"
+        self._hold_until = t + hold
 
     def _jac(self, fun, x, eps):
         fx = fun(x)
@@ -100,17 +124,25 @@ class BookStateEstimator(NavEstimator):
         nav = super().step(m)
         nav_x = np.array([nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi])
         self._raw = nav_x
-        ready = m.attitude_ok and m.gyro_ok and m.baro_ok and nav.home is not None and nav.airspeed > 3.0
+        ready = (m.attitude_ok and m.gyro_ok and m.baro_ok and nav.home is not None and nav.airspeed > 3.0
+                 and m.t >= self._hold_until)
+        # the surfaces as they move: the airframe's first-order actuator lags (Tables of the
+        # airframe file), so a saturated aileron step is not read as a fault
+        self._u_eff += (np.asarray(self.inputs, float) - self._u_eff) * self._lag
+        self._u_sum += self._u_eff
+        self._u_n += 1
         self._count += 1
         if ready and self._count % DIV == 0:
             z = self._z(nav, m)
             if self.filter is None:
                 self._build(z)
-            u = np.asarray(self.inputs, float)
+            u = self._u_sum / self._u_n
             if self._count % (DIV * JAC_EVERY) == 0 or self._F is None:
                 x0 = self.filter.x
                 self._F = self._jac(lambda xx: self._f(xx, u), x0, self._eps_x)
                 self._B = self._jac(lambda uu: self._f(x0, uu), u, np.full(4, 1e-3))
+            self._u_sum = np.zeros(4)
+            self._u_n = 0
             r = self.filter.step(z, u)
             self.result = r
             self.correction = r.x - nav_x

@@ -81,6 +81,7 @@ class NavEstimator:
         self._baro_init = False
         self.fdi = None                 # built at the first air-data frame (parameters may change before)
         self.fdi_result = None
+        self._fdi_hold = -1.0           # no FDI before this time (s): see restart_fdi
         self.events: list[tuple[int, str]] = []
         self._last_ok: dict = {}
 
@@ -177,7 +178,8 @@ class NavEstimator:
         aoa = [m.aoa[i] for i in range(3) if valid & (1 << i)]
         aos = [m.aos[i] for i in range(2) if valid & (1 << (3 + i))]
         fused = False
-        if tas and aoa and aos and prm["FDI_ENABLE"] and nav.healthy.get("gps") and self._gps_init:
+        if (tas and aoa and aos and prm["FDI_ENABLE"] and nav.healthy.get("gps") and self._gps_init
+                and m.t >= self._fdi_hold):
             self._fdi_count = getattr(self, "_fdi_count", -1) + 1
             div = int(prm["FDI_DIV"])
             if self.fdi is None or self._fdi_count % div == 0:
@@ -205,6 +207,15 @@ class NavEstimator:
             nav.wind_e += k * (nav.ve - air[1] - nav.wind_e)
             nav.wind_d += k * (nav.vd - air[2] - nav.wind_d)
         return nav
+
+    def restart_fdi(self, t: float, hold: float = 2.0) -> None:
+        """Start the air-data FDI afresh ``hold`` s after ``t`` (arming). Its wind states are
+        the difference of ground and air velocity: a release from the hand (or the SITL's frozen
+        airborne start) changes that difference at once, which is no sensor's fault."""
+        self.fdi = None
+        self.fdi_result = None
+        self._fdi_count = -1
+        self._fdi_hold = t + hold
 
     def _airdata_fdi(self, m, c, dt):
         prm = self.params

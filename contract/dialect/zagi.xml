@@ -6,6 +6,14 @@
   <include>common.xml</include>
   <version>3</version>
   <dialect>0</dialect>
+  <enums>
+    <enum name="MAV_CMD">
+      <entry value="52600" name="MAV_CMD_ZAGI_SIM_RUN_UNTIL" hasLocation="false" isDestination="false">
+        <description>SITL world endpoint: run the simulation until the given simulation time, then hold it there (no sensor frames, lockstep paused) until the next such command. Answered with COMMAND_ACK IN_PROGRESS on receipt and ACCEPTED once the simulation holds at that time (at once if it already has passed it). Scripted runs use it to act at exact simulation times.</description>
+        <param index="1" label="Time" units="s">Simulation time to hold at. NaN or +inf: run freely.</param>
+      </entry>
+    </enum>
+  </enums>
   <messages>
     <message id="52500" name="ZAGI_AIR_DATA">
       <description>Readings of the air-data suite of Ch. 7 (Sec. 7.5): three angle-of-attack vanes, two sideslip vanes and three true-airspeed sensors, sent by the SITL on the HIL link with every HIL_SENSOR. A cleared valid bit means that sensor gave no data this sample (its field then repeats the last valid reading).</description>

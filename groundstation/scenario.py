@@ -1,0 +1,474 @@
+"""Scenario files: a mission flown with faults on a timeline, and the expectations it must meet.
+
+Pure functions and small classes, no I/O beyond reading the file: :func:`load_scenario` turns a
+TOML file into a checked :class:`Scenario` (or raises :class:`ScenarioError` naming the file,
+the entry and the reason -- nothing is half-read); :func:`evaluate` turns the records of a
+flight (truth, autopilot record, events) into one :class:`Check` per expectation.
+``groundstation.runner`` flies them. The format is in ``docs/scenarios.md``.
+
+Times in a scenario are seconds of simulation time after the mission start.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from contract import geodesy
+from contract import mission as mi
+from contract.faults import AXIS_NAMES, INSTANCES, Kind, Unit, kind_from_name, unit_from_name
+from contract.modes import Mode
+from sitl.world import DEFAULT_HOME
+
+try:
+    import tomllib
+except ModuleNotFoundError:                   # Python 3.10
+    import tomli as tomllib
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be flown; the message names the place."""
+
+
+MODES = {"mission": Mode.MISSION, "hold": Mode.HOLD, "loiter": Mode.HOLD, "rtl": Mode.RTL, "takeoff": Mode.TAKEOFF}
+ACTIONS = ("fault", "clear", "mode", "param", "wind")
+CHECKS = {
+    # check: (the limit's key, what is measured)
+    "mission_complete": ("by", "mission completion time after the start, s"),
+    "crosstrack_rms": ("max", "cross-track RMS on truth, m"),
+    "crosstrack_max": ("max", "largest cross-track error on truth, m"),
+    "altitude_rms": ("max", "altitude RMS on level legs (truth), m"),
+    "airspeed_err_max": ("max", "largest airspeed error on level legs (truth), m/s"),
+    "altitude_min": ("min", "lowest true height above home in flight, m"),
+    "detected": ("within", "delay from the fault to its first detection, s"),
+    "no_false_alarm": ("before", "fault detections before this time"),
+    "touchdown": ("within", "time from the start to touchdown, s"),
+    "estimate_rms": ("max", "RMS of the autopilot's estimate against truth"),
+}
+ESTIMATES = {"h": ("h", lambda r: -r["pd"]), "airspeed": ("airspeed", lambda r: r["airspeed"]),
+             "roll": ("phi", lambda r: r["roll"]), "pitch": ("theta", lambda r: r["pitch"])}
+SIM_KEYS = {"seed", "airframe", "sensors", "wind", "turbulence", "start", "home"}
+TOP_KEYS = {"name", "description", "sim", "params", "mission", "timeline", "expect", "duration", "timeout"}
+
+
+@dataclass
+class Action:
+    """One timeline entry: do ``kind`` (fault, clear, mode, param, wind) at ``at`` s or on
+    reaching mission item ``at_item``."""
+    kind: str
+    at: float | None = None
+    at_item: int | None = None
+    id: str = ""
+    unit: Unit | None = None
+    instance: int = 1
+    axis: int = 0
+    fault_kind: Kind | None = None
+    magnitude: float = math.nan
+    duration: float = 0.0
+    mode: Mode | None = None
+    name: str = ""
+    value: float = math.nan
+    wind: tuple = ()
+
+    def describe(self) -> str:
+        when = f"t={self.at:g} s" if self.at is not None else f"item {self.at_item}"
+        if self.kind == "fault":
+            mag = "" if math.isnan(self.magnitude) else f" {self.magnitude:g}"
+            return (f"{when}: fault {self.id}: {self.unit.name.lower()}{self.instance} "
+                    f"{self.fault_kind.name.lower()}{mag}")
+        if self.kind == "clear":
+            return f"{when}: clear {self.unit.name.lower() if self.unit is not None else 'all faults'}"
+        if self.kind == "mode":
+            return f"{when}: mode {self.mode.value}"
+        if self.kind == "param":
+            return f"{when}: {self.name} = {self.value:g}"
+        return f"{when}: wind {','.join(f'{v:g}' for v in self.wind)} m/s"
+
+
+@dataclass
+class Expectation:
+    check: str
+    limit: float
+    fault: str = ""            # detected: the fault's id
+    as_: str = ""              # detected: "sensor", "actuator" or a sensor name (TAS1, AoA3, ...)
+    state: str = ""            # estimate_rms: h, airspeed, roll, pitch
+    t_from: float | None = None
+    t_to: float | None = None
+
+    def label(self) -> str:
+        key = CHECKS[self.check][0]
+        extra = {"detected": f" {self.fault}" + (f" as {self.as_}" if self.as_ else ""),
+                 "estimate_rms": f" {self.state}"}.get(self.check, "")
+        window = ""
+        if self.t_from is not None or self.t_to is not None:
+            window = f" [{self.t_from if self.t_from is not None else 0:g}, " \
+                     f"{self.t_to if self.t_to is not None else 'end'}]"
+        return f"{self.check}{extra}{window} ({key} {self.limit:g})"
+
+
+@dataclass
+class Scenario:
+    name: str
+    path: Path | None = None
+    description: str = ""
+    seed: int = 0
+    airframe: str = "book"
+    sensors: str = "default"
+    wind: tuple = (0.0, 0.0, 0.0)
+    turbulence: str = "none"
+    start: str = "air"
+    home: tuple = DEFAULT_HOME
+    params: dict = field(default_factory=dict)
+    items: list = field(default_factory=list)
+    timeline: list = field(default_factory=list)
+    expect: list = field(default_factory=list)
+    duration: float | None = None          # stop this long after the start even if not complete
+    timeout: float = 900.0
+
+    def fault_actions(self) -> dict:
+        return {a.id: a for a in self.timeline if a.kind == "fault"}
+
+
+def _number(value, where: str, lo=-math.inf, hi=math.inf, integer=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{where}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or not lo <= v <= hi:
+        raise ScenarioError(f"{where}: {value!r} not in {lo:g}..{hi:g}")
+    if integer and v != int(v):
+        raise ScenarioError(f"{where}: expected a whole number, got {value!r}")
+    return v
+
+
+def _triple(value, where: str) -> tuple:
+    if not isinstance(value, list) or len(value) != 3:
+        raise ScenarioError(f"{where}: expected three numbers [N, E, D], got {value!r}")
+    return tuple(_number(v, where, -30, 30) for v in value)
+
+
+def _unknown(table: dict, allowed, where: str) -> None:
+    extra = sorted(set(table) - set(allowed))
+    if extra:
+        raise ScenarioError(f"{where}: unknown key {extra[0]!r}; allowed: {', '.join(sorted(allowed))}")
+
+
+def _param(name: str, value, where: str) -> float:
+    """An autopilot parameter value checked against autopilot/parameters.toml."""
+    from autopilot.params import ParamError, load_table
+    specs = _PARAM_SPECS or _PARAM_SPECS.update(load_table()) or _PARAM_SPECS
+    if name not in specs:
+        raise ScenarioError(f"{where}: unknown autopilot parameter {name!r} (zagi-gcs param list shows them)")
+    try:
+        return specs[name].check(_number(value, f"{where}.{name}"))
+    except ParamError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
+_PARAM_SPECS: dict = {}
+
+
+def _mission(table, base: Path, where: str, home) -> list:
+    from .missionfile import MissionFileError, read_mission
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: expected a table with 'file', 'waypoints' or 'local'")
+    _unknown(table, {"file", "waypoints", "local", "speed"}, where)
+    if sum(k in table for k in ("file", "waypoints", "local")) != 1:
+        raise ScenarioError(f"{where}: give exactly one of 'file', 'waypoints' (lat, lon, alt) "
+                            f"or 'local' (north, east, height in m from home)")
+    if "file" in table:
+        try:
+            return read_mission(base / str(table["file"]))
+        except MissionFileError as exc:
+            raise ScenarioError(f"{where}.file: {exc}") from None
+    key = "waypoints" if "waypoints" in table else "local"
+    rows = table[key]
+    if not isinstance(rows, list) or not rows:
+        raise ScenarioError(f"{where}.{key}: expected a list of [a, b, alt] rows")
+    items = []
+    if "speed" in table:
+        speed = _number(table["speed"], f"{where}.speed", 5, 20)
+        items.append(mi.MissionItem(0, mi.FRAME_MISSION, mi.DO_CHANGE_SPEED, 0.0, speed, -1.0, 0.0, 0, 0, 0.0))
+    for i, row in enumerate(rows):
+        w = f"{where}.{key}[{i}]"
+        if not isinstance(row, list) or len(row) != 3:
+            raise ScenarioError(f"{w}: expected [{'lat, lon' if key == 'waypoints' else 'north, east'}, alt]")
+        a, b, h = (_number(v, w) for v in row)
+        if key == "local":
+            a, b, _ = geodesy.ned_to_geodetic(a, b, 0.0, home)
+        elif not (-90 <= a <= 90 and -180 <= b <= 180):
+            raise ScenarioError(f"{w}: latitude/longitude out of range")
+        items.append(mi.MissionItem(len(items), mi.FRAME_GLOBAL_RELATIVE_ALT_INT, mi.NAV_WAYPOINT, 0.0, 0.0, 0.0,
+                                    0.0, int(round(a * 1e7)), int(round(b * 1e7)), h))
+    return items
+
+
+def _action(entry, i: int, n_items: int) -> Action:
+    where = f"timeline[{i}]"
+    if not isinstance(entry, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    kind = entry.get("action")
+    if kind not in ACTIONS:
+        raise ScenarioError(f"{where}.action: {kind!r}; choose from {', '.join(ACTIONS)}")
+    common = {"action", "at", "at_item", "id"}
+    per = {"fault": {"unit", "instance", "axis", "kind", "magnitude", "duration"}, "clear": {"unit", "instance"},
+           "mode": {"mode"}, "param": {"name", "value"}, "wind": {"wind"}}
+    _unknown(entry, common | per[kind], where)
+    if ("at" in entry) == ("at_item" in entry):
+        raise ScenarioError(f"{where}: give exactly one of 'at' (s after the start) or 'at_item' (mission item)")
+    a = Action(kind)
+    if "at" in entry:
+        a.at = _number(entry["at"], f"{where}.at", 0, 1e5)
+    else:
+        a.at_item = int(_number(entry["at_item"], f"{where}.at_item", 0, max(0, n_items - 1), integer=True))
+    try:
+        if kind in ("fault", "clear"):
+            if kind == "fault" or "unit" in entry:
+                if "unit" not in entry:
+                    raise ScenarioError(f"{where}: a fault needs 'unit'")
+                a.unit = unit_from_name(entry["unit"])
+            n_inst = INSTANCES[a.unit] if a.unit is not None else 3
+            a.instance = int(_number(entry.get("instance", 1 if kind == "fault" else 0), f"{where}.instance",
+                                     0, n_inst, integer=True))
+        if kind == "fault":
+            if "kind" not in entry:
+                raise ScenarioError(f"{where}: a fault needs 'kind' (bias, freeze, zero, noise, loe, stuck, ...)")
+            a.fault_kind = kind_from_name(entry["kind"])
+            axis = entry.get("axis", 0)
+            a.axis = AXIS_NAMES[axis.lower()] if isinstance(axis, str) and axis.lower() in AXIS_NAMES else \
+                int(_number(axis, f"{where}.axis", 0, 3, integer=True))
+            if "magnitude" in entry:
+                a.magnitude = _number(entry["magnitude"], f"{where}.magnitude")
+            a.duration = _number(entry.get("duration", 0.0), f"{where}.duration", 0, 1e5)
+            a.id = str(entry.get("id", f"{a.unit.name.lower()}-{a.fault_kind.name.lower()}"))
+    except ValueError as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise ScenarioError(f"{where}: {exc}") from None
+    if kind == "mode":
+        if str(entry.get("mode", "")).lower() not in MODES:
+            raise ScenarioError(f"{where}.mode: {entry.get('mode')!r}; choose from {', '.join(MODES)}")
+        a.mode = MODES[entry["mode"].lower()]
+    elif kind == "param":
+        a.name = str(entry.get("name", ""))
+        a.value = _param(a.name, entry.get("value"), where)
+    elif kind == "wind":
+        a.wind = _triple(entry.get("wind"), f"{where}.wind")
+    if not a.id:
+        a.id = f"{kind}{i}"
+    return a
+
+
+def _expectation(entry, i: int, fault_ids) -> Expectation:
+    where = f"expect[{i}]"
+    if not isinstance(entry, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    check = entry.get("check")
+    if check not in CHECKS:
+        raise ScenarioError(f"{where}.check: {check!r}; choose from {', '.join(CHECKS)}")
+    key = CHECKS[check][0]
+    allowed = {"check", key, "from", "to"} | {"detected": {"fault", "as"}, "estimate_rms": {"state"}}.get(check, set())
+    _unknown(entry, allowed, where)
+    if key not in entry:
+        raise ScenarioError(f"{where}: '{check}' needs '{key}'")
+    e = Expectation(check, _number(entry[key], f"{where}.{key}"))
+    e.t_from = _number(entry["from"], f"{where}.from", 0) if "from" in entry else None
+    e.t_to = _number(entry["to"], f"{where}.to", 0) if "to" in entry else None
+    if check == "detected":
+        e.fault = str(entry.get("fault", ""))
+        if e.fault not in fault_ids:
+            raise ScenarioError(f"{where}.fault: {e.fault!r} is no fault of the timeline "
+                                f"({', '.join(fault_ids) or 'there are none'})")
+        e.as_ = str(entry.get("as", ""))
+    if check == "estimate_rms":
+        e.state = str(entry.get("state", ""))
+        if e.state not in ESTIMATES:
+            raise ScenarioError(f"{where}.state: {e.state!r}; choose from {', '.join(ESTIMATES)}")
+    return e
+
+
+def parse_scenario(doc: dict, name: str, base: Path, path: Path | None = None) -> Scenario:
+    """Check a scenario given as a dict (the TOML document)."""
+    _unknown(doc, TOP_KEYS, "scenario")
+    sc = Scenario(name=str(doc.get("name", name)), path=path, description=str(doc.get("description", "")))
+    sim = doc.get("sim", {})
+    if not isinstance(sim, dict):
+        raise ScenarioError("sim: expected a table")
+    _unknown(sim, SIM_KEYS, "sim")
+    sc.seed = int(_number(sim.get("seed", 0), "sim.seed", 0, 2**31, integer=True))
+    sc.airframe = str(sim.get("airframe", "book"))
+    sc.sensors = str(sim.get("sensors", "default"))
+    sc.wind = _triple(sim.get("wind", [0.0, 0.0, 0.0]), "sim.wind")
+    sc.turbulence = str(sim.get("turbulence", "none"))
+    if sc.turbulence not in ("none", "light", "moderate"):
+        raise ScenarioError(f"sim.turbulence: {sc.turbulence!r}; choose from none, light, moderate")
+    sc.start = str(sim.get("start", "air"))
+    if sc.start not in ("air", "ground"):
+        raise ScenarioError(f"sim.start: {sc.start!r}; choose from air, ground")
+    if "home" in sim:
+        try:
+            sc.home = geodesy.validate_home(tuple(_number(v, "sim.home") for v in sim["home"]))
+        except (ValueError, TypeError) as exc:
+            raise ScenarioError(f"sim.home: {exc}") from None
+    params = doc.get("params", {})
+    if not isinstance(params, dict):
+        raise ScenarioError("params: expected a table of NAME = value")
+    for k, v in params.items():
+        sc.params[k] = _param(k, v, "params")
+    if "mission" not in doc:
+        raise ScenarioError("mission: missing; give [mission] with file, waypoints or local")
+    sc.items = _mission(doc["mission"], base, "mission", sc.home)
+    result, why = mi.check_mission(sc.items)
+    if result != mi.ACCEPTED:
+        raise ScenarioError(f"mission: {why}")
+    timeline = doc.get("timeline", [])
+    if not isinstance(timeline, list):
+        raise ScenarioError("timeline: expected [[timeline]] entries")
+    sc.timeline = [_action(e, i, len(sc.items)) for i, e in enumerate(timeline)]
+    ids = [a.id for a in sc.timeline if a.kind == "fault"]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError("timeline: two faults share an id; give each an 'id'")
+    expect = doc.get("expect", [])
+    if not isinstance(expect, list):
+        raise ScenarioError("expect: expected [[expect]] entries")
+    sc.expect = [_expectation(e, i, ids) for i, e in enumerate(expect)]
+    if "duration" in doc:
+        sc.duration = _number(doc["duration"], "duration", 1, 1e5)
+    by = [e.limit for e in sc.expect if e.check in ("mission_complete", "touchdown")]
+    sc.timeout = _number(doc.get("timeout", max(by) + 30 if by else 900.0), "timeout", 1, 1e5)
+    return sc
+
+
+def load_scenario(path, overrides: dict | None = None) -> Scenario:
+    """Read and check a scenario file. ``overrides`` are dotted keys (``sim.seed``,
+    ``params.EST_TYPE``) applied before checking, as a campaign's ``--vary`` gives them."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read: {exc.strerror}") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: {exc}") from None
+    for key, value in (overrides or {}).items():
+        apply_override(doc, key, value)
+    try:
+        return parse_scenario(doc, p.stem, p.parent, p)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{p}: {exc}") from None
+
+
+def apply_override(doc: dict, key: str, value) -> None:
+    """Set a dotted key (``params.EST_TYPE``) in a scenario document."""
+    parts = key.split(".")
+    if len(parts) == 1 and parts[0] in ("duration", "timeout"):
+        doc[parts[0]] = value
+        return
+    if len(parts) != 2 or parts[0] not in ("sim", "params"):
+        raise ScenarioError(f"--vary {key}: give sim.KEY or params.NAME (or duration, timeout)")
+    doc.setdefault(parts[0], {})[parts[1]] = value
+
+
+# -- evaluation ---------------------------------------------------------------------------------
+@dataclass
+class Check:
+    label: str
+    limit: float
+    measured: float
+    passed: bool
+    note: str = ""
+
+
+def is_detection(text: str) -> bool:
+    """An autopilot event that reports a detected fault (book filter or Ch. 7 FDI)."""
+    return "fault detected" in text or "faulty, isolated" in text
+
+
+def _matches(text: str, as_: str) -> bool:
+    if not as_:
+        return True
+    if as_ in ("sensor", "actuator"):
+        return f"{as_} fault detected" in text
+    return f"{as_.lower()} faulty" in text.lower()
+
+
+def evaluate(sc: Scenario, t0: float, truth: list, flight: list, events: list, applied: dict,
+             complete_at: float | None, touchdown_at: float | None, figures: dict) -> list[Check]:
+    """One :class:`Check` per expectation.
+
+    ``t0`` is the simulation time of the mission start; ``truth`` and ``flight`` rows carry
+    simulation time ``t``; ``events`` are (t, severity, text) of the autopilot; ``applied`` maps
+    a fault id to the simulation time it was injected; ``figures`` come from
+    :func:`groundstation.track.flight_figures` over the mission.
+    """
+    out = []
+    detections = [(t - t0, text) for t, sev, text in events if sev <= 2 and is_detection(text)]
+    first_fault = min((t - t0 for t in applied.values()), default=math.inf)
+    for e in sc.expect:
+        note = ""
+        if e.check == "mission_complete":
+            m = complete_at - t0 if complete_at is not None else math.inf
+            ok = m <= e.limit
+            note = "" if complete_at is not None else "not completed"
+        elif e.check in ("crosstrack_rms", "crosstrack_max", "altitude_rms", "airspeed_err_max"):
+            m = figures.get(e.check, math.nan)
+            ok = math.isfinite(m) and m <= e.limit
+        elif e.check == "altitude_min":
+            lo, hi = (e.t_from or 0.0) + t0, (e.t_to + t0 if e.t_to is not None else math.inf)
+            hs = [-r["pd"] for r in truth if lo <= r["t"] <= hi and r.get("state", 1) == 1]
+            m = min(hs) if hs else math.nan
+            ok = math.isfinite(m) and m >= e.limit
+        elif e.check == "detected":
+            if e.fault not in applied:
+                m, ok, note = math.inf, False, "fault never injected"
+            else:
+                tf = applied[e.fault] - t0
+                hits = [(t, text) for t, text in detections if t >= tf - 1e-9]
+                first = hits[0] if hits else None
+                m = first[0] - tf if first else math.inf
+                ok = first is not None and m <= e.limit
+                if first and e.as_:
+                    good = [(t, text) for t, text in hits if _matches(text, e.as_)]
+                    ok = ok and bool(good) and good[0][0] - tf <= e.limit
+                    note = first[1] if not good else good[0][1]
+                elif first:
+                    note = first[1]
+                else:
+                    note = "not detected"
+        elif e.check == "no_false_alarm":
+            until = e.limit if math.isfinite(e.limit) else first_fault
+            false = [(t, text) for t, text in detections if t < min(until, first_fault)]
+            m = float(len(false))
+            ok = not false
+            note = false[0][1] if false else ""
+        elif e.check == "touchdown":
+            m = touchdown_at - t0 if touchdown_at is not None else math.inf
+            ok = m <= e.limit
+            note = "" if touchdown_at is not None else "no touchdown reported"
+        elif e.check == "estimate_rms":
+            m = estimate_rms(flight, truth, e.state, (e.t_from or 0.0) + t0,
+                             (e.t_to + t0) if e.t_to is not None else (complete_at or math.inf))
+            ok = math.isfinite(m) and m <= e.limit
+        out.append(Check(e.label(), e.limit, m, bool(ok), note))
+    return out
+
+
+def estimate_rms(flight: list, truth: list, state: str, t_from: float, t_to: float) -> float:
+    """RMS of the autopilot's estimate of ``state`` against truth (truth rows, nearest earlier
+    autopilot row; angles wrapped)."""
+    col, true = ESTIMATES[state]
+    j, acc, n = 0, 0.0, 0
+    for r in truth:
+        if not (t_from <= r["t"] <= t_to) or r.get("state", 1) != 1:
+            continue
+        while j + 1 < len(flight) and flight[j + 1]["t"] <= r["t"] + 1e-9:
+            j += 1
+        if not flight or flight[j]["t"] > r["t"] + 1e-9:
+            continue
+        d = flight[j][col] - true(r)
+        if state in ("roll", "pitch"):
+            d = math.atan2(math.sin(d), math.cos(d))
+        acc += d * d
+        n += 1
+    return math.sqrt(acc / n) if n else math.nan

@@ -1,0 +1,108 @@
+"""Start and stop a SITL and an autopilot process as one stack (like ArduPilot's sim_vehicle.py).
+
+``zagi-run``, the scenario runner and campaigns use it. Each process writes its log into the run
+folder; :meth:`Stack.stop` ends both (SIGTERM, then SIGKILL after 5 s).
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sitl.world import DEFAULT_HOME
+
+
+@dataclass
+class StackOptions:
+    """What the two processes are started with (the flags of ``zagi-sitl run`` and ``zagi-autopilot``)."""
+    instance: int = 0
+    seed: int = 0
+    airframe: str = "book"
+    sensors: str = "default"
+    wind: tuple = (0.0, 0.0, 0.0)
+    turbulence: str = "none"
+    start: str = "air"
+    home: tuple = DEFAULT_HOME
+    faults: Path | None = None
+    params: Path | None = None
+    realtime: bool = False
+    speedup: float = 1.0
+    hold: bool = False
+    autopilot_type: str = "generic"
+    extra_sitl: list = field(default_factory=list)
+
+    def sitl_command(self) -> list[str]:
+        home = ",".join(repr(float(v)) for v in self.home)
+        cmd = [sys.executable, "-m", "sitl.cli", "run", "--instance", str(self.instance), "--seed", str(self.seed),
+               "--airframe", str(self.airframe), "--sensors", str(self.sensors),
+               "--wind", ",".join(repr(float(v)) for v in self.wind), "--turbulence", self.turbulence,
+               "--start", self.start, "--home", home]
+        if self.faults:
+            cmd += ["--faults", str(self.faults)]
+        if self.realtime:
+            cmd += ["--realtime", "--speedup", str(self.speedup)]
+        if self.hold:
+            cmd += ["--hold"]
+        return cmd + list(self.extra_sitl)
+
+    def autopilot_command(self, run_dir: Path) -> list[str]:
+        home = ",".join(repr(float(v)) for v in self.home)
+        cmd = [sys.executable, "-m", "autopilot.cli", "--instance", str(self.instance), "--run-dir", str(run_dir),
+               "--home", home, "--autopilot-type", self.autopilot_type]
+        if self.params:
+            cmd += ["--params", str(self.params)]
+        return cmd
+
+
+class Stack:
+    """The two processes of one instance; a context manager that always stops them."""
+
+    def __init__(self, options: StackOptions, run_dir: Path):
+        self.options = options
+        self.run_dir = Path(run_dir)
+        self.procs: list[tuple[subprocess.Popen, object, str]] = []
+
+    def start_autopilot(self) -> None:
+        self._popen("autopilot", self.options.autopilot_command(self.run_dir))
+
+    def start_sitl(self) -> None:
+        self._popen("sitl", self.options.sitl_command())
+
+    def start(self) -> "Stack":
+        self.start_autopilot()
+        self.start_sitl()
+        return self
+
+    def _popen(self, name, cmd):
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        f = open(self.run_dir / f"{name}.log", "w")
+        p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+        self.procs.append((p, f, name))
+
+    def dead(self) -> list[str]:
+        """Names of the processes that have exited."""
+        return [name for p, _, name in self.procs if p.poll() is not None]
+
+    def stop(self) -> None:
+        for p, _, _ in self.procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        t_end = time.monotonic() + 5
+        for p, f, _ in self.procs:
+            try:
+                p.wait(max(0.1, t_end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+            f.close()
+        self.procs = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()

@@ -1,0 +1,75 @@
+#!/usr/bin/env python3
+"""Issue 4's closed-loop fault flights: each fault injected through the SITL's world endpoint in
+the middle of a mission, flown with EST_TYPE 0 (OKF) and 3 (RAKF), against the fault-free run.
+
+Real stacks in lockstep (``groundstation.runner``), the 300 m x 300 m rectangle at 10 m/s, each
+fault from 20 s after the mission start; figures on ground truth. Prints a markdown table
+(``--json`` for scripts). Usage: ``python scripts/closed_loop_faults.py [--instance N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+MISSION = {"local": [[300, 0, 100], [300, 300, 100], [0, 300, 100], [0, 0, 100]]}
+#: name -> (fault action, extra parameters)
+FAULTS = {
+    "none": (None, {}),
+    "pitch bias 0.2 rad": ({"unit": "attitude", "axis": "pitch", "kind": "bias", "magnitude": 0.2}, {}),
+    "TAS1 frozen": ({"unit": "airspeed", "instance": 1, "kind": "freeze"}, {}),
+    "AoA1 +5 deg": ({"unit": "aoa", "instance": 1, "kind": "bias", "magnitude": 0.0873}, {}),
+    # at 10 m/s a 30 % elevator cannot trim (0.51 rad needed, the limit is 0.3): 12 m/s, limit 0.45
+    "elevator at 30 %": ({"unit": "servo", "instance": 0, "kind": "loe", "magnitude": 0.3},
+                         {"NAV_CRUISE_SPD": 12.0, "CTRL_ELEV_LIM": 0.45}),
+}
+
+
+def scenario(fault: str, est_type: int):
+    from groundstation.scenario import parse_scenario
+    action, extra = FAULTS[fault]
+    doc = {"name": f"{fault} EST_TYPE {est_type}", "params": {"EST_TYPE": est_type, **extra}, "mission": MISSION,
+           "expect": [{"check": "mission_complete", "by": 200}], "timeout": 250}
+    if action:
+        doc["timeline"] = [{"at": 20.0, "action": "fault", "id": "f", **action}]
+    return parse_scenario(doc, "closed_loop", Path("."))
+
+
+def fly(fault: str, est_type: int, instance: int, run_dir: Path) -> dict:
+    from groundstation.runner import run_scenario
+    r = run_scenario(scenario(fault, est_type), run_dir, instance, progress=False, report=False)
+    fig = r["figures"]
+    return {"fault": fault, "EST_TYPE": est_type, "completed": r["complete_at"] is not None,
+            "crosstrack_rms": fig.get("crosstrack_rms"), "altitude_rms": fig.get("altitude_rms"),
+            "airspeed_err_max": fig.get("airspeed_err_max"), "error": r["error"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--instance", type=int, default=0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for fault in FAULTS:
+            for est in ((3,) if fault == "none" else (0, 3)):
+                rows.append(fly(fault, est, args.instance, Path(tmp) / f"{len(rows)}"))
+                if not args.json:
+                    print(f"{fault}, EST_TYPE {est}: done", file=sys.stderr)
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    ref = rows[0]["crosstrack_rms"]
+    print("| fault | EST_TYPE | completed | cross-track RMS (m) | / fault-free | altitude RMS (m) | airspeed err max (m/s) |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['fault']} | {r['EST_TYPE']} | {'yes' if r['completed'] else 'NO'} | {r['crosstrack_rms']:.2f} | "
+              f"{r['crosstrack_rms'] / ref:.2f} | {r['altitude_rms']:.2f} | {r['airspeed_err_max']:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

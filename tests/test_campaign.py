@@ -1,0 +1,48 @@
+"""zagi-gcs campaign: variants x seeds on parallel stacks, and the same runs as Dask tasks on a
+LocalCluster give the same table."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from groundstation import cli
+from groundstation.campaign import CampaignError, parse_vary, variants
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ROOT / "tests" / "data" / "short_fault.toml"
+pytestmark = pytest.mark.xdist_group("stack")
+
+
+def test_parse_vary_and_variants():
+    vary = parse_vary(["params.EST_TYPE=0,3", "sim.turbulence=none,light"])
+    assert vary == [("params.EST_TYPE", [0, 3]), ("sim.turbulence", ["none", "light"])]
+    assert len(variants(vary)) == 4 and variants([]) == [{}]
+    with pytest.raises(CampaignError, match="KEY=V1,V2"):
+        parse_vary(["EST_TYPE"])
+
+
+def test_bad_vary_key_is_refused(capsys):
+    rc = cli.main(["campaign", str(SHORT), "--seeds", "1", "--vary", "colour=red"])
+    assert rc == 2 and "sim.KEY or params.NAME" in capsys.readouterr().err
+
+
+def _rows(path):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k != "run_dir"} for r in csv.DictReader(f)]
+
+
+def test_local_jobs_and_a_dask_local_cluster_give_the_same_runs(tmp_path, capsys):
+    args = ["--json", "campaign", str(SHORT), "--seeds", "2", "--jobs", "2", "--vary", "params.EST_TYPE=0,3"]
+    rc = cli.main(args + ["--out", str(tmp_path / "local")])
+    local = json.loads(capsys.readouterr().out)
+    assert rc == 0 and local["runs"] == 4 and local["mode"] == "2 local jobs"
+    by_type = {g["EST_TYPE"]: g for g in local["table_rows"]}
+    assert by_type[3]["detected"] == 2 and by_type[3]["isolation_accuracy"] == 1.0
+    assert by_type[3]["completed"] == 2
+    rc = cli.main(args + ["--out", str(tmp_path / "dask"), "--cluster", "local"])
+    dask = json.loads(capsys.readouterr().out)
+    assert rc == 0 and dask["mode"].startswith("Dask LocalCluster")
+    assert _rows(tmp_path / "local" / "runs.csv") == _rows(tmp_path / "dask" / "runs.csv")
+    assert "| EST_TYPE |" in (tmp_path / "local" / "table.md").read_text()

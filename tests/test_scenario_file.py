@@ -1,0 +1,87 @@
+"""Scenario files: every shipped scenario reads; broken ones are refused with the place; the
+expectation arithmetic on hand-made records."""
+
+import math
+from pathlib import Path
+
+import pytest
+
+from groundstation.scenario import ScenarioError, evaluate, load_scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
+
+
+def test_the_scenarios_folder_covers_the_book_cases():
+    names = {p.stem for p in SCENARIOS}
+    for must in ("baseline", "ch5_theta_spike", "ch5_theta_bias", "ch5_u_noise", "ch5_h_zero", "ch6_theta_bias",
+                 "ch7_tas1_bias", "ch7_aoa3_bias", "ch7_aos1_bias", "gps_loss", "gyro_stuck", "elevon_stuck",
+                 "motor_off"):
+        assert must in names
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_every_scenario_reads_and_has_expectations(path):
+    sc = load_scenario(path)
+    assert sc.items and sc.expect
+    assert all(a.at is not None or a.at_item is not None for a in sc.timeline)
+
+
+BASE = {"mission": {"local": [[100, 0, 100]]}, "expect": [{"check": "mission_complete", "by": 60}]}
+
+
+@pytest.mark.parametrize("change,message", [
+    ({"colour": "red"}, "unknown key 'colour'"),
+    ({"sim": {"turbulence": "storm"}}, "sim.turbulence"),
+    ({"sim": {"wind": [1, 2]}}, "sim.wind"),
+    ({"params": {"NOPE": 1}}, "unknown autopilot parameter 'NOPE'"),
+    ({"params": {"EST_TYPE": 7}}, "EST_TYPE: 7 not supported"),
+    ({"mission": {}}, "exactly one of"),
+    ({"mission": {"waypoints": [[95, 0, 100]]}}, "mission.waypoints[0]: latitude/longitude out of range"),
+    ({"timeline": [{"action": "explode", "at": 1}]}, "timeline[0].action"),
+    ({"timeline": [{"action": "fault", "at": 1, "unit": "warp", "kind": "bias"}]}, "unknown fault unit 'warp'"),
+    ({"timeline": [{"action": "fault", "at": 1, "unit": "gyro"}]}, "needs 'kind'"),
+    ({"timeline": [{"action": "fault", "unit": "gyro", "kind": "bias"}]}, "exactly one of 'at'"),
+    ({"timeline": [{"action": "mode", "at": 1, "mode": "acro"}]}, "timeline[0].mode"),
+    ({"timeline": [{"action": "fault", "at_item": 9, "unit": "gyro", "kind": "bias"}]}, "timeline[0].at_item"),
+    ({"expect": [{"check": "detected", "fault": "ghost", "within": 1}]}, "expect[0].fault: 'ghost'"),
+    ({"expect": [{"check": "crosstrack_rms"}]}, "needs 'max'"),
+    ({"expect": [{"check": "happiness", "max": 1}]}, "expect[0].check"),
+])
+def test_broken_scenarios_are_refused_with_the_place(change, message):
+    doc = {**BASE, **change}
+    with pytest.raises(ScenarioError, match=None) as err:
+        parse_scenario(doc, "t", ROOT)
+    assert message in str(err.value)
+
+
+def test_a_toml_syntax_error_names_the_line(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('name = "x"\n[mission\n')
+    with pytest.raises(ScenarioError, match=r"bad.toml: .*line 2"):
+        load_scenario(p)
+
+
+def test_a_missing_mission_file_names_the_file(tmp_path):
+    p = tmp_path / "m.toml"
+    p.write_text('[mission]\nfile = "nowhere.plan"\n[[expect]]\ncheck = "mission_complete"\nby = 10\n')
+    with pytest.raises(ScenarioError, match="nowhere.plan"):
+        load_scenario(p)
+
+
+def test_evaluate_times_detections_and_false_alarms():
+    doc = {**BASE, "timeline": [{"action": "fault", "at": 10, "id": "f", "unit": "attitude", "kind": "bias"}],
+           "expect": [{"check": "detected", "fault": "f", "within": 0.5, "as": "sensor"},
+                      {"check": "no_false_alarm", "before": 10},
+                      {"check": "mission_complete", "by": 50}]}
+    sc = parse_scenario(doc, "t", ROOT)
+    t0 = 1.0
+    events = [(5.0, 2, "RAKF: actuator fault detected"), (11.3, 2, "RAKF: sensor fault detected (worst channel theta)")]
+    checks = evaluate(sc, t0, [], [], events, {"f": 11.0}, 40.0, None, {})
+    det, fa, done = checks
+    assert det.passed and math.isclose(det.measured, 0.3, abs_tol=1e-9)
+    assert not fa.passed and fa.measured == 1 and "actuator" in fa.note
+    assert done.passed and math.isclose(done.measured, 39.0)
+    late = evaluate(sc, t0, [], [], [(12.0, 2, "RAKF: sensor fault detected")], {"f": 11.0}, None, None, {})
+    assert not late[0].passed and math.isclose(late[0].measured, 1.0)
+    assert not late[2].passed and late[2].note == "not completed"

@@ -1,0 +1,59 @@
+"""Every scenario of scenarios/ flies on a real stack in lockstep and meets its expectations;
+a failing expectation makes ``zagi-gcs run`` exit 1 and name the row; runs repeat exactly."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from groundstation import cli
+from groundstation.runner import run_scenario
+from groundstation.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
+pytestmark = pytest.mark.xdist_group("stack")      # one stack at a time: lockstep wants the cores
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_scenario_passes(path, instance, tmp_path):
+    result = run_scenario(load_scenario(path), tmp_path, instance, progress=False, report=path.stem == "ch6_theta_bias")
+    failed = [c for c in result["checks"] if not c["passed"]]
+    assert result["error"] is None, result["error"]
+    assert not failed, failed
+    assert (tmp_path / "gcs.tlog").stat().st_size > 0 and (tmp_path / "truth.csv").exists()
+    if path.stem == "ch6_theta_bias":               # the report with its plots
+        text = (tmp_path / "report.md").read_text()
+        assert "PASS" in text and "beta.png" in text
+        for png in ("track.png", "altitude_airspeed.png", "estimate.png", "beta.png"):
+            assert (tmp_path / png).stat().st_size > 5000
+
+
+def test_a_failing_expectation_exits_nonzero_and_names_the_row(instance, tmp_path, capsys):
+    rc = cli.main(["--instance", str(instance), "run", "--quiet", "--no-report", "--run-dir", str(tmp_path),
+                   str(ROOT / "tests" / "data" / "failing.toml")])
+    out = capsys.readouterr().out
+    assert rc == 1
+    assert "scenario failing: FAIL" in out
+    row = [line for line in out.splitlines() if "crosstrack_max" in line][0]
+    assert "FAIL" in row and "0.001" in row
+    assert [line for line in out.splitlines() if "mission_complete" in line][0].rstrip().endswith("pass")
+    saved = json.loads((tmp_path / "result.json").read_text())
+    assert saved["passed"] is False
+
+
+def test_a_broken_scenario_file_is_refused_before_anything_starts(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[mission]\nlocal = [[100, 0, 100]]\n[[timeline]]\nat = 1\naction = "fault"\nunit = "warp"\nkind = "bias"\n')
+    rc = cli.main(["run", str(bad)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "bad.toml" in err and "timeline[0]" in err and "warp" in err
+
+
+def test_the_same_scenario_flies_the_same_flight(instance, tmp_path):
+    sc = load_scenario(ROOT / "tests" / "data" / "short_fault.toml")
+    a = run_scenario(sc, tmp_path / "a", instance, progress=False, report=False)
+    b = run_scenario(sc, tmp_path / "b", instance, progress=False, report=False)
+    assert (tmp_path / "a" / "truth.csv").read_bytes() == (tmp_path / "b" / "truth.csv").read_bytes()
+    assert (tmp_path / "a" / "events.csv").read_bytes() == (tmp_path / "b" / "events.csv").read_bytes()
+    assert a["checks"] == b["checks"] and a["passed"]
