@@ -33,6 +33,7 @@ class WorldClient:
 
     def __init__(self, instance: int = 0, addr: tuple[str, int] | None = None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)   # truth must not be lost under load
         self.sock.bind((HOST, 0))
         self.sock.setblocking(False)
         self.addr = addr or (HOST, port(WORLD_PORT, instance))
