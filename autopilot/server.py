@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import os
 import select
 import socket
 import time
@@ -34,7 +35,9 @@ from .services.telemetry import TelemetryService
 
 AUTOPILOT_GCS_PORT = 18570       # the autopilot's own GCS-side port (PX4 SITL uses the same)
 PEER_TIMEOUT_S = 10.0
-SPIN_S = 0.002
+#: busy-poll this long before sleeping in select: the lowest latency when each process of the
+#: stack has a core; parallel stacks on few cores set ZAGI_SPIN_S=0 (a campaign does)
+SPIN_S = float(os.environ.get("ZAGI_SPIN_S", "0.002"))
 
 
 class GcsLink:

@@ -104,9 +104,15 @@ def claim_instance(base: int = 0, step: int = 7) -> tuple[int, Path]:
     raise RuntimeError(f"no free port instance {base}, {base + step}, ... on this machine")
 
 
-def run_one(sc, run_dir: str, base: int = 0) -> dict:
-    """One campaign run (also the Dask task): claim an instance, fly, release, return the result."""
+def run_one(sc, run_dir: str, base: int = 0, shared_cores: bool = True) -> dict:
+    """One campaign run (also the Dask task): claim an instance, fly, release, return the result.
+
+    ``shared_cores``: other stacks run beside this one, so its processes sleep instead of
+    busy-polling while they wait for each other (ZAGI_SPIN_S=0): two stacks on two cores then
+    run at 11x each instead of 3x."""
     from .runner import run_scenario
+    if shared_cores:
+        os.environ["ZAGI_SPIN_S"] = "0"
     n, lock = claim_instance(base)
     try:
         return run_scenario(sc, Path(run_dir), n, progress=False, report=False)
@@ -223,7 +229,7 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
             except (OSError, TimeoutError) as exc:
                 raise CampaignError(f"--cluster {cluster}: cannot reach the scheduler: {exc}") from None
         try:
-            futures = {client.submit(run_one, sc, d, instance_base, pure=False): i
+            futures = {client.submit(run_one, sc, d, instance_base, True, pure=False): i
                        for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
             from dask.distributed import as_completed as dask_completed
             for done, fut in enumerate(dask_completed(list(futures)), 1):
@@ -236,7 +242,7 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
     else:
         mode = f"{jobs} local jobs"
         with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(run_one, sc, d, instance_base): i for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
+            futures = {pool.submit(run_one, sc, d, instance_base, jobs > 1): i for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
             for done, fut in enumerate(as_completed(futures), 1):
                 results[futures[fut]] = fut.result()
                 bar.update(done)

@@ -2,7 +2,7 @@
 """Issue 4's closed-loop fault flights: each fault injected through the SITL's world endpoint in
 the middle of a mission, flown with EST_TYPE 0 (OKF) and 3 (RAKF), against the fault-free run.
 
-Real stacks in lockstep (``groundstation.runner``), the 300 m x 300 m rectangle at 10 m/s, each
+Real stacks in lockstep (``groundstation.runner``), out 600 m, across 150 m and back at 10 m/s, each
 fault from 20 s after the mission start; figures on ground truth. Prints a markdown table
 (``--json`` for scripts). Usage: ``python scripts/closed_loop_faults.py [--instance N]``.
 """
@@ -15,7 +15,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-MISSION = {"local": [[300, 0, 100], [300, 300, 100], [0, 300, 100], [0, 0, 100]]}
+MISSION = {"local": [[600, 0, 100], [600, 150, 100], [0, 150, 100]]}
 #: name -> (fault action, extra parameters)
 FAULTS = {
     "none": (None, {}),

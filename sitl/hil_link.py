@@ -13,6 +13,7 @@ whole simulation step (NOTES.md, "Speed facts").
 from __future__ import annotations
 
 import math
+import os
 import select
 import socket
 import time
@@ -23,7 +24,9 @@ from contract.ports import SITL_COMPID, SITL_SYSID
 
 from .sensors import SensorFrame
 
-SPIN_S = 0.002          # busy-poll this long before sleeping in select
+#: busy-poll this long before sleeping in select: the lowest latency when each process of the
+#: stack has a core; parallel stacks on few cores set ZAGI_SPIN_S=0 (a campaign does)
+SPIN_S = float(os.environ.get("ZAGI_SPIN_S", "0.002"))
 
 
 class LinkStats:

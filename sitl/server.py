@@ -43,12 +43,12 @@ class SitlServer:
         self.hil = HilLink((host, port(HIL_PORT, instance)))
         self.world_link = WorldLink((host, port(WORLD_PORT, instance)), world, truth_rate)
         self.world_link.log = log
+        # becomes True at the first matching reply; a held (scripted) run has the autopilot
+        # listening before its client lets time run, so it is in lockstep from frame 0 -- no
+        # free-wheeling frames whose number would depend on the wall clock
+        self.lockstep = bool(hold)
         if hold:
-            # a scripted run: the client has the autopilot listening before it lets time run,
-            # so lockstep holds from frame 0 (no free-wheeling frames whose count would vary)
             self.world_link.hold_usec = world.time_usec
-            self.lockstep = True
-        self.lockstep = False          # becomes True at the first matching reply
         self._stop = False
         self._events_seen = 0
         self._rejected_seen = 0

@@ -1,3 +1,4 @@
+import os
 import socket
 import sys
 from pathlib import Path
@@ -5,6 +6,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# pytest -n 2 runs stacks beside stacks on two cores: no busy-polling (see sitl/hil_link.py)
+os.environ.setdefault("ZAGI_SPIN_S", "0")
 sys.path.insert(0, str(ROOT / "tests"))
 
 

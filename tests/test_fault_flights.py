@@ -23,13 +23,7 @@ def fault_free(tmp_path_factory):
         lock.unlink(missing_ok=True)
 
 
-PITCH_BIAS_SHORTFALL = pytest.mark.xfail(strict=True, reason=(
-    "measured: RAKF cross-track RMS 5.9 m against 1.6 m fault-free (3.6x): with theta isolated the "
-    "model-based theta costs path accuracy in the turns; issue 4 stays open on this"))
-
-
-@pytest.mark.parametrize("fault", [pytest.param(f, marks=PITCH_BIAS_SHORTFALL) if f == "pitch bias 0.2 rad" else f
-                                   for f in FAULTS if f != "none"])
+@pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
 def test_rakf_completes_within_twice_the_fault_free_path_error(fault, fault_free, instance, tmp_path):
     rakf = fly(fault, 3, instance, tmp_path / "rakf")
     assert fault_free["completed"] and rakf["completed"], rakf

@@ -16,6 +16,7 @@ theta, say) is then replaced by the model's estimate at the full rate.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -121,6 +122,14 @@ class BookStateEstimator(NavEstimator):
     def step(self, m):
         if self._raw is not None:
             self._set(self._raw)            # the navigation filter's own state, not our output
+        if self._last_fault == "sensor" and self.result is not None and m.attitude_ok:
+            # the attitude unit is isolated: the navigation filter (and the rotations of the
+            # air-data FDI and the wind) is pulled towards the book filter's angles, not the faulty ones
+            s = np.diag(self.result.scale)
+            phi, theta, psi = m.attitude
+            x = self.filter.x
+            m = dataclasses.replace(m, attitude=(float(x[8]) if s[8] > 10 else phi,
+                                                 float(x[3]) if s[3] > 10 else theta, psi))
         nav = super().step(m)
         nav_x = np.array([nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi])
         self._raw = nav_x
