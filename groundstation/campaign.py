@@ -177,7 +177,7 @@ def format_table(summary: dict) -> str:
                    "detected", "delay mean (s)", "isolation", "false alarms"]
     f = lambda v, p=2: "—" if v is None else (f"{v:.{p}f}" if isinstance(v, float) else str(v))
     lines = [f"Campaign {summary['scenario']}: {summary['runs']} runs ({summary['seeds']} seeds"
-             f"{' x ' + str(len(summary['table'])) + ' variants' if keys else ''}), "
+             f"{' x ' + str(len(summary['groups'])) + ' variants' if keys else ''}), "
              f"{summary['mode']}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for g in summary["groups"]:
         cells = [str(g[k]) for k in keys] + [str(g["runs"]), str(g["completed"]), str(g["passed"]),

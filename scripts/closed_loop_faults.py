@@ -3,7 +3,9 @@
 the middle of a mission, flown with EST_TYPE 0 (OKF) and 3 (RAKF), against the fault-free run.
 
 Real stacks in lockstep (``groundstation.runner``), out 600 m, across 150 m and back at 10 m/s, each
-fault from 20 s after the mission start; figures on ground truth. Prints a markdown table
+fault from 20 s after the mission start; figures on ground truth. The OKF runs are the
+non-fault-tolerant baseline: the book's optimal filter with the Ch. 7 air-data FDI off
+(FDI_ENABLE 0) -- with the FDI on, the air-data faults never reach any EST_TYPE. Prints a markdown table
 (``--json`` for scripts). Usage: ``python scripts/closed_loop_faults.py [--instance N]``.
 """
 
@@ -31,7 +33,8 @@ FAULTS = {
 def scenario(fault: str, est_type: int):
     from groundstation.scenario import parse_scenario
     action, extra = FAULTS[fault]
-    doc = {"name": f"{fault} EST_TYPE {est_type}", "params": {"EST_TYPE": est_type, **extra}, "mission": MISSION,
+    base = {"EST_TYPE": est_type, **({"FDI_ENABLE": 0} if est_type == 0 else {})}
+    doc = {"name": f"{fault} EST_TYPE {est_type}", "params": {**base, **extra}, "mission": MISSION,
            "expect": [{"check": "mission_complete", "by": 200}], "timeout": 250}
     if action:
         doc["timeline"] = [{"at": 20.0, "action": "fault", "id": "f", **action}]
