@@ -173,6 +173,8 @@ class FlightCore:
             return self.channels
         cmd = self.setpoint if self.setpoint is not None else self._guidance(nav, m.t)
         self.command = cmd
+        if hasattr(self.controller, "measurements"):
+            self.controller.measurements = m          # LQR/LQG feed back the sensors (Ch. 10)
         self.surfaces = self.controller.step(nav, cmd, dt)
         self.channels = to_channels(self.surfaces, p["CTRL_MAX_DEFL"])
         return self.channels

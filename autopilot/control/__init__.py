@@ -47,9 +47,15 @@ class ControllerFamily(Protocol):
 
 
 def make_controller(kind: int, params) -> ControllerFamily:
-    """The family ``CTRL_TYPE`` selects (0 PID)."""
+    """The family ``CTRL_TYPE`` selects: 0 PID (Ch. 9), 1 LQR, 2 LQG (Ch. 10), 3 fuzzy (Ch. 11)."""
+    from .lqr import LqgFamily, LqrFamily
     from .pid import PidFamily
-    families = {0: PidFamily}
+    families = {0: PidFamily, 1: LqrFamily, 2: LqgFamily}
+    try:
+        from .fuzzy import FuzzyFamily
+        families[3] = FuzzyFamily
+    except ImportError:
+        pass
     if int(kind) not in families:
         raise ValueError(f"CTRL_TYPE {kind} is not available (have {sorted(families)})")
     return families[int(kind)](params)

@@ -1,0 +1,108 @@
+"""The controller families of Chs. 9-11: LQR/LQG gains from the SITL's linearisation, the fuzzy
+surface against direct Mamdani inference, bumpless switching in flight, LQG against LQR in
+noise, and every family flying the baseline mission on a real stack."""
+
+import math
+import random
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autopilot.control import Command, make_controller
+from autopilot.control.fuzzy import GRID, RULES, infer, lookup, surface
+from autopilot.control.lqr import design
+from autopilot.params import ParamStore
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_fuzzy_surface_matches_direct_inference():
+    rng = random.Random(0)
+    worst = max(abs(lookup(e, de) - infer(e, de))
+                for e, de in ((rng.uniform(-1, 1), rng.uniform(-1, 1)) for _ in range(400)))
+    assert worst < 0.01                                  # 81 x 81 grid, bilinear
+    s = surface()
+    assert s.shape == (len(GRID), len(GRID)) and len(RULES) == 5 and all(len(r) == 5 for r in RULES)
+    assert np.allclose(s, -s[::-1, ::-1], atol=1e-9)      # Table 11.1 is odd-symmetric
+    assert abs(infer(0.0, 0.0)) < 1e-12 and infer(1.0, 1.0) > 0.85 and infer(0.5, 0.0) > infer(0.2, 0.0) > 0
+
+
+def _closed_loop_eigs(g, lon=True):
+    a, b = (g["A_lon"], g["B_lon"]) if lon else (g["A_lat"], g["B_lat"])
+    taus = g["tau_lon"] if lon else g["tau_lat"]
+    if lon:
+        a6 = np.zeros((6, 6))
+        a6[0, 1] = -1.0
+        a6[1:, 1:] = a
+        a, b = a6, np.vstack([np.zeros((1, 2)), b])
+    n, m = b.shape
+    lag = np.diag([1 / t for t in taus])
+    aa = np.zeros((n + m, n + m))
+    aa[:n, :n], aa[:n, n:], aa[n:, n:] = a, b, -lag
+    bb = np.vstack([np.zeros((n, m)), lag])
+    return np.linalg.eigvals(aa - bb @ (g["K_lon"] if lon else g["K_lat"]))
+
+
+def test_lqr_gains_come_from_the_linearisation_and_stabilise_it():
+    p = ParamStore()
+    g = design(p)
+    assert max(_closed_loop_eigs(g).real) < -0.5 and max(_closed_loop_eigs(g, False).real) < -0.5
+    p.set("NAV_CRUISE_SPD", 12.0)
+    g12 = design(p)
+    assert abs(g12["trim"].Va - 12.0) < 1e-9 and not np.allclose(g12["K_lon"], g["K_lon"])
+    ctrl = make_controller(1, p)                         # and the family re-designs on a change
+    p.set("NAV_CRUISE_SPD", 10.0)
+    from autopilot.navigation.state import NavState
+    nav = NavState(h=100.0, u=9.8, w=2.0, theta=0.2, airspeed=10.0)
+    ctrl.step(nav, Command(), 0.01)
+    assert abs(ctrl.tr.Va - 10.0) < 1e-9
+
+
+def _bench(ctrl_type=0, **kw):
+    from groundstation.simulate import Bench
+    b = Bench(params={"CTRL_TYPE": ctrl_type}, **kw)
+    b.step()
+    b.core.arm(True)
+    b.core.setpoint = Command(h=100.0, airspeed=10.0, chi=0.0)
+    return b
+
+
+def test_switching_families_in_flight_is_bumpless():
+    b = _bench()
+    b.run(10.0)
+    worst_h, jumps = 0.0, []
+    for kind in (1, 2, 3, 0, 3, 1):
+        before = b.core.surfaces
+        b.params.set("CTRL_TYPE", kind)
+        b.step()
+        after = b.core.surfaces
+        assert b.core.controller.name == {0: "pid", 1: "lqr", 2: "lqg", 3: "fuzzy"}[kind]
+        jumps.append(max(abs(after.elevator - before.elevator), abs(after.aileron - before.aileron),
+                         abs(after.throttle - before.throttle)))
+
+        def watch(bb):
+            nonlocal worst_h
+            worst_h = max(worst_h, abs(-bb.world.truth().pd - 100.0))
+        b.run(12.0, watch)
+    assert max(jumps) < 0.05, jumps                      # no jump in the surfaces at the switch
+    assert worst_h < 3.0, worst_h                        # a 20 m step is the normal transient
+
+
+def test_lqg_holds_altitude_and_airspeed_better_than_lqr_in_noise():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from compare_controllers import hold_rms
+    lqr, lqg = hold_rms(1, seconds=40.0), hold_rms(2, seconds=40.0)
+    assert lqg["altitude_rms"] < lqr["altitude_rms"] and lqg["airspeed_rms"] < lqr["airspeed_rms"], (lqr, lqg)
+
+
+@pytest.mark.xdist_group("stack")
+@pytest.mark.parametrize("family", [1, 2, 3], ids=["lqr", "lqg", "fuzzy"])
+def test_every_family_flies_the_baseline_mission(family, instance, tmp_path):
+    from groundstation.runner import run_scenario
+    from groundstation.scenario import load_scenario
+    sc = load_scenario(ROOT / "scenarios" / "baseline.toml", {"params.CTRL_TYPE": family, "timeout": 200})
+    r = run_scenario(sc, tmp_path, instance, progress=False, report=False)
+    assert r["error"] is None and r["complete_at"] is not None, r
+    assert r["figures"]["crosstrack_rms"] < 10.0, r["figures"]
