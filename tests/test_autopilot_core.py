@@ -40,7 +40,7 @@ def test_parameter_table_is_complete_and_valid():
 def test_parameter_refusals_change_nothing(tmp_path):
     p = ParamStore()
     for name, value, needle in (("PID_H_P", 99.0, "out of range"), ("NOPE", 1.0, "unknown"),
-                                ("CTRL_TYPE", 0.5, "integer"), ("CTRL_TYPE", 2, "not supported"),
+                                ("CTRL_TYPE", 0.5, "integer"), ("EST_TYPE", 7, "not supported"),
                                 ("PID_H_P", float("nan"), "finite")):
         before = dict(p.values)
         with pytest.raises(ParamError, match=needle):

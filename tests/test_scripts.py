@@ -38,3 +38,11 @@ def test_control_analysis_finds_our_loops_stable():
     for name in ("pitch", "altitude", "speed", "roll", "heading"):
         assert loops[name]["stable"], name
         assert loops[name]["phase_margin_deg"] > 30, name
+
+
+def test_fuzzy_surface_plots_the_membership_functions_and_the_surface(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "fuzzy_surface.py"), "--out", str(tmp_path), "--json"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    for name in ("fuzzy_membership.png", "fuzzy_surface.png"):
+        assert (tmp_path / name).stat().st_size > 5000

@@ -19,7 +19,7 @@ by), and are computed again whenever NAV_CRUISE_SPD or a weight (LQR_*) changes.
 - **LQG** (Sec. 10.5, Eqs. 10.37-10.42): the regulator is fed by a steady-state Kalman
   estimator of the same linear models, discretised at the control rate, instead of the
   navigation values directly. Its measurement noise is the sensors' (EST_* parameters), its
-  process noise LQG_Q_SCALE times the gust-driven model error.
+  process noise LQR_KF_QSCALE times the gust-driven model error.
 
 All weights are parameters (LQR_*). Outputs are saturated at CTRL_*_LIM; the speed integrator
 stops while the throttle is saturated. Taking over (``engage``) adds the difference to the
@@ -118,7 +118,7 @@ class LqrFamily:
 
     def _weights_key(self):
         p = self.params
-        return (p["NAV_CRUISE_SPD"],) + tuple(p[k] for k in LON_WEIGHTS + LAT_WEIGHTS) + (p["LQG_Q_SCALE"],)
+        return (p["NAV_CRUISE_SPD"],) + tuple(p[k] for k in LON_WEIGHTS + LAT_WEIGHTS) + (p["LQR_KF_QSCALE"],)
 
     def _redesign(self):
         self.gains = design(self.params, self.airframe)
@@ -219,7 +219,7 @@ class LqgFamily(LqrFamily):
                  p["EST_BARO_SD"] ** 2]
         r_lat = [(va * p["FDI_AOS_SD"]) ** 2, p["EST_GYRO_SD"] ** 2, p["EST_GYRO_SD"] ** 2,
                  p["EST_ATTU_SD"] ** 2, p["EST_ATTU_SD"] ** 2]
-        s = p["LQG_Q_SCALE"]
+        s = p["LQR_KF_QSCALE"]
         q_lon = [s * 0.5, s * 0.5, s * 0.2, s * 1e-3, s * 0.05]         # gusts move u, w, q; theta, h follow
         q_lat = [s * 0.5, s * 0.2, s * 0.2, s * 1e-3, s * 1e-3]
         self.kf_lon = kalman_gain(g["A_lon"], g["B_lon"], dt, q_lon, r_lon)
