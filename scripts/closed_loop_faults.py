@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Issue 4's closed-loop fault flights: each fault injected through the SITL's world endpoint in
 the middle of a mission, flown with EST_TYPE 0 (OKF) and 3 (RAKF), against the fault-free run.
+The cruise speed goes up by 2 m/s at 45 s in every run.
 
 Real stacks in lockstep (``groundstation.runner``), out 600 m, across 150 m and back at 10 m/s, each
 fault from 20 s after the mission start; figures on ground truth. The OKF runs are the
@@ -18,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 MISSION = {"local": [[600, 0, 100], [600, 150, 100], [0, 150, 100]]}
+ESTIMATED = ("airspeed", "pitch", "h")          # estimate-against-truth RMS after the fault
 #: name -> (fault action, extra parameters)
 FAULTS = {
     "none": (None, {}),
@@ -34,10 +36,15 @@ def scenario(fault: str, est_type: int):
     from groundstation.scenario import parse_scenario
     action, extra = FAULTS[fault]
     base = {"EST_TYPE": est_type, **({"FDI_ENABLE": 0} if est_type == 0 else {})}
+    cruise = extra.get("NAV_CRUISE_SPD", 10.0)
     doc = {"name": f"{fault} EST_TYPE {est_type}", "params": {**base, **extra}, "mission": MISSION,
-           "expect": [{"check": "mission_complete", "by": 200}], "timeout": 250}
+           "expect": [{"check": "mission_complete", "by": 200}]
+           + [{"check": "estimate_rms", "state": s, "max": 1e9, "from": 20.0} for s in ESTIMATED],
+           "timeout": 250,
+           # a speed change after the fault: a frozen airspeed sensor shows only when the speed moves
+           "timeline": [{"at": 45.0, "action": "param", "name": "NAV_CRUISE_SPD", "value": cruise + 2.0}]}
     if action:
-        doc["timeline"] = [{"at": 20.0, "action": "fault", "id": "f", **action}]
+        doc["timeline"].append({"at": 20.0, "action": "fault", "id": "f", **action})
     return parse_scenario(doc, "closed_loop", Path("."))
 
 
@@ -45,9 +52,10 @@ def fly(fault: str, est_type: int, instance: int, run_dir: Path) -> dict:
     from groundstation.runner import run_scenario
     r = run_scenario(scenario(fault, est_type), run_dir, instance, progress=False, report=False)
     fig = r["figures"]
+    est = {f"{s}_estimate_rms": c["measured"] for s, c in zip(ESTIMATED, r["checks"][1:])}
     return {"fault": fault, "EST_TYPE": est_type, "completed": r["complete_at"] is not None,
-            "crosstrack_rms": fig.get("crosstrack_rms"), "altitude_rms": fig.get("altitude_rms"),
-            "airspeed_err_max": fig.get("airspeed_err_max"), "error": r["error"]}
+            "crosstrack_rms": fig.get("crosstrack_rms"), "altitude_rms": fig.get("altitude_rms"), **est,
+            "error": r["error"]}
 
 
 def main(argv=None) -> int:
@@ -66,11 +74,13 @@ def main(argv=None) -> int:
         print(json.dumps(rows))
         return 0
     ref = rows[0]["crosstrack_rms"]
-    print("| fault | EST_TYPE | completed | cross-track RMS (m) | / fault-free | altitude RMS (m) | airspeed err max (m/s) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| fault | EST_TYPE | completed | cross-track RMS (m) | / fault-free | altitude RMS (m) | "
+          "airspeed estimate RMS (m/s) | pitch estimate RMS (rad) | h estimate RMS (m) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['fault']} | {r['EST_TYPE']} | {'yes' if r['completed'] else 'NO'} | {r['crosstrack_rms']:.2f} | "
-              f"{r['crosstrack_rms'] / ref:.2f} | {r['altitude_rms']:.2f} | {r['airspeed_err_max']:.2f} |")
+              f"{r['crosstrack_rms'] / ref:.2f} | {r['altitude_rms']:.2f} | {r['airspeed_estimate_rms']:.3f} | "
+              f"{r['pitch_estimate_rms']:.4f} | {r['h_estimate_rms']:.2f} |")
     return 0
 
 

@@ -1,5 +1,6 @@
 """Closed loop on the SITL (issue 4): faults injected through the SITL's world endpoint in the
-middle of a mission, flown with EST_TYPE 3 (RAKF) and 0 (OKF) on real stacks in lockstep."""
+middle of a mission, flown with EST_TYPE 3 (RAKF) and 0 (OKF, air-data FDI off) on real stacks
+in lockstep (scripts/closed_loop_faults.py prints the same runs as a table)."""
 
 import sys
 from pathlib import Path
@@ -11,6 +12,9 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from closed_loop_faults import FAULTS, fly  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("stack")
+#: the estimate each fault corrupts
+WATCH = {"pitch bias 0.2 rad": "pitch_estimate_rms", "TAS1 frozen": "airspeed_estimate_rms",
+         "AoA1 +5 deg": "pitch_estimate_rms", "elevator at 30 %": "pitch_estimate_rms"}
 
 
 @pytest.fixture(scope="module")
@@ -24,10 +28,10 @@ def fault_free(tmp_path_factory):
 
 
 @pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
-def test_rakf_completes_within_twice_the_fault_free_path_error(fault, fault_free, instance, tmp_path):
+def test_rakf_keeps_the_path_and_the_okf_degrades(fault, fault_free, instance, tmp_path):
     rakf = fly(fault, 3, instance, tmp_path / "rakf")
+    okf = fly(fault, 0, instance, tmp_path / "okf")
     assert fault_free["completed"] and rakf["completed"], rakf
     assert rakf["crosstrack_rms"] <= 2.0 * fault_free["crosstrack_rms"], (rakf, fault_free)
-    if fault == "pitch bias 0.2 rad":       # the fault the book filter itself must catch
-        okf = fly(fault, 0, instance, tmp_path / "okf")
-        assert okf["altitude_rms"] > 3.0 * rakf["altitude_rms"], (okf, rakf)
+    key = WATCH[fault]
+    assert okf[key] >= 3.0 * fault_free[key], (key, okf, fault_free)
