@@ -55,7 +55,7 @@ class BookStateEstimator(NavEstimator):
         self._lag = np.array([min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus])
 
     # the model: one dt step of the nonlinear equations on the nine states
-    def _f(self, x, u, dt=0.1):
+    def _f(self, x, u, dt=0.1, rk4=True):
         uu, w, q, th, h, beta, p, r, phi = x
         v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
         s = [0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r]
@@ -63,10 +63,16 @@ class BookStateEstimator(NavEstimator):
         # roll modes (|lambda dt| ~ 0.75), which the chi-square test then reads as faults
         u = tuple(u)
         k1 = self._deriv(self.af, s, u)
+        if not rk4:                                  # one Euler step: for the Jacobians (_jacobians)
+            return self._nine([a + dt * b for a, b in zip(s, k1)])
         k2 = self._deriv(self.af, [a + 0.5 * dt * b for a, b in zip(s, k1)], u)
         k3 = self._deriv(self.af, [a + 0.5 * dt * b for a, b in zip(s, k2)], u)
         k4 = self._deriv(self.af, [a + dt * b for a, b in zip(s, k3)], u)
         s2 = [a + dt / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        return self._nine(s2)
+
+    @staticmethod
+    def _nine(s2):
         u2, v2, w2 = s2[3], s2[4], s2[5]
         beta2 = math.atan2(v2, math.hypot(u2, w2))
         return np.array([u2, w2, s2[10], s2[7], -s2[2], beta2, s2[9], s2[11], s2[6]])
@@ -82,6 +88,20 @@ class BookStateEstimator(NavEstimator):
         self._F = self._B = None
         self._last_fault = "none"
         self._hold_until = t + hold
+
+    def _jacobians(self, x0, u, dt=0.1):
+        """F and B of the RK4 step: the continuous A and B by finite differences of one Euler
+        step (13 derivatives instead of 52), then RK4's own polynomial of A dt -- for a linear
+        model exactly the RK4 map."""
+        eu = lambda xx, uu: self._f(xx, uu, dt, rk4=False)
+        a = (self._jac(lambda xx: eu(xx, u), x0, self._eps_x) - np.eye(9)) / dt
+        b = self._jac(lambda uu: eu(x0, uu), u, np.full(4, 1e-3)) / dt
+        ad = a * dt
+        ad2 = ad @ ad
+        ad3 = ad2 @ ad
+        f = np.eye(9) + ad + ad2 / 2 + ad3 / 6 + ad3 @ ad / 24
+        g = (np.eye(9) + ad / 2 + ad2 / 6 + ad3 / 24) @ b * dt
+        return f, g
 
     def _jac(self, fun, x, eps):
         fx = fun(x)
@@ -147,9 +167,7 @@ class BookStateEstimator(NavEstimator):
                 self._build(z)
             u = self._u_sum / self._u_n
             if self._count % (DIV * JAC_EVERY) == 0 or self._F is None:
-                x0 = self.filter.x
-                self._F = self._jac(lambda xx: self._f(xx, u), x0, self._eps_x)
-                self._B = self._jac(lambda uu: self._f(x0, uu), u, np.full(4, 1e-3))
+                self._F, self._B = self._jacobians(self.filter.x, u)
             self._u_sum = np.zeros(4)
             self._u_n = 0
             r = self.filter.step(z, u)
