@@ -74,7 +74,13 @@ def test_lockstep_waits_for_the_reply(instance, peer):
             pass
     assert seen and set(seen) == {50 * 10_000}
     peer.reply(50 * 10_000, TRIM_CH)                 # answer the waiting frame
-    steps = fly(peer, 149)
+    # a resend of frame 50 may already be on its way: skip it without answering it again
+    while True:
+        sensors = [m for m in peer.receive() if m.get_msgId() == HIL_SENSOR]
+        if sensors and sensors[0].time_usec != 50 * 10_000:
+            break
+    peer.reply(sensors[0].time_usec, TRIM_CH)
+    steps = [(sensors[0], [])] + fly(peer, 148)
     assert steps[0][0].time_usec == 51 * 10_000 and steps[-1][0].time_usec == 199 * 10_000
     rc, summary, _ = finish(proc)
     assert rc == 0 and summary["link"]["resent"] >= 2
