@@ -35,3 +35,5 @@ def test_rakf_keeps_the_path_and_the_okf_degrades(fault, fault_free, instance, t
     assert rakf["crosstrack_rms"] <= 2.0 * fault_free["crosstrack_rms"], (rakf, fault_free)
     key = WATCH[fault]
     assert okf[key] >= 3.0 * fault_free[key], (key, okf, fault_free)
+    if fault in ("TAS1 frozen", "AoA1 +5 deg"):        # the air-data FDI replaces the sensor
+        assert rakf[key] <= 1.5 * fault_free[key], (key, rakf, fault_free)

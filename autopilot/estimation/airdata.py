@@ -16,6 +16,18 @@ the opposite sign), so a constant wind is a constant state:
   shows along x, an AoS error along y and an AoA error along z; ``v_i = sum of the squared
   normalised component over the window`` against ``chi^2_{alpha, M-1}``; the largest that exceeds it
   names the faulty sensor of the set;
+- confirmation (ours, not the book's): an isolation is carried out only if the named sensor also
+  disagrees with each of its redundant twins, ``sum over the window of ((m_i - m_twin) /
+  (sqrt 2 sigma))^2`` against ``chi^2_{alpha_c, M}``; of the confirmed sensors the one with the
+  largest v_i is isolated. A gust changes the air-relative velocity every sensor measures, so it
+  moves all three local filters' innovations alike and fails this test; a sensor fault passes it.
+  The book's simulation has no turbulence; without the check, light turbulence made the 10 Hz FDI
+  isolate a healthy sensor every few seconds in flight. ``alpha_c`` (default 1e-6) is far below
+  the book's alpha because the test is asked at every step a detection stands, which in
+  turbulence is most steps;
+- the 2-out-of-3 vote (ours): a TAS or AoA sensor that disagrees with both twins while they agree
+  is isolated even when no local filter's beta crossed its threshold -- the filters absorb a slowly
+  growing error (a TAS frozen during a speed change) into their wind estimate;
 - replacement (Sec. 7.5): the faulty sensor is replaced by its redundant twin (TAS1 -> TAS2,
   AoA3 -> AoA1, AoS1 -> AoS2, ...) and taken back when it agrees with the twin again for a whole
   window.
@@ -71,8 +83,8 @@ class AirDataFDI:
 
     def __init__(self, sigma_tas: float, sigma_aoa: float, sigma_aos: float, sigma_gps_vel: float,
                  dt: float, airspeed: float = 10.0, alpha: float = 0.01, window: int = 20,
-                 correlation_time: float = 100.0, wind_sigma: float = 2.0, isolate: bool = True,
-                 sigma_attitude=(0.0, 0.0, 0.0)):
+                 correlation_time: float = 100.0, wind_sigma: float = 1.0, isolate: bool = True,
+                 sigma_attitude=(0.0, 0.0, 0.0), confirm_alpha: float = 1e-6):
         self.dt = dt
         self.isolate = isolate
         self.window = int(window)
@@ -93,6 +105,8 @@ class AirDataFDI:
         self.iso_threshold = chi2_threshold(alpha, self.window - 1)        # chi^2_{alpha, M-1}
         self.replaced: dict = {}                                           # (kind, i) -> twin index
         self._heal = {}                                                    # (kind, i) -> deque
+        self._twin_d2 = {(k, i): deque(maxlen=self.window) for k, n in COUNTS.items() for i in range(n)}
+        self.twin_threshold = chi2_threshold(confirm_alpha, self.window)
         self.sigmas = {"tas": sigma_tas, "aoa": sigma_aoa, "aos": sigma_aos}
 
     def _value(self, meas, kind, i, valid):
@@ -121,6 +135,56 @@ class AirDataFDI:
         n = len(vals)
         return (sum(v[0] for v in vals) / n, sum(v[1] for v in vals) / n, sum(v[2] for v in vals) / n)
 
+    def _twin_consistency(self, meas, valid) -> None:
+        """Each sensor against each of its twins, normalised by the noise of the difference
+        (sigma sqrt 2); per pair one squared value per step. A mean over the twins would let one
+        faulty twin make its healthy sibling look faulty."""
+        for (kind, i), d2 in self._twin_d2.items():
+            twins = [t for t in TWINS[(kind, i)] if valid.get((kind, t), True) and (kind, t) not in self.replaced]
+            if not twins or not valid.get((kind, i), True):
+                d2.clear()
+                continue
+            d = (meas[kind][i] - np.array([meas[kind][t] for t in twins])) / (self.sigmas[kind] * np.sqrt(2.0))
+            d2.append(d * d)
+
+    def disagrees_with_twins(self, key) -> bool:
+        """The confirmation test: over a whole window the sensor ``key`` differs from every one of
+        its twins by more than their noise allows (chi^2_{alpha_c, M} per pair)."""
+        d2 = self._twin_d2[key]
+        if len(d2) < self.window or len({len(x) for x in d2}) != 1:
+            return False
+        return bool(np.all(np.sum(np.array(d2), axis=0) > self.twin_threshold))
+
+    def _odd_one_out(self):
+        """The 2-out-of-3 vote for the kinds with three sensors (TAS, AoA): the one sensor that
+        disagrees with both of its twins while they do not. It catches what the local filter
+        absorbs before its window sees it -- a frozen TAS during a slow speed change. With two
+        sensors (AoS) the vote cannot say which is wrong; that stays with Eq. 7.15."""
+        for kind in ("tas", "aoa"):
+            keys = [(kind, i) for i in range(COUNTS[kind]) if (kind, i) not in self.replaced]
+            if len(keys) < 3:
+                continue
+            odd = [k for k in keys if self.disagrees_with_twins(k)]
+            if len(odd) == 1:
+                return odd[0]
+        return None
+
+    def _isolate(self, key, events) -> bool:
+        """Replace ``key`` by its first unreplaced twin; restart the windows that saw it."""
+        twin = next((t for t in TWINS[key] if (key[0], t) not in self.replaced), None)
+        if twin is None:
+            return False
+        self.replaced[key] = twin
+        self._heal[key] = deque(maxlen=self.window)
+        events.append(("isolated", sensor_name(*key), sensor_name(key[0], twin)))
+        for s, (ka, ia, kb, ib, kt, it) in enumerate(SETS):
+            if key in ((ka, ia), (kb, ib), (kt, it)):
+                self._norm[s].clear()
+        for (kind, _), d2 in self._twin_d2.items():
+            if kind == key[0]:
+                d2.clear()
+        return True
+
     def step(self, tas, aoa, aos, v_gps, c_bn, valid_mask: int = 0xFF) -> AirDataResult:
         """One sample. ``c_bn`` rotates body to NED (the attitude estimate); ``valid_mask`` bits as
         ZAGI_AIR_DATA.valid (0-2 AoA, 3-4 AoS, 5-7 TAS)."""
@@ -129,7 +193,8 @@ class AirDataFDI:
         c_bn = np.asarray(c_bn, float)
         v_gps = np.asarray(v_gps, float)
         events = []
-        set_beta, detected = [], []
+        self._twin_consistency(meas, valid)
+        set_beta, detected, candidates = [], [], []
         values = []
         for s, (ka, ia, kb, ib, kt, it) in enumerate(SETS):
             a = self._value(meas, ka, ia, valid)
@@ -164,16 +229,19 @@ class AirDataFDI:
             if det and self.isolate:
                 stats = np.sum(arr * arr, axis=0)                            # v_i per body axis (7.15)
                 sensors = {AXIS[kt]: (kt, it), AXIS[kb]: (kb, ib), AXIS[ka]: (ka, ia)}
-                worst = int(np.argmax(stats))
-                if stats[worst] > self.iso_threshold:
-                    key = sensors[worst]
-                    if key not in self.replaced:
-                        twin = next((t for t in TWINS[key] if (key[0], t) not in self.replaced), None)
-                        if twin is not None:
-                            self.replaced[key] = twin
-                            self._heal[key] = deque(maxlen=self.window)
-                            events.append(("isolated", sensor_name(*key), sensor_name(key[0], twin)))
-                            self._norm[s].clear()                              # restart the window
+                for axis in range(3):
+                    key = sensors[axis]
+                    if stats[axis] > self.iso_threshold and key not in self.replaced:
+                        candidates.append((float(stats[axis]), s, key))
+        # isolation: of the sensors named by Eq. 7.15 that their twins confirm, the one with the
+        # largest v_i (a shared AoS2 fault shows in sets 2 and 3, a gust in all three)
+        for _, s, key in sorted(candidates, reverse=True):
+            if self.disagrees_with_twins(key) and self._isolate(key, events):
+                break
+        if self.isolate and not events:
+            key = self._odd_one_out()
+            if key is not None:
+                self._isolate(key, events)
         # healing: an isolated sensor is taken back after a whole window of agreeing with its twin
         for key, twin in list(self.replaced.items()):
             kind, i = key

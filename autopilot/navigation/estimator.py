@@ -223,7 +223,9 @@ class NavEstimator:
             from autopilot.estimation import AirDataFDI
             self.fdi = AirDataFDI(prm["FDI_TAS_SD"], prm["FDI_AOA_SD"], prm["FDI_AOS_SD"], prm["FDI_VEL_SD"],
                                   dt, airspeed=prm["NAV_CRUISE_SPD"], alpha=prm["FDI_ALPHA"],
-                                  window=int(prm["FDI_WINDOW"]), sigma_attitude=(prm["FDI_ATT_SD"],) * 3)
+                                  window=int(prm["FDI_WINDOW"]), sigma_attitude=(prm["FDI_ATT_SD"],) * 3,
+                                  wind_sigma=prm["FDI_WIND_SD"], correlation_time=prm["FDI_WIND_TAU"],
+                                  confirm_alpha=prm["FDI_CONF_ALPHA"])
         nav = self.nav
         r = self.fdi.step(m.tas, m.aoa, m.aos, (nav.vn, nav.ve, nav.vd), c, m.airdata_valid)
         for what, sensor, twin in r.events:
