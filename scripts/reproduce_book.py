@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
-"""Rerun the book's estimation experiments (Chs. 4-6) and write tables in its layout, beside its
+"""Rerun the book's estimation experiments (Chs. 4-7) and write tables in its layout, beside its
 numbers, and figures.
 
 Fixed seeds; ``--monte-carlo N`` averages N seeds (default 20). Writes into ``--out`` (default
 ``runs/<UTC time>-reproduce_book``): ``tables.md``, one CSV per case, ``results.json``, and PNG
 figures per case (estimate vs truth, beta_k vs the threshold with the fault windows shaded, the
 trace of the scale and fading matrices). ``--json`` prints the results on stdout too.
-Model, Q, window and fault sizes: :mod:`autopilot.estimation.bookcases`.
+Model, Q, window and fault sizes: :mod:`autopilot.estimation.bookcases`. The Ch. 7 air-data cases
+(TAS1 +10 kn, AoA3 +5 deg, AoS1 +5 deg from 80 s, with and without isolation) fly the SITL's
+airframe and sensors: :mod:`groundstation.airdata_cases`. The book shows Ch. 7 as figures only.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from autopilot.estimation import book_model as bm  # noqa: E402
 from autopilot.estimation import bookcases as bc  # noqa: E402
+from groundstation import airdata_cases as ac  # noqa: E402
 
 BOOK = {  # mean absolute errors printed by the book (fault / no fault), per state
     "ch5_bias": {"okf": ([23.091, 6.9494, 0.7806, 6.0079, 12.9792, 0.0248, 0.0314, 0.0238, 0.0424],
@@ -153,10 +156,89 @@ def figures(case, run, out: Path):
     plt.close(fig)
 
 
+def ch7_table(case, res) -> str:
+    """Isolation and errors with and without isolation, over the seeds (Sec. 7.5)."""
+    iso = res["isolation"]
+    delays = [d for d in iso["delay"] if d is not None]
+    first = max(set(iso["first"]), key=iso["first"].count)
+    lines = [f"### {case.title}", "",
+             f"Isolated: {first} in {sum(iso['right'])}/{len(iso['right'])} seeds (the book: "
+             f"{case.sensor} replaced by {case.twin}); delay after the onset: "
+             + (f"mean {np.mean(delays):.2f} s, max {np.max(delays):.2f} s" if delays else "never"), "",
+             "Mean absolute error from 2 s after the onset (ours, mean over seeds; the book shows figures only)", "",
+             "| | wind (m/s) | fused TAS (m/s) | fused AoA (deg) | fused AoS (deg) |", "|---|---|---|---|---|"]
+    for label, key in (("with isolation (Figs. 7.4-7.9)", "with"), ("without isolation (Figs. 7.10-7.15)", "without")):
+        e = {q: float(np.mean([r[q] for r in res[key]])) for q in ("wind", "tas", "aoa", "aos")}
+        lines.append(f"| {label} | {e['wind']:.3f} | {e['tas']:.3f} | {np.degrees(e['aoa']):.3f} | "
+                     f"{np.degrees(e['aos']):.3f} |")
+    return "\n".join(lines + [""])
+
+
+def ch7_figures(case, runs, out: Path, start: float):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    run, plain = runs
+    t = run["t"]
+    q = ac.QUANTITY_INDEX[case.quantity]
+    other = 1 if q == 0 else 0
+    names = ("TAS (m/s)", "AoA (deg)", "AoS (deg)")
+    scale = (1.0, np.degrees(1.0), np.degrees(1.0))
+    fig, axes = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
+    for ax, i in ((axes[0], q), (axes[1], other)):
+        ax.plot(t, run["true"][:, i] * scale[i], "k", lw=1.2, label="truth")
+        ax.plot(t, run["fused"][:, i] * scale[i], lw=0.9, label="federated, with isolation")
+        ax.plot(t, plain["fused"][:, i] * scale[i], lw=0.9, ls="--", label="federated, without isolation")
+        ax.set_ylabel(names[i])
+    a = case.wind_axis
+    axes[2].plot(t, run["wind_true"][:, a], "k", lw=1.2, label="true wind")
+    axes[2].plot(t, run["wind"][:, a], lw=0.9, label="with isolation")
+    axes[2].plot(t, plain["wind"][:, a], lw=0.9, ls="--", label="without isolation")
+    axes[2].set_ylabel(f"wind {'NE'[a]} (m/s)")
+    for s in range(run["beta"].shape[1]):
+        axes[3].semilogy(t, np.maximum(run["beta"][:, s], 1e-2), lw=0.8, label=f"beta set {s + 1}")
+    axes[3].axhline(run["threshold"], color="r", ls="--", label="chi^2 threshold (Eq. 7.12)")
+    axes[3].set_xlabel("time (s)")
+    for ax in axes:
+        ax.axvspan(start, t[-1], color="orange", alpha=0.12)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(case.title)
+    fig.tight_layout()
+    fig.savefig(out / f"{case.name}.png", dpi=90)
+    plt.close(fig)
+
+
+def run_ch7(name, seeds, out: Path):
+    from groundstation.progress import ProgressBar
+    case = ac.BY_NAME[name]
+    bar = ProgressBar(len(seeds), label=name, unit="seeds")
+    res = ac.evaluate(case, seeds, progress=bar.update)
+    bar.close()
+    runs = res.pop("first_run")
+    with open(out / f"{name}.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["seed", "isolated", "delay_s", "isolation", "wind", "tas", "aoa", "aos"])
+        for i, s in enumerate(seeds):
+            for key in ("with", "without"):
+                r = res[key][i]
+                w.writerow([s, res["isolation"]["first"][i] if key == "with" else "off",
+                            "" if key == "without" or res["isolation"]["delay"][i] is None
+                            else f"{res['isolation']['delay'][i]:.3f}", key,
+                            *(f"{r[q]:.6g}" for q in ("wind", "tas", "aoa", "aos"))])
+    ch7_figures(case, runs, out, 80.0)
+    return res, ch7_table(case, res)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--monte-carlo", type=int, default=20, metavar="N", help="seeds to average (default 20)")
-    ap.add_argument("--cases", nargs="*", default=[c.name for c in bc.CASES], help="which cases (default all)")
+    all_cases = [c.name for c in bc.CASES] + [c.name for c in ac.CASES]
+    ap.add_argument("--cases", nargs="*", default=all_cases, choices=all_cases, metavar="CASE",
+                    help=f"which cases (default all: {', '.join(all_cases)})")
     ap.add_argument("--out", type=Path, help="output folder (default runs/<UTC time>-reproduce_book)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     args = ap.parse_args(argv)
@@ -165,10 +247,15 @@ def main(argv=None) -> int:
     seeds = range(args.monte_carlo)
     results, md = {}, ["# The book's estimation cases, reproduced", "",
                        f"Linear model of Eq. 2.39, dt 0.1 s, R of Eq. 4.36, Q = 1e-4 I, mu = {bc.WINDOW}, "
-                       f"alpha = 0.01, {args.monte_carlo} seeds.", ""]
+                       f"alpha = 0.01, {args.monte_carlo} seeds. Ch. 7: the SITL's airframe at trim in a 2/-3 m/s "
+                       "wind, the default sensors, the FDI of Sec. 7.4 at 100 Hz.", ""]
     for name in args.cases:
-        case = bc.BY_NAME[name]
         print(f"reproduce_book: {name} ({args.monte_carlo} seeds) ...", file=sys.stderr)
+        if name in ac.BY_NAME:
+            results[name], text = run_ch7(name, list(seeds), out)
+            md.append(text)
+            continue
+        case = bc.BY_NAME[name]
         res, first = evaluate(case, seeds)
         results[name] = res
         md.append(table(case, res))

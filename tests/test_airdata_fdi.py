@@ -6,92 +6,51 @@ import numpy as np
 import pytest
 
 from autopilot.estimation import AirDataFDI
-from contract.channels import mix
-from sitl import World
-from sitl.faults import make_fault
+from groundstation.airdata_cases import CASES, errors, fly
+from sitl.sensors import load_sensor_config
 
-WIND = np.array([2.0, -3.0, 0.0])
-
-
-def c_bn(phi, th, psi):
-    cph, sph, cth, sth, cps, sps = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th), math.cos(psi), math.sin(psi)
-    return np.array([[cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps],
-                     [cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps],
-                     [-sth, sph * cth, cph * cth]])
-
-
-def fly(fault=None, isolate=True, seed=0, until=110.0, turbulence="none", div=1, start=80.0):
-    """Trim flight in WIND; the FDI gets every ``div``-th 100 Hz frame (10: the autopilot's 10 Hz)."""
-    w = World(sensors="default", wind_ned=tuple(WIND), seed=seed, turbulence=turbulence)
-    tr, lim = w.trim, w.af.max_deflection
-    w.set_controls([*mix(tr.elevator / lim, 0), 0, tr.throttle], True)
-    cfg = w.sensor_cfg
-    fdi = AirDataFDI(cfg["airspeed"]["sigma"], cfg["aoa"]["sigma"], cfg["aos"]["sigma"], 0.1, 0.01 * div,
-                     isolate=isolate, sigma_attitude=cfg["attitude"]["sigma"])
-    if fault:
-        w.faults.add(make_fault(fault[0], fault[1], "bias", fault[2], start=start))
-    v_gps, rows, events, k = None, [], [], 0
-    while w.t < until:
-        f = w.sample()
-        t = w.truth()
-        if f.gps:
-            v_gps = np.array([f.gps["vn"], f.gps["ve"], f.gps["vd"]])
-        if k % div == 0:
-            r = fdi.step(f.tas, f.aoa, f.aos, v_gps if v_gps is not None else np.zeros(3), c_bn(*f.attitude),
-                         f.airdata_valid)
-            events += [(w.t, *e) for e in r.events]
-            rows.append((w.t, r.wind.copy(), r.airspeed, r.alpha, r.beta, t.va, t.alpha, t.beta))
-        k += 1
-        w.step()
-    return rows, events, cfg
-
-
-def errors(rows, t0):
-    late = [r for r in rows if r[0] > t0]
-    return (np.mean([np.linalg.norm(r[1] - WIND) for r in late]), np.mean([abs(r[2] - r[5]) for r in late]),
-            np.mean([abs(r[3] - r[6]) for r in late]), np.mean([abs(r[4] - r[7]) for r in late]))
+SIGMA = {k: load_sensor_config("default")[k]["sigma"] for k in ("airspeed", "aoa", "aos")}
 
 
 def test_no_false_isolation_without_faults():
-    rows, events, _ = fly(None, until=80.0)
-    assert events == []
-    wind_err, *_ = errors(rows, 20.0)
-    assert wind_err < 0.5
+    run = fly(None, until=80.0)
+    assert run["events"] == []
+    assert errors(run, 20.0)["wind"] < 0.5
 
 
-@pytest.mark.parametrize("fault,sensor,twin,index", [
-    (("airspeed", 1, 5.144), "TAS1", "TAS2", 1),              # +10 kn
-    (("aoa", 3, math.radians(5)), "AOA3", "AOA1", 2),          # +5 deg
-    (("aos", 1, math.radians(5)), "AOS1", "AOS2", 3),          # +5 deg
-])
-def test_the_books_three_bias_cases(fault, sensor, twin, index):
-    rows, events, cfg = fly(fault)
-    isolated = [e for e in events if e[1] == "isolated"]
-    assert isolated and isolated[0][2] == sensor and isolated[0][3] == twin
-    assert 80.0 <= isolated[0][0] <= 82.0                          # within 2 s
-    err = errors(rows, 82.0)
-    sigma = {1: cfg["airspeed"]["sigma"], 2: cfg["aoa"]["sigma"], 3: cfg["aos"]["sigma"]}[index]
-    assert err[0] <= 0.5                                           # wind error
-    assert err[index] <= 2 * sigma                                 # fused air data near the healthy sensors
-    rows_no, _, _ = fly(fault, isolate=False)
-    err_no = errors(rows_no, 82.0)
-    assert err_no[index] > 3 * err[index]                          # without isolation it is pulled away
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_the_books_three_bias_cases(case):
+    """Sec. 7.5 from 80 s: isolated within 2 s and replaced by the book's twin; then the wind
+    error <= 0.5 m/s and the fused air data within 2 sigma of the healthy sensors; without
+    isolation the fused value is pulled away (Figs. 7.10-7.15)."""
+    fault = (case.unit, case.instance, case.magnitude)
+    run = fly(fault)
+    isolated = [e for e in run["events"] if e[1] == "isolated"]
+    assert isolated and isolated[0][2:] == (case.sensor, case.twin)
+    assert 80.0 <= isolated[0][0] <= 82.0
+    err = errors(run, 82.0)
+    sigma = {"tas": SIGMA["airspeed"], "aoa": SIGMA["aoa"], "aos": SIGMA["aos"]}[case.quantity]
+    assert err["wind"] <= 0.5
+    assert err[case.quantity] <= 2 * sigma
+    err_no = errors(fly(fault, isolate=False), 82.0)
+    assert err_no[case.quantity] > 3 * err[case.quantity]
 
 
 def test_gusts_are_not_sensor_faults():
     """Light turbulence moves every local filter's innovation (the book's beta exceeds its
     threshold most of the time at 10 Hz), but the sensors agree with their twins: no isolation."""
     for seed in (0, 1):
-        _, events, _ = fly(None, seed=seed, until=120.0, turbulence="light", div=10)
-        assert events == []
+        assert fly(None, seed=seed, until=120.0, turbulence="light", div=10, book=False)["events"] == []
+    # the book's FDI alone (no twin confirmation) isolates healthy sensors in the same gusts
+    assert fly(None, until=120.0, turbulence="light", div=10)["events"] != []
 
 
 @pytest.mark.parametrize("fault,sensor,twin", [
     (("airspeed", 2, 5.144), "TAS2", "TAS1"),      # a faulty twin must not get TAS1 or TAS3 isolated
-    (("aoa", 3, math.radians(5)), "AOA3", "AOA1"),
+    (("aoa", 3, math.radians(5)), "AoA3", "AoA1"),
 ])
 def test_isolation_in_turbulence_at_10_hz(fault, sensor, twin):
-    _, events, _ = fly(fault, until=70.0, turbulence="light", div=10, start=60.0)
+    events = fly(fault, until=70.0, turbulence="light", div=10, start=60.0, book=False)["events"]
     assert [e[1:] for e in events] == [("isolated", sensor, twin)]
     assert 60.0 <= events[0][0] <= 62.0
 

@@ -29,6 +29,19 @@ def test_reproduce_book_writes_tables_csv_json_and_figures(tmp_path):
     assert "[23.091]" in (tmp_path / "tables.md").read_text()          # the book's number beside ours
 
 
+def test_reproduce_book_flies_the_ch7_cases_with_and_without_isolation(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_book.py"), "--monte-carlo", "1",
+                        "--cases", "ch7_aoa3", "--out", str(tmp_path), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout[p.stdout.index("{"):])["ch7_aoa3"]
+    assert res["isolation"]["right"] == [True] and res["isolation"]["delay"][0] <= 2.0
+    assert res["without"][0]["aoa"] > 3 * res["with"][0]["aoa"]          # Fig. 7.13: diverges without
+    for name in ("ch7_aoa3.csv", "ch7_aoa3.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert "AoA3->AoA1 in 1/1 seeds" in (tmp_path / "tables.md").read_text()
+
+
 def test_control_analysis_finds_our_loops_stable():
     p = subprocess.run([sys.executable, str(ROOT / "scripts" / "control_analysis.py"), "--json"],
                        capture_output=True, text=True, timeout=300)

@@ -74,8 +74,12 @@ class AirDataResult:
     events: list = field(default_factory=list)   # ("isolated"|"restored", sensor name, twin name)
 
 
+NAMES = {"tas": "TAS", "aoa": "AoA", "aos": "AoS"}
+
+
 def sensor_name(kind, i):
-    return f"{kind.upper() if kind != 'aoa' and kind != 'aos' else kind[:2].upper() + kind[2].upper()}{i + 1}"
+    """The book's name of sensor ``i`` (0-based) of ``kind``: ("aoa", 2) -> "AoA3"."""
+    return f"{NAMES[kind]}{i + 1}"
 
 
 class AirDataFDI:
@@ -84,8 +88,12 @@ class AirDataFDI:
     def __init__(self, sigma_tas: float, sigma_aoa: float, sigma_aos: float, sigma_gps_vel: float,
                  dt: float, airspeed: float = 10.0, alpha: float = 0.01, window: int = 20,
                  correlation_time: float = 100.0, wind_sigma: float = 1.0, isolate: bool = True,
-                 sigma_attitude=(0.0, 0.0, 0.0), confirm_alpha: float = 1e-6):
+                 sigma_attitude=(0.0, 0.0, 0.0), confirm_alpha: float = 1e-6, confirm: bool = True,
+                 vote: bool = True):
+        """``confirm`` and ``vote`` switch on our two additions to the book's FDI (module
+        docstring); with both False this is Sec. 7.4 as the book writes it."""
         self.dt = dt
+        self.confirm, self.vote = confirm, vote
         self.isolate = isolate
         self.window = int(window)
         self.b = 1.0 / correlation_time
@@ -236,9 +244,9 @@ class AirDataFDI:
         # isolation: of the sensors named by Eq. 7.15 that their twins confirm, the one with the
         # largest v_i (a shared AoS2 fault shows in sets 2 and 3, a gust in all three)
         for _, s, key in sorted(candidates, reverse=True):
-            if self.disagrees_with_twins(key) and self._isolate(key, events):
+            if (not self.confirm or self.disagrees_with_twins(key)) and self._isolate(key, events):
                 break
-        if self.isolate and not events:
+        if self.isolate and self.vote and not events:
             key = self._odd_one_out()
             if key is not None:
                 self._isolate(key, events)
