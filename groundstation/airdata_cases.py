@@ -17,6 +17,7 @@ import numpy as np
 from autopilot.estimation import AirDataFDI
 from contract.channels import mix
 from sitl import World
+from sitl.dynamics import euler_to_quaternion, rotation_body_to_ned
 from sitl.faults import make_fault
 
 WIND = (2.0, -3.0, 0.0)            # m/s NED, steady
@@ -47,15 +48,6 @@ BY_NAME = {c.name: c for c in CASES}
 QUANTITY_INDEX = {"tas": 0, "aoa": 1, "aos": 2}
 
 
-def c_bn(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Body-to-NED rotation from Euler angles (Eq. 2.4's transpose)."""
-    cph, sph, cth, sth = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    cps, sps = math.cos(psi), math.sin(psi)
-    return np.array([[cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps],
-                     [cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps],
-                     [-sth, sph * cth, cph * cth]])
-
-
 def fly(fault: tuple | None = None, isolate: bool = True, seed: int = 0, until: float = 110.0,
         turbulence: str = "none", div: int = 1, start: float = 80.0, book: bool = True) -> dict:
     """Trim flight in WIND; ``fault`` = (unit, instance, bias). The FDI gets every ``div``-th
@@ -81,7 +73,8 @@ def fly(fault: tuple | None = None, isolate: bool = True, seed: int = 0, until: 
             v_gps = np.array([f.gps["vn"], f.gps["ve"], f.gps["vd"]])
         if k % div == 0:
             truth = w.truth()
-            r = fdi.step(f.tas, f.aoa, f.aos, v_gps, c_bn(*f.attitude), f.airdata_valid)
+            c = np.array(rotation_body_to_ned(*euler_to_quaternion(*f.attitude)))
+            r = fdi.step(f.tas, f.aoa, f.aos, v_gps, c, f.airdata_valid)
             events += [(w.t, *e) for e in r.events]
             t.append(w.t)
             wind.append(r.wind.copy())
@@ -104,21 +97,34 @@ def errors(run: dict, after: float) -> dict:
             "tas": float(e[0]), "aoa": float(e[1]), "aos": float(e[2])}
 
 
+VARIANTS = ("book", "ours", "none")     # Sec. 7.4 as written; with our confirmation and vote; no isolation
+
+
+def isolation_summary(run: dict, case: AirDataCase, start: float) -> dict:
+    """Whether the faulty sensor was isolated (and replaced by the book's twin) within 2 s of the
+    onset, the delay, and the isolations of healthy sensors (false isolations)."""
+    iso = [e for e in run["events"] if e[1] == "isolated"]
+    right = [e for e in iso if e[2] == case.sensor and start <= e[0] <= start + 2.0]
+    return {"right": bool(right) and right[0][3] == case.twin,
+            "delay": right[0][0] - start if right else None,
+            "false": sum(1 for e in iso if e[2] != case.sensor or e[0] < start)}
+
+
 def evaluate(case: AirDataCase, seeds, start: float = 80.0, progress=None) -> dict:
-    """The case with and without isolation over ``seeds``: the isolations, their delay (None if
-    never) and the errors from 2 s after the onset; ``progress(i)`` after each seed."""
-    out = {"isolation": {"first": [], "delay": [], "right": []}, "with": [], "without": [], "first_run": None}
+    """Each variant of :data:`VARIANTS` over ``seeds``: per seed the isolation summary and the
+    errors from 2 s after the onset; ``first_run`` keeps seed 0's runs for the figures;
+    ``progress(i)`` after each seed."""
+    fault = (case.unit, case.instance, case.magnitude)
+    out = {v: [] for v in VARIANTS}
+    out["first_run"] = None
     for n, s in enumerate(seeds):
-        run = fly((case.unit, case.instance, case.magnitude), True, seed=s, start=start)
-        plain = fly((case.unit, case.instance, case.magnitude), False, seed=s, start=start)
+        runs = {"book": fly(fault, True, seed=s, start=start, book=True),
+                "ours": fly(fault, True, seed=s, start=start, book=False),
+                "none": fly(fault, False, seed=s, start=start)}
         if out["first_run"] is None:
-            out["first_run"] = (run, plain)
-        iso = [e for e in run["events"] if e[1] == "isolated"]
-        out["isolation"]["first"].append(f"{iso[0][2]}->{iso[0][3]}" if iso else "none")
-        out["isolation"]["delay"].append(iso[0][0] - start if iso else None)
-        out["isolation"]["right"].append(bool(iso) and iso[0][2] == case.sensor and iso[0][3] == case.twin)
-        out["with"].append(errors(run, start + 2.0))
-        out["without"].append(errors(plain, start + 2.0))
+            out["first_run"] = runs
+        for v, run in runs.items():
+            out[v].append({**isolation_summary(run, case, start), **errors(run, start + 2.0)})
         if progress is not None:
             progress(n + 1)
     return out

@@ -156,21 +156,25 @@ def figures(case, run, out: Path):
     plt.close(fig)
 
 
+CH7_LABELS = {"book": "Sec. 7.4 as the book writes it", "ours": "with our twin confirmation and vote",
+              "none": "without isolation (Figs. 7.10-7.15)"}
+
+
 def ch7_table(case, res) -> str:
-    """Isolation and errors with and without isolation, over the seeds (Sec. 7.5)."""
-    iso = res["isolation"]
-    delays = [d for d in iso["delay"] if d is not None]
-    first = max(set(iso["first"]), key=iso["first"].count)
+    """Per variant: right isolations within 2 s, delay, false isolations, errors (Sec. 7.5)."""
     lines = [f"### {case.title}", "",
-             f"Isolated: {first} in {sum(iso['right'])}/{len(iso['right'])} seeds (the book: "
-             f"{case.sensor} replaced by {case.twin}); delay after the onset: "
-             + (f"mean {np.mean(delays):.2f} s, max {np.max(delays):.2f} s" if delays else "never"), "",
-             "Mean absolute error from 2 s after the onset (ours, mean over seeds; the book shows figures only)", "",
-             "| | wind (m/s) | fused TAS (m/s) | fused AoA (deg) | fused AoS (deg) |", "|---|---|---|---|---|"]
-    for label, key in (("with isolation (Figs. 7.4-7.9)", "with"), ("without isolation (Figs. 7.10-7.15)", "without")):
-        e = {q: float(np.mean([r[q] for r in res[key]])) for q in ("wind", "tas", "aoa", "aos")}
-        lines.append(f"| {label} | {e['wind']:.3f} | {e['tas']:.3f} | {np.degrees(e['aoa']):.3f} | "
-                     f"{np.degrees(e['aos']):.3f} |")
+             f"The book: {case.sensor} isolated and replaced by {case.twin}; it shows figures only. "
+             "Ours: mean over seeds, errors from 2 s after the onset.", "",
+             f"| FDI | {case.sensor} -> {case.twin} within 2 s | delay mean (s) | false isolations per run "
+             "| wind (m/s) | fused TAS (m/s) | fused AoA (deg) | fused AoS (deg) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for v, rows in ((v, res[v]) for v in ac.VARIANTS):
+        delays = [r["delay"] for r in rows if r["delay"] is not None]
+        e = {q: float(np.mean([r[q] for r in rows])) for q in ("wind", "tas", "aoa", "aos")}
+        iso = "—" if v == "none" else f"{sum(r['right'] for r in rows)}/{len(rows)}"
+        lines.append(f"| {CH7_LABELS[v]} | {iso} | {np.mean(delays):.2f} | " if delays else f"| {CH7_LABELS[v]} | {iso} | — | ")
+        lines[-1] += (f"{np.mean([r['false'] for r in rows]):.2f} | {e['wind']:.3f} | {e['tas']:.3f} | "
+                      f"{np.degrees(e['aoa']):.3f} | {np.degrees(e['aos']):.3f} |")
     return "\n".join(lines + [""])
 
 
@@ -181,7 +185,7 @@ def ch7_figures(case, runs, out: Path, start: float):
         import matplotlib.pyplot as plt
     except ImportError:
         return
-    run, plain = runs
+    run, plain = runs["ours"], runs["none"]
     t = run["t"]
     q = ac.QUANTITY_INDEX[case.quantity]
     other = 1 if q == 0 else 0
@@ -219,16 +223,15 @@ def run_ch7(name, seeds, out: Path):
     res = ac.evaluate(case, seeds, progress=bar.update)
     bar.close()
     runs = res.pop("first_run")
+    cols = ("right", "delay", "false", "wind", "tas", "aoa", "aos")
     with open(out / f"{name}.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["seed", "isolated", "delay_s", "isolation", "wind", "tas", "aoa", "aos"])
+        w.writerow(["seed", "fdi", *cols])
         for i, s in enumerate(seeds):
-            for key in ("with", "without"):
-                r = res[key][i]
-                w.writerow([s, res["isolation"]["first"][i] if key == "with" else "off",
-                            "" if key == "without" or res["isolation"]["delay"][i] is None
-                            else f"{res['isolation']['delay'][i]:.3f}", key,
-                            *(f"{r[q]:.6g}" for q in ("wind", "tas", "aoa", "aos"))])
+            for v in ac.VARIANTS:
+                r = res[v][i]
+                w.writerow([s, v, *("" if r[c] is None else f"{r[c]:.6g}" if isinstance(r[c], float) else r[c]
+                                    for c in cols)])
     ch7_figures(case, runs, out, 80.0)
     return res, ch7_table(case, res)
 

@@ -12,8 +12,9 @@ from sitl.sensors import load_sensor_config
 SIGMA = {k: load_sensor_config("default")[k]["sigma"] for k in ("airspeed", "aoa", "aos")}
 
 
-def test_no_false_isolation_without_faults():
-    run = fly(None, until=80.0)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_no_false_isolation_without_faults(seed):
+    run = fly(None, until=80.0, seed=seed, book=False)
     assert run["events"] == []
     assert errors(run, 20.0)["wind"] < 0.5
 
@@ -22,9 +23,10 @@ def test_no_false_isolation_without_faults():
 def test_the_books_three_bias_cases(case):
     """Sec. 7.5 from 80 s: isolated within 2 s and replaced by the book's twin; then the wind
     error <= 0.5 m/s and the fused air data within 2 sigma of the healthy sensors; without
-    isolation the fused value is pulled away (Figs. 7.10-7.15)."""
+    isolation the fused value is pulled away (Figs. 7.10-7.15). The FDI as the autopilot flies it;
+    scripts/reproduce_book.py also runs Sec. 7.4 as the book writes it (false isolations at 100 Hz)."""
     fault = (case.unit, case.instance, case.magnitude)
-    run = fly(fault)
+    run = fly(fault, book=False)
     isolated = [e for e in run["events"] if e[1] == "isolated"]
     assert isolated and isolated[0][2:] == (case.sensor, case.twin)
     assert 80.0 <= isolated[0][0] <= 82.0

@@ -35,11 +35,12 @@ def test_reproduce_book_flies_the_ch7_cases_with_and_without_isolation(tmp_path)
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     res = json.loads(p.stdout[p.stdout.index("{"):])["ch7_aoa3"]
-    assert res["isolation"]["right"] == [True] and res["isolation"]["delay"][0] <= 2.0
-    assert res["without"][0]["aoa"] > 3 * res["with"][0]["aoa"]          # Fig. 7.13: diverges without
+    ours = res["ours"][0]
+    assert ours["right"] and ours["delay"] <= 2.0 and ours["false"] == 0
+    assert res["none"][0]["aoa"] > 3 * ours["aoa"]          # Fig. 7.13: diverges without isolation
     for name in ("ch7_aoa3.csv", "ch7_aoa3.png"):
         assert (tmp_path / name).stat().st_size > 0
-    assert "AoA3->AoA1 in 1/1 seeds" in (tmp_path / "tables.md").read_text()
+    assert "| with our twin confirmation and vote | 1/1 |" in (tmp_path / "tables.md").read_text()
 
 
 def test_control_analysis_finds_our_loops_stable():

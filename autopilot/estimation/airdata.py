@@ -152,8 +152,8 @@ class AirDataFDI:
             if not twins or not valid.get((kind, i), True):
                 d2.clear()
                 continue
-            d = (meas[kind][i] - np.array([meas[kind][t] for t in twins])) / (self.sigmas[kind] * np.sqrt(2.0))
-            d2.append(d * d)
+            m, k = float(meas[kind][i]), 0.5 / self.sigmas[kind] ** 2
+            d2.append(tuple(k * (m - float(meas[kind][t])) ** 2 for t in twins))
 
     def disagrees_with_twins(self, key) -> bool:
         """The confirmation test: over a whole window the sensor ``key`` differs from every one of
@@ -161,7 +161,7 @@ class AirDataFDI:
         d2 = self._twin_d2[key]
         if len(d2) < self.window or len({len(x) for x in d2}) != 1:
             return False
-        return bool(np.all(np.sum(np.array(d2), axis=0) > self.twin_threshold))
+        return all(sum(col) > self.twin_threshold for col in zip(*d2))
 
     def _odd_one_out(self):
         """The 2-out-of-3 vote for the kinds with three sensors (TAS, AoA): the one sensor that
