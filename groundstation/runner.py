@@ -178,7 +178,8 @@ class ScenarioRun:
                     by_item.remove(a)
                     self._apply(a, t)
             self.bar.close()
-            self.world.run_until(math.inf)             # let it go; the stack stops next
+            # the SITL stays held at the last hold while the stack stops: letting it run on would
+            # log events after the end whose number depends on how fast the stop is
             return self._finish(time.monotonic() - wall0, None)
         except LinkError as exc:
             if self.bar is not None:

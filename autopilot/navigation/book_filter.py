@@ -27,6 +27,9 @@ KINDS = {0: "okf", 1: "rkf_single", 2: "rkf_multiple", 3: "rakf"}
 NAMES = ("u", "w", "q", "theta", "h", "beta", "p", "r", "phi")
 DIV = 10
 JAC_EVERY = 5         # re-linearise every 5th filter step (2 Hz): the Jacobians change over seconds
+#: filter steps (1 s) without a fault before "fault cleared" is reported: under a lasting bias the
+#: adapted beta hovers at the threshold and the verdict flips every few steps (a STATUSTEXT storm)
+CLEAR_REPORT_STEPS = 10
 
 
 class BookStateEstimator(NavEstimator):
@@ -44,6 +47,7 @@ class BookStateEstimator(NavEstimator):
         self.result = None
         self._count = -1
         self._last_fault = "none"
+        self._reported, self._quiet_steps = "none", 0      # what the events said, and for how long quiet
         self._raw = None
         self._F = self._B = None
         self.test_ratios = {}
@@ -87,7 +91,24 @@ class BookStateEstimator(NavEstimator):
         self.correction = np.zeros(9)
         self._F = self._B = None
         self._last_fault = "none"
+        self._reported, self._quiet_steps = "none", 0
         self._hold_until = t + hold
+
+    def _report(self, r) -> None:
+        """Events for the ground station: a fault when its kind first appears, "cleared" once the
+        filter has been fault-free for CLEAR_REPORT_STEPS steps."""
+        if r.fault == "none":
+            self._quiet_steps += 1
+            if self._reported != "none" and self._quiet_steps >= CLEAR_REPORT_STEPS:
+                self.events.append((5, f"{self.kind.upper()}: fault cleared"))
+                self._reported = "none"
+            return
+        self._quiet_steps = 0
+        if r.fault != self._reported:
+            worst = NAMES[int(np.argmax(np.diag(r.scale)))] if r.fault == "sensor" else ""
+            self.events.append((2, f"{self.kind.upper()}: {r.fault} fault detected"
+                                   + (f" (worst channel {worst})" if worst else "")))
+            self._reported = r.fault
 
     def _jacobians(self, x0, u, dt=0.1):
         """F and B of the RK4 step: the continuous A and B by finite differences of one Euler
@@ -174,14 +195,8 @@ class BookStateEstimator(NavEstimator):
             self.result = r
             self.correction = r.x - nav_x
             self.test_ratios = {"vel": r.beta / r.threshold, "tas": self.test_ratios.get("tas", 0.0)}
-            if r.fault != self._last_fault:
-                if r.fault == "none":
-                    self.events.append((5, f"{self.kind.upper()}: fault cleared"))
-                else:
-                    worst = NAMES[int(np.argmax(np.diag(r.scale)))] if r.fault == "sensor" else ""
-                    self.events.append((2, f"{self.kind.upper()}: {r.fault} fault detected"
-                                           + (f" (worst channel {worst})" if worst else "")))
-                self._last_fault = r.fault
+            self._last_fault = r.fault
+            self._report(r)
         if self.filter is not None:
             self._set(nav_x + self.correction)
             if self._last_fault == "sensor" and self.result is not None:
