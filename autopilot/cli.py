@@ -55,6 +55,10 @@ def build_parser():
     ap.add_argument("--run-dir", type=Path, metavar="DIR",
                     help="folder for gcs.tlog and flight.csv (default runs/<UTC time>-autopilot)")
     ap.add_argument("--no-record", action="store_true", help="do not write the per-step flight record")
+    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+                    help="MAVLink 2 signing: a file with 64 hex digits or a passphrase (its SHA-256, as MAVProxy's "
+                         "'signing setup' and QGroundControl derive it). The GCS and HIL links sign and refuse "
+                         "unsigned writes; a SETUP_SIGNING received is saved here")
     ap.add_argument("--duration", type=float, help="stop after this many wall-clock seconds")
     ap.add_argument("--json", action="store_true", help="print the exit summary as JSON")
     return ap
@@ -79,19 +83,31 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"zagi-autopilot: --model: {exc}", file=sys.stderr)
         return 2
+    key = None
+    if args.signing_key is not None and args.signing_key.exists():
+        from contract.signing import SigningError, load_key
+        try:
+            key = load_key(args.signing_key)
+        except SigningError as exc:
+            print(f"zagi-autopilot: --signing-key: {exc}", file=sys.stderr)
+            return 2
+    elif args.signing_key is not None:
+        print(f"zagi-autopilot: signing key file {args.signing_key} does not exist: signing off until a "
+              "SETUP_SIGNING arrives (it will be saved there)", file=sys.stderr)
     core = FlightCore(params, home=args.home, model=model)
     ap_type = zagi.MAV_AUTOPILOT_PX4 if args.autopilot_type == "px4" else zagi.MAV_AUTOPILOT_GENERIC
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     try:
         server = AutopilotServer(core, params, args.instance, ap_type, run_dir, args.params,
-                                 record=not args.no_record, log=log)
+                                 record=not args.no_record, log=log, signing_key=key, key_file=args.signing_key)
     except OSError as exc:
         print(f"zagi-autopilot: cannot open the links: {exc} (another autopilot on this instance? try --instance N)",
               file=sys.stderr)
         return 2
     log(f"zagi-autopilot: airframe model {model.name}; HIL on 127.0.0.1:{port(HIL_PORT, args.instance)}, GCS to "
         f"127.0.0.1:{port(GCS_QGC_PORT, args.instance)} (QGroundControl) and "
-        f"127.0.0.1:{port(GCS_API_PORT, args.instance)} (API); logs in {run_dir}")
+        f"127.0.0.1:{port(GCS_API_PORT, args.instance)} (API); logs in {run_dir}"
+        + ("; MAVLink 2 signing on" if key is not None else ""))
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, server.stop)
     try:

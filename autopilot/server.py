@@ -33,6 +33,7 @@ from .logs import EventLog, FlightRecord
 from .services.command import CommandService
 from .services.mission import MissionService
 from .services.params import ParamService
+from .services.signing import SigningService
 from .services.telemetry import TelemetryService
 
 #: a ground station that wrote to the GCS port stays a telemetry peer this long (s), and at most
@@ -71,7 +72,8 @@ class GcsLink(MavEndpoint):
 
 class AutopilotServer:
     def __init__(self, core: FlightCore, params, instance: int = 0, autopilot_type: int = zagi.MAV_AUTOPILOT_GENERIC,
-                 run_dir: Path | None = None, params_file: Path | None = None, record: bool = True, log=print):
+                 run_dir: Path | None = None, params_file: Path | None = None, record: bool = True, log=print,
+                 signing_key: bytes | None = None, key_file: Path | None = None):
         self.core = core
         self.params = params
         self.log = log
@@ -98,8 +100,11 @@ class AutopilotServer:
         self.commands = CommandService(self.gcs, core, self.telemetry, log)
         self.missions = MissionService(self.gcs, core, log)
         self.param_service = ParamService(self.gcs, params, self._param_changed)
+        self.signing = SigningService(self.gcs, signing_key, key_file, log, self.param_service.value_msg)
+        self.hil.set_signing(signing_key)       # the HIL link signs when given the key, and requires it
         self.stats = {"steps": 0, "hil_bad": 0, "hil_foreign": 0, "hil_nan": 0, "repeats": 0, "errors": 0,
-                      "hil_stranger": 0, "hil_replayed": 0}
+                      "hil_stranger": 0, "hil_replayed": 0,
+                      "hil_unsigned": 0}
         self._hil_peer = None             # the SITL that holds the lockstep (its address)
         self._next_error_report = 0.0
         self._params_dirty = None         # wall time of the first unsaved parameter change
@@ -220,6 +225,9 @@ class AutopilotServer:
             except Exception as exc:
                 self._internal_error("telemetry and logs", exc)
         self.stats["hil_bad"] += self.hil.bad - bad
+        if self.hil.key is not None:
+            self.hil.take_refused()                 # unsigned HIL frames are not flown, not answered
+            self.stats["hil_unsigned"] = self.hil.unsigned
         return got or self.hil.bad != bad
 
     def _after_step(self, usec):
@@ -244,6 +252,8 @@ class AutopilotServer:
                 self._handle_gcs(m, addr)
             except Exception as exc:
                 self._internal_error("the GCS link", exc, m)
+        if self.gcs.key is not None:
+            self.signing.refuse_waiting()
 
     def _handle_gcs(self, m, addr):
         kind = m.get_type()
@@ -253,7 +263,9 @@ class AutopilotServer:
         if kind == "HEARTBEAT":
             # supervision by identity: once a ground station has commanded, only the heartbeats of
             # those that did keep the failsafe away -- a stranger's cannot mask their loss
-            if m.type == zagi.MAV_TYPE_GCS and (not self.gcs.commanders or src in self.gcs.commanders):
+            # with signing on, only a signed heartbeat proves the ground station is there
+            if (m.type == zagi.MAV_TYPE_GCS and (not self.gcs.commanders or src in self.gcs.commanders)
+                    and (self.gcs.key is None or m.get_signed())):
                 self.gcs.last_gcs_heartbeat = time.monotonic()
                 if self._gcs_lost:
                     self._gcs_lost = False
@@ -262,7 +274,8 @@ class AutopilotServer:
         tgt = getattr(m, "target_system", 0)
         if tgt not in (0, AUTOPILOT_SYSID) and kind not in ("COMMAND_LONG", "COMMAND_INT"):
             return                                 # for another system
-        if not self.missions.handle(m, addr) and not self.param_service.handle(m, addr):
+        if (not self.signing.handle(m, addr) and not self.missions.handle(m, addr)
+                and not self.param_service.handle(m, addr)):
             self.commands.handle(m, addr)
 
     def _supervise(self, now):
@@ -318,4 +331,4 @@ class AutopilotServer:
                     self._internal_error("link supervision", exc)
             if not got and now >= spin_until:
                 select.select(socks, [], [], 0.05)
-        return dict(self.stats, gcs_bad=self.gcs.bad)
+        return dict(self.stats, gcs_bad=self.gcs.bad, gcs_unsigned=self.gcs.unsigned)

@@ -12,7 +12,11 @@ stations, test peers). It
   and keeping at most ``max_peers``;
 - sends to one address, to its remote, or to every destination (static targets + live peers),
   counting send errors instead of raising (:attr:`send_errors`);
-- optionally logs both directions to a ``.tlog`` (:class:`contract.tlog.TlogWriter`).
+- optionally logs both directions to a ``.tlog`` (:class:`contract.tlog.TlogWriter`);
+- with a signing key (:meth:`set_signing`, :mod:`contract.signing`) signs what it sends and
+  yields, of what it receives, only the validly signed messages and the unsigned reads; other
+  unsigned messages are counted in :attr:`unsigned` and kept for the link to refuse
+  (:meth:`take_refused`).
 
 What a link *means* (lockstep, streams, commands) stays in the link; this is only the wire.
 """
@@ -24,10 +28,12 @@ import select
 import socket
 import struct
 import time
+from collections import deque
 from collections.abc import Iterator
 
 from .dialect import new_mavlink, parse_datagram, saturate, statustext_messages, zagi
 from .ports import HOST
+from .signing import KEY_BYTES, is_read, timestamp_now
 
 __all__ = ["SPIN_S", "MavEndpoint"]
 
@@ -38,6 +44,9 @@ __all__ = ["SPIN_S", "MavEndpoint"]
 SPIN_S = float(os.environ.get("ZAGI_SPIN_S", "0.002"))
 
 _BAD_DATA = zagi.MAVLINK_MSG_ID_BAD_DATA
+_IFLAG_SIGNED = zagi.MAVLINK_IFLAG_SIGNED
+#: unsigned writes kept for the link to refuse (the newest; a flood must not grow memory)
+_REFUSED_KEPT = 32
 
 
 class MavEndpoint:
@@ -94,7 +103,60 @@ class MavEndpoint:
         self.foreign = 0          # good messages from a source not accepted
         self.send_errors = 0
         self.saturated = 0        # messages sent with fields clamped to their wire type
+        self.unsigned = 0         # writes refused for want of a valid signature (signing on)
         self.last_addr = None     # who sent the last datagram
+        self.key: bytes | None = None
+        self._good_stream_ts: dict = {}
+        self._refused: deque = deque(maxlen=_REFUSED_KEPT)
+
+    # -- signing -------------------------------------------------------------------------------
+    def set_signing(self, key: bytes | None, link_id: int = 0, require: bool = True) -> None:
+        """Sign everything sent with ``key`` (32 bytes) and, if ``require``, require it of every
+        write received (a vehicle's links; a ground station's client only signs). None turns
+        signing off. The timestamp starts at the wall clock (mavlink.io)."""
+        if key is not None and len(key) != KEY_BYTES:
+            raise ValueError(f"a signing key is {KEY_BYTES} bytes, got {len(key)}")
+        self.key = key if require else None
+        for m in (self.mav, self.rx):
+            m.signing.secret_key = key
+            m.signing.link_id = int(link_id) & 0xFF
+            m.signing.sign_outgoing = key is not None and m is self.mav
+            m.signing.timestamp = max(m.signing.timestamp, timestamp_now())
+            # accept every message at the parser and judge it here on its _signed flag, so an
+            # unsigned command can be answered with a refusal instead of vanishing
+            m.signing.allow_unsigned_callback = (lambda *_: True) if key is not None else None
+        self._good_stream_ts.clear()
+        self.rx.signing.stream_timestamps.clear()
+
+    def _signature_checked(self, m, addr) -> bool:
+        """True if ``m`` may be handled under signing; else counted and kept to be refused."""
+        buf = m.get_msgbuf()
+        key = None
+        if len(buf) > 13 and buf[0] == 0xFD and buf[2] & _IFLAG_SIGNED:
+            key = (buf[-13], m.get_srcSystem(), m.get_srcComponent())
+        ts = self.rx.signing.stream_timestamps
+        if m._signed:
+            self._good_stream_ts[key] = ts.get(key)
+            return True
+        if key is not None:
+            # pymavlink records a stream's timestamp before it compares the signature: a forged
+            # packet with a far-future timestamp would lock the real sender out. Undo that.
+            good = self._good_stream_ts.get(key)
+            if good is None:
+                ts.pop(key, None)
+            else:
+                ts[key] = good
+        if is_read(m):
+            return True
+        self.unsigned += 1
+        self._refused.append((m, addr))
+        return False
+
+    def take_refused(self) -> list:
+        """The unsigned writes received since the last call, ``[(message, addr)]``, to refuse."""
+        out = list(self._refused)
+        self._refused.clear()
+        return out
 
     # -- plumbing ------------------------------------------------------------------------------
     def fileno(self) -> int:
@@ -138,6 +200,8 @@ class MavEndpoint:
                     self.bad += 1
                 elif self.accept is not None and (m.get_srcSystem(), m.get_srcComponent()) != self.accept:
                     self.foreign += 1
+                elif self.key is not None and not self._signature_checked(m, addr):
+                    pass
                 else:
                     good.append(m)
             if not msgs:

@@ -60,13 +60,27 @@ class Session:
     def __init__(self, args):
         self.args = args
         self._gcs = self._world = None
+        self._key = False
+
+    def key(self) -> bytes | None:
+        """The --signing-key, read once (None without one)."""
+        if self._key is False:
+            self._key = None
+            if self.args.signing_key is not None:
+                from contract.signing import SigningError, load_key
+                try:
+                    self._key = load_key(self.args.signing_key)
+                except SigningError as exc:
+                    raise UsageError(f"--signing-key: {exc}") from None
+        return self._key
 
     def gcs(self):
         if self._gcs is None:
             from .client import GcsClient
             kind, addr = parse_url(self.args.gcs or f"udpin:{HOST}:{port(GCS_API_PORT, self.args.instance)}")
             try:
-                self._gcs = GcsClient(listen=addr) if kind == "udpin" else GcsClient(connect=addr)
+                self._gcs = (GcsClient(listen=addr, signing_key=self.key()) if kind == "udpin"
+                             else GcsClient(connect=addr, signing_key=self.key()))
             except OSError as exc:
                 raise LinkError(f"cannot open {addr[0]}:{addr[1]}: {exc.strerror} "
                                 f"(another ground station on it? try --gcs udpout:...)") from None
@@ -80,7 +94,7 @@ class Session:
             kind, addr = parse_url(url)
             if kind != "udpout":
                 raise UsageError(f"--world {url!r}: the world endpoint is written to: give udpout:HOST:PORT")
-            self._world = WorldClient(addr=addr)
+            self._world = WorldClient(addr=addr, signing_key=self.key())
             self._world.wait_heartbeat(self.args.timeout)
         return self._world
 
@@ -137,6 +151,28 @@ def cmd_mission(args, s: Session) -> int:
 def cmd_arm(args, s):
     s.gcs().arm(args.command == "arm", force=args.force)
     out(args, f"{args.command}ed: MAV_RESULT_ACCEPTED")
+    return 0
+
+
+def cmd_signing(args, s):
+    """SETUP_SIGNING: give the autopilot the --signing-key (setup), or turn signing off (off)."""
+    from contract.signing import KEY_BYTES, timestamp_now
+    key = s.key()
+    if key is None:
+        raise UsageError("signing: give the key with --signing-key FILE (64 hex digits or a passphrase)")
+    g = s.gcs()
+    n = len(g.statustexts)
+    if args.action == "setup":
+        msg = g.mav.setup_signing_encode(1, 1, list(key), timestamp_now())
+    else:
+        msg = g.mav.setup_signing_encode(1, 1, [0] * KEY_BYTES, 0)
+    g.send(msg)
+    try:
+        g.wait(lambda m: m.get_type() == "STATUSTEXT" and "sign" in m.text, 3.0, "")
+    except LinkError:
+        raise LinkError("signing: the autopilot did not confirm SETUP_SIGNING within 3 s "
+                        "(is signing already on with another key?)") from None
+    out(args, g.statustexts[-1] if len(g.statustexts) > n else f"signing {args.action}")
     return 0
 
 
@@ -421,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--world", metavar="URL", help="SITL world endpoint (default udpout:127.0.0.1:14600+10N)")
     ap.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for an endpoint (default 5)")
     ap.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+                    help="MAVLink 2 signing key file (64 hex digits or a passphrase, as MAVProxy's 'signing setup'): "
+                         "everything sent is signed")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     m = sub.add_parser("mission", help="upload, download or clear the mission")
@@ -437,6 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
     da.add_argument("--force", action="store_true",
                     help="disarm even in flight (MAVLink's 21196): the motor stops and the aircraft falls")
     da.set_defaults(func=cmd_arm)
+    sg = sub.add_parser("signing", help="SETUP_SIGNING: give the autopilot the --signing-key, or turn signing off")
+    sg.add_argument("action", choices=("setup", "off"))
+    sg.set_defaults(func=cmd_signing)
     mo = sub.add_parser("mode", help="change the flight mode")
     mo.add_argument("mode", choices=sorted(MODE_NAMES))
     mo.set_defaults(func=cmd_mode)

@@ -30,12 +30,14 @@ MISSION_RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_MISSION_RESULT"].i
 
 class GcsClient:
     def __init__(self, instance: int = 0, listen: tuple[str, int] | None = None,
-                 connect: tuple[str, int] | None = None):
+                 connect: tuple[str, int] | None = None, signing_key: bytes | None = None):
         """Listen on the API port of ``instance`` (or ``listen``); or, with ``connect``, use a
-        free local port and write to the autopilot's own GCS port, which answers any writer."""
+        free local port and write to the autopilot's own GCS port, which answers any writer.
+        With ``signing_key`` everything sent is signed (MAVLink 2 signing, :mod:`contract.signing`)."""
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, reuse=True, connect=connect,
                                 bind=None if connect else (listen or (HOST, port(GCS_API_PORT, instance))),
                                 accept=(AUTOPILOT_SYSID, AUTOPILOT_COMPID))
+        self.link.set_signing(signing_key, link_id=1, require=False)
         self.mav = self.link.mav
         self.last: dict[str, object] = {}
         self.statustexts: list[str] = []
@@ -296,7 +298,7 @@ class GcsClient:
                     m = x
             if m is not None:
                 break
-            if len(self.statustexts) > n_before and "param" in self.statustexts[-1]:
+            if len(self.statustexts) > n_before and "param" in self.statustexts[-1].lower():
                 raise LinkError(self.statustexts[-1])
         if m is None:
             raise LinkError(f"param set {name}: no PARAM_VALUE")

@@ -54,6 +54,9 @@ def build_parser():
     ap.add_argument("--faults", type=Path, help="SITL fault file (docs/faults.md)")
     ap.add_argument("--params", type=Path, help="autopilot parameter file")
     ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="generic")
+    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+                    help="MAVLink 2 signing key file (64 hex digits or a passphrase) for the SITL, the autopilot "
+                         "and zagi-run's own client; other ground stations need the same key to command")
     ap.add_argument("--json", action="store_true", help="print a JSON summary (times, flight figures) at the end")
     ap.add_argument("--timeout", type=float, default=3600.0,
                     help="give up when the mission has not completed after this many simulated seconds (default 3600)")
@@ -137,24 +140,32 @@ def main(argv=None) -> int:
     except ValueError:
         print(f"zagi-run: --wind {args.wind!r}: give three numbers N,E,D in m/s", file=sys.stderr)
         return 2
+    key = None
+    if args.signing_key is not None:
+        from contract.signing import SigningError, load_key
+        try:
+            key = load_key(args.signing_key)
+        except SigningError as exc:
+            print(f"zagi-run: --signing-key: {exc}", file=sys.stderr)
+            return 2
     options = StackOptions(instance=args.instance, seed=args.seed, airframe=args.airframe, model=args.model,
                            sensors=args.sensors,
                            wind=wind, turbulence=args.turbulence, start=args.start, faults=args.faults,
                            params=args.params, realtime=args.realtime, speedup=args.speedup,
-                           autopilot_type=args.autopilot_type)
+                           autopilot_type=args.autopilot_type, signing_key=args.signing_key)
     stack = Stack(options, run_dir)
     client = world = recorder = None
     try:
         stack.start_autopilot()
         # zagi-run's own client writes to the autopilot's port, leaving 14540 to MAVSDK / zagi-gcs
-        client = GcsClient(connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, args.instance)))
+        client = GcsClient(connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, args.instance)), signing_key=key)
         stack.start_sitl()
         print(f"zagi-run: SITL and autopilot started (instance {args.instance}); logs in {run_dir}")
         print(f"zagi-run: QGroundControl connects by itself (it listens on UDP {port(GCS_QGC_PORT, args.instance)}); "
               f"MAVSDK: udpin://0.0.0.0:{port(GCS_API_PORT, args.instance)}; "
               f"MAVProxy: --master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, args.instance)}")
         client.wait_heartbeat(15)
-        world = WorldClient(args.instance)
+        world = WorldClient(args.instance, signing_key=key)
         world.keepalive()
         recorder = TruthRecorder(run_dir / "truth.csv")
         if items is None:

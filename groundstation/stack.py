@@ -34,6 +34,7 @@ class StackOptions:
     speedup: float = 1.0
     hold: bool = False
     autopilot_type: str = "generic"
+    signing_key: Path | None = None     # MAVLink 2 signing key file for both processes (--signing-key)
     extra_sitl: list = field(default_factory=list)
 
     def sitl_command(self) -> list[str]:
@@ -48,6 +49,8 @@ class StackOptions:
             cmd += ["--realtime", "--speedup", str(self.speedup)]
         if self.hold:
             cmd += ["--hold"]
+        if self.signing_key:
+            cmd += ["--signing-key", str(self.signing_key)]
         return cmd + list(self.extra_sitl)
 
     def autopilot_command(self, run_dir: Path) -> list[str]:
@@ -56,6 +59,8 @@ class StackOptions:
                "--home", home, "--autopilot-type", self.autopilot_type, "--model", str(self.model or self.airframe)]
         if self.params:
             cmd += ["--params", str(self.params)]
+        if self.signing_key:
+            cmd += ["--signing-key", str(self.signing_key)]
         return cmd
 
 

@@ -30,11 +30,12 @@ class WorldClient:
     ``faults`` is the latest complete ZAGI_FAULT_STATUS list.
     """
 
-    def __init__(self, instance: int = 0, addr: tuple[str, int] | None = None):
+    def __init__(self, instance: int = 0, addr: tuple[str, int] | None = None, signing_key: bytes | None = None):
         self.addr = addr or (HOST, port(WORLD_PORT, instance))
         # a large receive buffer: truth must not be lost under load
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, connect=self.addr, accept=(SITL_SYSID, SITL_COMPID),
                                 rcvbuf=4 << 20)
+        self.link.set_signing(signing_key, link_id=2, require=False)
         self.mav = self.link.mav
         self._next_hb = 0.0
         self.attitude = None           # last HIL_STATE_QUATERNION

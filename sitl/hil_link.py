@@ -34,6 +34,7 @@ class LinkStats:
         self.foreign = 0        # valid MAVLink that is not for us (other message, other dialect)
         self.rejected = 0       # HIL_ACTUATOR_CONTROLS with NaN or infinite controls
         self.resent = 0
+        self.unsigned = 0       # replies without a valid signature while signing is on
 
     def as_dict(self) -> dict:
         return dict(vars(self))
@@ -72,9 +73,10 @@ def _clamp_i16(v):
 class HilLink:
     """The HIL endpoint towards the autopilot's HIL port; packs frames and waits for lockstep replies."""
 
-    def __init__(self, autopilot_addr: tuple[str, int]):
+    def __init__(self, autopilot_addr: tuple[str, int], signing_key: bytes | None = None):
         self.addr = autopilot_addr
         self.link = MavEndpoint(SITL_SYSID, SITL_COMPID, bind=(autopilot_addr[0], 0), connect=autopilot_addr)
+        self.link.set_signing(signing_key)     # with a key: frames signed, unsigned replies not flown
         self.mav = self.link.mav
         self.stats = LinkStats()
         self.last_datagram = b""
@@ -127,6 +129,9 @@ class HilLink:
             else:
                 st.stale += 1
         st.bad = self.link.bad
+        if self.link.key is not None:
+            self.link.take_refused()
+            st.unsigned = self.link.unsigned
         return got
 
     def wait(self, want_usec: int, timeout: float) -> bool:

@@ -36,13 +36,14 @@ class SitlServer:
     """Runs a world against the HIL and world links until stopped or ``duration`` elapses."""
 
     def __init__(self, world: World, instance: int = 0, host: str = HOST, realtime: bool = False,
-                 speedup: float = 1.0, truth_rate: float = 25.0, log=print, hold: bool = False):
+                 speedup: float = 1.0, truth_rate: float = 25.0, log=print, hold: bool = False,
+                 signing_key: bytes | None = None):
         self.world = world
         self.realtime = realtime
         self.speedup = speedup
         self.log = log
-        self.hil = HilLink((host, port(HIL_PORT, instance)))
-        self.world_link = WorldLink((host, port(WORLD_PORT, instance)), world, truth_rate)
+        self.hil = HilLink((host, port(HIL_PORT, instance)), signing_key)
+        self.world_link = WorldLink((host, port(WORLD_PORT, instance)), world, truth_rate, signing_key)
         self.world_link.log = log
         # becomes True at the first matching reply; a held (scripted) run has the autopilot
         # listening before its client lets time run, so it is in lockstep from frame 0 -- no
@@ -140,10 +141,11 @@ class SitlServer:
 
 
 def serve(world: World, instance: int = 0, realtime: bool = False, speedup: float = 1.0,
-          duration: float | None = None, truth_rate: float = 25.0, log=print, hold: bool = False) -> dict:
+          duration: float | None = None, truth_rate: float = 25.0, log=print, hold: bool = False,
+          signing_key: bytes | None = None) -> dict:
     """Start the links, run, and close them; SIGINT and SIGTERM stop the loop cleanly."""
     server = SitlServer(world, instance, realtime=realtime, speedup=speedup,
-                        truth_rate=truth_rate, log=log, hold=hold)
+                        truth_rate=truth_rate, log=log, hold=hold, signing_key=signing_key)
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     for s in old:
         signal.signal(s, server.stop)

@@ -94,9 +94,10 @@ def interpret_inject_failure(world: World, params) -> tuple[int, str, list | Non
 class WorldLink:
     """The world endpoint's socket, peers and streams."""
 
-    def __init__(self, bind: tuple[str, int], world: World, truth_rate: float = 25.0):
+    def __init__(self, bind: tuple[str, int], world: World, truth_rate: float = 25.0, signing_key: bytes | None = None):
         self.world = world
         self.link = MavEndpoint(SITL_SYSID, SITL_COMPID, bind=bind, reuse=True, peer_timeout=WORLD_PEER_TIMEOUT_S)
+        self.link.set_signing(signing_key)     # with a key: faults and time control need a signature
         self.mav = self.link.mav
         self.truth_period_usec = int(round(1e6 / truth_rate)) if truth_rate > 0 else 0
         self._next_truth = 0
@@ -131,6 +132,10 @@ class WorldLink:
             elif mid == zagi.MAVLINK_MSG_ID_COMMAND_INT:
                 if self._for_us(m):
                     self._ack(addr, m, UNSUPPORTED, "send MAV_CMD_INJECT_FAILURE as COMMAND_LONG")
+        if self.link.key is not None:
+            for m, addr in self.link.take_refused():
+                if m.get_msgId() in (zagi.MAVLINK_MSG_ID_COMMAND_LONG, zagi.MAVLINK_MSG_ID_COMMAND_INT) and self._for_us(m):
+                    self._ack(addr, m, zagi.MAV_RESULT_DENIED, "refused: signing is on and it was not validly signed")
         self.link.expire_peers()
 
     @staticmethod
