@@ -59,6 +59,10 @@ def build_parser():
                     help="MAVLink 2 signing: a file with 64 hex digits or a passphrase (its SHA-256, as MAVProxy's "
                          "'signing setup' and QGroundControl derive it). The GCS and HIL links sign and refuse "
                          "unsigned writes; a SETUP_SIGNING received is saved here")
+    ap.add_argument("--state", type=Path, metavar="DIR",
+                    help="state folder (like PX4's dataman): mission, home and the flight (armed, mode, item) "
+                         "saved atomically when they change; at start the mission and home are loaded and an "
+                         "armed flight that the SITL is still flying is resumed")
     ap.add_argument("--duration", type=float, help="stop after this many wall-clock seconds")
     ap.add_argument("--json", action="store_true", help="print the exit summary as JSON")
     return ap
@@ -94,12 +98,21 @@ def main(argv=None) -> int:
     elif args.signing_key is not None:
         print(f"zagi-autopilot: signing key file {args.signing_key} does not exist: signing off until a "
               "SETUP_SIGNING arrives (it will be saved there)", file=sys.stderr)
+    saved = None
+    if args.state is not None:
+        from .state import StateError, load
+        try:
+            saved = load(args.state)
+        except StateError as exc:
+            print(f"zagi-autopilot: --state: {exc}", file=sys.stderr)
+            return 2
     core = FlightCore(params, home=args.home, model=model)
     ap_type = zagi.MAV_AUTOPILOT_PX4 if args.autopilot_type == "px4" else zagi.MAV_AUTOPILOT_GENERIC
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     try:
         server = AutopilotServer(core, params, args.instance, ap_type, run_dir, args.params,
-                                 record=not args.no_record, log=log, signing_key=key, key_file=args.signing_key)
+                                 record=not args.no_record, log=log, signing_key=key, key_file=args.signing_key,
+                                 state_dir=args.state, saved_state=saved)
     except OSError as exc:
         print(f"zagi-autopilot: cannot open the links: {exc} (another autopilot on this instance? try --instance N)",
               file=sys.stderr)

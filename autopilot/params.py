@@ -9,13 +9,11 @@ a non-finite value, a value out of range or not among the allowed values raises
 from __future__ import annotations
 
 import math
-import os
 import struct
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from contract.datafile import tomllib
+from contract.datafile import tomllib, write_atomic
 
 TABLE = Path(__file__).with_name("parameters.toml")
 
@@ -156,30 +154,3 @@ class ParamStore:
             v = self.values[name]
             lines.append(f"{name} {int(v) if s.is_int else repr(v)}  # {s.unit}: {s.description}")
         write_atomic(Path(path), "\n".join(lines) + "\n")
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` so that a reader (or a restart after a kill) finds the old file or the new
-    one, never a part: a temporary file beside it, fsync, rename over, fsync the folder."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    try:
-        dfd = os.open(path.parent or ".", os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
-    except OSError:
-        pass

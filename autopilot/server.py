@@ -29,6 +29,7 @@ from contract.tlog import TlogWriter
 
 from .core import FlightCore
 from .hil_decode import measurements_from_messages
+from . import state as vstate
 from .logs import EventLog, FlightRecord
 from .services.command import CommandService
 from .services.mission import MissionService
@@ -73,7 +74,8 @@ class GcsLink(MavEndpoint):
 class AutopilotServer:
     def __init__(self, core: FlightCore, params, instance: int = 0, autopilot_type: int = zagi.MAV_AUTOPILOT_GENERIC,
                  run_dir: Path | None = None, params_file: Path | None = None, record: bool = True, log=print,
-                 signing_key: bytes | None = None, key_file: Path | None = None):
+                 signing_key: bytes | None = None, key_file: Path | None = None, state_dir: Path | None = None,
+                 saved_state: dict | None = None):
         self.core = core
         self.params = params
         self.log = log
@@ -116,6 +118,18 @@ class AutopilotServer:
         self._gcs_lost = False
         self._next_heartbeat = 0.0
         self._stop = False
+        # persisted state (--state DIR): written when it changes; a saved armed flight is resumed
+        # when the first frames continue it (autopilot/state.py)
+        self.state_dir = Path(state_dir) if state_dir else None
+        self._state_sig = None
+        self._resume = None
+        self._resume_frames = 0
+        if saved_state is not None:
+            self.missions.items = vstate.restore(core, saved_state)
+            self._state_sig = vstate.signature(core)
+            self._resume = saved_state if saved_state["armed"] else None
+            log(f"zagi-autopilot: state from {self.state_dir}: mission of {len(self.missions.items)} items, "
+                f"home {saved_state['home']}" + ("; an armed flight to resume" if self._resume else ""))
 
     def stop(self, *_):
         self._stop = True
@@ -209,6 +223,8 @@ class AutopilotServer:
                 self.hil.send_bytes(self._last_reply, addr)
                 continue
             self._last_usec = usec
+            if self._resume is not None:
+                self._try_resume(usec)
             try:
                 channels = self.core.step(meas)
             except Exception as exc:     # answer anyway (last outputs), or the SITL waits forever
@@ -230,8 +246,34 @@ class AutopilotServer:
             self.stats["hil_unsigned"] = self.hil.unsigned
         return got or self.hil.bad != bad
 
+    #: frames (of the first SITL) within which a saved flight must show it is flying to be resumed
+    RESUME_FRAMES = 50
+
+    def _try_resume(self, usec) -> None:
+        snap = self._resume
+        self._resume_frames += 1
+        if usec < snap["time_usec"] or self.core.in_flight() or self._resume_frames >= self.RESUME_FRAMES:
+            self._resume = None
+            ok, text = vstate.resume(self.core, snap, usec)
+            if text:
+                self.core.events.append((SEV_CRITICAL if ok else SEV_WARNING, text))
+
+    def _persist(self, usec) -> None:
+        """Write the state folder when what it holds changed (rarely: commands, mission items)."""
+        if self.state_dir is None or self._resume is not None:
+            return
+        sig = vstate.signature(self.core)
+        if sig == self._state_sig:
+            return
+        self._state_sig = sig
+        try:
+            vstate.save(self.state_dir, vstate.snapshot(self.core, usec or 0))
+        except OSError as exc:
+            self.gcs.statustext(SEV_ERROR, f"state not saved to {self.state_dir}: {exc.strerror}")
+
     def _after_step(self, usec):
         core = self.core
+        self._persist(usec)
         for seq in core.take_reached():
             self.gcs.send(self.gcs.mav.mission_item_reached_encode(seq))
             self.gcs.send_mission_current()
@@ -300,6 +342,7 @@ class AutopilotServer:
                 self.gcs.send(self.telemetry.sys_status())
         self.missions.tick(now)
         self._save_params(now)
+        self._persist(self._last_usec)
         while self.core.events and (self._sitl_lost or self._last_hil_wall is None):
             severity, text = self.core.events.pop(0)
             if self.event_log:

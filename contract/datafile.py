@@ -7,6 +7,8 @@ path, and turns a missing or broken file into one ``ValueError`` naming the file
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 try:
@@ -14,7 +16,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-__all__ = ["load_named_toml", "tomllib"]
+__all__ = ["load_named_toml", "tomllib", "write_atomic"]
 
 
 def load_named_toml(name_or_path: str | Path, folder: Path, what: str) -> tuple[Path, dict]:
@@ -35,3 +37,31 @@ def load_named_toml(name_or_path: str | Path, folder: Path, what: str) -> tuple[
         raise ValueError(f"{path}: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: cannot read: {exc}") from None
+
+
+def write_atomic(path: Path, text: str, mode: int = 0o644) -> None:
+    """Write ``text`` so that a reader (or a restart after a kill) finds the old file or the new
+    one, never a part: a temporary file beside it, fsync, rename over, fsync the folder."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    try:
+        os.fchmod(fd, mode)
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    try:
+        dfd = os.open(path.parent or ".", os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass

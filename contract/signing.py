@@ -19,6 +19,7 @@ import re
 import time
 from pathlib import Path
 
+from .datafile import write_atomic
 from .dialect import zagi
 
 __all__ = ["KEY_BYTES", "SigningError", "load_key", "key_from_text", "save_key", "timestamp_now",
@@ -73,14 +74,7 @@ def load_key(path: str | os.PathLike) -> bytes:
 
 def save_key(path: str | os.PathLike, key: bytes) -> None:
     """Write ``key`` as hex to ``path`` atomically, readable by its owner only."""
-    p = Path(path)
-    tmp = p.with_name(p.name + ".tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.write(key.hex() + "\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, p)
+    write_atomic(Path(path), key.hex() + "\n", mode=0o600)
 
 
 def timestamp_now() -> int:

@@ -152,7 +152,8 @@ def main(argv=None) -> int:
                            sensors=args.sensors,
                            wind=wind, turbulence=args.turbulence, start=args.start, faults=args.faults,
                            params=args.params, realtime=args.realtime, speedup=args.speedup,
-                           autopilot_type=args.autopilot_type, signing_key=args.signing_key)
+                           autopilot_type=args.autopilot_type, signing_key=args.signing_key,
+                           state=run_dir / "state")
     stack = Stack(options, run_dir)
     client = world = recorder = None
     try:

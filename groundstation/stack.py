@@ -35,6 +35,7 @@ class StackOptions:
     hold: bool = False
     autopilot_type: str = "generic"
     signing_key: Path | None = None     # MAVLink 2 signing key file for both processes (--signing-key)
+    state: Path | None = None           # the autopilot's state folder (--state): mission, home, the flight
     extra_sitl: list = field(default_factory=list)
 
     def sitl_command(self) -> list[str]:
@@ -61,6 +62,8 @@ class StackOptions:
             cmd += ["--params", str(self.params)]
         if self.signing_key:
             cmd += ["--signing-key", str(self.signing_key)]
+        if self.state:
+            cmd += ["--state", str(self.state)]
         return cmd
 
 

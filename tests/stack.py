@@ -14,9 +14,9 @@ class Stack:
         self.client = GcsClient(instance)           # listen on the API port first
         self.log_path = run_dir / "autopilot.log"
         self._log = open(self.log_path, "w")
-        self.ap = subprocess.Popen([sys.executable, "-m", "autopilot.cli", "--instance", str(instance),
-                                    "--run-dir", str(run_dir), "--home", HOME, *map(str, ap_args)],
-                                   stdout=self._log, stderr=subprocess.STDOUT)
+        self.ap_cmd = [sys.executable, "-m", "autopilot.cli", "--instance", str(instance),
+                       "--run-dir", str(run_dir), "--home", HOME, *map(str, ap_args)]
+        self.ap = subprocess.Popen(self.ap_cmd, stdout=self._log, stderr=subprocess.STDOUT)
         self.sitl = None
         if sitl:
             self.start_sitl(*sitl_args)
@@ -26,6 +26,12 @@ class Stack:
         self.sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", "--instance", str(self.instance),
                                       "--home", HOME, *map(str, args)],
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def kill_autopilot(self):
+        """SIGKILL the autopilot (no clean-up of any kind) and start it again with the same flags."""
+        self.ap.kill()
+        self.ap.wait(10)
+        self.ap = subprocess.Popen(self.ap_cmd, stdout=self._log, stderr=subprocess.STDOUT)
 
     def stop_sitl(self):
         if self.sitl and self.sitl.poll() is None:

@@ -118,3 +118,55 @@ def test_mission_upload_through_a_lossy_link_completes_and_a_failure_keeps_the_o
     finally:
         direct.close()
         s.close()
+
+
+def test_sigkill_of_the_autopilot_mid_mission_and_restart_resumes_and_completes_the_mission(instance, tmp_path):
+    """The state folder (--state) holds the mission, home and the flight; an autopilot killed with
+    SIGKILL while flying the second leg and started again with the same flags finds the SITL still
+    flying that flight (lockstep held it), resumes armed in mission mode at the saved item, says so,
+    and the mission completes."""
+    from contract.dialect import zagi
+    from stack import Stack
+    items = _square(4)
+    st = Stack(instance, tmp_path, ap_args=["--state", tmp_path / "state"])
+    c = st.client
+    try:
+        c.upload_mission(items)
+        st.wait_position(30)
+        c.arm(True)
+        c.command_ok(zagi.MAV_CMD_MISSION_START, 0, 0, what="mission start")
+        c.wait(lambda m: m.get_type() == "MISSION_ITEM_REACHED" and m.seq == 1, 120, "item 1 reached")
+        st.kill_autopilot()
+        c.wait(lambda m: m.get_type() == "STATUSTEXT" and "resumed the saved flight" in m.text, 30, "the resume")
+        assert any("mode mission, mission item 2" in t for t in c.statustexts), c.statustexts[-5:]
+        hb = c.wait(lambda m: m.get_type() == "HEARTBEAT", 5, "a heartbeat")
+        assert hb.base_mode & zagi.MAV_MODE_FLAG_SAFETY_ARMED
+        c.wait(lambda m: m.get_type() == "MISSION_ITEM_REACHED" and m.seq == 3, 180, "the last item reached")
+        assert (hb.custom_mode >> 16) & 0xFF == 4                  # PX4 main mode AUTO
+    finally:
+        st.close()
+    assert "internal error" not in st.log()
+
+
+def test_an_unreadable_state_file_is_refused_and_a_new_flight_is_not_resumed(tmp_path):
+    from autopilot import state as vstate
+    from autopilot.core import FlightCore
+    from autopilot.params import ParamStore
+    sd = tmp_path / "state"
+    sd.mkdir()
+    (sd / vstate.STATE_FILE).write_text("{ torn")
+    p = subprocess.run([sys.executable, "-m", "autopilot.cli", "--state", str(sd), "--duration", "0.1"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "state file" in p.stderr and "move it away" in p.stderr
+    core = FlightCore(ParamStore(), home=(47.397742, 8.545594, 488.0))
+    core.set_mission(_square(4))
+    core.armed = True
+    snap = vstate.snapshot(core, 50_000_000)
+    vstate.save(sd, snap)
+    again = vstate.load(sd)
+    assert [i.x for i in again["mission"]] == [i.x for i in _square(4)] and again["armed"]
+    fresh = FlightCore(ParamStore())
+    vstate.restore(fresh, again)
+    assert len(fresh.executor.items) == 4 and fresh.nav.home == (47.397742, 8.545594, 488.0)
+    ok, why = vstate.resume(fresh, again, 0)                    # a restarted SITL: time went back
+    assert not ok and "new flight" in why and not fresh.armed
