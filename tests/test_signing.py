@@ -132,6 +132,22 @@ def test_with_signing_on_unsigned_and_wrongly_signed_writes_are_refused_and_sign
     assert "internal error" not in st.log()
 
 
+def test_setup_signing_is_refused_unless_the_operator_allowed_it(instance, tmp_path):
+    """Without --signing-key a stranger's SETUP_SIGNING would lock every ground station out (the
+    fuzzer found it): refused, and commands still work unsigned."""
+    from stack import Stack
+    st = Stack(instance, tmp_path, sitl=False)
+    c = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, instance)))
+    try:
+        c.wait_heartbeat(20)
+        c.send(c.mav.setup_signing_encode(1, 1, list(KEY), 0))
+        c.wait(lambda m: m.get_type() == "STATUSTEXT" and "SETUP_SIGNING refused" in m.text, 3.0, "the refusal")
+        assert c.param_set("NAV_LOITER_RAD", 65.0, timeout=3) == 65.0
+    finally:
+        c.close()
+        st.close()
+
+
 def test_setup_signing_turns_signing_on_and_saves_the_key(instance, tmp_path):
     from stack import Stack
     keyfile = tmp_path / "key"                                  # does not exist yet: signing starts off

@@ -6,10 +6,12 @@ what it sends and handles, of what it receives, only validly signed messages and
 why nothing happened: a command with COMMAND_ACK DENIED, a mission write with MISSION_ACK DENIED,
 anything else with a STATUSTEXT (at most one a second).
 
-SETUP_SIGNING (mavlink.io: "should only be accepted over a secure link") is taken while signing is
-off from any ground station on this machine -- every link here is loopback, the secure link of a
-SITL -- and while it is on only when it is itself validly signed (key rotation, or an all-zero key
-that turns signing off). A new key is written to the key file when there is one, so a restart keeps it.
+SETUP_SIGNING (mavlink.io: "should only be accepted over a secure link") is taken only when the
+autopilot was started with ``--signing-key FILE`` (the operator chose to manage signing; without it
+a stranger's SETUP_SIGNING would lock every ground station out -- the fuzzer found that). Then,
+while signing is off, from any ground station on this machine (every link here is loopback, the
+secure link of a SITL), and while it is on only when it is itself validly signed (key rotation, or
+an all-zero key that turns signing off). The new key is written to FILE, so a restart keeps it.
 """
 
 from __future__ import annotations
@@ -47,22 +49,25 @@ class SigningService:
         if self.on and not m.get_signed():
             self.refuse(m, addr)
             return True
+        if self.key_file is None:
+            self.link.statustext(SEV_WARNING, "SETUP_SIGNING refused: start zagi-autopilot with --signing-key FILE "
+                                              "to allow signing to be set up", addr)
+            return True
         key = None if is_disable(m) else bytes(m.secret_key)
+        try:                             # saved first: a key that a restart would lose is not taken
+            if key is None:
+                self.key_file.unlink(missing_ok=True)
+            else:
+                save_key(self.key_file, key)
+        except OSError as exc:
+            self.link.statustext(SEV_WARNING, f"SETUP_SIGNING refused: cannot write {self.key_file}: {exc.strerror}",
+                                 addr)
+            return True
         self.link.set_signing(key)
         if key is not None and m.initial_timestamp:
             for mav in (self.link.mav, self.link.rx):
                 mav.signing.timestamp = max(mav.signing.timestamp, int(m.initial_timestamp))
-        where = "in memory only (no --signing-key file)"
-        if self.key_file is not None:
-            try:
-                if key is None:
-                    self.key_file.unlink(missing_ok=True)
-                else:
-                    save_key(self.key_file, key)
-                where = f"saved to {self.key_file}"
-            except OSError as exc:
-                where = f"NOT saved to {self.key_file}: {exc.strerror}"
-        text = f"signing {'on' if key is not None else 'off'} (SETUP_SIGNING); key {where}"
+        text = f"signing {'on' if key is not None else 'off'} (SETUP_SIGNING); key saved to {self.key_file}"
         self.log(f"zagi-autopilot: {text}")
         self.link.statustext(SEV_NOTICE, text[:200], addr)
         return True
