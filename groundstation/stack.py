@@ -37,6 +37,7 @@ class StackOptions:
     signing_key: Path | None = None     # MAVLink 2 signing key file for both processes (--signing-key)
     state: Path | None = None           # the autopilot's state folder (--state): mission, home, the flight
     extra_sitl: list = field(default_factory=list)
+    extra_autopilot: list = field(default_factory=list)
 
     def sitl_command(self) -> list[str]:
         home = ",".join(repr(float(v)) for v in self.home)
@@ -64,7 +65,7 @@ class StackOptions:
             cmd += ["--signing-key", str(self.signing_key)]
         if self.state:
             cmd += ["--state", str(self.state)]
-        return cmd
+        return cmd + list(self.extra_autopilot)
 
 
 class Stack:

@@ -302,6 +302,17 @@ class Checker:
         return bad
 
 
+def _summary(log: str) -> dict:
+    """The exit summary a process printed with --json at the end of its log ({} if none)."""
+    start = log.rfind("\n{")
+    for text in (log[start + 1:] if start >= 0 else "", log[log.find("{"):] if log.startswith("{") else ""):
+        try:
+            return json.loads(text)
+        except ValueError:
+            continue
+    return {}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                  epilog="Example: python scripts/fuzz_links.py --packets 1000000")
@@ -323,7 +334,8 @@ def main(argv=None) -> int:
     if run_dir is None:
         tmp = tempfile.TemporaryDirectory()
         run_dir = Path(tmp.name)
-    options = StackOptions(instance=args.instance, seed=args.seed)
+    # --json: each process prints its exit summary (what it counted and dropped) into its log
+    options = StackOptions(instance=args.instance, seed=args.seed, extra_sitl=["--json"], extra_autopilot=["--json"])
     stack = Stack(options, run_dir)
     client = world = fuzzer = None
     result = {"failures": []}
@@ -397,6 +409,7 @@ def main(argv=None) -> int:
         if tmp is not None:
             tmp.cleanup()
     errors = {name: len(re.findall(r"Traceback|internal error", text)) for name, text in logs.items()}
+    result["counted"] = {name: _summary(text) for name, text in logs.items()}
     result.update(exited_early=dead, log_errors=errors, wall_s=round(time.monotonic() - t0, 1),
                   by_port_kind={f"{p} / {k}": v for (p, k), v in sorted(fuzzer.sent.items())} if fuzzer else {})
     if dead:
@@ -414,6 +427,10 @@ def main(argv=None) -> int:
             for name in fuzzer.ports:
                 row = [fuzzer.sent[(name, k)] for k in KINDS]
                 print(f"| {name} | " + " | ".join(str(v) for v in row) + f" | {sum(row)} |")
+        for name, counted in result["counted"].items():
+            flat = {k: v for k, v in (counted.get("link", counted) if isinstance(counted.get("link"), dict)
+                                     else counted).items() if isinstance(v, (int, float))}
+            print(f"{name} counted: " + ", ".join(f"{k} {v}" for k, v in flat.items()))
         print(f"\n{result.get('sent', 0)} datagrams in {result['batches'] if 'batches' in result else 0} batches, "
               f"{result['wall_s']} s; missions completed {result.get('missions_completed', 0)}; "
               f"log errors {errors}; " + ("ALL CHECKS HELD" if ok else "FAILURES:"))

@@ -170,3 +170,18 @@ def test_an_unreadable_state_file_is_refused_and_a_new_flight_is_not_resumed(tmp
     assert len(fresh.executor.items) == 4 and fresh.nav.home == (47.397742, 8.545594, 488.0)
     ok, why = vstate.resume(fresh, again, 0)                    # a restarted SITL: time went back
     assert not ok and "new flight" in why and not fresh.armed
+
+
+def test_fuzz_links_short_run_harms_nothing(instance, tmp_path):
+    """The CI version of scripts/fuzz_links.py (the 1,000,000-datagram run is in
+    docs/reliability.md): every kind on every port of both processes while a mission flies."""
+    import json
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    p = subprocess.run([sys.executable, str(root / "scripts" / "fuzz_links.py"), "--packets", "8000", "--batch", "4000",
+                        "--mission", str(root / "examples" / "square.plan"), "--instance", str(instance),
+                        "--run-dir", str(tmp_path), "--json"], capture_output=True, text=True, timeout=600)
+    result = json.loads(p.stdout)
+    assert p.returncode == 0 and result["ok"], result["failures"]
+    assert len(result["ports"]) == 4 and result["sent"] == 8000 and result["missions_completed"] >= 1
+    assert result["counted"]["autopilot"]["errors"] == 0 and result["counted"]["autopilot"]["hil_stranger"] > 0
