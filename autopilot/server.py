@@ -25,6 +25,7 @@ from contract.modes import Mode, base_mode
 from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_GCS_PORT, AUTOPILOT_SYSID, GCS_API_PORT, GCS_QGC_PORT,
                             HIL_PORT, HOST, port)
 from contract.severity import SEV_CRITICAL, SEV_ERROR, SEV_NOTICE, SEV_WARNING
+from contract.signing import LINK_ID_HIL
 from contract.tlog import TlogWriter
 
 from .core import FlightCore
@@ -103,7 +104,10 @@ class AutopilotServer:
         self.missions = MissionService(self.gcs, core, log)
         self.param_service = ParamService(self.gcs, params, self._param_changed)
         self.signing = SigningService(self.gcs, signing_key, key_file, log, self.param_service.value_msg)
-        self.hil.set_signing(signing_key)       # the HIL link signs when given the key, and requires it
+        # the HIL link signs when given the key, and requires it; every link of a component has its own
+        # link id: one stream each (mavlink.io), or a packet of one link replayed on another would
+        # advance the other's timestamp and stall it (the fuzzer found that)
+        self.hil.set_signing(signing_key, link_id=LINK_ID_HIL)
         self.stats = {"steps": 0, "hil_bad": 0, "hil_foreign": 0, "hil_nan": 0, "repeats": 0, "errors": 0,
                       "hil_stranger": 0, "hil_replayed": 0,
                       "hil_unsigned": 0}
@@ -300,6 +304,9 @@ class AutopilotServer:
     def _handle_gcs(self, m, addr):
         kind = m.get_type()
         src = (m.get_srcSystem(), m.get_srcComponent())
+        if src == (AUTOPILOT_SYSID, AUTOPILOT_COMPID):
+            self.gcs.foreign += 1                 # "from ourselves": our own packets replayed or looped back
+            return
         if kind in COMMANDING:
             self.gcs.commanders.add(src)
         if kind == "HEARTBEAT":

@@ -22,10 +22,14 @@ from pathlib import Path
 from .datafile import write_atomic
 from .dialect import zagi
 
-__all__ = ["KEY_BYTES", "SigningError", "load_key", "key_from_text", "save_key", "timestamp_now",
+__all__ = ["KEY_BYTES", "LINK_ID_GCS", "LINK_ID_HIL", "LINK_ID_WORLD", "LINK_ID_GCS_CLIENT",
+           "LINK_ID_WORLD_CLIENT", "SigningError", "load_key", "key_from_text", "save_key", "timestamp_now",
            "is_read", "UNSIGNED_READS", "READ_COMMANDS", "is_disable"]
 
 KEY_BYTES = 32
+#: signing link ids: one per link of a component, so each is its own stream (mavlink.io: the
+#: timestamp must grow per (link id, system, component)); the autopilot's GCS link is 0
+LINK_ID_GCS, LINK_ID_HIL, LINK_ID_WORLD, LINK_ID_GCS_CLIENT, LINK_ID_WORLD_CLIENT = 0, 1, 2, 3, 4
 #: signing timestamps count 10 us since 1 January 2015 GMT (mavlink.io, "Timestamp")
 _EPOCH_2015 = 1420070400
 

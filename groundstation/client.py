@@ -18,6 +18,7 @@ from contract.endpoint import MavEndpoint
 from contract.modes import FORCE_ARM_DISARM, Mode, px4_mode
 from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_SYSID, GCS_API_PORT, GCS_COMPID, GCS_SYSID,
                             HOST, port)
+from contract.signing import LINK_ID_GCS_CLIENT
 
 
 class LinkError(RuntimeError):
@@ -37,7 +38,7 @@ class GcsClient:
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, reuse=True, connect=connect,
                                 bind=None if connect else (listen or (HOST, port(GCS_API_PORT, instance))),
                                 accept=(AUTOPILOT_SYSID, AUTOPILOT_COMPID))
-        self.link.set_signing(signing_key, link_id=1, require=False)
+        self.link.set_signing(signing_key, link_id=LINK_ID_GCS_CLIENT, require=False)
         self.mav = self.link.mav
         self.last: dict[str, object] = {}
         self.statustexts: list[str] = []

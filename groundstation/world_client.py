@@ -13,6 +13,7 @@ from pathlib import Path
 from contract.dialect import zagi
 from contract.endpoint import MavEndpoint
 from contract.ports import GCS_COMPID, GCS_SYSID, HOST, SITL_COMPID, SITL_SYSID, WORLD_PORT, port
+from contract.signing import LINK_ID_WORLD_CLIENT
 
 from .client import LinkError
 
@@ -35,7 +36,7 @@ class WorldClient:
         # a large receive buffer: truth must not be lost under load
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, connect=self.addr, accept=(SITL_SYSID, SITL_COMPID),
                                 rcvbuf=4 << 20)
-        self.link.set_signing(signing_key, link_id=2, require=False)
+        self.link.set_signing(signing_key, link_id=LINK_ID_WORLD_CLIENT, require=False)
         self.mav = self.link.mav
         self._next_hb = 0.0
         self.attitude = None           # last HIL_STATE_QUATERNION

@@ -27,14 +27,21 @@ unchanged; the mission downloads item for item as uploaded; the aircraft armed, 
 to completion, then both processes stopped and their logs searched for tracebacks and internal
 errors. Prints one table (per port and kind: datagrams sent) and the verdict; ``--json`` for scripts.
 
-Left out on purpose: commands that take no parameter a value could be hostile in (RTL, mission
-start, hold, takeoff; they are obeyed as they should be). Everything else may come out of a
-repaired bit flip too, SETUP_SIGNING included (refused unless the autopilot runs with
-``--signing-key``: the first run of this script found that a stranger could lock every ground
-station out with one).
+Two ways to run it:
 
-Usage: ``python scripts/fuzz_links.py [--packets 1000000] [--max-seconds 1800] [--batch 20000]
-[--seed 1] [--instance 30] [--json]``. Exit status 0 when every check held.
+- open (the default, signing off): a well-formed message that changes the vehicle is obeyed, as
+  the protocol says, whoever sends it -- a repaired bit flip that happens to be a valid
+  MISSION_CLEAR_ALL clears the mission. So repaired bit flips and replays that decode to a
+  message that writes (mission, mode, parameter, command, signing, HIL controls) are not sent
+  (counted as ``skipped``), nor commands that take no parameter a value could be hostile in (RTL,
+  mission start, hold, takeoff). Hostile-value writes are sent: they must be refused.
+- ``--signing``: every process and the script's own client sign with a key; nothing is left out,
+  and every unsigned write must be refused (SETUP_SIGNING included: the first open run found that
+  a stranger's SETUP_SIGNING turned signing on and locked every ground station out; it is now
+  refused unless the autopilot runs with ``--signing-key``).
+
+Usage: ``python scripts/fuzz_links.py [--packets 1000000] [--signing] [--max-seconds 1800]
+[--batch 20000] [--seed 1] [--instance 30] [--json]``. Exit status 0 when every check held.
 """
 
 from __future__ import annotations
@@ -55,8 +62,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from contract import mission as mi                                     # noqa: E402
-from contract.dialect import new_mavlink, zagi                         # noqa: E402
+from contract.dialect import new_mavlink, parse_datagram, zagi                        # noqa: E402
+from contract.signing import save_key                                  # noqa: E402
 from contract.ports import AUTOPILOT_GCS_PORT, HIL_PORT, HOST, WORLD_PORT, port   # noqa: E402
 from groundstation.client import GcsClient, LinkError                  # noqa: E402
 from groundstation.missionfile import read_mission                    # noqa: E402
@@ -78,6 +85,13 @@ HOSTILE_TYPES = ("COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "PARAM_REQUEST_READ
 #: commands with no parameter that could be hostile: obeyed as they should be, so not sent
 NO_PARAMETER = {zagi.MAV_CMD_NAV_RETURN_TO_LAUNCH, zagi.MAV_CMD_MISSION_START, zagi.MAV_CMD_NAV_LOITER_UNLIM,
                 zagi.MAV_CMD_NAV_TAKEOFF}
+#: messages that change the vehicle when well-formed (open runs do not send them from mutations)
+WRITES = frozenset(getattr(zagi, "MAVLINK_MSG_ID_" + n) for n in (
+    "MISSION_CLEAR_ALL", "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_SET_CURRENT",
+    "MISSION_WRITE_PARTIAL_LIST", "SET_MODE", "PARAM_SET", "COMMAND_LONG", "COMMAND_INT", "SETUP_SIGNING",
+    "HIL_ACTUATOR_CONTROLS", "SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED",
+    "SET_ATTITUDE_TARGET", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE", "SET_HOME_POSITION",
+    "SET_GPS_GLOBAL_ORIGIN", "PARAM_EXT_SET"))
 COMMANDS = sorted(c for c in zagi.enums["MAV_CMD"] if c not in NO_PARAMETER and c < 65536)
 
 
@@ -109,15 +123,18 @@ def sitl_hil_port(pid: int, known: set[int]) -> int | None:
 class Fuzzer:
     """Builds and sends the datagrams; counts them per (port name, kind)."""
 
-    def __init__(self, rng: random.Random, ports: dict[str, int]):
+    def __init__(self, rng: random.Random, ports: dict[str, int], open_run: bool = True):
         self.rng = rng
         self.ports = ports
+        self.open_run = open_run
         self.mav = new_mavlink(255, 190)
+        self._check = new_mavlink(0, 0)
         self.socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(8)]
         for s in self.socks:
             s.bind((HOST, 0))
             s.setblocking(False)
         self.sent = Counter()
+        self.skipped = 0
         self.pool: list[bytes] = []          # valid packets (ours and the stack's) to mutate and replay
         self.replays: list[bytes] = []       # datagrams the stack sent
 
@@ -171,7 +188,7 @@ class Fuzzer:
         if kind == "hostile":
             return self.hostile_message()
         if kind == "replay":
-            return rng.choice(self.replays) if self.replays else None
+            return self._not_a_write(rng.choice(self.replays)) if self.replays else None
         if not self.pool:
             return None
         base = bytearray(rng.choice(self.pool))
@@ -181,8 +198,17 @@ class Fuzzer:
             i = rng.randrange(len(base))
             base[i] ^= 1 << rng.randrange(8)
         if kind == "bitflip_crc":
-            return _repair_crc(base)
+            return self._not_a_write(_repair_crc(base))
         return bytes(base)
+
+    def _not_a_write(self, data):
+        """``data``, or None in an open run if it decodes to a well-formed write (module docstring)."""
+        if data is None or not self.open_run:
+            return data
+        if any(m.get_msgId() in WRITES for m in parse_datagram(self._check, data)):
+            self.skipped += 1
+            return None
+        return data
 
     def send(self, n: int, pace_s: float) -> None:
         """``n`` datagrams of random kinds to random ports; ``pace_s`` of sleep per 200."""
@@ -321,6 +347,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-seconds", type=float, default=1800.0, help="stop fuzzing after this many wall seconds")
     ap.add_argument("--pace", type=float, default=0.004, help="sleep per 200 datagrams, s (default 0.004)")
     ap.add_argument("--mission", type=Path, default=ROOT / "examples" / "ten_minutes.plan")
+    ap.add_argument("--signing", action="store_true",
+                    help="run the stack and the script's client with MAVLink 2 signing; fuzz with everything")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--instance", type=int, default=30)
     ap.add_argument("--run-dir", type=Path, help="keep the stack's logs here (default: a temporary folder)")
@@ -335,17 +363,24 @@ def main(argv=None) -> int:
         tmp = tempfile.TemporaryDirectory()
         run_dir = Path(tmp.name)
     # --json: each process prints its exit summary (what it counted and dropped) into its log
-    options = StackOptions(instance=args.instance, seed=args.seed, extra_sitl=["--json"], extra_autopilot=["--json"])
+    key = keyfile = None
+    if args.signing:
+        key = bytes(rng.randrange(256) for _ in range(32))
+        run_dir.mkdir(parents=True, exist_ok=True)
+        keyfile = run_dir / "signing.key"
+        save_key(keyfile, key)
+    options = StackOptions(instance=args.instance, seed=args.seed, extra_sitl=["--json"], extra_autopilot=["--json"],
+                           signing_key=keyfile)
     stack = Stack(options, run_dir)
     client = world = fuzzer = None
     result = {"failures": []}
     t0 = time.monotonic()
     try:
         stack.start_autopilot()
-        client = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, args.instance)))
+        client = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, args.instance)), signing_key=key)
         stack.start_sitl()
         client.wait_heartbeat(20)
-        world = WorldClient(args.instance)
+        world = WorldClient(args.instance, signing_key=key)
         world.wait_heartbeat(10)
         client.upload_mission(items)
         client.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", 30, "a position")
@@ -357,7 +392,7 @@ def main(argv=None) -> int:
         hil = sitl_hil_port(sitl_pid, set(ports.values()))
         if hil is not None:
             ports["SITL HIL"] = hil
-        fuzzer = Fuzzer(rng, ports)
+        fuzzer = Fuzzer(rng, ports, open_run=not args.signing)
         # the pool of valid packets to mutate: what ground stations and the SITL send
         for _ in range(300):
             data = fuzzer.hostile_message()
@@ -394,7 +429,7 @@ def main(argv=None) -> int:
                 checker.pump(0.5)
             if checker.completions == done_before:
                 checker.failures.append("the mission did not complete after the fuzzing")
-        result.update(sent=sent, batches=batch_no, missions_completed=checker.completions,
+        result.update(sent=sent, batches=batch_no, signing=args.signing, skipped_writes=fuzzer.skipped, missions_completed=checker.completions,
                       failures=checker.failures, ports=ports)
     except LinkError as exc:
         result["failures"].append(str(exc))
@@ -422,7 +457,7 @@ def main(argv=None) -> int:
         print(json.dumps(result, indent=2))
     else:
         if fuzzer:
-            print(f"\n| port | " + " | ".join(KINDS) + " | all |")
+            print("\n| port | " + " | ".join(KINDS) + " | all |")
             print("|---|" + "---|" * (len(KINDS) + 1))
             for name in fuzzer.ports:
                 row = [fuzzer.sent[(name, k)] for k in KINDS]
@@ -431,6 +466,8 @@ def main(argv=None) -> int:
             flat = {k: v for k, v in (counted.get("link", counted) if isinstance(counted.get("link"), dict)
                                      else counted).items() if isinstance(v, (int, float))}
             print(f"{name} counted: " + ", ".join(f"{k} {v}" for k, v in flat.items()))
+        print(f"\nmutations and replays not sent because they decode to a well-formed write: "
+              f"{result.get('skipped_writes', 0)}" + (" (signing run: none left out)" if args.signing else ""))
         print(f"\n{result.get('sent', 0)} datagrams in {result['batches'] if 'batches' in result else 0} batches, "
               f"{result['wall_s']} s; missions completed {result.get('missions_completed', 0)}; "
               f"log errors {errors}; " + ("ALL CHECKS HELD" if ok else "FAILURES:"))

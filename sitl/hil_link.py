@@ -19,6 +19,7 @@ from contract.dialect import zagi
 from contract.endpoint import SPIN_S, MavEndpoint
 from contract.modes import MAV_MODE_FLAG_SAFETY_ARMED
 from contract.ports import SITL_COMPID, SITL_SYSID
+from contract.signing import LINK_ID_HIL
 
 from .sensors import SensorFrame
 
@@ -76,7 +77,7 @@ class HilLink:
     def __init__(self, autopilot_addr: tuple[str, int], signing_key: bytes | None = None):
         self.addr = autopilot_addr
         self.link = MavEndpoint(SITL_SYSID, SITL_COMPID, bind=(autopilot_addr[0], 0), connect=autopilot_addr)
-        self.link.set_signing(signing_key)     # with a key: frames signed, unsigned replies not flown
+        self.link.set_signing(signing_key, link_id=LINK_ID_HIL)   # frames signed, unsigned replies not flown
         self.mav = self.link.mav
         self.stats = LinkStats()
         self.last_datagram = b""

@@ -22,6 +22,7 @@ from contract.faults import (ACTUATOR_TYPE_TO_KIND, ACTUATOR_UNITS, INSTANCES, T
                              FailureType, Kind, Unit, decode_kind_axis)
 from contract.ports import SITL_COMPID, SITL_SYSID, WORLD_PEER_TIMEOUT_S
 from contract.severity import SEV_INFO, SEV_NOTICE, SEV_WARNING
+from contract.signing import LINK_ID_WORLD
 from contract.states import WORLD_FLYING, WORLD_FROZEN, WORLD_LANDED
 
 from .faults import FaultError, make_fault
@@ -97,7 +98,7 @@ class WorldLink:
     def __init__(self, bind: tuple[str, int], world: World, truth_rate: float = 25.0, signing_key: bytes | None = None):
         self.world = world
         self.link = MavEndpoint(SITL_SYSID, SITL_COMPID, bind=bind, reuse=True, peer_timeout=WORLD_PEER_TIMEOUT_S)
-        self.link.set_signing(signing_key)     # with a key: faults and time control need a signature
+        self.link.set_signing(signing_key, link_id=LINK_ID_WORLD)   # faults and time control need a signature
         self.mav = self.link.mav
         self.truth_period_usec = int(round(1e6 / truth_rate)) if truth_rate > 0 else 0
         self._next_truth = 0

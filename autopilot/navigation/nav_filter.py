@@ -30,6 +30,7 @@ from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT, TAS_BITS
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 
 from ..estimation import AirDataFDI
+from ..estimation.airspeed_check import AirspeedCheck
 from .state import Measurements, NavState
 
 __all__ = ["AxisKF", "NavFilter"]
@@ -96,6 +97,7 @@ class NavFilter:
         self._fdi_hold = -1.0           # no FDI before this time (s): see restart_fdi
         self._fdi_count = -1
         self.tas_ratio = 0.0
+        self.aspd = None                # common-mode airspeed check, built at the first use
         self.events: list[tuple[int, str]] = []
         self._last_ok: dict = {}
 
@@ -189,6 +191,9 @@ class NavFilter:
         # -- air data (Eq. 3.7) and wind --
         valid = m.airdata_valid
         tas = [m.tas[i] for i in range(3) if valid & (1 << (TAS_BIT + i))]
+        if int(prm["ASPD_CHECK"]) and self._airspeed_failed(m.t, tas):
+            tas = []                    # all TAS isolated together: fly on the synthetic airspeed
+            nav.healthy["airspeed"] = False
         aoa = [m.aoa[i] for i in range(3) if valid & (1 << (AOA_BIT + i))]
         aos = [m.aos[i] for i in range(2) if valid & (1 << (AOS_BIT + i))]
         fused = False
@@ -225,6 +230,18 @@ class NavFilter:
             nav.wind_e += k * (nav.ve - air[1] - nav.wind_e)
             nav.wind_d += k * (nav.vd - air[2] - nav.wind_d)
         return nav
+
+    def _airspeed_failed(self, t: float, tas: list) -> bool:
+        """The common-mode airspeed check (:mod:`autopilot.estimation.airspeed_check`)."""
+        nav, prm = self.nav, self.params
+        if self.aspd is None:
+            self.aspd = AirspeedCheck(prm["ASPD_FS_INNOV"], prm["ASPD_FS_INTEG"], prm["ASPD_STUCK_T"],
+                                      prm["ASPD_FS_T_START"])
+        st, event = self.aspd.step(t, tas, (nav.vn, nav.ve, nav.vd), (nav.wind_n, nav.wind_e, nav.wind_d),
+                                   bool(nav.healthy.get("gps")) and self._gps_init)
+        if event is not None:
+            self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
+        return st.failed
 
     def restart_fdi(self, t: float, hold: float = 2.0) -> None:
         """Start the air-data FDI afresh ``hold`` s after ``t`` (arming). Its wind states are

@@ -10,7 +10,6 @@ import json
 import logging
 import os
 import struct
-import sys
 import time
 from builtins import object, range
 from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Type, Union
