@@ -145,11 +145,21 @@ class FlightCore:
         self.params.set("NAV_CRUISE_SPD", speed)
         return True, ""
 
-    def set_home(self, lat: float, lon: float, alt: float) -> tuple[bool, str]:
+    #: in flight a new home farther than this from the aircraft needs the force flag (m): RTL would
+    #: fly there (DO_SET_HOME 0, 0, 0 once sent the aircraft towards the Gulf of Guinea, into terrain)
+    HOME_FAR_M = 2000.0
+
+    def set_home(self, lat: float, lon: float, alt: float, force: bool = False) -> tuple[bool, str]:
         try:
             home = geodesy.validate_home((lat, lon, alt))
         except ValueError as exc:
             return False, str(exc)
+        if self.in_flight() and self.nav.home is not None and not force:
+            n, e, d = geodesy.geodetic_to_ned(lat, lon, alt, (self.nav.lat, self.nav.lon, self.nav.alt))
+            far = math.hypot(n, e)
+            if far > self.HOME_FAR_M or abs(d) > 500.0:
+                return False, (f"set home refused in flight: {far / 1000:.1f} km and {abs(d):.0f} m in height from "
+                               f"the aircraft (RTL would fly there); force it with param2 21196")
         self.nav.home = home
         self.home_fixed = True
         self.events.append((SEV_INFO, f"home set to {lat:.6f}, {lon:.6f}, {alt:.1f} m"))

@@ -94,6 +94,13 @@ def check_item(item: MissionItem, count: int) -> tuple[int, str]:
             return INVALID_PARAM6_Y, f"item {item.seq}: longitude {item.y * 1e-7:g} out of range"
         if not -500.0 <= item.z <= 10_000.0:
             return INVALID_PARAM7, f"item {item.seq}: altitude {item.z:g} m out of range"
+    if item.command == NAV_WAYPOINT:
+        if not 0 <= item.param1 <= 86400:
+            return INVALID_PARAM1, f"item {item.seq}: hold time {item.param1:g} s not in 0..86400"
+        if not 0 <= item.param2 <= 5000:
+            return INVALID_PARAM2, f"item {item.seq}: acceptance radius {item.param2:g} m not in 0..5000"
+        if abs(item.param3) > 5000:
+            return INVALID_PARAM3, f"item {item.seq}: pass radius {item.param3:g} m beyond 5000 m"
     if item.command == NAV_LOITER_TURNS and not 0 < item.param1 <= 1000:
         return INVALID_PARAM1, f"item {item.seq}: loiter turns {item.param1:g} not in (0, 1000]"
     if item.command == NAV_LOITER_TIME and not 0 <= item.param1 <= 86400:
@@ -120,4 +127,29 @@ def check_mission(items: list[MissionItem]) -> tuple[int, str]:
         res, why = check_item(item, len(items))
         if res != ACCEPTED:
             return res, why
+    loop = _endless_jump_loop(items)
+    if loop is not None:
+        return INVALID_PARAM1, (f"item {loop}: DO_JUMP repeats forever through items that fly nowhere "
+                                "(no NAV item in the loop)")
     return ACCEPTED, ""
+
+
+def _endless_jump_loop(items: list[MissionItem]) -> int | None:
+    """The seq of a DO_JUMP that repeats forever (-1) around a loop with no NAV item in it, whose
+    execution would never reach a place to fly to; None if there is none. Finite repeats end, so
+    only the endless jumps are followed."""
+    for start in items:
+        if start.command != DO_JUMP or int(start.param2) != -1:
+            continue
+        seen = set()
+        k = start.seq
+        while 0 <= k < len(items) and k not in seen:
+            seen.add(k)
+            it = items[k]
+            if it.is_nav:
+                break
+            k = int(it.param1) if it.command == DO_JUMP and int(it.param2) == -1 else k + 1
+        else:
+            if 0 <= k < len(items):
+                return start.seq
+    return None

@@ -100,6 +100,25 @@ def test_mission_rules():
         assert mi.check_mission(items)[0] == code
 
 
+def test_mission_items_out_of_sane_range_and_endless_jump_loops_are_refused():
+    """Acceptance radius 3.4e38 and hold time -1e30 used to be accepted; a DO_JUMP that repeats
+    forever through no NAV item made MISSION_START recurse until the process died."""
+    jump = lambda seq, to, repeat: mi.MissionItem(seq, 2, mi.DO_JUMP, param1=to, param2=repeat)   # noqa: E731
+    cases = [
+        ([wp(0, 300, 0, param2=3.4e38)], mi.INVALID_PARAM2, "acceptance radius"),
+        ([wp(0, 300, 0, param1=-1e30)], mi.INVALID_PARAM1, "hold time"),
+        ([wp(0, 300, 0, param3=1e9)], mi.INVALID_PARAM3, "pass radius"),
+        ([jump(0, 0, -1)], mi.INVALID_PARAM1, "repeats forever"),
+        ([wp(0, 300, 0), jump(1, 2, -1), jump(2, 1, -1)], mi.INVALID_PARAM1, "repeats forever"),
+    ]
+    for items, code, why in cases:
+        assert mi.check_mission(items)[0] == code and why in mi.check_mission(items)[1]
+    # an endless loop through a waypoint is a patrol, and a jump to itself with a finite repeat ends
+    assert mi.check_mission([wp(0, 300, 0), jump(1, 0, -1)])[0] == mi.ACCEPTED
+    bench, reached, _ = _fly([wp(0, 300, 0), jump(1, 1, 20), wp(2, 0, 0)], 120)
+    assert reached[:1] == [0] and 2 in reached
+
+
 def test_mission_files_round_trip_and_refuse_with_the_place(tmp_path):
     items = [wp(0, 300, 0), wp(1, 300, 300), wp(2, 0, 300)]
     write_plan(items, tmp_path / "m.plan", HOME)
@@ -401,3 +420,14 @@ def test_the_telemetry_mavsdk_and_qgc_subscribe_to_is_built_and_sane():
         assert tel.system_time().time_unix_usec > 1.6e15
     finally:
         link.close()
+
+
+def test_a_far_home_in_flight_needs_the_force_flag():
+    """DO_SET_HOME(0, 0, 0) in flight used to be taken, and RTL flew the aircraft into terrain."""
+    bench, _, _ = _fly([wp(0, 400, 0)], 10)
+    core = bench.core
+    ok, why = core.set_home(0.0, 0.0, 0.0)
+    assert not ok and "21196" in why and core.nav.home == pytest.approx(HOME)
+    lat, lon, _ = geodesy.ned_to_geodetic(300.0, 0.0, 0.0, HOME)
+    assert core.set_home(lat, lon, HOME[2])[0]                      # near: fine
+    assert core.set_home(0.0, 0.0, 0.0, force=True)[0] and core.nav.home == (0.0, 0.0, 0.0)

@@ -1,7 +1,5 @@
 """State that survives: parameters written atomically, whatever moment the process is killed."""
 
-import random
-import signal
 import subprocess
 import sys
 import time
@@ -14,43 +12,20 @@ from groundstation.client import GcsClient, LinkError
 
 pytestmark = pytest.mark.xdist_group("stack")
 
-NAMES = ("PID_H_P", "PID_THETA_P", "NAV_LOITER_RAD", "FDI_ALPHA")
 
 
-def test_sigkill_during_parameter_bursts_never_leaves_an_unreadable_file(instance, tmp_path):
-    """Kills at random moments of PARAM_SET bursts (8 here; 25 passed the same way): every restart
-    finds, for each parameter, its old or its new value, never an empty or torn file (it used to
-    be empty in 16 of 25)."""
-    rng = random.Random(4)
-    params = tmp_path / "p.params"
-    sent = {n: {ParamStore()[n]} for n in NAMES}
-    for trial in range(8):
-        ap = subprocess.Popen([sys.executable, "-m", "autopilot.cli", "--instance", str(instance), "--params",
-                               str(params), "--run-dir", str(tmp_path / f"run{trial}"), "--no-record"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        c = GcsClient(connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, instance)))
-        try:
-            c.wait_heartbeat(20)
-            deadline = time.monotonic() + rng.uniform(0.05, 0.6)
-            k = 0
-            while time.monotonic() < deadline:
-                name = NAMES[k % len(NAMES)]
-                spec = ParamStore().specs[name]
-                value = round(rng.uniform(spec.minimum, spec.maximum), 4)
-                sent[name].add(value)
-                c.send(c.mav.param_set_encode(1, 1, name.encode(), value, 9))
-                c.recv(0.002)
-                k += 1
-        finally:
-            ap.send_signal(signal.SIGKILL)
-            ap.wait(10)
-            c.close()
-        store = ParamStore()
-        if params.exists() or trial > 2:                 # before the first save there is no file yet: defaults
-            assert store.load_file(params) == len(store.names), f"trial {trial}"
-        for name in NAMES:
-            assert any(abs(store[name] - v) < 1e-6 * max(1.0, abs(v)) for v in sent[name]), (trial, name, store[name])
-    assert params.exists()
+def test_sigkill_during_parameter_bursts_never_leaves_an_unreadable_file(instance):
+    """scripts/kill_params.py with 8 kills (the 25-kill run is in docs/reliability.md): every restart
+    finds, for each parameter, its old or its new value, never an empty or torn file (it used to be
+    empty in 16 of 25)."""
+    import json
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    p = subprocess.run([sys.executable, str(root / "scripts" / "kill_params.py"), "--trials", "8", "--instance",
+                        str(instance), "--json"], capture_output=True, text=True, timeout=600)
+    result = json.loads(p.stdout)
+    assert p.returncode == 0 and result["ok"], [t for t in result["trials"] if t["problem"]]
+    assert sum(t["param_sets"] for t in result["trials"]) > 50
 
 
 def test_an_empty_parameter_file_is_refused_loudly(tmp_path):
@@ -77,7 +52,7 @@ def test_mission_upload_through_a_lossy_link_completes_and_a_failure_keeps_the_o
     never restarts from item 0; lost items are nudged); at 90 % it fails within its deadline and
     the mission uploaded before is still there, item for item."""
     from stack import Stack
-    from lossy_proxy import LossyProxy
+    from zagi_lab.lossy_proxy import LossyProxy
     s = Stack(instance, tmp_path, sitl=False)
     try:
         direct = GcsClient(connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, instance)))
@@ -151,7 +126,6 @@ def test_sigkill_of_the_autopilot_mid_mission_and_restart_resumes_and_completes_
 def test_an_unreadable_state_file_is_refused_and_a_new_flight_is_not_resumed(tmp_path):
     from autopilot import state as vstate
     from autopilot.core import FlightCore
-    from autopilot.params import ParamStore
     sd = tmp_path / "state"
     sd.mkdir()
     (sd / vstate.STATE_FILE).write_text("{ torn")

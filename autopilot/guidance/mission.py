@@ -117,6 +117,12 @@ class MissionExecutor:
             if self.complete:
                 return self.update(nav, t, home)
         item = self.items[self.current]
+        if not item.is_nav:
+            # still DO items after a pass over the mission (a jump repeated more times than there
+            # are items): orbit here this step, go on with them the next (endless loops without a
+            # NAV item are refused on upload, contract.mission.check_mission)
+            return Target("orbit", nav.pn, nav.pe, max(nav.h, p["NAV_MIN_ALT"]), radius=p["NAV_LOITER_RAD"],
+                          airspeed=self.speed)
         if self._start is None:
             prev = self._previous_nav(home)
             self._start = prev if prev is not None else (nav.pn, nav.pe)

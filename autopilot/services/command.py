@@ -118,7 +118,7 @@ class CommandService:
                 n = core.nav
                 ok, why = core.set_home(n.lat, n.lon, n.alt - n.h) if n.home else (False, "no position yet")
             else:
-                ok, why = core.set_home(p[4], p[5], p[6])
+                ok, why = core.set_home(p[4], p[5], p[6], force=p[1] == modes.FORCE_ARM_DISARM)
             return (ACCEPTED if ok else DENIED), why
         if cmd == zagi.MAV_CMD_DO_SET_MISSION_CURRENT:
             ok, why = core.set_current(int(p[0]) if math.isfinite(p[0]) else -1)

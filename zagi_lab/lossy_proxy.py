@@ -1,4 +1,5 @@
-"""Test helper: a UDP proxy on loopback that drops a share of the datagrams each way (seeded)."""
+"""A UDP proxy on loopback that drops a share of the datagrams each way (seeded): the lossy link
+of tests/test_reliability.py and scripts/mission_loss.py."""
 
 import random
 import socket

@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""SIGKILL the autopilot at random moments of PARAM_SET bursts; every restart must find, for each
+parameter, its old or its new value -- never an empty, torn or default-reset file.
+
+Each trial starts ``zagi-autopilot --params FILE``, sends PARAM_SETs of random in-range values to
+four parameters for a random 0.05-0.6 s, kills the process with SIGKILL (no clean-up of any kind),
+and loads FILE the way the next start does. Prints one line per trial and the verdict.
+
+Usage: ``python scripts/kill_params.py [--trials 25] [--seed 4] [--instance 32] [--json]``.
+Exit status 0 when every restart found a complete file with an old or new value of each parameter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from autopilot.params import ParamError, ParamStore                    # noqa: E402
+from contract.ports import AUTOPILOT_GCS_PORT, HOST, port              # noqa: E402
+from groundstation.client import GcsClient                             # noqa: E402
+
+NAMES = ("PID_H_P", "PID_THETA_P", "NAV_LOITER_RAD", "FDI_ALPHA")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=25)
+    ap.add_argument("--seed", type=int, default=4)
+    ap.add_argument("--instance", type=int, default=32)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rng = random.Random(args.seed)
+    defaults = ParamStore()
+    sent = {n: {defaults[n]} for n in NAMES}
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        params = Path(tmp) / "p.params"
+        for trial in range(args.trials):
+            ap_proc = subprocess.Popen([sys.executable, "-m", "autopilot.cli", "--instance", str(args.instance),
+                                        "--params", str(params), "--run-dir", str(Path(tmp) / f"run{trial}"),
+                                        "--no-record"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            c = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, args.instance)))
+            n_set = 0
+            try:
+                c.wait_heartbeat(20)
+                deadline = time.monotonic() + rng.uniform(0.05, 0.6)
+                while time.monotonic() < deadline:
+                    name = NAMES[n_set % len(NAMES)]
+                    spec = defaults.specs[name]
+                    value = round(rng.uniform(spec.minimum, spec.maximum), 4)
+                    sent[name].add(value)
+                    c.send(c.mav.param_set_encode(1, 1, name.encode(), value, 9))
+                    c.recv(0.002)
+                    n_set += 1
+            finally:
+                ap_proc.send_signal(signal.SIGKILL)
+                ap_proc.wait(10)
+                c.close()
+            store = ParamStore()
+            problem = ""
+            if params.exists():
+                try:
+                    loaded = store.load_file(params)
+                    if loaded != len(store.names):
+                        problem = f"only {loaded} of {len(store.names)} parameters in the file"
+                except ParamError as exc:
+                    problem = str(exc)
+            elif trial > 2:
+                problem = "no parameter file after several bursts"
+            for name in NAMES:
+                if not problem and not any(abs(store[name] - v) < 1e-6 * max(1.0, abs(v)) for v in sent[name]):
+                    problem = f"{name} = {store[name]} was never sent"
+            results.append({"trial": trial, "param_sets": n_set, "file": params.exists(), "problem": problem})
+            if not args.json:
+                print(f"kill {trial + 1}/{args.trials}: {n_set} PARAM_SETs, "
+                      + ("restart finds old or new values: ok" if not problem else f"FAILED: {problem}"), flush=True)
+    ok = all(not r["problem"] for r in results)
+    if args.json:
+        print(json.dumps({"ok": ok, "trials": results}, indent=2))
+    else:
+        print(f"{sum(not r['problem'] for r in results)}/{len(results)} restarts found every parameter at an old or "
+              f"new value" + ("" if ok else "; FAILURES above"))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
