@@ -43,6 +43,9 @@ from .services.telemetry import TelemetryService
 #: must not multiply the telemetry)
 PEER_TIMEOUT_S = 10.0
 MAX_PEERS = 16
+#: ... and gets the streams once it has written this often (a ground station sends a HEARTBEAT a
+#: second; a one-shot sender gets its answers, not the telemetry)
+STREAM_AFTER = 2
 #: what a ground station sends that makes it one the GCS-loss failsafe watches (it commanded)
 COMMANDING = frozenset(("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "MISSION_COUNT", "MISSION_CLEAR_ALL",
                         "MISSION_SET_CURRENT", "PARAM_SET"))
@@ -62,7 +65,7 @@ class GcsLink(MavEndpoint):
     def __init__(self, instance: int, host: str = HOST, tlog: TlogWriter | None = None):
         super().__init__(AUTOPILOT_SYSID, AUTOPILOT_COMPID, bind=(host, port(AUTOPILOT_GCS_PORT, instance)),
                          targets=[(host, port(GCS_QGC_PORT, instance)), (host, port(GCS_API_PORT, instance))],
-                         peer_timeout=PEER_TIMEOUT_S, max_peers=MAX_PEERS, tlog=tlog)
+                         peer_timeout=PEER_TIMEOUT_S, max_peers=MAX_PEERS, stream_after=STREAM_AFTER, tlog=tlog)
         self.last_gcs_heartbeat = None
         self.commanders: set[tuple[int, int]] = set()    # (system, component) of the GCSs that commanded
         self.mission_current = None      # callable, set by the server
@@ -310,6 +313,9 @@ class AutopilotServer:
         if kind in COMMANDING:
             self.gcs.commanders.add(src)
         if kind == "HEARTBEAT":
+            if self.gcs.peer_writes(addr) == 1:
+                # a new ground station: answer at once; the streams follow its next heartbeat
+                self.gcs.send(self.telemetry.heartbeat(), addr)
             # supervision by identity: once a ground station has commanded, only the heartbeats of
             # those that did keep the failsafe away -- a stranger's cannot mask their loss
             # with signing on, only a signed heartbeat proves the ground station is there

@@ -65,7 +65,12 @@ class MavEndpoint:
     peer_timeout
         Seconds after its last datagram that a writer stays a peer; None: peers are not tracked.
     max_peers
-        At most this many peers; the one heard from longest ago is dropped for a new one.
+        At most this many peers; for a new one the one-shot peer heard from longest ago is dropped
+        (or, if every peer is established, the one heard from longest ago).
+    stream_after
+        A peer is a destination of :meth:`destinations` (streams, broadcasts) once it has written
+        this many datagrams: a ground station keeps writing (heartbeats), a one-shot sender gets
+        its direct answers but no streams.
     accept
         ``(system, component)``: only messages from that source are yielded, others counted in
         :attr:`foreign`; None accepts every source.
@@ -77,7 +82,7 @@ class MavEndpoint:
 
     def __init__(self, system: int, component: int, *, bind: tuple[str, int] | None = None,
                  connect: tuple[str, int] | None = None, targets=(), peer_timeout: float | None = None,
-                 max_peers: int | None = None, accept: tuple[int, int] | None = None, tlog=None,
+                 max_peers: int | None = None, stream_after: int = 1, accept: tuple[int, int] | None = None, tlog=None,
                  reuse: bool = False, rcvbuf: int | None = None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -96,6 +101,8 @@ class MavEndpoint:
         self.targets = list(targets)
         self.peer_timeout = peer_timeout
         self.max_peers = max_peers
+        self.stream_after = stream_after
+        self._writes: dict[tuple, int] = {}      # datagrams from each peer (for stream_after)
         self.accept = accept
         self.tlog = tlog
         self.peers: dict[tuple, float] = {}
@@ -239,12 +246,21 @@ class MavEndpoint:
 
     # -- peers ---------------------------------------------------------------------------------
     def _note_peer(self, addr) -> None:
-        peers = self.peers
+        peers, writes = self.peers, self._writes
         if addr not in peers and self.max_peers is not None and len(peers) >= self.max_peers:
             self.expire_peers()
             if len(peers) >= self.max_peers:
-                del peers[min(peers, key=peers.get)]
+                # make room: a one-shot sender before a ground station that keeps talking
+                one_shot = [a for a in peers if writes.get(a, 0) < self.stream_after]
+                victim = min(one_shot or peers, key=peers.get)
+                del peers[victim]
+                writes.pop(victim, None)
         peers[addr] = time.monotonic()
+        writes[addr] = writes.get(addr, 0) + 1
+
+    def peer_writes(self, addr) -> int:
+        """How many datagrams ``addr`` has written while a peer (0: not a peer)."""
+        return self._writes.get(addr, 0)
 
     def expire_peers(self) -> None:
         """Forget peers silent for longer than ``peer_timeout``."""
@@ -253,12 +269,13 @@ class MavEndpoint:
         now = time.monotonic()
         for addr in [a for a, t in self.peers.items() if now - t > self.peer_timeout]:
             del self.peers[addr]
+            self._writes.pop(addr, None)
 
     def destinations(self) -> list:
-        """The static targets and every live peer, each once."""
+        """The static targets and every live peer that has written ``stream_after`` times, each once."""
         self.expire_peers()
         out = list(self.targets)
-        out += [a for a in self.peers if a not in out]
+        out += [a for a in self.peers if a not in out and self._writes.get(a, 0) >= self.stream_after]
         return out
 
     # -- sending -------------------------------------------------------------------------------

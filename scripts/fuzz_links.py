@@ -270,6 +270,7 @@ class Checker:
         self.fuzzer = fuzzer
         self.params = None
         self.completions = 0
+        self._state = None
         self.failures: list[str] = []
 
     def pump(self, seconds: float):
@@ -280,9 +281,11 @@ class Checker:
             for m in self.c.recv(0.05):
                 out.append(m)
                 self.fuzzer.remember(m.get_msgbuf(), from_stack=True)
-                if m.get_type() == "MISSION_CURRENT" and m.mission_state == 5:
-                    self.completions += 1
-                    self.c.command_ok(zagi.MAV_CMD_MISSION_START, 0, 0, what="mission restart")
+                if m.get_type() == "MISSION_CURRENT":
+                    if m.mission_state == 5 and self._state != 5:     # the moment it completes
+                        self.completions += 1
+                        self.c.command_ok(zagi.MAV_CMD_MISSION_START, 0, 0, what="mission restart")
+                    self._state = m.mission_state
             for m in self.world.poll():
                 self.fuzzer.remember(m.get_msgbuf(), from_stack=True)
         return out

@@ -112,6 +112,22 @@ def test_the_gcs_link_serves_a_bounded_number_of_peers(instance):
         time.sleep(0.05)
         list(link.receive())
         assert len(link.peers) <= MAX_PEERS and len(link.destinations()) <= MAX_PEERS + 2
+        # a ground station that keeps talking is not pushed out by a flood of one-shot senders
+        gcs = MavEndpoint(255, 190, connect=link.address)
+        senders.append(gcs)
+        for _ in range(2):
+            gcs.send(gcs.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, 0, 0, 0, 0))
+        time.sleep(0.05)
+        list(link.receive())
+        oneshot = [MavEndpoint(201, 190, connect=link.address) for _ in range(200)]
+        senders += oneshot
+        for s in oneshot:
+            s.send(s.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, 0, 0, 0, 0))
+            list(link.receive())
+        time.sleep(0.05)
+        list(link.receive())
+        assert gcs.address in link.destinations()
+        assert not set(link.destinations()) & {s.address for s in oneshot}   # no streams for them
     finally:
         link.close()
         for s in senders:
