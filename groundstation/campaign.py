@@ -17,6 +17,7 @@ import csv
 import itertools
 import math
 import os
+import re
 import socket
 import statistics
 import tempfile
@@ -101,6 +102,13 @@ def claim_instance(base: int = 0, step: int = 7) -> tuple[int, Path]:
                 return n, lock
             lock.unlink(missing_ok=True)
     raise RuntimeError(f"no free port instance {base}, {base + step}, ... on this machine")
+
+
+def run_label(variant: dict, seed: int) -> str:
+    """The folder name of one campaign run: only letters, digits and ``. _ - + = ,`` (a --vary
+    value may hold anything, a '/' or '..' included), never hidden, at most 120 characters."""
+    raw = "-".join(f"{k.split('.')[-1]}{x}" for k, x in variant.items()) + f"-seed{seed}"
+    return re.sub(r"[^A-Za-z0-9._+=,-]", "_", raw).lstrip(".")[:120] or f"seed{seed}"
 
 
 def run_one(sc, run_dir: str, base: int = 0, shared_cores: bool = True) -> dict:
@@ -206,7 +214,7 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
     name = plan[0][2].name
     out = Path(out) if out else Path("runs") / f"campaign-{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-{name}"
     out.mkdir(parents=True, exist_ok=True)
-    label = lambda v, s: "-".join(f"{k.split('.')[-1]}{x}" for k, x in v.items()) + f"-seed{s}"
+    label = run_label
     dirs = [str((out / label(v, s)).resolve()) for v, s, _ in plan]
     from .progress import ProgressBar
     bar = ProgressBar(len(plan), f"campaign {name}:", "runs", enabled=progress)

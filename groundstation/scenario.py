@@ -178,9 +178,9 @@ def safe_name(value, where: str) -> str:
     return name
 
 
-def _read_beside(value, base: Path, where: str, reader, error):
-    """Read a file a scenario names, which must lie in the scenario file's folder or below it (an
-    explicit path elsewhere is for the command line, not for a file someone sent you)."""
+def _beside(value, base: Path, where: str) -> Path:
+    """The path of a file a scenario names, which must lie in the scenario file's folder or below
+    it (an explicit path elsewhere is for the command line, not for a file someone sent you)."""
     text = str(value)
     if "\0" in text or len(text) > 255 or Path(text).is_absolute():
         raise ScenarioError(f"{where}: {text[:80]!r}: give a path relative to the scenario's folder")
@@ -188,6 +188,20 @@ def _read_beside(value, base: Path, where: str, reader, error):
     target = (root / text).resolve()
     if target != root and root not in target.parents:
         raise ScenarioError(f"{where}: {text!r} leads outside the scenario's folder {root}")
+    return target
+
+
+def _name_or_beside(value, base: Path, where: str) -> str:
+    """An airframe or sensor preset: a shipped name as it is, or a .toml path beside the scenario."""
+    text = str(value)
+    if "/" in text or "\\" in text or text.endswith(".toml") or "\0" in text:
+        return str(_beside(text, base, where))
+    return safe_name(text, where)
+
+
+def _read_beside(value, base: Path, where: str, reader, error):
+    """Read a file a scenario names (see :func:`_beside`)."""
+    target = _beside(value, base, where)
     try:
         return reader(target)
     except error as exc:
@@ -319,9 +333,9 @@ def parse_scenario(doc: dict, name: str, base: Path, path: Path | None = None) -
         raise ScenarioError("sim: expected a table")
     _unknown(sim, SIM_KEYS, "sim")
     sc.seed = int(_number(sim.get("seed", 0), "sim.seed", 0, 2**31, integer=True))
-    sc.airframe = str(sim.get("airframe", "book"))
-    sc.model = str(sim["model"]) if "model" in sim else None
-    sc.sensors = str(sim.get("sensors", "default"))
+    sc.airframe = _name_or_beside(sim.get("airframe", "book"), base, "sim.airframe")
+    sc.model = _name_or_beside(sim["model"], base, "sim.model") if "model" in sim else None
+    sc.sensors = _name_or_beside(sim.get("sensors", "default"), base, "sim.sensors")
     sc.wind = _triple(sim.get("wind", [0.0, 0.0, 0.0]), "sim.wind")
     sc.turbulence = str(sim.get("turbulence", "none"))
     if sc.turbulence not in ("none", "light", "moderate"):

@@ -53,3 +53,11 @@ def test_local_jobs_and_a_dask_local_cluster_give_the_same_runs(tmp_path, capsys
             except ValueError:
                 assert a[k] == b[k], k
     assert "| EST_TYPE |" in (tmp_path / "local" / "table.md").read_text()
+
+
+def test_a_run_folder_name_cannot_lead_outside_the_campaign_folder():
+    from groundstation.campaign import run_label
+    assert run_label({"params.EST_TYPE": 3}, 2) == "EST_TYPE3-seed2"
+    for hostile in ("../../etc", "/abs/path", "a\0b", "x" * 500):
+        name = run_label({"sim.sensors": hostile}, 0)
+        assert "/" not in name and "\0" not in name and not name.startswith(".") and len(name) <= 120

@@ -54,6 +54,9 @@ BASE = {"mission": {"local": [[100, 0, 100]]}, "expect": [{"check": "mission_com
     ({"mission": {"file": "/etc/passwd"}}, "relative to the scenario's folder"),
     ({"mission": {"file": "../../../etc/passwd"}}, "leads outside the scenario's folder"),
     ({"mission": {"file": "a\0b.plan"}}, "relative to the scenario's folder"),
+    ({"sim": {"airframe": "/etc/zagi.toml"}}, "sim.airframe: '/etc/zagi.toml': give a path relative"),
+    ({"sim": {"sensors": "../../x.toml"}}, "sim.sensors: '../../x.toml' leads outside"),
+    ({"sim": {"model": "a\0b"}}, "sim.model"),
 ])
 def test_broken_scenarios_are_refused_with_the_place(change, message):
     doc = {**BASE, **change}
