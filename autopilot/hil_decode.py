@@ -1,8 +1,9 @@
 """HIL messages -> :class:`~autopilot.navigation.Measurements` (a pure function).
 
 One datagram carries HIL_SENSOR and, for the same ``time_usec``, ZAGI_AIR_DATA,
-ZAGI_ATTITUDE_UNIT and maybe HIL_GPS. Fields flagged valid but not finite are treated as not
-valid (and reported), so a NaN never reaches the estimator.
+ZAGI_ATTITUDE_UNIT and maybe HIL_GPS. Fields flagged valid but not finite, or beyond what the
+sensor can output (its range, :data:`contract.faults.SENSOR_RANGE`, with 10 % margin), are treated
+as not valid (and reported), so neither a NaN nor a 3.4e38 ever reaches the estimator.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import math
 
 from contract.dialect import zagi
+from contract.faults import SENSOR_RANGE, Unit
 from contract.hil import ABS_PRESSURE, ACC_BITS, DIFF_PRESSURE, GYRO_BITS, MAG_BITS
 
 from .navigation import Measurements
@@ -17,6 +19,19 @@ from .navigation import Measurements
 
 def _finite(*vals) -> bool:
     return all(math.isfinite(v) for v in vals)
+
+
+_MARGIN = 1.1
+_GYRO, _ACC, _MAG = (SENSOR_RANGE[u] * _MARGIN for u in (Unit.GYRO, Unit.ACCEL, Unit.MAG))
+_TAS, _ANGLE = SENSOR_RANGE[Unit.AIRSPEED] * _MARGIN, SENSOR_RANGE[Unit.AOA] * _MARGIN
+_YAW = 2 * math.pi * _MARGIN           # attitude units report yaw in 0..2 pi or -pi..pi
+_PRESSURE_HPA = (10.0, 1200.0)         # 30 km up to a deep mine
+_GPS_ALT_MM = (-1_000_000, 100_000_000)
+
+
+def _within(limit: float, *vals) -> bool:
+    """Finite and at most ``limit`` in magnitude."""
+    return all(math.isfinite(v) and abs(v) <= limit for v in vals)
 
 
 def measurements_from_messages(msgs):
@@ -37,12 +52,13 @@ def measurements_from_messages(msgs):
     if sensor is None:
         return None, None, False, None
     s, f = sensor, sensor.fields_updated
-    gyro_ok = bool(f & GYRO_BITS) and _finite(s.xgyro, s.ygyro, s.zgyro)
-    acc_ok = bool(f & ACC_BITS) and _finite(s.xacc, s.yacc, s.zacc)
-    mag_ok = bool(f & MAG_BITS) and _finite(s.xmag, s.ymag, s.zmag)
-    baro_ok = bool(f & ABS_PRESSURE) and _finite(s.abs_pressure) and s.abs_pressure > 0
+    gyro_ok = bool(f & GYRO_BITS) and _within(_GYRO, s.xgyro, s.ygyro, s.zgyro)
+    acc_ok = bool(f & ACC_BITS) and _within(_ACC, s.xacc, s.yacc, s.zacc)
+    mag_ok = bool(f & MAG_BITS) and _within(_MAG, s.xmag, s.ymag, s.zmag)
+    baro_ok = (bool(f & ABS_PRESSURE) and _finite(s.abs_pressure, s.temperature)
+               and _PRESSURE_HPA[0] <= s.abs_pressure <= _PRESSURE_HPA[1])
     nan = ((bool(f & GYRO_BITS) and not gyro_ok) or (bool(f & ACC_BITS) and not acc_ok)
-           or (bool(f & ABS_PRESSURE) and not baro_ok))
+           or (bool(f & MAG_BITS) and not mag_ok) or (bool(f & ABS_PRESSURE) and not baro_ok))
     meas = Measurements(t=s.time_usec * 1e-6, gyro=(s.xgyro, s.ygyro, s.zgyro) if gyro_ok else (0.0, 0.0, 0.0),
                         acc=(s.xacc, s.yacc, s.zacc) if acc_ok else (0.0, 0.0, 0.0),
                         mag=(s.xmag, s.ymag, s.zmag), pressure=s.abs_pressure * 100.0,
@@ -50,17 +66,19 @@ def measurements_from_messages(msgs):
                         baro_ok=baro_ok, diff_pressure=s.diff_pressure * 100.0, diff_ok=bool(f & DIFF_PRESSURE))
     if air is not None and air.time_usec == s.time_usec:
         valid = air.valid
+        limits = (_ANGLE,) * 5 + (_TAS,) * 3
         for bit, v in enumerate(list(air.aoa) + list(air.aos) + list(air.tas)):   # AOA_BIT 0, AOS_BIT 3, TAS_BIT 5: the valid bits in order
-            if not math.isfinite(v):
+            if valid & (1 << bit) and not _within(limits[bit], v):
                 valid &= ~(1 << bit)
                 nan = True
         meas.aoa, meas.aos, meas.tas, meas.airdata_valid = tuple(air.aoa), tuple(air.aos), tuple(air.tas), valid
     if att is not None and att.time_usec == s.time_usec:
-        ok = bool(att.valid) and _finite(att.roll, att.pitch, att.yaw)
+        ok = bool(att.valid) and _within(_ANGLE, att.roll, att.pitch) and _within(_YAW, att.yaw)
         nan = nan or (bool(att.valid) and not ok)
         meas.attitude, meas.attitude_ok = (att.roll, att.pitch, att.yaw), ok
     if gps is not None:
-        if gps.fix_type >= 2 and abs(gps.lat) <= 900_000_000 and abs(gps.lon) <= 1_800_000_000:
+        if (gps.fix_type >= 2 and abs(gps.lat) <= 900_000_000 and abs(gps.lon) <= 1_800_000_000
+                and _GPS_ALT_MM[0] <= gps.alt <= _GPS_ALT_MM[1]):
             meas.gps = {"lat": gps.lat * 1e-7, "lon": gps.lon * 1e-7, "alt": gps.alt * 1e-3,
                         "vn": gps.vn * 0.01, "ve": gps.ve * 0.01, "vd": gps.vd * 0.01, "fix_type": gps.fix_type}
         else:

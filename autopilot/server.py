@@ -196,7 +196,7 @@ class AutopilotServer:
         if nan:
             self.stats["hil_nan"] += 1
             if self.stats["hil_nan"] == 1 or self.stats["hil_nan"] % 1000 == 0:
-                self.gcs.statustext(SEV_WARNING, f"HIL: non-finite sensor fields ignored ({self.stats['hil_nan']} frames)")
+                self.gcs.statustext(SEV_WARNING, f"HIL: non-finite or out-of-range sensor fields ignored ({self.stats['hil_nan']} frames)")
         return meas, usec
 
     def _service_hil(self) -> bool:

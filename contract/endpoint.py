@@ -74,6 +74,10 @@ class MavEndpoint:
     accept
         ``(system, component)``: only messages from that source are yielded, others counted in
         :attr:`foreign`; None accepts every source.
+    remote_only
+        With a remote (``connect``, or set later): datagrams from any other address are counted in
+        :attr:`foreign` -- several stacks share a system id, and a closed socket's port is soon
+        reused, so a client must not take another endpoint's traffic for its own.
     tlog
         A :class:`contract.tlog.TlogWriter` that gets every packet sent and received.
     reuse, rcvbuf
@@ -82,7 +86,8 @@ class MavEndpoint:
 
     def __init__(self, system: int, component: int, *, bind: tuple[str, int] | None = None,
                  connect: tuple[str, int] | None = None, targets=(), peer_timeout: float | None = None,
-                 max_peers: int | None = None, stream_after: int = 1, accept: tuple[int, int] | None = None, tlog=None,
+                 max_peers: int | None = None, stream_after: int = 1, accept: tuple[int, int] | None = None,
+                 remote_only: bool = False, tlog=None,
                  reuse: bool = False, rcvbuf: int | None = None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -104,6 +109,7 @@ class MavEndpoint:
         self.stream_after = stream_after
         self._writes: dict[tuple, int] = {}      # datagrams from each peer (for stream_after)
         self.accept = accept
+        self.remote_only = remote_only
         self.tlog = tlog
         self.peers: dict[tuple, float] = {}
         self.bad = 0              # datagrams with no MAVLink in them, and BAD_DATA (CRC, truncation)
@@ -199,6 +205,9 @@ class MavEndpoint:
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:           # ICMP port unreachable from an earlier send, and the like
+                continue
+            if self.remote_only and self.remote is not None and addr != self.remote:
+                self.foreign += 1
                 continue
             msgs = parse_datagram(rx, data)
             good = []

@@ -16,6 +16,8 @@ GCS_SYSID, GCS_COMPID = 255, 190
 
 #: How long (wall-clock s) a peer of the world endpoint stays subscribed after it last wrote.
 WORLD_PEER_TIMEOUT_S = 5.0
+#: At most this many peers of the world endpoint; one gets the truth once it has written twice.
+WORLD_MAX_PEERS = 16
 
 
 def port(base: int, instance: int = 0) -> int:

@@ -37,7 +37,7 @@ class GcsClient:
         With ``signing_key`` everything sent is signed (MAVLink 2 signing, :mod:`contract.signing`)."""
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, reuse=True, connect=connect,
                                 bind=None if connect else (listen or (HOST, port(GCS_API_PORT, instance))),
-                                accept=(AUTOPILOT_SYSID, AUTOPILOT_COMPID))
+                                accept=(AUTOPILOT_SYSID, AUTOPILOT_COMPID), remote_only=True)
         self.link.set_signing(signing_key, link_id=LINK_ID_GCS_CLIENT, require=False)
         self.mav = self.link.mav
         self.last: dict[str, object] = {}

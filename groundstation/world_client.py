@@ -35,7 +35,7 @@ class WorldClient:
         self.addr = addr or (HOST, port(WORLD_PORT, instance))
         # a large receive buffer: truth must not be lost under load
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, connect=self.addr, accept=(SITL_SYSID, SITL_COMPID),
-                                rcvbuf=4 << 20)
+                                remote_only=True, rcvbuf=4 << 20)
         self.link.set_signing(signing_key, link_id=LINK_ID_WORLD_CLIENT, require=False)
         self.mav = self.link.mav
         self._next_hb = 0.0

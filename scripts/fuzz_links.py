@@ -210,8 +210,9 @@ class Fuzzer:
             return None
         return data
 
-    def send(self, n: int, pace_s: float) -> None:
-        """``n`` datagrams of random kinds to random ports; ``pace_s`` of sleep per 200."""
+    def send(self, n: int, pace_s: float, between=None) -> None:
+        """``n`` datagrams of random kinds to random ports; ``pace_s`` of sleep and a call of
+        ``between`` (the ground station's own heartbeat) per 200."""
         rng = self.rng
         names = list(self.ports)
         k = 0
@@ -241,8 +242,11 @@ class Fuzzer:
                 pass
             self.sent[(name, kind)] += 1
             k += 1
-            if k % 200 == 0 and pace_s:
-                time.sleep(pace_s)
+            if k % 200 == 0:
+                if between is not None:
+                    between()
+                if pace_s:
+                    time.sleep(pace_s)
 
 
 def _repair_crc(buf: bytearray) -> bytes | None:
@@ -276,19 +280,23 @@ class Checker:
     def pump(self, seconds: float):
         """Receive for ``seconds``; keep what the stack sent for replays; restart a completed mission."""
         t_end = time.monotonic() + seconds
-        out = []
         while time.monotonic() < t_end:
-            for m in self.c.recv(0.05):
-                out.append(m)
-                self.fuzzer.remember(m.get_msgbuf(), from_stack=True)
-                if m.get_type() == "MISSION_CURRENT":
-                    if m.mission_state == 5 and self._state != 5:     # the moment it completes
-                        self.completions += 1
-                        self.c.command_ok(zagi.MAV_CMD_MISSION_START, 0, 0, what="mission restart")
-                    self._state = m.mission_state
-            for m in self.world.poll():
-                self.fuzzer.remember(m.get_msgbuf(), from_stack=True)
-        return out
+            self._take(self.c.recv(0.05))
+
+    def _take(self, msgs) -> None:
+        for m in msgs:
+            self.fuzzer.remember(m.get_msgbuf(), from_stack=True)
+            if m.get_type() == "MISSION_CURRENT":
+                if m.mission_state == 5 and self._state != 5:     # the moment it completes
+                    self.completions += 1
+                    self.c.command_ok(zagi.MAV_CMD_MISSION_START, 0, 0, what="mission restart")
+                self._state = m.mission_state
+        for m in self.world.poll():
+            self.fuzzer.remember(m.get_msgbuf(), from_stack=True)
+
+    def keep_alive(self):
+        """A ground station's 1 Hz heartbeats go on while it fuzzes (else GCS loss, rightly)."""
+        self._take(self.c.recv(0))
 
     def _retry(self, what, fn, tries=4):
         for k in range(tries):
@@ -413,7 +421,7 @@ def main(argv=None) -> int:
         batch_no = 0
         while sent < args.packets and time.monotonic() - t0 < args.max_seconds:
             n = min(args.batch, args.packets - sent)
-            fuzzer.send(n, args.pace)
+            fuzzer.send(n, args.pace, between=checker.keep_alive)
             sent += n
             batch_no += 1
             checker.pump(0.5)

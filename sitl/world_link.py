@@ -20,7 +20,7 @@ from contract.dialect import statustext_messages, zagi
 from contract.endpoint import MavEndpoint
 from contract.faults import (ACTUATOR_TYPE_TO_KIND, ACTUATOR_UNITS, INSTANCES, TYPE_TO_KIND,
                              FailureType, Kind, Unit, decode_kind_axis)
-from contract.ports import SITL_COMPID, SITL_SYSID, WORLD_PEER_TIMEOUT_S
+from contract.ports import SITL_COMPID, SITL_SYSID, WORLD_MAX_PEERS, WORLD_PEER_TIMEOUT_S
 from contract.severity import SEV_INFO, SEV_NOTICE, SEV_WARNING
 from contract.signing import LINK_ID_WORLD
 from contract.states import WORLD_FLYING, WORLD_FROZEN, WORLD_LANDED
@@ -97,7 +97,9 @@ class WorldLink:
 
     def __init__(self, bind: tuple[str, int], world: World, truth_rate: float = 25.0, signing_key: bytes | None = None):
         self.world = world
-        self.link = MavEndpoint(SITL_SYSID, SITL_COMPID, bind=bind, reuse=True, peer_timeout=WORLD_PEER_TIMEOUT_S)
+        # a flood of one-shot senders must not multiply the truth stream (as on the autopilot's GCS link)
+        self.link = MavEndpoint(SITL_SYSID, SITL_COMPID, bind=bind, reuse=True, peer_timeout=WORLD_PEER_TIMEOUT_S,
+                                max_peers=WORLD_MAX_PEERS, stream_after=2)
         self.link.set_signing(signing_key, link_id=LINK_ID_WORLD)   # faults and time control need a signature
         self.mav = self.link.mav
         self.truth_period_usec = int(round(1e6 / truth_rate)) if truth_rate > 0 else 0
@@ -126,6 +128,10 @@ class WorldLink:
     def poll(self) -> None:
         for m, addr in self.link.receive():
             mid = m.get_msgId()
+            if mid == zagi.MAVLINK_MSG_ID_HEARTBEAT and self.link.peer_writes(addr) == 1:
+                # a new client: answer at once; the streams follow its next datagram
+                self.link.send(self.mav.heartbeat_encode(zagi.MAV_TYPE_GENERIC, zagi.MAV_AUTOPILOT_INVALID,
+                                                         0, 0, zagi.MAV_STATE_ACTIVE), addr)
             if mid == zagi.MAVLINK_MSG_ID_COMMAND_LONG:
                 self._command_long(m, addr)
             elif mid in (zagi.MAVLINK_MSG_ID_PARAM_SET, zagi.MAVLINK_MSG_ID_PARAM_REQUEST_READ):

@@ -93,7 +93,10 @@ class WorldClient:
         self.link.send_bytes(data)
 
     def heartbeat(self):
-        self.send(self.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, zagi.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        """Subscribe: the world endpoint streams to a peer once it has written twice (a one-shot
+        sender gets answers, not the truth), as a client that keeps a 1 Hz heartbeat soon has."""
+        for _ in range(2):
+            self.send(self.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, zagi.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
     def inject(self, unit, ftype, instance=0, mask=0.0, p5=0.0, p6=0.0, p7=0.0, target=(SITL_SYSID, SITL_COMPID)):
         self.send(self.mav.command_long_encode(target[0], target[1], zagi.MAV_CMD_INJECT_FAILURE, 0, unit, ftype,

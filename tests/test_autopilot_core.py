@@ -431,3 +431,27 @@ def test_a_far_home_in_flight_needs_the_force_flag():
     lat, lon, _ = geodesy.ned_to_geodetic(300.0, 0.0, 0.0, HOME)
     assert core.set_home(lat, lon, HOME[2])[0]                      # near: fine
     assert core.set_home(0.0, 0.0, 0.0, force=True)[0] and core.nav.home == (0.0, 0.0, 0.0)
+
+
+def test_hil_fields_beyond_the_sensor_range_are_not_valid():
+    """A finite but impossible reading (a gyro at 1e30 rad/s, a pressure of 0.001 hPa, a TAS of
+    3e38) is treated like a NaN: not valid, reported, never fed to the estimator."""
+    from autopilot.hil_decode import measurements_from_messages
+    from contract.dialect import new_mavlink
+    from contract.hil import ABS_PRESSURE, ACC_BITS, GYRO_BITS, MAG_BITS
+    ALL = ABS_PRESSURE | ACC_BITS | GYRO_BITS | MAG_BITS
+    mav = new_mavlink(1, 200)
+    good = dict(acc=(0.0, 0.0, -9.8), gyro=(0.01, 0.0, 0.0), mag=(0.2, 0.0, 0.4), p=950.0)
+
+    def frame(acc, gyro, mag, p, tas=10.0):
+        return [mav.hil_sensor_encode(1000, *acc, *gyro, *mag, p, 0.5, 500.0, 15.0, ALL, 0),
+                mav.zagi_air_data_encode(1000, [0.05] * 3, [0.0] * 2, [tas, 10.0, 10.0], 0xFF)]
+
+    m, _, bad, _ = measurements_from_messages(frame(**good))
+    assert m.gyro_ok and m.acc_ok and m.mag_ok and m.baro_ok and m.airdata_valid == 0xFF and not bad
+    for change, flag in ((dict(gyro=(1e30, 0.0, 0.0)), "gyro_ok"), (dict(acc=(0.0, 0.0, -3e5)), "acc_ok"),
+                         (dict(mag=(0.0, 1e9, 0.0)), "mag_ok"), (dict(p=0.001), "baro_ok")):
+        m, _, bad, _ = measurements_from_messages(frame(**{**good, **change}))
+        assert not getattr(m, flag) and bad, change
+    m, _, bad, _ = measurements_from_messages(frame(**good, tas=3e38))
+    assert m.airdata_valid == 0xFF & ~(1 << 5) and bad
