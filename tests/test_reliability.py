@@ -146,16 +146,22 @@ def test_an_unreadable_state_file_is_refused_and_a_new_flight_is_not_resumed(tmp
     assert not ok and "new flight" in why and not fresh.armed
 
 
-def test_fuzz_links_short_run_harms_nothing(instance, tmp_path):
-    """The CI version of scripts/fuzz_links.py (the 1,000,000-datagram run is in
-    docs/reliability.md): every kind on every port of both processes while a mission flies."""
+@pytest.mark.parametrize("signing", [False, True], ids=["open", "signing"])
+def test_fuzz_links_short_run_harms_nothing(instance, tmp_path, signing):
+    """The CI version of scripts/fuzz_links.py (the 1,000,000-datagram runs are in
+    docs/reliability.md): every kind on every port of both processes while a mission flies,
+    open and with signing on."""
     import json
     from pathlib import Path
     root = Path(__file__).resolve().parents[1]
     p = subprocess.run([sys.executable, str(root / "scripts" / "fuzz_links.py"), "--packets", "8000", "--batch", "4000",
                         "--mission", str(root / "examples" / "square.plan"), "--instance", str(instance),
-                        "--run-dir", str(tmp_path), "--json"], capture_output=True, text=True, timeout=600)
+                        "--run-dir", str(tmp_path), "--json"] + (["--signing"] if signing else []),
+                       capture_output=True, text=True, timeout=600)
     result = json.loads(p.stdout)
     assert p.returncode == 0 and result["ok"], result["failures"]
     assert len(result["ports"]) == 4 and result["sent"] == 8000 and result["missions_completed"] >= 1
-    assert result["counted"]["autopilot"]["errors"] == 0 and result["counted"]["autopilot"]["hil_stranger"] > 0
+    counted = result["counted"]["autopilot"]
+    assert counted["errors"] == 0 and counted["hil_stranger"] > 0
+    if signing:
+        assert counted["gcs_unsigned"] > 0 and result["skipped_writes"] == 0

@@ -6,7 +6,8 @@ mission replaces the old only when every item arrived and passed the checks
 for it and the old mission stays. Out-of-order or duplicate items are answered by requesting the
 expected one again; a request unanswered for 1500 ms (wall clock) is repeated up to 5 times, then
 the upload is cancelled. Download: MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT(seq)
--> MISSION_ITEM_INT (MISSION_REQUEST -> MISSION_ITEM for old ground stations). MISSION_CLEAR_ALL
+-> MISSION_ITEM_INT (MISSION_REQUEST -> MISSION_ITEM for old ground stations). The last item arriving
+again just after an upload completed is answered with its MISSION_ACK again (the ACK was lost). MISSION_CLEAR_ALL
 and count 0 clear; MISSION_SET_CURRENT sets the current item. Fence and rally plans are not
 supported (an empty one is acknowledged, anything else is UNSUPPORTED).
 """
@@ -22,6 +23,9 @@ from contract.severity import SEV_INFO, SEV_WARNING
 
 TIMEOUT_S = 1.5
 RETRIES = 5
+#: after an upload completes, its last item arriving again within this long (wall s) is answered
+#: with the MISSION_ACK again: the ACK was lost and the client re-sends (mavlink.io)
+DONE_ACK_S = TIMEOUT_S * RETRIES
 MISSION = zagi.MAV_MISSION_TYPE_MISSION
 
 
@@ -32,6 +36,7 @@ class MissionService:
         self.log = log
         self.items: list[mi.MissionItem] = []
         self._up = None          # upload in progress: dict(addr, count, items, expected, sent_at, retries)
+        self._done = None        # the last completed upload: (addr, count, wall time) -- see handle()
 
     # -- helpers -------------------------------------------------------------------------------
     def _ack(self, addr, m, code):
@@ -86,6 +91,13 @@ class MissionService:
                 return True
             up = self._up
             if up is None or up["addr"] != addr:
+                done = self._done
+                if (done is not None and done[0] == addr and m.seq == done[1] - 1
+                        and now - done[2] < DONE_ACK_S):
+                    # the last item again: our MISSION_ACK was lost and the client re-sends; ack again
+                    self.link.send(self.link.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                                                    mi.ACCEPTED, MISSION), addr)
+                    return True
                 self._ack(addr, m, mi.ERROR)          # an item outside any upload
                 return True
             up["heard_at"] = now
@@ -112,6 +124,7 @@ class MissionService:
                     return True
                 items = up["items"]
                 self._up = None
+                self._done = (addr, len(items), now)
                 self._set(items)
                 self.link.send(self.link.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(),
                                                                 mi.ACCEPTED, MISSION), addr)
