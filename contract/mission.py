@@ -73,11 +73,21 @@ class MissionItem:
         return COMMAND_NAMES.get(self.command, str(self.command))
 
 
+#: the params (1-4, and 7 for z) in which NaN is allowed, per command: where mavlink.io says NaN
+#: means "unchanged" or "the vehicle's default" (yaw of every NAV command, the takeoff pitch) or
+#: where the command does not use the field -- as QGroundControl and MAVSDK write them (MAVSDK's
+#: DO_CHANGE_SPEED carries z NaN, QGC's takeoff and loiters yaw NaN). The executor never reads them.
+NAN_ALLOWED = {NAV_WAYPOINT: {4}, NAV_LOITER_UNLIM: {4}, NAV_LOITER_TURNS: {4}, NAV_LOITER_TIME: {4},
+               NAV_TAKEOFF: {1, 4}, NAV_RETURN_TO_LAUNCH: {1, 2, 3, 4, 7}, DO_CHANGE_SPEED: {3, 4, 7},
+               DO_JUMP: {3, 4, 7}}
+
+
 def check_item(item: MissionItem, count: int) -> tuple[int, str]:
     """(MAV_MISSION_RESULT, reason) for one item of a mission of ``count`` items; ACCEPTED is 0."""
     floats = (item.param1, item.param2, item.param3, item.param4, item.z)
+    nan_ok = NAN_ALLOWED.get(item.command, set())
     for i, v in enumerate(floats):
-        if isinstance(v, float) and math.isnan(v) and not (i == 3 and item.command in (NAV_WAYPOINT,)):
+        if isinstance(v, float) and math.isnan(v) and (i + 1 if i < 4 else 7) not in nan_ok:
             code = (INVALID_PARAM1, INVALID_PARAM2, INVALID_PARAM3, INVALID_PARAM4, INVALID_PARAM7)[i]
             return code, f"item {item.seq}: param{i + 1 if i < 4 else 7} is NaN"
         if isinstance(v, float) and math.isinf(v):

@@ -172,19 +172,20 @@ class GcsClient:
         texts = [t for t in self.statustexts[n_before:] if "mission" in t.lower()]
         return f" ({texts[-1]})" if texts else ""
 
-    def upload_mission(self, items: list, progress=None, timeout: float = 0.5, retries: int = 10,
+    def upload_mission(self, items: list, progress=None, timeout: float = 0.25, retries: int = 40,
                        deadline: float | None = None) -> None:
         """Mission upload (mavlink.io): MISSION_COUNT, then answer every MISSION_REQUEST_INT with its
         MISSION_ITEM_INT until MISSION_ACK. The vehicle drives the transfer and re-requests what it
         misses, so a lost item costs one of its timeouts and never restarts the upload: MISSION_COUNT
         is only resent while no request has come yet, and a silence of ``timeout`` re-sends the last
         item asked for (a duplicate makes the vehicle repeat its request at once, quicker than its own
-        1.5 s timeout). Gives up after ``retries`` silent timeouts in a row, or at ``deadline``
-        seconds overall (default 5 s + 1 s per item). The previous mission stays on the vehicle on
-        any failure."""
+        1.5 s timeout). Gives up after ``retries`` silent timeouts in a row (10 s by default), or at
+        ``deadline`` seconds overall (default 5 s + 1.5 s per item). The previous mission stays on
+        the vehicle on any failure. (At 50 % loss each way a round trip succeeds one time in four:
+        a 0.25 s nudge makes that about 1 s per item.)"""
         count = len(items)
         n_before = len(self.statustexts)
-        t_end = time.monotonic() + (deadline if deadline is not None else 5.0 + 1.0 * count)
+        t_end = time.monotonic() + (deadline if deadline is not None else 5.0 + 1.5 * count)
         count_msg = self.mav.mission_count_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, count,
                                                   zagi.MAV_MISSION_TYPE_MISSION)
         self.send(count_msg)

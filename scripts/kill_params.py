@@ -53,6 +53,10 @@ def main(argv=None) -> int:
             n_set = 0
             try:
                 c.wait_heartbeat(20)
+                if ap_proc.poll() is not None:
+                    print(f"kill_params: the autopilot of trial {trial} did not start (instance {args.instance} "
+                          f"in use by another process? try --instance N)", file=sys.stderr)
+                    return 2
                 deadline = time.monotonic() + rng.uniform(0.05, 0.6)
                 while time.monotonic() < deadline:
                     name = NAMES[n_set % len(NAMES)]

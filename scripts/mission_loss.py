@@ -64,6 +64,10 @@ def main(argv=None) -> int:
             stack.start_autopilot()
             direct = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, args.instance)))
             direct.wait_heartbeat(20)
+            if stack.dead():
+                print(f"mission_loss: the autopilot did not start (instance {args.instance} in use? try --instance N)",
+                      file=sys.stderr)
+                return 2
             missions = (mission(args.items, 100.0), mission(args.items, 150.0))
             direct.upload_mission(missions[0])
             on_vehicle = missions[0]

@@ -100,6 +100,20 @@ def test_mission_rules():
         assert mi.check_mission(items)[0] == code
 
 
+def test_mission_items_as_qgc_and_mavsdk_write_them_with_nan_where_the_spec_allows():
+    """MAVSDK's speed item is DO_CHANGE_SPEED with z NaN; QGC writes yaw NaN on takeoff and loiters
+    (mavlink.io: NaN = unchanged/default). Those are accepted; a NaN where a value is needed is not."""
+    nan = float("nan")
+    ok = [wp(0, 0, 0, command=mi.NAV_TAKEOFF, param1=nan, param4=nan, h=30.0),
+          mi.MissionItem(1, mi.FRAME_MISSION, mi.DO_CHANGE_SPEED, 1.0, 12.0, -1.0, 0.0, 0, 0, nan),
+          wp(2, 300, 0, command=mi.NAV_LOITER_TIME, param1=20.0, param4=nan),
+          wp(3, 300, 300, command=mi.NAV_LOITER_UNLIM, param4=nan)]
+    assert mi.check_mission(ok) == (mi.ACCEPTED, "")
+    for bad in (wp(0, 300, 0, h=nan), wp(0, 300, 0, command=mi.NAV_LOITER_TIME, param1=nan),
+                mi.MissionItem(0, mi.FRAME_MISSION, mi.DO_CHANGE_SPEED, 1.0, nan, -1.0, 0.0)):
+        assert mi.check_mission([bad])[0] != mi.ACCEPTED
+
+
 def test_mission_items_out_of_sane_range_and_endless_jump_loops_are_refused():
     """Acceptance radius 3.4e38 and hold time -1e30 used to be accepted; a DO_JUMP that repeats
     forever through no NAV item made MISSION_START recurse until the process died."""
