@@ -33,7 +33,7 @@ def test_parameter_table_is_complete_and_valid():
     assert len(p.names) >= 40
     for name, spec in p.specs.items():
         assert len(name) <= 16 and name == name.upper() and spec.description
-        assert name.split("_")[0] in ("EST", "FDI", "CTRL", "PID", "LQR", "FZ", "NAV", "FS")
+        assert name.split("_")[0] in ("EST", "FDI", "ASPD", "CTRL", "PID", "LQR", "FZ", "NAV", "FS")
     assert p["PID_H_P"] == 0.1794 and p["PID_H_D"] == 0.132 and p["PID_P_P"] == 0.165
 
 
