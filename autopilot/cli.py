@@ -19,6 +19,7 @@ from pathlib import Path
 from contract.dialect import zagi
 from contract.geodesy import validate_home
 from contract.ports import GCS_API_PORT, GCS_QGC_PORT, HIL_PORT, port
+from contract.signing import new_key_file_arg
 from zagi_airframe import DEFAULT_AIRFRAME, load_airframe
 
 
@@ -55,7 +56,7 @@ def build_parser():
     ap.add_argument("--run-dir", type=Path, metavar="DIR",
                     help="folder for gcs.tlog and flight.csv (default runs/<UTC time>-autopilot)")
     ap.add_argument("--no-record", action="store_true", help="do not write the per-step flight record")
-    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+    ap.add_argument("--signing-key", type=new_key_file_arg, metavar="FILE",
                     help="MAVLink 2 signing: a file with 64 hex digits or a passphrase (its SHA-256, as MAVProxy's "
                          "'signing setup' and QGroundControl derive it). The GCS and HIL links sign and refuse "
                          "unsigned writes; a SETUP_SIGNING received is saved here")
@@ -87,16 +88,9 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"zagi-autopilot: --model: {exc}", file=sys.stderr)
         return 2
-    key = None
-    if args.signing_key is not None and args.signing_key.exists():
-        from contract.signing import SigningError, load_key
-        try:
-            key = load_key(args.signing_key)
-        except SigningError as exc:
-            print(f"zagi-autopilot: --signing-key: {exc}", file=sys.stderr)
-            return 2
-    elif args.signing_key is not None:
-        print(f"zagi-autopilot: signing key file {args.signing_key} does not exist: signing off until a "
+    key_file, key = args.signing_key if args.signing_key is not None else (None, None)
+    if key_file is not None and key is None:
+        print(f"zagi-autopilot: signing key file {key_file} does not exist: signing off until a "
               "SETUP_SIGNING arrives (it will be saved there)", file=sys.stderr)
     saved = None
     if args.state is not None:
@@ -111,7 +105,7 @@ def main(argv=None) -> int:
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     try:
         server = AutopilotServer(core, params, args.instance, ap_type, run_dir, args.params,
-                                 record=not args.no_record, log=log, signing_key=key, key_file=args.signing_key,
+                                 record=not args.no_record, log=log, signing_key=key, key_file=key_file,
                                  state_dir=args.state, saved_state=saved)
     except OSError as exc:
         print(f"zagi-autopilot: cannot open the links: {exc} (another autopilot on this instance? try --instance N)",

@@ -13,16 +13,18 @@ modes, parameters, missions, faults, HIL frames -- needs a valid signature.
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import os
 import re
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 from .datafile import write_atomic
 from .dialect import zagi
 
-__all__ = ["KEY_BYTES", "LINK_ID_GCS", "LINK_ID_HIL", "LINK_ID_WORLD", "LINK_ID_GCS_CLIENT",
+__all__ = ["KeyFile", "key_file_arg", "new_key_file_arg", "KEY_BYTES", "LINK_ID_GCS", "LINK_ID_HIL", "LINK_ID_WORLD", "LINK_ID_GCS_CLIENT",
            "LINK_ID_WORLD_CLIENT", "SigningError", "load_key", "key_from_text", "save_key", "timestamp_now",
            "is_read", "UNSIGNED_READS", "READ_COMMANDS", "is_disable"]
 
@@ -74,6 +76,28 @@ def load_key(path: str | os.PathLike) -> bytes:
         return key_from_text(text)
     except SigningError as exc:
         raise SigningError(f"signing key file {p}: {exc}")
+
+
+class KeyFile(NamedTuple):
+    """A ``--signing-key FILE`` option: the path, and its key (None: the file does not exist yet)."""
+    path: Path
+    key: bytes | None
+
+
+def key_file_arg(text: str) -> KeyFile:
+    """argparse type of ``--signing-key FILE``: the file must hold a key (one line naming it if not)."""
+    try:
+        return KeyFile(Path(text), load_key(text))
+    except SigningError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def new_key_file_arg(text: str) -> KeyFile:
+    """As :func:`key_file_arg`, but a file that does not exist yet is allowed (key None): the
+    autopilot saves the key of a SETUP_SIGNING there."""
+    if not Path(text).exists():
+        return KeyFile(Path(text), None)
+    return key_file_arg(text)
 
 
 def save_key(path: str | os.PathLike, key: bytes) -> None:

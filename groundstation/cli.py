@@ -21,6 +21,7 @@ from pathlib import Path
 
 from contract.modes import MODE_NAMES
 from contract.ports import GCS_API_PORT, HOST, WORLD_PORT, port
+from contract.signing import key_file_arg
 
 from .client import LinkError
 
@@ -60,19 +61,10 @@ class Session:
     def __init__(self, args):
         self.args = args
         self._gcs = self._world = None
-        self._key = False
 
     def key(self) -> bytes | None:
-        """The --signing-key, read once (None without one)."""
-        if self._key is False:
-            self._key = None
-            if self.args.signing_key is not None:
-                from contract.signing import SigningError, load_key
-                try:
-                    self._key = load_key(self.args.signing_key)
-                except SigningError as exc:
-                    raise UsageError(f"--signing-key: {exc}") from None
-        return self._key
+        """The --signing-key's key (None without one)."""
+        return self.args.signing_key.key if self.args.signing_key is not None else None
 
     def gcs(self):
         if self._gcs is None:
@@ -457,7 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--world", metavar="URL", help="SITL world endpoint (default udpout:127.0.0.1:14600+10N)")
     ap.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for an endpoint (default 5)")
     ap.add_argument("--json", action="store_true", help="print machine-readable JSON")
-    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+    ap.add_argument("--signing-key", type=key_file_arg, metavar="FILE",
                     help="MAVLink 2 signing key file (64 hex digits or a passphrase, as MAVProxy's 'signing setup'): "
                          "everything sent is signed")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")

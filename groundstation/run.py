@@ -23,6 +23,7 @@ from contract.geodesy import DEFAULT_HOME
 from contract.modes import Mode
 from contract.ports import AUTOPILOT_GCS_PORT, GCS_API_PORT, GCS_QGC_PORT, port
 from contract.severity import SEV_CRITICAL
+from contract.signing import key_file_arg
 
 from .client import GcsClient, LinkError
 from .missionfile import MissionFileError, read_mission
@@ -54,7 +55,7 @@ def build_parser():
     ap.add_argument("--faults", type=Path, help="SITL fault file (docs/faults.md)")
     ap.add_argument("--params", type=Path, help="autopilot parameter file")
     ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="generic")
-    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+    ap.add_argument("--signing-key", type=key_file_arg, metavar="FILE",
                     help="MAVLink 2 signing key file (64 hex digits or a passphrase) for the SITL, the autopilot "
                          "and zagi-run's own client; other ground stations need the same key to command")
     ap.add_argument("--json", action="store_true", help="print a JSON summary (times, flight figures) at the end")
@@ -140,19 +141,12 @@ def main(argv=None) -> int:
     except ValueError:
         print(f"zagi-run: --wind {args.wind!r}: give three numbers N,E,D in m/s", file=sys.stderr)
         return 2
-    key = None
-    if args.signing_key is not None:
-        from contract.signing import SigningError, load_key
-        try:
-            key = load_key(args.signing_key)
-        except SigningError as exc:
-            print(f"zagi-run: --signing-key: {exc}", file=sys.stderr)
-            return 2
+    key_file, key = args.signing_key if args.signing_key is not None else (None, None)
     options = StackOptions(instance=args.instance, seed=args.seed, airframe=args.airframe, model=args.model,
                            sensors=args.sensors,
                            wind=wind, turbulence=args.turbulence, start=args.start, faults=args.faults,
                            params=args.params, realtime=args.realtime, speedup=args.speedup,
-                           autopilot_type=args.autopilot_type, signing_key=args.signing_key,
+                           autopilot_type=args.autopilot_type, signing_key=key_file,
                            state=run_dir / "state")
     stack = Stack(options, run_dir)
     client = world = recorder = None

@@ -14,10 +14,10 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 
 from contract.geodesy import validate_home
 from contract.ports import HIL_PORT, WORLD_PORT, port
+from contract.signing import key_file_arg
 
 
 def _triple(text: str, what: str):
@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--speedup", type=_positive, default=1.0, help="with --realtime: N times the wall clock")
     run.add_argument("--instance", type=_instance, default=0, help="add 10*N to every port (default 0)")
     run.add_argument("--duration", type=_positive, default=None, help="stop after this many simulated seconds")
-    run.add_argument("--signing-key", type=Path, metavar="FILE",
+    run.add_argument("--signing-key", type=key_file_arg, metavar="FILE",
                      help="MAVLink 2 signing key file (64 hex digits or a passphrase): HIL frames and world "
                           "traffic are signed; unsigned actuator commands and fault commands are refused")
     run.add_argument("--json", action="store_true", help="print the exit summary as JSON")
@@ -207,14 +207,7 @@ def cmd_run(args) -> int:
         f"world endpoint 127.0.0.1:{port(WORLD_PORT, args.instance)}; Ctrl-C stops")
     for f in world.faults.faults:
         log(f"zagi-sitl: scheduled fault: {f.describe()}")
-    key = None
-    if args.signing_key is not None:
-        from contract.signing import SigningError, load_key
-        try:
-            key = load_key(args.signing_key)
-        except SigningError as exc:
-            print(f"zagi-sitl: --signing-key: {exc}", file=sys.stderr)
-            return 2
+    key = args.signing_key.key if args.signing_key is not None else None
     try:
         summary = serve(world, args.instance, args.realtime, args.speedup, args.duration,
                         args.truth_rate, log=log, hold=args.hold, signing_key=key)
