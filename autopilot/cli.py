@@ -44,7 +44,7 @@ def build_parser():
     ap.add_argument("--instance", type=_instance, default=0, help="add 10*N to every port (default 0)")
     ap.add_argument("--params", type=Path, metavar="FILE",
                     help="parameter file (NAME VALUE lines): loaded at start if it exists, saved on every change")
-    ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="generic",
+    ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="px4",
                     help="HEARTBEAT autopilot type: generic (default), or px4 so QGroundControl's PX4 "
                          "plugin offers its mode menu and mission start")
     ap.add_argument("--model", default=DEFAULT_AIRFRAME, metavar="book|zagi-e1|FILE",

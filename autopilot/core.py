@@ -10,6 +10,7 @@ STATUSTEXT; ``reached`` the mission items reached since the shell last read them
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from contract import geodesy
 from contract.modes import Mode
@@ -17,7 +18,9 @@ from contract.severity import SEV_CRITICAL, SEV_INFO, SEV_NOTICE, SEV_WARNING
 from zagi_airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 
 from .control import Command, Surfaces, make_controller
+from .battery import Battery
 from .control.mixer import to_channels
+from .guidance.fence import fence_from_items, rally_from_items
 from .guidance.mission import MissionExecutor, Target
 from .guidance.path import follow_line, follow_orbit
 from .navigation import Measurements, make_estimator
@@ -59,14 +62,35 @@ class FlightCore:
         self._hold: Target | None = None
         self._reposition: Target | None = None
         self._rtl_start: tuple | None = None
+        self._land: Target | None = None        # Land mode's glide line (start, touchdown, h at start)
+        self._takeoff_h: float | None = None    # a takeoff height asked for by NAV_TAKEOFF param7
+        self._landed_since: float | None = None
+        self._rtl_dest = (0.0, 0.0)
+        self.fence_items: list = []
+        self.rally_items: list = []
+        self._fence = None              # (home, Geofence) built from fence_items
+        self._rally = None              # (home, [RallyPoint])
+        self._fence_breach: str | None = None
         self._t = None
         self.time_usec = 0
         self.last_meas: Measurements | None = None     # the sensor frame of the last step (telemetry)
+        self.battery = Battery(params["BAT_CAPACITY"], int(params["BAT_N_CELLS"]), params["BAT_MAX_CURRENT"])
 
     # -- commands (from the GCS services) ------------------------------------------------------
     def in_flight(self) -> bool:
         """Airborne as far as the autopilot can tell (off the ground and flying speed)."""
         return self.on_ground is False and self.nav.airspeed > 5.0
+
+    @property
+    def fence_breach(self) -> str | None:
+        """Why the aircraft is outside its geofence now, or None."""
+        return self._fence_breach
+
+    def arming_check(self) -> tuple[bool, str]:
+        """Whether arming would be accepted now (the pre-arm check of SYS_STATUS), and why not."""
+        if self.nav.home is None:
+            return False, "arming refused: no GPS fix yet (home unknown)"
+        return True, ""
 
     def arm(self, arm: bool, force: bool = False) -> tuple[bool, str]:
         """Arm or disarm. Disarming in flight stops the motor and the surfaces and the aircraft
@@ -74,8 +98,9 @@ class FlightCore:
         if arm == self.armed:
             return True, ""
         if arm:
-            if self.nav.home is None:
-                return False, "arming refused: no GPS fix yet (home unknown)"
+            ok, why = self.arming_check()
+            if not ok:
+                return False, why
             self.armed = True
             self.controller.engage(self.nav, None)
             self.estimator.restart(self.nav.t)
@@ -96,6 +121,10 @@ class FlightCore:
             return False, "mission mode refused: no mission uploaded"
         if mode == Mode.REPOSITION and self._reposition is None:
             return False, "reposition needs a target (DO_REPOSITION)"
+        if mode == Mode.LAND:
+            ok, why = self._start_landing()
+            if not ok:
+                return ok, why
         if mode != self.mode:
             self.events.append((SEV_INFO, f"mode {mode.value}"))
         self.mode = mode
@@ -138,11 +167,90 @@ class FlightCore:
         self.events.append((SEV_INFO, f"reposition to {lat:.6f}, {lon:.6f}, {h:.0f} m"))
         return True, ""
 
+    def pause(self) -> tuple[bool, str]:
+        """Loiter where the aircraft is (PX4's pause: DO_REPOSITION without a position)."""
+        self._hold = None
+        if self.mode != Mode.HOLD:
+            self.events.append((SEV_INFO, "paused: holding here"))
+        return self.set_mode(Mode.HOLD)
+
+    def change_altitude(self, alt_rel: float) -> tuple[bool, str]:
+        """Hold the current loiter (or one here) at ``alt_rel`` m above home (QGC's "change
+        altitude": a pause, then DO_REPOSITION with only the altitude)."""
+        if self.nav.home is None:
+            return False, "change altitude refused: home unknown"
+        if not self.params["NAV_MIN_ALT"] <= alt_rel <= 500.0:
+            return False, f"change altitude: {alt_rel:.0f} m above home not in {self.params['NAV_MIN_ALT']:g}..500 m"
+        if self.mode == Mode.REPOSITION and self._reposition is not None:
+            self._reposition = replace(self._reposition, h=alt_rel)
+        else:
+            base = self._hold if self.mode == Mode.HOLD and self._hold is not None else self._orbit_here(self.nav)
+            self._reposition = replace(base, h=alt_rel)
+            self.mode = Mode.REPOSITION
+        self.events.append((SEV_INFO, f"altitude {alt_rel:.0f} m"))
+        return True, ""
+
+    #: the smallest orbit the Zagi flies at its bank limit (m), and the largest one accepted
+    ORBIT_RADIUS = (20.0, 2000.0)
+
+    def orbit(self, lat: float, lon: float, alt_rel: float | None, radius: float | None) -> tuple[bool, str]:
+        """Circle ``lat, lon`` (NaN: here) at ``alt_rel`` (None: this height); ``radius`` signed as
+        MAV_CMD_DO_ORBIT param1 (> 0 clockwise; None: NAV_LOITER_RAD)."""
+        if self.nav.home is None:
+            return False, "orbit refused: home unknown"
+        r = self.params["NAV_LOITER_RAD"] if radius is None else radius
+        lo, hi = self.ORBIT_RADIUS
+        if not lo <= abs(r) <= hi:
+            return False, f"orbit: radius {abs(r):g} m not in {lo:g}..{hi:g} m"
+        n = self.nav
+        if math.isnan(lat) or math.isnan(lon):
+            lat, lon = n.lat, n.lon
+        ok, why = self.reposition(lat, lon, alt_rel)
+        if ok:
+            self._reposition = replace(self._reposition, radius=abs(r), direction=1 if r > 0 else -1)
+        return ok, why
+
+    def takeoff(self, alt_rel: float | None) -> tuple[bool, str]:
+        """Takeoff mode, climbing to ``alt_rel`` m above home (None: NAV_TKO_ALT)."""
+        if alt_rel is not None and not 5.0 <= alt_rel <= 500.0:
+            return False, f"takeoff: {alt_rel:.0f} m above home not in 5..500 m"
+        ok, why = self.set_mode(Mode.TAKEOFF)
+        if ok:
+            self._takeoff_h = alt_rel
+        return ok, why
+
     def change_speed(self, speed: float) -> tuple[bool, str]:
-        if not (7.0 <= speed <= 16.0):
-            return False, f"speed {speed:g} m/s outside 7..16 m/s"
+        lo, hi = self.params["FW_AIRSPD_MIN"], self.params["FW_AIRSPD_MAX"]
+        if not (lo <= speed <= hi):
+            return False, f"speed {speed:g} m/s outside {lo:g}..{hi:g} m/s (FW_AIRSPD_MIN/MAX)"
         self.executor.speed = speed
         self.params.set("NAV_CRUISE_SPD", speed)
+        return True, ""
+
+    def land_start(self) -> tuple[bool, str]:
+        """MAV_CMD_DO_LAND_START: fly the mission from its DO_LAND_START item."""
+        k = self.executor.land_start()
+        if k is None:
+            return False, "land start refused: the mission has no DO_LAND_START item"
+        self.executor.set_current(k)
+        ok, why = self.set_mode(Mode.MISSION)
+        if ok:
+            self.events.append((SEV_INFO, f"mission landing from item {k}"))
+        return ok, why
+
+    def _start_landing(self) -> tuple[bool, str]:
+        """Land mode: a straight-in glide along the present course at NAV_LND_ANG, a flare at
+        NAV_LND_FLARE and a belly landing (the Zagi has no wheels), disarmed once it rests."""
+        n = self.nav
+        if not self.armed or self.on_ground is not False:
+            return False, "mode Land refused: not flying (it lands from the air)"
+        if self.mode == Mode.LAND and self._land is not None:
+            return True, ""
+        tan_g = math.tan(math.radians(self.params["NAV_LND_ANG"]))
+        run = max(n.h, 0.0) / tan_g
+        self._land = Target("land", n.pn + run * math.cos(n.chi), n.pe + run * math.sin(n.chi), max(n.h, 0.0),
+                            start_n=n.pn, start_e=n.pe)
+        self.events.append((SEV_INFO, f"landing: glide of {run:.0f} m at {self.params['NAV_LND_ANG']:g} deg"))
         return True, ""
 
     #: in flight a new home farther than this from the aircraft needs the force flag (m): RTL would
@@ -187,6 +295,8 @@ class FlightCore:
         elif self.on_ground and (nav.airspeed > 7.0 or nav.h > 3.0):
             self.on_ground = False
             self.events.append((SEV_INFO, "airborne"))
+        self._detect_landing(nav)
+        self._check_fence(nav)
         if not self.armed or nav.home is None:
             self.surfaces = Surfaces()
             self.channels = [0.0, 0.0, 0.0, 0.0]
@@ -195,7 +305,35 @@ class FlightCore:
         self.command = cmd
         self.surfaces = self.controller.step(nav, cmd, dt, m)     # LQR/LQG feed back the sensors (Ch. 10)
         self.channels = to_channels(self.surfaces, p["CTRL_MAX_DEFL"])
+        self.battery.step(self.surfaces.throttle, dt)
         return self.channels
+
+    #: at rest on the ground: below this height (m), ground speed (m/s) and sink rate (m/s) ...
+    LANDED = (2.0, 1.0, 0.5)
+
+    def _detect_landing(self, nav) -> None:
+        """... for NAV_LND_DISARM s in flight: landed (after a landing, or a crash), so the
+        aircraft is on the ground, a NAV_LAND item is reached, and it disarms as PX4 does
+        (COM_DISARM_LAND). The wind blows over a resting Zagi, so airspeed is no test."""
+        h_max, gs_max, vd_max = self.LANDED
+        if not self.armed or self.on_ground is not False or not (
+                nav.h < h_max and nav.groundspeed < gs_max and abs(nav.vd) < vd_max):
+            self._landed_since = None
+            return
+        if self._landed_since is None:
+            self._landed_since = nav.t
+        if nav.t - self._landed_since < self.params["NAV_LND_DISARM"]:
+            return
+        self._landed_since = None
+        self.on_ground = True
+        self._land = None
+        self.events.append((SEV_NOTICE, "landed"))
+        if self.mode == Mode.MISSION:
+            self.executor.landed()
+            if self.executor.complete:
+                self.events.append((SEV_NOTICE, "mission complete"))
+        self.armed = False
+        self.events.append((SEV_NOTICE, "disarmed"))
 
     def _watch_health(self, nav) -> None:
         """A sensor that stops giving valid data after it had given some is a detected fault
@@ -227,8 +365,10 @@ class FlightCore:
         cruise = p["NAV_CRUISE_SPD"]
         target = None
         if self.mode == Mode.TAKEOFF:
-            target = Target("takeoff", nav.pn, nav.pe, p["NAV_TKO_ALT"])
-            if nav.h >= p["NAV_TKO_ALT"] - 2.0 and not self.on_ground:
+            h_tko = self._takeoff_h if self._takeoff_h is not None else p["NAV_TKO_ALT"]
+            target = Target("takeoff", nav.pn, nav.pe, h_tko)
+            if nav.h >= h_tko - 2.0 and not self.on_ground:
+                self._takeoff_h = None
                 self.events.append((SEV_INFO, "takeoff complete"))
                 self.set_mode(Mode.MISSION if self.mission_started and self.executor.items else Mode.HOLD)
                 return self._guidance(nav, t)
@@ -240,18 +380,23 @@ class FlightCore:
             if target is None:
                 self.set_mode(Mode.HOLD)
         elif self.mode == Mode.RTL:
-            # fly the line from where RTL began to home, then orbit home
-            if self._hold is None and math.hypot(nav.pn, nav.pe) > p["NAV_LOITER_RAD"] * 1.5:
+            # fly the line from where RTL began to home (or the nearest rally point), then orbit there
+            if self._rtl_start is None:
+                self._rtl_dest = self._rtl_destination(nav)
+            dn, de = self._rtl_dest
+            if self._hold is None and math.hypot(nav.pn - dn, nav.pe - de) > p["NAV_LOITER_RAD"] * 1.5:
                 if self._rtl_start is None:
                     self._rtl_start = (nav.pn, nav.pe)
-                target = Target("line", 0.0, 0.0, p["NAV_RTL_ALT"], start_n=self._rtl_start[0],
+                target = Target("line", dn, de, p["NAV_RTL_ALT"], start_n=self._rtl_start[0],
                                 start_e=self._rtl_start[1])
             else:
                 if self._hold is None:
-                    self._hold = Target("orbit", 0.0, 0.0, p["NAV_RTL_ALT"], radius=p["NAV_LOITER_RAD"])
+                    self._hold = Target("orbit", dn, de, p["NAV_RTL_ALT"], radius=p["NAV_LOITER_RAD"])
                 target = self._hold
         elif self.mode == Mode.REPOSITION:
             target = self._reposition
+        elif self.mode == Mode.LAND:
+            target = self._land
         if target is None:                                   # HOLD
             if self._hold is None:
                 self._hold = self._orbit_here(nav)
@@ -265,6 +410,8 @@ class FlightCore:
                                theta=p["CTRL_TRIM_THETA"], throttle=0.0)
             return Command(h=target.h, airspeed=airspeed, chi=nav.psi, phi=0.0,
                            theta=p["CTRL_TRIM_THETA"] + 0.1, throttle=1.0)
+        if target.kind == "land":
+            return self._landing(nav, target)
         if target.kind == "line":
             qn, qe = target.n - target.start_n, target.e - target.start_e
             norm = math.hypot(qn, qe) or 1.0
@@ -274,6 +421,87 @@ class FlightCore:
             chi, self.crosstrack = follow_orbit(nav.pn, nav.pe, nav.chi, target.n, target.e,
                                                 target.radius, target.direction, p["NAV_K_ORBIT"])
         return Command(h=target.h, airspeed=airspeed, chi=chi)
+
+    def _rtl_destination(self, nav) -> tuple[float, float]:
+        """Home (0, 0), or the nearest rally point when one is nearer (PX4's RTL_TYPE 0)."""
+        best, dist = (0.0, 0.0), math.hypot(nav.pn, nav.pe)
+        for r in self._rally_points():
+            d = math.hypot(nav.pn - r.n, nav.pe - r.e)
+            if d < dist:
+                best, dist = (r.n, r.e), d
+        return best
+
+    # -- geofence and rally points (mission types FENCE and RALLY) --------------------------------
+    def set_fence(self, items: list) -> None:
+        """Replace the fence plan (already checked by the mission protocol)."""
+        self.fence_items = list(items)
+        self._fence = None
+        self._fence_breach = None
+
+    def set_rally(self, items: list) -> None:
+        self.rally_items = list(items)
+        self._rally = None
+
+    def _geofence(self):
+        home = self.nav.home
+        if not self.fence_items or home is None:
+            return None
+        if self._fence is None or self._fence[0] != home:
+            self._fence = (home, fence_from_items(self.fence_items, home))
+        return self._fence[1]
+
+    def _rally_points(self):
+        home = self.nav.home
+        if not self.rally_items or home is None:
+            return []
+        if self._rally is None or self._rally[0] != home:
+            self._rally = (home, rally_from_items(self.rally_items, home))
+        return self._rally[1]
+
+    def _check_fence(self, nav) -> None:
+        """A breach (entering it, once) is reported and answered as GF_ACTION says; flying back
+        inside ends it."""
+        fence = self._geofence()
+        if fence is None or not self.armed or self.on_ground is not False:
+            return
+        why = fence.breach(nav.pn, nav.pe)
+        if why is None:
+            if self._fence_breach is not None:
+                self._fence_breach = None
+                self.events.append((SEV_NOTICE, "geofence: inside again"))
+            return
+        if self._fence_breach is not None:
+            return
+        self._fence_breach = why
+        action = int(self.params["GF_ACTION"])
+        if action == 0:
+            return
+        names = {1: "warning only", 2: "hold", 3: "return", 5: "land"}
+        self.events.append((SEV_CRITICAL, f"geofence breached: {why}; action {names.get(action, action)}"))
+        if action == 2:
+            self._hold = None
+            self.set_mode(Mode.HOLD)
+        elif action == 3:
+            self.set_mode(Mode.RTL)
+        elif action == 5:
+            self.set_mode(Mode.LAND)
+
+    def _landing(self, nav, target: Target) -> Command:
+        """The glide to ``target`` (touchdown at n, e; ``target.h`` the height where the glide
+        began): height on the line of slope NAV_LND_ANG through the touchdown point, then below
+        NAV_LND_FLARE wings level, motor off and the nose a little up, until it rests."""
+        p = self.params
+        qn, qe = target.n - target.start_n, target.e - target.start_e
+        norm = math.hypot(qn, qe) or 1.0
+        chi, self.crosstrack = follow_line(nav.pn, nav.pe, nav.chi, target.start_n, target.start_e,
+                                           qn / norm, qe / norm, p["NAV_CHI_INF"], p["NAV_K_PATH"])
+        to_go = max(0.0, ((target.n - nav.pn) * qn + (target.e - nav.pe) * qe) / norm)
+        h_ref = min(target.h, to_go * math.tan(math.radians(p["NAV_LND_ANG"])))
+        airspeed = target.airspeed or p["NAV_CRUISE_SPD"]
+        if nav.h <= p["NAV_LND_FLARE"]:
+            return Command(h=0.0, airspeed=airspeed, chi=chi, phi=0.0, theta=p["CTRL_TRIM_THETA"] + 0.05,
+                           throttle=0.0)
+        return Command(h=h_ref, airspeed=airspeed, chi=chi)
 
     # -- read-outs for telemetry ---------------------------------------------------------------
     def take_reached(self) -> list[int]:

@@ -44,6 +44,7 @@ class ParamSpec:
     unit: str
     description: str
     values: tuple | None = None
+    alias_of: str | None = None       #: the parameter whose value this id names too
 
     def check(self, value) -> float:
         try:
@@ -75,6 +76,13 @@ def load_table(path: Path = TABLE) -> dict[str, ParamSpec]:
     for name, d in data.items():
         if len(name) > 16 or name.upper() != name:
             raise ValueError(f"{path}: parameter id {name!r} must be upper case, <= 16 characters")
+        if "alias" in d:          # another id for a parameter above: one value, two names
+            target = specs.get(d["alias"])
+            if target is None or target.alias_of:
+                raise ValueError(f"{path}: {name} is an alias of {d['alias']!r}, which must be a parameter above it")
+            specs[name] = ParamSpec(name, target.default, target.is_int, target.minimum, target.maximum,
+                                    target.unit, d["description"], target.values, alias_of=target.name)
+            continue
         is_int = d.get("type", "float") == "int"
         values = tuple(float(v) for v in d["values"]) if "values" in d else None
         spec = ParamSpec(name, float(d["default"]), is_int, float(d["min"]), float(d["max"]),
@@ -90,23 +98,33 @@ class ParamStore:
     def __init__(self, specs: dict[str, ParamSpec] | None = None):
         self.specs = specs if specs is not None else load_table()
         self.names = list(self.specs)
-        self.values = {n: s.default for n, s in self.specs.items()}
+        self.values = {n: s.default for n, s in self.specs.items() if not s.alias_of}
         self.version = 0
 
+    def canonical(self, name: str) -> str:
+        """The id whose value ``name`` names (itself, or what it is an alias of)."""
+        spec = self.specs.get(name)
+        return spec.alias_of or name if spec is not None else name
+
+    def names_of(self, name: str) -> list[str]:
+        """Every id that names the value of ``name`` (the parameter and its aliases)."""
+        c = self.canonical(name)
+        return [n for n in self.names if self.canonical(n) == c]
+
     def __getitem__(self, name: str) -> float:
-        return self.values[name]
+        return self.values[self.canonical(name)]
 
     def get(self, name: str) -> float:
-        if name not in self.values:
+        if name not in self.specs:
             raise ParamError(f"unknown parameter {name!r}")
-        return self.values[name]
+        return self.values[self.canonical(name)]
 
     def set(self, name: str, value) -> float:
         spec = self.specs.get(name)
         if spec is None:
             raise ParamError(f"unknown parameter {name!r}")
         v = spec.check(value)
-        self.values[name] = v
+        self.values[self.canonical(name)] = v
         self.version += 1
         return v
 
@@ -143,7 +161,7 @@ class ParamStore:
             except ParamError as exc:
                 raise ParamError(f"{p}:{n}: {exc}") from None
         for name, v in pending.items():
-            self.values[name] = v
+            self.values[self.canonical(name)] = v
         self.version += 1
         return len(pending)
 
@@ -151,6 +169,8 @@ class ParamStore:
         lines = ["# zagi-autopilot parameters: NAME VALUE  # unit: description"]
         for name in self.names:
             s = self.specs[name]
+            if s.alias_of:
+                continue
             v = self.values[name]
             lines.append(f"{name} {int(v) if s.is_int else repr(v)}  # {s.unit}: {s.description}")
         write_atomic(Path(path), "\n".join(lines) + "\n")

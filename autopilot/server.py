@@ -132,10 +132,11 @@ class AutopilotServer:
         self._resume = None
         self._resume_frames = 0
         if saved_state is not None:
-            self.missions.items = vstate.restore(core, saved_state)
+            self.missions.plans.update(vstate.restore(core, saved_state))
             self._state_sig = vstate.signature(core)
             self._resume = saved_state if saved_state["armed"] else None
             log(f"zagi-autopilot: state from {self.state_dir}: mission of {len(self.missions.items)} items, "
+                f"fence of {len(core.fence_items)}, {len(core.rally_items)} rally points, "
                 f"home {saved_state['home']}" + ("; an armed flight to resume" if self._resume else ""))
 
     def stop(self, *_):

@@ -37,7 +37,8 @@ def signature(core) -> tuple:
     (but for the time)."""
     ex = core.executor
     return (core.armed, core.mode, id(ex), ex.current, ex.complete, core.mission_started, core.nav.home,
-            core.home_fixed, ex.speed, tuple(ex.jump_counts.items()), id(core._reposition))
+            core.home_fixed, ex.speed, tuple(ex.jump_counts.items()), id(core._reposition),
+            id(core.fence_items), id(core.rally_items))
 
 
 def snapshot(core, time_usec: int) -> dict:
@@ -52,6 +53,8 @@ def snapshot(core, time_usec: int) -> dict:
         "home": list(core.nav.home) if core.nav.home is not None else None,
         "home_fixed": bool(core.home_fixed),
         "mission": [asdict(it) for it in ex.items],
+        "fence": [asdict(it) for it in core.fence_items],
+        "rally": [asdict(it) for it in core.rally_items],
         "mission_started": bool(core.mission_started),
         "current": int(ex.current),
         "complete": bool(ex.complete),
@@ -76,10 +79,12 @@ def load(folder: Path) -> dict | None:
         snap = json.loads(path.read_text(encoding="utf-8"))
         if not isinstance(snap, dict) or snap.get("version") != VERSION:
             raise ValueError(f"not a version-{VERSION} state")
-        snap["mission"] = [mi.MissionItem(**{k: it[k] for k in _ITEM_FIELDS}) for it in snap["mission"]]
-        res, why = mi.check_mission(snap["mission"])
-        if res != mi.ACCEPTED:
-            raise ValueError(f"saved mission: {why}")
+        for key, mtype in (("mission", mi.TYPE_MISSION), ("fence", mi.TYPE_FENCE), ("rally", mi.TYPE_RALLY)):
+            # a state saved before fences and rally points existed has neither
+            snap[key] = [mi.MissionItem(**{k: it[k] for k in _ITEM_FIELDS}) for it in snap.get(key, [])]
+            res, why = mi.check_plan(mtype, snap[key])
+            if res != mi.ACCEPTED:
+                raise ValueError(f"saved {key}: {why}")
         Mode(snap["mode"])
         if snap["home"] is not None and not (len(snap["home"]) == 3 and all(math.isfinite(v) for v in snap["home"])):
             raise ValueError("home is not three finite numbers")
@@ -89,14 +94,17 @@ def load(folder: Path) -> dict | None:
     return snap
 
 
-def restore(core, snap: dict) -> list:
-    """Give ``core`` the saved mission and home (at start, before any flight); returns the items."""
+def restore(core, snap: dict) -> dict:
+    """Give ``core`` the saved mission, fence, rally points and home (at start, before any
+    flight); returns the plans by mission type."""
     items = snap["mission"]
     core.set_mission(items)
+    core.set_fence(snap["fence"])
+    core.set_rally(snap["rally"])
     if snap["home"] is not None:
         core.nav.home = tuple(snap["home"])
         core.home_fixed = bool(snap["home_fixed"])
-    return items
+    return {mi.TYPE_MISSION: items, mi.TYPE_FENCE: list(snap["fence"]), mi.TYPE_RALLY: list(snap["rally"])}
 
 
 def resume(core, snap: dict, time_usec: int) -> tuple[bool, str]:

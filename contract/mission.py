@@ -12,16 +12,30 @@ from dataclasses import dataclass, replace
 
 # MAV_CMD
 NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME = 16, 17, 18, 19
-NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF = 20, 22
-DO_JUMP, DO_CHANGE_SPEED = 177, 178
+NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 20, 21, 22
+DO_JUMP, DO_CHANGE_SPEED, DO_LAND_START = 177, 178, 189
 NAV_COMMANDS = (NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME,
-                NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF)
-DO_COMMANDS = (DO_JUMP, DO_CHANGE_SPEED)
+                NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF)
+DO_COMMANDS = (DO_JUMP, DO_CHANGE_SPEED, DO_LAND_START)
 SUPPORTED = NAV_COMMANDS + DO_COMMANDS
+# mission types (MAV_MISSION_TYPE) and the items of the fence and rally plans
+TYPE_MISSION, TYPE_FENCE, TYPE_RALLY, TYPE_ALL = 0, 1, 2, 255
+TYPE_NAMES = {TYPE_MISSION: "mission", TYPE_FENCE: "fence", TYPE_RALLY: "rally"}
+FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION = 5000, 5001, 5002
+FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = 5003, 5004
+RALLY_POINT = 5100
+FENCE_COMMANDS = (FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION,
+                  FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION)
+POSITION_COMMANDS = FENCE_COMMANDS + (RALLY_POINT,)     #: plan items that are a place (global frames)
 COMMAND_NAMES = {NAV_WAYPOINT: "NAV_WAYPOINT", NAV_LOITER_UNLIM: "NAV_LOITER_UNLIM",
                  NAV_LOITER_TURNS: "NAV_LOITER_TURNS", NAV_LOITER_TIME: "NAV_LOITER_TIME",
-                 NAV_RETURN_TO_LAUNCH: "NAV_RETURN_TO_LAUNCH", NAV_TAKEOFF: "NAV_TAKEOFF",
-                 DO_JUMP: "DO_JUMP", DO_CHANGE_SPEED: "DO_CHANGE_SPEED"}
+                 NAV_RETURN_TO_LAUNCH: "NAV_RETURN_TO_LAUNCH", NAV_LAND: "NAV_LAND", NAV_TAKEOFF: "NAV_TAKEOFF",
+                 DO_JUMP: "DO_JUMP", DO_CHANGE_SPEED: "DO_CHANGE_SPEED", DO_LAND_START: "DO_LAND_START",
+                 FENCE_RETURN_POINT: "NAV_FENCE_RETURN_POINT",
+                 FENCE_POLYGON_INCLUSION: "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
+                 FENCE_POLYGON_EXCLUSION: "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
+                 FENCE_CIRCLE_INCLUSION: "NAV_FENCE_CIRCLE_INCLUSION",
+                 FENCE_CIRCLE_EXCLUSION: "NAV_FENCE_CIRCLE_EXCLUSION", RALLY_POINT: "NAV_RALLY_POINT"}
 
 # MAV_FRAME
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
@@ -30,6 +44,7 @@ GLOBAL_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAM
 RELATIVE_FRAMES = (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 MAX_ITEMS = 500
+
 
 # MAV_MISSION_RESULT
 ACCEPTED, ERROR, UNSUPPORTED_FRAME, UNSUPPORTED, NO_SPACE, INVALID = 0, 1, 2, 3, 4, 5
@@ -79,7 +94,7 @@ class MissionItem:
 #: DO_CHANGE_SPEED carries z NaN, QGC's takeoff and loiters yaw NaN). The executor never reads them.
 NAN_ALLOWED = {NAV_WAYPOINT: {4}, NAV_LOITER_UNLIM: {4}, NAV_LOITER_TURNS: {4}, NAV_LOITER_TIME: {4},
                NAV_TAKEOFF: {1, 4}, NAV_RETURN_TO_LAUNCH: {1, 2, 3, 4, 7}, DO_CHANGE_SPEED: {3, 4, 7},
-               DO_JUMP: {3, 4, 7}}
+               DO_JUMP: {3, 4, 7}, NAV_LAND: {1, 2, 3, 4, 7}, DO_LAND_START: {1, 2, 3, 4, 7}}
 
 
 def check_item(item: MissionItem, count: int) -> tuple[int, str]:
@@ -98,11 +113,12 @@ def check_item(item: MissionItem, count: int) -> tuple[int, str]:
     if item.command in NAV_COMMANDS and item.command != NAV_RETURN_TO_LAUNCH:
         if item.frame not in GLOBAL_FRAMES:
             return UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported (use a global frame)"
-        if not -900_000_000 <= item.x <= 900_000_000 or (item.x == 0 and item.y == 0 and item.command != NAV_TAKEOFF):
+        if not -900_000_000 <= item.x <= 900_000_000 or (item.x == 0 and item.y == 0
+                                                           and item.command not in (NAV_TAKEOFF, NAV_LAND)):
             return INVALID_PARAM5_X, f"item {item.seq}: latitude {item.x * 1e-7:g} out of range"
         if not -1_800_000_000 <= item.y <= 1_800_000_000:
             return INVALID_PARAM6_Y, f"item {item.seq}: longitude {item.y * 1e-7:g} out of range"
-        if not -500.0 <= item.z <= 10_000.0:
+        if not -500.0 <= item.z <= 10_000.0 and not (item.command == NAV_LAND and math.isnan(item.z)):
             return INVALID_PARAM7, f"item {item.seq}: altitude {item.z:g} m out of range"
     if item.command == NAV_WAYPOINT:
         if not 0 <= item.param1 <= 86400:
@@ -125,6 +141,19 @@ def check_item(item: MissionItem, count: int) -> tuple[int, str]:
     if item.command == DO_CHANGE_SPEED and item.param2 != -1 and not (0 < item.param2 <= 40):
         return INVALID_PARAM2, f"item {item.seq}: speed {item.param2:g} m/s not in (0, 40] (or -1)"
     return ACCEPTED, ""
+
+
+def has_home_line(items: list[MissionItem]) -> bool:
+    """True when item 0 is a ``QGC WPL 110`` file's home line, as MAVProxy's ``wp load`` (and
+    ArduPilot's convention) sends it: a NAV_WAYPOINT in the absolute frame marked current, ahead
+    of items in a relative frame. It is kept (a download gives the file back) but not flown:
+    flying it took the aircraft down to the file's ground level. QGroundControl's PX4 plugin and
+    MAVSDK never send a home item."""
+    if len(items) < 2:
+        return False
+    first = items[0]
+    return (first.command == NAV_WAYPOINT and first.frame in (FRAME_GLOBAL, FRAME_GLOBAL_INT) and first.current == 1
+            and any(it.frame in RELATIVE_FRAMES for it in items[1:] if it.is_nav))
 
 
 def check_mission(items: list[MissionItem]) -> tuple[int, str]:
@@ -163,3 +192,94 @@ def _endless_jump_loop(items: list[MissionItem]) -> int | None:
             if 0 <= k < len(items):
                 return start.seq
     return None
+
+
+def _check_place(item: MissionItem) -> tuple[int, str]:
+    if item.frame not in GLOBAL_FRAMES:
+        return UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported (use a global frame)"
+    if not -900_000_000 <= item.x <= 900_000_000 or (item.x == 0 and item.y == 0):
+        return INVALID_PARAM5_X, f"item {item.seq}: latitude {item.x * 1e-7:g} out of range"
+    if not -1_800_000_000 <= item.y <= 1_800_000_000:
+        return INVALID_PARAM6_Y, f"item {item.seq}: longitude {item.y * 1e-7:g} out of range"
+    if item.command in (FENCE_RETURN_POINT, RALLY_POINT) and not -500.0 <= item.z <= 10_000.0:
+        return INVALID_PARAM7, f"item {item.seq}: altitude {item.z:g} m out of range"
+    return ACCEPTED, ""
+
+
+def check_fence(items: list[MissionItem]) -> tuple[int, str]:
+    """A fence plan (mavlink.io "Mission Protocol", fence): polygons as runs of vertices whose
+    param1 is the vertex count (>= 3), circles with a radius (param1 > 0), at most one return point."""
+    if len(items) > MAX_ITEMS:
+        return NO_SPACE, f"{len(items)} items; at most {MAX_ITEMS}"
+    for i, it in enumerate(items):
+        if it.seq != i:
+            return INVALID_SEQUENCE, f"item {i} carries seq {it.seq}"
+    k, returns = 0, 0
+    while k < len(items):
+        it = items[k]
+        if it.command not in FENCE_COMMANDS:
+            return UNSUPPORTED, f"item {k}: command {it.command} is not a fence item"
+        code, why = _check_place(it)
+        if code != ACCEPTED:
+            return code, why
+        if it.command in (FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION):
+            n = it.param1
+            if not (math.isfinite(n) and n == int(n) and 3 <= n <= MAX_ITEMS):
+                return INVALID_PARAM1, f"item {k}: polygon vertex count {n:g} (param1) must be a whole number >= 3"
+            n = int(n)
+            run = items[k:k + n]
+            if len(run) < n or any(v.command != it.command or v.param1 != it.param1 for v in run):
+                return INVALID_PARAM1, f"item {k}: a polygon of {n} vertices needs {n} consecutive vertices of the same kind"
+            for v in run[1:]:
+                code, why = _check_place(v)
+                if code != ACCEPTED:
+                    return code, why
+            k += n
+            continue
+        if it.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):
+            if not (math.isfinite(it.param1) and 0 < it.param1 <= 100_000):
+                return INVALID_PARAM1, f"item {k}: circle radius {it.param1:g} m (param1) not in (0, 100000]"
+        if it.command == FENCE_RETURN_POINT:
+            returns += 1
+            if returns > 1:
+                return INVALID, f"item {k}: more than one fence return point"
+        k += 1
+    return ACCEPTED, ""
+
+
+def check_rally(items: list[MissionItem]) -> tuple[int, str]:
+    """A rally plan: NAV_RALLY_POINT items in a global frame."""
+    if len(items) > MAX_ITEMS:
+        return NO_SPACE, f"{len(items)} items; at most {MAX_ITEMS}"
+    for k, it in enumerate(items):
+        if it.seq != k:
+            return INVALID_SEQUENCE, f"item {k} carries seq {it.seq}"
+        if it.command != RALLY_POINT:
+            return UNSUPPORTED, f"item {k}: command {it.command} is not a rally point"
+        code, why = _check_place(it)
+        if code != ACCEPTED:
+            return code, why
+    return ACCEPTED, ""
+
+
+def check_plan(mission_type: int, items: list[MissionItem]) -> tuple[int, str]:
+    """Check a whole plan of ``mission_type`` (mission, fence or rally)."""
+    if mission_type == TYPE_FENCE:
+        return check_fence(items)
+    if mission_type == TYPE_RALLY:
+        return check_rally(items)
+    return check_mission(items)
+
+
+def check_plan_item(mission_type: int, item: MissionItem, count: int) -> tuple[int, str]:
+    """The checks of one arriving item (the whole plan is checked when it is complete)."""
+    if mission_type == TYPE_MISSION:
+        return check_item(item, count)
+    for i, v in enumerate((item.param1, item.param2, item.param3, item.param4, item.z)):
+        if isinstance(v, float) and math.isinf(v):
+            code = (INVALID_PARAM1, INVALID_PARAM2, INVALID_PARAM3, INVALID_PARAM4, INVALID_PARAM7)[i]
+            return code, f"item {item.seq}: param{i + 1 if i < 4 else 7} is infinite"
+    allowed = FENCE_COMMANDS if mission_type == TYPE_FENCE else (RALLY_POINT,)
+    if item.command not in allowed:
+        return UNSUPPORTED, f"item {item.seq}: command {item.command} not in a {TYPE_NAMES[mission_type]} plan"
+    return _check_place(item)

@@ -2,7 +2,7 @@
 
 PX4's custom_mode layout, which MAVSDK and QGroundControl decode for any non-ArduPilot
 autopilot: ``custom_mode = main << 16 | sub << 24`` with main 4 (AUTO) and sub 2 takeoff,
-3 loiter (hold, and reposition with a target), 4 mission, 5 RTL.
+3 loiter (hold, and reposition with a target), 4 mission, 5 RTL, 6 land.
 """
 
 from enum import Enum
@@ -10,7 +10,7 @@ from enum import Enum
 from .dialect import zagi
 
 MAIN_AUTO = 4
-SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL = 2, 3, 4, 5
+SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
 
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = zagi.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 MAV_MODE_FLAG_SAFETY_ARMED = zagi.MAV_MODE_FLAG_SAFETY_ARMED
@@ -24,14 +24,15 @@ class Mode(Enum):
     MISSION = "mission"
     RTL = "rtl"
     REPOSITION = "reposition"
+    LAND = "land"
 
 
 _SUB = {Mode.TAKEOFF: SUB_TAKEOFF, Mode.HOLD: SUB_LOITER, Mode.MISSION: SUB_MISSION,
-        Mode.RTL: SUB_RTL, Mode.REPOSITION: SUB_LOITER}
+        Mode.RTL: SUB_RTL, Mode.REPOSITION: SUB_LOITER, Mode.LAND: SUB_LAND}
 
 #: the names ground-station commands and scenario files use (``loiter`` is ``hold``)
 MODE_NAMES = {"takeoff": Mode.TAKEOFF, "hold": Mode.HOLD, "loiter": Mode.HOLD, "mission": Mode.MISSION,
-              "rtl": Mode.RTL}
+              "rtl": Mode.RTL, "land": Mode.LAND}
 
 
 def px4_mode(mode: Mode) -> tuple[int, int]:
@@ -53,7 +54,7 @@ def decode(custom: int) -> Mode | None:
     main, sub = (custom >> 16) & 0xFF, (custom >> 24) & 0xFF
     if main != MAIN_AUTO:
         return None
-    for mode in (Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.RTL):
+    for mode in (Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.LAND):
         if _SUB[mode] == sub:
             return mode
     return None
@@ -88,8 +89,8 @@ def refusal(main: float, sub: float) -> str:
         pilot = False
     if pilot:
         return (f"mode {name} refused: it is flown with a pilot's sticks and this autopilot has no RC "
-                f"input; use Hold, Mission, Return or Takeoff")
-    return f"mode {name} not supported here; use Hold, Mission, Return or Takeoff"
+                f"input; use Hold, Mission, Return, Land or Takeoff")
+    return f"mode {name} not supported here; use Hold, Mission, Return, Land or Takeoff"
 
 
 def from_px4(main: int, sub: int) -> Mode | None:

@@ -54,7 +54,7 @@ def build_parser():
     ap.add_argument("--turbulence", default="none", choices=("none", "light", "moderate"))
     ap.add_argument("--faults", type=Path, help="SITL fault file (docs/faults.md)")
     ap.add_argument("--params", type=Path, help="autopilot parameter file")
-    ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="generic")
+    ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="px4")
     ap.add_argument("--signing-key", type=key_file_arg, metavar="FILE",
                     help="MAVLink 2 signing key file (64 hex digits or a passphrase) for the SITL, the autopilot "
                          "and zagi-run's own client; other ground stations need the same key to command")

@@ -36,6 +36,7 @@ from .world_client import TruthRecorder, WorldClient
 T_ARM = 1.0                # s of simulation: GPS fix and home before arming
 ITEM_CHUNK = 0.5           # s between holds while an action waits for a mission item
 MAX_CHUNK = 5.0            # s: the longest stretch between holds (completion is noticed at the next)
+LANDED_TAIL = 10.0         # s flown on after a touchdown: the autopilot's "landed" and disarm come after it
 #: Parameters a scripted run needs whatever the scenario says: holds are wall-clock pauses of
 #: the sensor stream, which must not count as a lost SITL link.
 RUNNER_PARAMS = {"FS_SENS_TIMEOUT": 10.0}
@@ -160,11 +161,13 @@ class ScenarioRun:
             while True:
                 if self.complete and sc.duration is None:
                     break
-                if self.landed_at is not None:
+                if self.landed_at is not None and t >= self.landed_at + LANDED_TAIL - 1e-9:
                     break
                 if t >= end - 1e-9:
                     break
                 nxt = min(end, t + MAX_CHUNK)
+                if self.landed_at is not None:
+                    nxt = min(nxt, self.landed_at + LANDED_TAIL)
                 if timed:
                     nxt = min(nxt, t0 + timed[0].at)
                 if by_item:

@@ -41,6 +41,7 @@ CHECKS = {
     "detected": ("within", "delay from the fault to its first detection, s"),
     "no_false_alarm": ("before", "fault detections before this time"),
     "touchdown": ("within", "time from the start to touchdown, s"),
+    "landed": ("within", "time from the start to the autopilot's 'landed' (at rest, disarmed), s"),
     "estimate_rms": ("max", "RMS of the autopilot's estimate against truth"),
 }
 ESTIMATES = {"h": ("h", lambda r: -r["pd"]), "airspeed": ("airspeed", lambda r: r["airspeed"]),
@@ -372,7 +373,7 @@ def parse_scenario(doc: dict, name: str, base: Path, path: Path | None = None) -
     sc.expect = [_expectation(e, i, ids) for i, e in enumerate(expect)]
     if "duration" in doc:
         sc.duration = _number(doc["duration"], "duration", 1, 1e5)
-    by = [e.limit for e in sc.expect if e.check in ("mission_complete", "touchdown")]
+    by = [e.limit for e in sc.expect if e.check in ("mission_complete", "touchdown", "landed")]
     sc.timeout = _number(doc.get("timeout", max(by) + 30 if by else 900.0), "timeout", 1, 1e5)
     return sc
 
@@ -484,6 +485,14 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: list, events: list, a
             m = touchdown_at - t0 if touchdown_at is not None else math.inf
             ok = m <= e.limit
             note = "" if touchdown_at is not None else "no touchdown reported"
+        elif e.check == "landed":
+            at = next((t for t, _, text in events if text == "landed"), None)
+            disarmed = at is not None and any(text == "disarmed" and t >= at for t, _, text in events)
+            m = at - t0 if at is not None else math.inf
+            ok = m <= e.limit and disarmed
+            note = "" if at is not None else "the autopilot never reported 'landed'"
+            if at is not None and not disarmed:
+                note = "landed but not disarmed"
         elif e.check == "estimate_rms":
             m = estimate_rms(flight, truth, e.state, (e.t_from or 0.0) + t0,
                              (e.t_to + t0) if e.t_to is not None else (complete_at or math.inf))

@@ -33,7 +33,7 @@ class StackOptions:
     realtime: bool = False
     speedup: float = 1.0
     hold: bool = False
-    autopilot_type: str = "generic"
+    autopilot_type: str = "px4"
     signing_key: Path | None = None     # MAVLink 2 signing key file for both processes (--signing-key)
     state: Path | None = None           # the autopilot's state folder (--state): mission, home, the flight
     extra_sitl: list = field(default_factory=list)

@@ -8,6 +8,7 @@ import pytest
 from autopilot.control import Command, Surfaces
 from autopilot.control.pid import PidFamily
 from autopilot.core import FlightCore
+from autopilot.guidance.mission import MissionExecutor
 from autopilot.guidance.path import follow_line, follow_orbit
 from autopilot.navigation import NavState
 from autopilot.params import ParamError, ParamStore
@@ -33,7 +34,9 @@ def test_parameter_table_is_complete_and_valid():
     assert len(p.names) >= 40
     for name, spec in p.specs.items():
         assert len(name) <= 16 and name == name.upper() and spec.description
-        assert name.split("_")[0] in ("EST", "FDI", "ASPD", "CTRL", "PID", "LQR", "FZ", "NAV", "FS")
+        # our groups, and PX4's names where QGroundControl and MAVSDK read them (FW_, RTL_, MIS_, GF_, SYS_)
+        assert name.split("_")[0] in ("EST", "FDI", "ASPD", "CTRL", "PID", "LQR", "FZ", "NAV", "FS", "BAT",
+                                      "FW", "RTL", "MIS", "GF", "SYS")
     assert p["PID_H_P"] == 0.1794 and p["PID_H_D"] == 0.132 and p["PID_P_P"] == 0.165
 
 
@@ -54,7 +57,7 @@ def test_parameter_refusals_change_nothing(tmp_path):
     p.set("PID_H_P", 0.25)
     p.save_file(f)
     q = ParamStore()
-    assert q.load_file(f) == len(q.names) and q["PID_H_P"] == 0.25
+    assert q.load_file(f) == len(q.values) and q["PID_H_P"] == 0.25      # every value once (no alias lines)
     assert not [x for x in tmp_path.iterdir() if x.name != "p.params"]      # no temporary file left
     f.write_text("")
     with pytest.raises(ParamError, match="holds no parameters"):         # an emptied file is not "defaults"
@@ -87,7 +90,7 @@ def test_mission_rules():
     good = [wp(0, 300, 0), wp(1, 300, 300)]
     assert mi.check_mission(good)[0] == mi.ACCEPTED
     cases = [
-        ([wp(0, 300, 0, command=21)], mi.UNSUPPORTED),
+        ([wp(0, 300, 0, command=31)], mi.UNSUPPORTED),         # NAV_LOITER_TO_ALT
         ([mi.MissionItem(0, 1, mi.NAV_WAYPOINT, x=1, y=1, z=100)], mi.UNSUPPORTED_FRAME),
         ([mi.MissionItem(0, 3, mi.NAV_WAYPOINT, x=950_000_000, y=1, z=100)], mi.INVALID_PARAM5_X),
         ([mi.MissionItem(0, 3, mi.NAV_WAYPOINT, param1=float("nan"), x=47 * 10**7, y=8 * 10**7, z=100)],
@@ -469,3 +472,63 @@ def test_hil_fields_beyond_the_sensor_range_are_not_valid():
         assert not getattr(m, flag) and bad, change
     m, _, bad, _ = measurements_from_messages(frame(**good, tas=3e38))
     assert m.airdata_valid == 0xFF & ~(1 << 5) and bad
+
+
+def test_px4_parameter_names_are_aliases_of_ours_one_value_two_ids(tmp_path):
+    """QGroundControl reads RTL_RETURN_ALT, MIS_TAKEOFF_ALT and FW_AIRSPD_TRIM: they name the
+    values of NAV_RTL_ALT, NAV_TKO_ALT and NAV_CRUISE_SPD, so setting either id changes both."""
+    p = ParamStore()
+    assert p["RTL_RETURN_ALT"] == p["NAV_RTL_ALT"] == 60.0
+    p.set("RTL_RETURN_ALT", 80.0)
+    assert p["NAV_RTL_ALT"] == 80.0
+    p.set("NAV_TKO_ALT", 25.0)
+    assert p["MIS_TAKEOFF_ALT"] == 25.0
+    assert p.names_of("FW_AIRSPD_TRIM") == ["NAV_CRUISE_SPD", "FW_AIRSPD_TRIM"]
+    with pytest.raises(ParamError, match="out of range"):
+        p.set("RTL_RETURN_ALT", 5.0)                # the range of what it names
+    f = tmp_path / "p.params"
+    p.save_file(f)
+    assert "RTL_RETURN_ALT" not in f.read_text()     # saved once, under our id
+    q = ParamStore()
+    q.load_file(f)
+    assert q["RTL_RETURN_ALT"] == 80.0
+
+
+def test_fence_plans_are_checked_and_breaches_found():
+    from autopilot.guidance.fence import fence_from_items
+    home = HOME
+
+    def vertex(seq, n, e, cmd=mi.FENCE_POLYGON_INCLUSION, count=4):
+        lat, lon, _ = geodesy.ned_to_geodetic(n, e, 0, home)
+        return mi.MissionItem(seq, mi.FRAME_GLOBAL, cmd, float(count), x=int(round(lat * 1e7)), y=int(round(lon * 1e7)))
+
+    square = [vertex(0, -500, -500), vertex(1, 500, -500), vertex(2, 500, 500), vertex(3, -500, 500)]
+    lat, lon, _ = geodesy.ned_to_geodetic(200, 200, 0, home)
+    hole = mi.MissionItem(4, mi.FRAME_GLOBAL, mi.FENCE_CIRCLE_EXCLUSION, 50.0, x=int(round(lat * 1e7)),
+                          y=int(round(lon * 1e7)))
+    plan = square + [hole]
+    assert mi.check_fence(plan) == (mi.ACCEPTED, "")
+    fence = fence_from_items(plan, home)
+    assert fence.breach(0, 0) is None
+    assert "outside" in fence.breach(600, 0)
+    assert "exclusion circle" in fence.breach(210, 190)
+    # a polygon whose vertex count does not match its run, a circle without radius: refused
+    assert mi.check_fence(square[:3])[0] == mi.INVALID_PARAM1
+    bad_circle = mi.MissionItem(0, mi.FRAME_GLOBAL, mi.FENCE_CIRCLE_INCLUSION, 0.0, x=hole.x, y=hole.y)
+    assert mi.check_fence([bad_circle])[0] == mi.INVALID_PARAM1
+    assert mi.check_rally([mi.MissionItem(0, mi.FRAME_GLOBAL, mi.NAV_WAYPOINT, x=hole.x, y=hole.y)])[0] == mi.UNSUPPORTED
+
+
+def test_a_wpl_home_line_is_kept_but_not_flown():
+    """MAVProxy's ``wp load`` sends a QGC WPL file's line 0 (home, absolute frame, current) as
+    item 0; flying it took the aircraft down to the file's ground altitude."""
+    home_line = mi.MissionItem(0, mi.FRAME_GLOBAL, mi.NAV_WAYPOINT, x=473977420, y=85455940, z=488.0, current=1)
+    mission = [home_line, wp(1, 300, 0), wp(2, 300, 300)]
+    assert mi.has_home_line(mission)
+    assert not mi.has_home_line([wp(0, 300, 0), wp(1, 300, 300)])
+    assert not mi.has_home_line([mi.MissionItem(0, mi.FRAME_GLOBAL, mi.NAV_WAYPOINT, x=1, y=1, z=400.0, current=1),
+                                 mi.MissionItem(1, mi.FRAME_GLOBAL, mi.NAV_WAYPOINT, x=1, y=2, z=400.0)])
+    ex = MissionExecutor(mission, ParamStore())
+    assert ex.current == 1
+    ex.set_current(0)
+    assert ex.current == 1

@@ -45,7 +45,7 @@ def lone(instance, tmp_path):
 def test_heartbeat_and_autopilot_version(lone):
     c = lone.client
     hb = c.last["HEARTBEAT"]
-    assert hb.type == zagi.MAV_TYPE_FIXED_WING and hb.autopilot == zagi.MAV_AUTOPILOT_GENERIC
+    assert hb.type == zagi.MAV_TYPE_FIXED_WING and hb.autopilot == zagi.MAV_AUTOPILOT_PX4   # the default
     assert hb.get_srcComponent() == 1 and hb.base_mode & 1 and hb.custom_mode == custom_mode(Mode.HOLD)
     assert c.command(zagi.MAV_CMD_REQUEST_MESSAGE, zagi.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == zagi.MAV_RESULT_ACCEPTED
     av = c.last.get("AUTOPILOT_VERSION") or c.wait(lambda m: m.get_type() == "AUTOPILOT_VERSION", 2, "AUTOPILOT_VERSION")
@@ -53,6 +53,12 @@ def test_heartbeat_and_autopilot_version(lone):
                 zagi.MAV_PROTOCOL_CAPABILITY_COMMAND_INT, zagi.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE):
         assert av.capabilities & cap
     assert not av.capabilities & zagi.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST     # one encoding, said once
+    assert av.capabilities & zagi.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    assert av.capabilities & zagi.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    # QGroundControl's PX4 plugin warns below 1.4.1 (PX4FirmwarePlugin::_handleAutopilotVersion)
+    major, minor, patch = (av.flight_sw_version >> 24) & 0xFF, (av.flight_sw_version >> 16) & 0xFF, (av.flight_sw_version >> 8) & 0xFF
+    assert (major, minor, patch) >= (1, 4, 1)
+    assert av.vendor_id and av.product_id and av.uid == 0x5A41_4749_0000_0000 + hb.get_srcSystem()
 
 
 def test_protocol_version_and_a_quiet_refusal_at_connect(lone):
@@ -111,7 +117,7 @@ def test_mission_upload_download_clear_and_set_current(lone):
 
 
 @pytest.mark.parametrize("bad,code", [
-    (mi.MissionItem(1, mi.FRAME_GLOBAL_RELATIVE_ALT, 21, x=473977420, y=85455940, z=0), mi.UNSUPPORTED),
+    (mi.MissionItem(1, mi.FRAME_GLOBAL_RELATIVE_ALT, 31, x=473977420, y=85455940, z=0), mi.UNSUPPORTED),
     (mi.MissionItem(1, 1, mi.NAV_WAYPOINT, x=473977420, y=85455940, z=100), mi.UNSUPPORTED_FRAME),
     (mi.MissionItem(1, mi.FRAME_GLOBAL_RELATIVE_ALT, mi.NAV_WAYPOINT, x=999_000_000, y=85455940, z=100), mi.INVALID_PARAM5_X),
     (mi.MissionItem(1, mi.FRAME_GLOBAL_RELATIVE_ALT, mi.NAV_WAYPOINT, param1=float("nan"), x=473977420, y=85455940, z=100), mi.INVALID_PARAM1),

@@ -35,7 +35,10 @@ class MissionExecutor:
     def __init__(self, items: list, params):
         self.items = list(items)
         self.params = params
-        self.current = 0
+        #: the first item flown: 1 after a WPL file's home line (contract.mission.has_home_line)
+        self.first = 1 if mi.has_home_line(self.items) else 0
+        self.current = self.first
+        self._land = None                     # the NAV_LAND glide: (start n, e, h) when it began
         self.complete = False
         self.reached: list[int] = []          # seq of items reached since the last read
         self.jump_counts: dict[int, int] = {}
@@ -52,7 +55,8 @@ class MissionExecutor:
     def set_current(self, seq: int) -> bool:
         if not 0 <= seq < len(self.items):
             return False
-        self.current = seq
+        self.current = max(seq, self.first)
+        self._land = None
         self.complete = False
         self._start = None
         self._loiter_start_t = None
@@ -73,6 +77,7 @@ class MissionExecutor:
         if prev.is_nav and prev.command not in (mi.NAV_RETURN_TO_LAUNCH, mi.NAV_TAKEOFF):
             self._start = None  # next leg starts at this waypoint (set below)
         self.current += 1
+        self._land = None
         self._loiter_start_t = None
         self._loiter_angle = 0.0
         self._last_bearing = None
@@ -101,6 +106,8 @@ class MissionExecutor:
             if item.command == mi.DO_CHANGE_SPEED:
                 if item.param2 > 0:
                     self.speed = float(item.param2)
+                self._advance(nav, t)
+            elif item.command == mi.DO_LAND_START:      # a marker: where a mission landing begins
                 self._advance(nav, t)
             elif item.command == mi.DO_JUMP:
                 target, repeat = int(item.param1), int(item.param2)
@@ -134,6 +141,8 @@ class MissionExecutor:
                 self._start = (nav.pn, nav.pe)
                 return self.update(nav, t, home)
             return Target("takeoff", nav.pn, nav.pe, h, airspeed=self.speed)
+        if item.command == mi.NAV_LAND:
+            return self._land_target(item, nav, home)
         if item.command == mi.NAV_RETURN_TO_LAUNCH:
             n, e, h = 0.0, 0.0, p["NAV_RTL_ALT"]
         else:
@@ -191,6 +200,39 @@ class MissionExecutor:
         if leg < 1e-6:
             sn, se = nav.pn, nav.pe
         return Target("line", n, e, h, start_n=sn, start_e=se, airspeed=self.speed)
+
+    def _land_target(self, item, nav, home) -> Target:
+        """NAV_LAND: the glide from where the previous leg ended to the touchdown point (the
+        item's position; 0, 0 or NaN: straight ahead along the present course), at NAV_LND_ANG.
+        It is reached when the flight core has seen the aircraft rest (:meth:`landed`)."""
+        if self._land is None:
+            sn, se = self._start
+            if item.x == 0 and item.y == 0:
+                run = max(nav.h, 0.0) / math.tan(math.radians(self.params["NAV_LND_ANG"]))
+                n, e = nav.pn + run * math.cos(nav.chi), nav.pe + run * math.sin(nav.chi)
+                sn, se = nav.pn, nav.pe
+            else:
+                n, e, _ = self._local(item, home)
+            if math.hypot(n - sn, e - se) < 1.0:        # no leg to glide along: start from here
+                sn, se = nav.pn, nav.pe
+            self._land = (sn, se, n, e, max(nav.h, 0.0))
+        sn, se, n, e, h0 = self._land
+        return Target("land", n, e, h0, start_n=sn, start_e=se, airspeed=self.speed)
+
+    def land_start(self) -> int | None:
+        """The index of the mission's first DO_LAND_START, or None."""
+        for k, it in enumerate(self.items):
+            if it.command == mi.DO_LAND_START:
+                return k
+        return None
+
+    def landed(self) -> None:
+        """The aircraft rests on the ground: a current NAV_LAND is reached and the mission ends."""
+        if self.items and not self.complete and self.items[self.current].command == mi.NAV_LAND:
+            self.reached.append(self.items[self.current].seq)
+            self.complete = True
+            self._land = None
+            self._hold = (0.0, 0.0, 0.0)
 
     @staticmethod
     def _cross(nav, sn, se, dn, de, leg):

@@ -1,8 +1,9 @@
 """The command protocol: a COMMAND_ACK for every COMMAND_LONG and COMMAND_INT addressed to us.
 
 Supported: COMPONENT_ARM_DISARM (400), DO_SET_MODE (176, PX4 encoding), MISSION_START (300),
-NAV_RETURN_TO_LAUNCH (20), NAV_LOITER_UNLIM (17, hold), NAV_TAKEOFF (22), DO_REPOSITION (192),
-DO_CHANGE_SPEED (178), DO_SET_HOME (179), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL
+NAV_RETURN_TO_LAUNCH (20), NAV_LOITER_UNLIM (17, hold), NAV_TAKEOFF (22, param7 altitude AMSL),
+NAV_LAND (21, Land mode), DO_LAND_START (189), DO_REPOSITION (192; without a position: pause, or
+change altitude), DO_ORBIT (34), DO_CHANGE_SPEED (178), DO_SET_HOME (179), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL
 (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512), REQUEST_AUTOPILOT_CAPABILITIES (520).
 Anything else: UNSUPPORTED. Refusals are DENIED with a STATUSTEXT that says why.
 """
@@ -16,6 +17,7 @@ from contract.dialect import zagi
 from contract.modes import Mode
 from contract.severity import SEV_INFO, SEV_WARNING
 
+INT32_MAX = 2 ** 31 - 1
 ACCEPTED, DENIED, UNSUPPORTED, FAILED = (zagi.MAV_RESULT_ACCEPTED, zagi.MAV_RESULT_DENIED,
                                          zagi.MAV_RESULT_UNSUPPORTED, zagi.MAV_RESULT_FAILED)
 
@@ -48,7 +50,9 @@ class CommandService:
         is_int = kind == "COMMAND_INT"
         params = [m.param1, m.param2, m.param3, m.param4]
         if is_int:
-            params += [m.x * 1e-7 if m.x else math.nan, m.y * 1e-7 if m.y else math.nan, m.z]
+            # x, y 0 or INT32_MAX: "not given" (mavlink.io, COMMAND_INT), like NaN in COMMAND_LONG
+            params += [m.x * 1e-7 if m.x not in (0, INT32_MAX) else math.nan,
+                       m.y * 1e-7 if m.y not in (0, INT32_MAX) else math.nan, m.z]
         else:
             params += [m.param5, m.param6, m.param7]
         try:
@@ -60,6 +64,15 @@ class CommandService:
         if why:
             self.link.statustext(SEV_WARNING if result != ACCEPTED else SEV_INFO, why, addr)
         return True
+
+    def _relative_alt(self, alt, is_int, frame) -> float | None:
+        """An altitude of a command as height above home: AMSL (MAV_FRAME_GLOBAL, and every
+        COMMAND_LONG) or relative (COMMAND_INT in a relative frame); None for NaN or no home."""
+        home = self.core.nav.home
+        if not math.isfinite(alt) or home is None:
+            return None
+        relative = is_int and frame in (zagi.MAV_FRAME_GLOBAL_RELATIVE_ALT, zagi.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        return alt if relative else alt - home[2]
 
     def dispatch(self, cmd, p, is_int, frame, addr):
         core = self.core
@@ -95,23 +108,39 @@ class CommandService:
             ok, why = core.set_mode(Mode.HOLD)
             return (ACCEPTED if ok else DENIED), why
         if cmd == zagi.MAV_CMD_NAV_TAKEOFF:
-            ok, why = core.set_mode(Mode.TAKEOFF)
+            # PX4 (and QGC's PX4 plugin) put the takeoff altitude, AMSL, in param7; NaN: MIS_TAKEOFF_ALT
+            rel = self._relative_alt(p[6], is_int, frame)
+            ok, why = core.takeoff(rel)
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_NAV_LAND:
+            ok, why = core.set_mode(Mode.LAND)       # what PX4 does with it: Land mode
+            return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_DO_LAND_START:
+            ok, why = core.land_start()
             return (ACCEPTED if ok else DENIED), why
         if cmd == zagi.MAV_CMD_DO_REPOSITION:
             lat, lon, alt = p[4], p[5], p[6]
+            rel = self._relative_alt(alt, is_int, frame)
+            if math.isnan(lat) and math.isnan(lon):
+                # no position: QGC's PX4 "pause" (everything NaN) and "change altitude" (only z)
+                ok, why = core.pause() if rel is None else core.change_altitude(rel)
+                return (ACCEPTED if ok else DENIED), why
             if not (math.isfinite(lat) and math.isfinite(lon)):
-                return DENIED, "reposition: latitude and longitude required"
-            home = core.nav.home
-            rel = None
-            if math.isfinite(alt) and home is not None:
-                relative = is_int and frame in (zagi.MAV_FRAME_GLOBAL_RELATIVE_ALT, zagi.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-                rel = alt if relative else alt - home[2]
+                return DENIED, "reposition: latitude and longitude required (or both NaN to hold here)"
             ok, why = core.reposition(lat, lon, rel)
             return (ACCEPTED if ok else DENIED), why
+        if cmd == zagi.MAV_CMD_DO_ORBIT:
+            radius = p[0] if math.isfinite(p[0]) and p[0] != 0 else None
+            if math.isinf(p[4]) or math.isinf(p[5]):
+                return DENIED, "orbit: centre latitude/longitude must be numbers (NaN: here)"
+            ok, why = core.orbit(p[4], p[5], self._relative_alt(p[6], is_int, frame), radius)
+            return (ACCEPTED if ok else DENIED), why
         if cmd == zagi.MAV_CMD_DO_CHANGE_SPEED:
+            if p[1] == -1:                       # -1: speed unchanged (mavlink.io)
+                return ACCEPTED, ""
             if not math.isfinite(p[1]) or p[1] <= 0:
                 return DENIED, "change speed: param2 must be a speed in m/s"
-            ok, why = core.change_speed(p[1])
+            ok, why = core.change_speed(p[1])    # airspeed or ground speed (param1): flown as airspeed
             return (ACCEPTED if ok else DENIED), why
         if cmd == zagi.MAV_CMD_DO_SET_HOME:
             if p[0] == 1:

@@ -63,7 +63,8 @@ class ParamService:
                 if name in self.params.specs:
                     self.link.send(self.value_msg(name), addr)
                 return True
-            self.link.send(self.value_msg(name))          # echo to every GCS
+            for same in self.params.names_of(name):        # echo to every GCS, under every id of the value
+                self.link.send(self.value_msg(same))
             if self.on_change:
                 self.on_change(name)
             return True

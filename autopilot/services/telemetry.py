@@ -37,6 +37,7 @@ DEFAULT_HZ = {
     MSG.MAVLINK_MSG_ID_HIGHRES_IMU: 5.0,
     MSG.MAVLINK_MSG_ID_SCALED_PRESSURE: 2.0,
     MSG.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    MSG.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
 }
 
 SENSOR_BITS = {"gyro": S.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": S.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
@@ -49,8 +50,16 @@ CONTROL_BITS = (S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | S.MAV_SYS_STATUS_
 
 CAPABILITIES = (S.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | S.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | S.MAV_PROTOCOL_CAPABILITY_MISSION_INT | S.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | S.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | S.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
-VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255      # 0.1.0, release
+                | S.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | S.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | S.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | S.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+#: AUTOPILOT_VERSION.flight_sw_version: the PX4 release whose MAVLink interface this autopilot
+#: follows (modes, commands, parameters QGC reads), 1.14.0 -- QGroundControl's PX4 plugin warns
+#: below 1.4.1 and reads nothing else from it. Our own version travels in middleware_sw_version
+#: and, as text, in flight_custom_version. Layout: major << 24 | minor << 16 | patch << 8 | type.
+PX4_INTERFACE_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255
+OWN_VERSION = (0 << 24) | (2 << 16) | (0 << 8) | 255     # zagi-autopilot 0.2.0
+VENDOR_ID, PRODUCT_ID = 0x5A47, 0x0001                    # "ZG": no USB ids; unique within MAVLink ids
+UID_BASE = 0x5A41_4749_0000_0000                          # "ZAGI" << 32, plus the system id
 MAX_INTERVAL_US = 2 ** 31 - 1                         # MESSAGE_INTERVAL.interval_us is int32
 
 
@@ -95,6 +104,7 @@ class TelemetryService:
             MSG.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
             MSG.MAVLINK_MSG_ID_SCALED_PRESSURE: self.scaled_pressure,
             MSG.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            MSG.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
             MSG.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
             MSG.MAVLINK_MSG_ID_PROTOCOL_VERSION: self.protocol_version,
             MSG.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
@@ -161,8 +171,11 @@ class TelemetryService:
         return self.link.mav.protocol_version_encode(200, 100, 200, b"\0" * 8, b"\0" * 8)
 
     def autopilot_version(self):
-        return self.link.mav.autopilot_version_encode(CAPABILITIES, VERSION, 0, 0, 0, b"\0" * 8, b"\0" * 8,
-                                                      b"\0" * 8, 0, 0, 0x5A471, [0] * 18)
+        sysid = self.link.mav.srcSystem
+        uid2 = list(b"zagi-autopilot") + [0, 0, 0, sysid & 0xFF]
+        return self.link.mav.autopilot_version_encode(CAPABILITIES, PX4_INTERFACE_VERSION, OWN_VERSION, 0, 0,
+                                                      b"zagi0.2\0", b"\0" * 8, b"\0" * 8, VENDOR_ID, PRODUCT_ID,
+                                                      UID_BASE + sysid, uid2)
 
     def sys_status(self):
         n = self.core.nav
@@ -177,7 +190,27 @@ class TelemetryService:
             health |= CONTROL_BITS
         enabled = present if self.core.armed else present & ~CONTROL_BITS
         health |= ~enabled & present & CONTROL_BITS
-        return self.link.mav.sys_status_encode(present, enabled, health, 0, 12000, -1, -1, 0, 0, 0, 0, 0, 0)
+        # the pre-arm check, as PX4 reports it: MAVSDK's health.is_armable reads this bit
+        present |= S.MAV_SYS_STATUS_PREARM_CHECK
+        enabled |= S.MAV_SYS_STATUS_PREARM_CHECK
+        if self.core.arming_check()[0]:
+            health |= S.MAV_SYS_STATUS_PREARM_CHECK
+        if self.core.fence_items:                # MAVProxy reads present+enabled+unhealthy as a breach
+            present |= S.MAV_SYS_STATUS_GEOFENCE
+            enabled |= S.MAV_SYS_STATUS_GEOFENCE
+            if self.core.fence_breach is None:
+                health |= S.MAV_SYS_STATUS_GEOFENCE
+        b = self.core.battery
+        return self.link.mav.sys_status_encode(present, enabled, health, 0, _u16(b.voltage * 1000),
+                                               _i16(b.current_a * 100), int(round(b.remaining * 100)),
+                                               0, 0, 0, 0, 0, 0)
+
+    def battery_status(self):
+        b = self.core.battery
+        cells = [_u16(b.voltage / b.cells * 1000)] * b.cells + [65535] * (10 - b.cells)
+        return self.link.mav.battery_status_encode(0, S.MAV_BATTERY_FUNCTION_ALL, S.MAV_BATTERY_TYPE_LIPO, 32767,
+                                                   cells[:10], _i16(b.current_a * 100), int(b.used_mah), -1,
+                                                   int(round(b.remaining * 100)))
 
     def attitude(self):
         n = self.core.nav
