@@ -41,7 +41,7 @@ def build_parser():
     ap = argparse.ArgumentParser(prog="zagi-autopilot", description=__doc__.splitlines()[0],
                                  epilog=__doc__.split("Examples::", 1)[1],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--instance", type=_instance, default=0, help="add 10*N to every port (default 0)")
+    ap.add_argument("--instance", type=_instance, default=0, help="instance N: its ports and system id 1+N (contract/ports.py), default 0")
     ap.add_argument("--params", type=Path, metavar="FILE",
                     help="parameter file (NAME VALUE lines): loaded at start if it exists, saved on every change")
     ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="px4",

@@ -1,11 +1,12 @@
 """The zagi-autopilot process: the MAVLink shell around :class:`~autopilot.core.FlightCore`.
 
-- HIL link: binds 127.0.0.1:4560 (+10 N); every HIL_SENSOR (with the ZAGI_AIR_DATA,
+- HIL link: binds 127.0.0.1:4560 (+N); every HIL_SENSOR (with the ZAGI_AIR_DATA,
   ZAGI_ATTITUDE_UNIT and HIL_GPS of its datagram) is one control step, answered at once with a
   HIL_ACTUATOR_CONTROLS that carries its ``time_usec`` (lockstep). A repeated frame is answered
   again without stepping.
-- GCS link: binds 127.0.0.1:18570 (+10 N), streams to QGroundControl's 14550 and the API port
-  14540 (+10 N), and answers whoever writes to it.
+- GCS link: binds 127.0.0.1:18570 (+N), streams to QGroundControl's 14550 (every instance: one QGC
+  sees every vehicle, by system id 1+N) and the API port 14540 (+N, skipping 14550), and answers
+  whoever writes to it.
 - Link supervision on the wall clock: no HIL_SENSOR for FS_SENS_TIMEOUT marks every sensor
   unhealthy (the GCS side keeps serving); no GCS heartbeat for FS_GCS_TIMEOUT in flight triggers
   the FS_GCS_ENABLE action (hold or RTL).
@@ -22,8 +23,8 @@ from contract.dialect import zagi
 from contract.endpoint import SPIN_S, MavEndpoint
 from contract.hil import HIL_ACTUATOR_LOCKSTEP_FLAG
 from contract.modes import Mode, base_mode
-from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_GCS_PORT, AUTOPILOT_SYSID, GCS_API_PORT, GCS_QGC_PORT,
-                            HIL_PORT, HOST, port)
+from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_GCS_PORT, GCS_API_PORT, GCS_QGC_PORT, HIL_PORT, HOST,
+                            SITL_COMPID, WORLD_PORT, port, vehicle_sysid)
 from contract.severity import SEV_CRITICAL, SEV_ERROR, SEV_NOTICE, SEV_WARNING
 from contract.signing import LINK_ID_HIL
 from contract.tlog import TlogWriter
@@ -33,6 +34,7 @@ from .hil_decode import measurements_from_messages
 from . import state as vstate
 from .logs import EventLog, FlightRecord
 from .services.command import CommandService
+from .services.failure import FailureService
 from .services.mission import MissionService
 from .services.params import ParamService
 from .services.signing import SigningService
@@ -63,7 +65,7 @@ class GcsLink(MavEndpoint):
     recently; tlog of both ways. Keeps what the services share about the ground stations."""
 
     def __init__(self, instance: int, host: str = HOST, tlog: TlogWriter | None = None):
-        super().__init__(AUTOPILOT_SYSID, AUTOPILOT_COMPID, bind=(host, port(AUTOPILOT_GCS_PORT, instance)),
+        super().__init__(vehicle_sysid(instance), AUTOPILOT_COMPID, bind=(host, port(AUTOPILOT_GCS_PORT, instance)),
                          targets=[(host, port(GCS_QGC_PORT, instance)), (host, port(GCS_API_PORT, instance))],
                          peer_timeout=PEER_TIMEOUT_S, max_peers=MAX_PEERS, stream_after=STREAM_AFTER, tlog=tlog)
         self.last_gcs_heartbeat = None
@@ -94,7 +96,8 @@ class AutopilotServer:
             self.event_log = EventLog(self.run_dir / "events.csv")
             if record:
                 self.record = FlightRecord(self.run_dir / "flight.csv")
-        self.hil = MavEndpoint(AUTOPILOT_SYSID, AUTOPILOT_COMPID, bind=(HOST, port(HIL_PORT, instance)))
+        self.sysid = vehicle_sysid(instance)
+        self.hil = MavEndpoint(self.sysid, AUTOPILOT_COMPID, bind=(HOST, port(HIL_PORT, instance)))
         self.hil_tx = self.hil.mav
         try:
             self.gcs = GcsLink(instance, tlog=tlog)
@@ -106,6 +109,8 @@ class AutopilotServer:
         self.commands = CommandService(self.gcs, core, self.telemetry, log)
         self.missions = MissionService(self.gcs, core, log)
         self.param_service = ParamService(self.gcs, params, self._param_changed)
+        self.failure = FailureService(self.gcs, params, (HOST, port(WORLD_PORT, instance)), (self.sysid, SITL_COMPID),
+                                      signing_key)
         self.signing = SigningService(self.gcs, signing_key, key_file, log, self.param_service.value_msg)
         # the HIL link signs when given the key, and requires it; every link of a component has its own
         # link id: one stream each (mavlink.io), or a packet of one link replayed on another would
@@ -148,6 +153,7 @@ class AutopilotServer:
                 c.close()
         self.hil.close()
         self.gcs.close()
+        self.failure.close()
         if self.params_file:
             try:
                 self.params.save_file(self.params_file)
@@ -308,7 +314,7 @@ class AutopilotServer:
     def _handle_gcs(self, m, addr):
         kind = m.get_type()
         src = (m.get_srcSystem(), m.get_srcComponent())
-        if src == (AUTOPILOT_SYSID, AUTOPILOT_COMPID):
+        if src == (self.sysid, AUTOPILOT_COMPID):
             self.gcs.foreign += 1                 # "from ourselves": our own packets replayed or looped back
             return
         if kind in COMMANDING:
@@ -328,10 +334,10 @@ class AutopilotServer:
                     self.gcs.statustext(SEV_NOTICE, "GCS link regained")
             return
         tgt = getattr(m, "target_system", 0)
-        if tgt not in (0, AUTOPILOT_SYSID) and kind not in ("COMMAND_LONG", "COMMAND_INT"):
+        if tgt not in (0, self.sysid) and kind not in ("COMMAND_LONG", "COMMAND_INT"):
             return                                 # for another system
         if (not self.signing.handle(m, addr) and not self.missions.handle(m, addr)
-                and not self.param_service.handle(m, addr)):
+                and not self.param_service.handle(m, addr) and not self.failure.handle(m, addr)):
             self.commands.handle(m, addr)
 
     def _supervise(self, now):
@@ -355,6 +361,7 @@ class AutopilotServer:
             if self._sitl_lost or self._last_hil_wall is None:
                 self.gcs.send(self.telemetry.sys_status())
         self.missions.tick(now)
+        self.failure.poll(now)
         self._save_params(now)
         self._persist(self._last_usec)
         while self.core.events and (self._sitl_lost or self._last_hil_wall is None):

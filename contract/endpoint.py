@@ -73,7 +73,7 @@ class MavEndpoint:
         its direct answers but no streams.
     accept
         ``(system, component)``: only messages from that source are yielded, others counted in
-        :attr:`foreign`; None accepts every source.
+        :attr:`foreign`; None accepts every source, (None, component) that component of any system.
     remote_only
         With a remote (``connect``, or set later): datagrams from any other address are counted in
         :attr:`foreign` -- several stacks share a system id, and a closed socket's port is soon
@@ -214,7 +214,8 @@ class MavEndpoint:
             for m in msgs:
                 if m.get_msgId() == _BAD_DATA:
                     self.bad += 1
-                elif self.accept is not None and (m.get_srcSystem(), m.get_srcComponent()) != self.accept:
+                elif self.accept is not None and (m.get_srcComponent() != self.accept[1] or (
+                        self.accept[0] is not None and m.get_srcSystem() != self.accept[0])):
                     self.foreign += 1
                 elif self.key is not None and not self._signature_checked(m, addr):
                     pass

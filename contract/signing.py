@@ -25,13 +25,14 @@ from .datafile import write_atomic
 from .dialect import zagi
 
 __all__ = ["KeyFile", "key_file_arg", "new_key_file_arg", "KEY_BYTES", "LINK_ID_GCS", "LINK_ID_HIL", "LINK_ID_WORLD", "LINK_ID_GCS_CLIENT",
-           "LINK_ID_WORLD_CLIENT", "SigningError", "load_key", "key_from_text", "save_key", "timestamp_now",
+           "LINK_ID_WORLD_CLIENT", "LINK_ID_FAILURE_FORWARD", "SigningError", "load_key", "key_from_text", "save_key", "timestamp_now",
            "is_read", "UNSIGNED_READS", "READ_COMMANDS", "is_disable"]
 
 KEY_BYTES = 32
 #: signing link ids: one per link of a component, so each is its own stream (mavlink.io: the
 #: timestamp must grow per (link id, system, component)); the autopilot's GCS link is 0
 LINK_ID_GCS, LINK_ID_HIL, LINK_ID_WORLD, LINK_ID_GCS_CLIENT, LINK_ID_WORLD_CLIENT = 0, 1, 2, 3, 4
+LINK_ID_FAILURE_FORWARD = 5      #: the autopilot's link to its SITL's world port (SYS_FAILURE_EN)
 #: signing timestamps count 10 us since 1 January 2015 GMT (mavlink.io, "Timestamp")
 _EPOCH_2015 = 1420070400
 

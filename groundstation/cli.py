@@ -2,7 +2,7 @@
 
 Talks MAVLink (pymavlink) to a running stack: the autopilot on its GCS link (by default it
 listens on 127.0.0.1:14540 + 10 N, where the autopilot streams to API clients, like MAVSDK's
-``udpin://:14540``), the SITL's world endpoint (127.0.0.1:14600 + 10 N) for faults. ``run`` and
+``udpin://:14540``), the SITL's world endpoint (127.0.0.1:14700 + N) for faults. ``run`` and
 ``campaign`` start stacks of their own.
 
 Exit status: 0 done, 1 refused or unreachable (one line on stderr saying why), 2 bad input
@@ -443,10 +443,10 @@ def cmd_campaign(args, s):
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="zagi-gcs", description=__doc__.splitlines()[0], epilog=EXAMPLES,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--instance", type=int, default=0, help="stack instance: the ports of DESIGN.md + 10*N (default 0)")
+    ap.add_argument("--instance", type=int, default=0, help="stack instance N: its ports and system id 1+N (contract/ports.py), default 0")
     ap.add_argument("--gcs", metavar="URL", help="autopilot link: udpin:HOST:PORT (listen, the default "
                                                  "udpin:127.0.0.1:14540+10N) or udpout:HOST:PORT")
-    ap.add_argument("--world", metavar="URL", help="SITL world endpoint (default udpout:127.0.0.1:14600+10N)")
+    ap.add_argument("--world", metavar="URL", help="SITL world endpoint (default udpout:127.0.0.1:14700+N)")
     ap.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for an endpoint (default 5)")
     ap.add_argument("--json", action="store_true", help="print machine-readable JSON")
     ap.add_argument("--signing-key", type=key_file_arg, metavar="FILE",

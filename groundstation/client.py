@@ -16,7 +16,7 @@ from contract import mission as mi
 from contract.dialect import param_from_wire, zagi
 from contract.endpoint import MavEndpoint
 from contract.modes import FORCE_ARM_DISARM, Mode, px4_mode
-from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_SYSID, GCS_API_PORT, GCS_COMPID, GCS_SYSID,
+from contract.ports import (AUTOPILOT_COMPID, GCS_API_PORT, GCS_COMPID, GCS_SYSID,
                             HOST, port)
 from contract.signing import LINK_ID_GCS_CLIENT
 
@@ -31,13 +31,17 @@ MISSION_RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_MISSION_RESULT"].i
 
 class GcsClient:
     def __init__(self, instance: int = 0, listen: tuple[str, int] | None = None,
-                 connect: tuple[str, int] | None = None, signing_key: bytes | None = None):
+                 connect: tuple[str, int] | None = None, signing_key: bytes | None = None,
+                 system: int | None = None):
         """Listen on the API port of ``instance`` (or ``listen``); or, with ``connect``, use a
         free local port and write to the autopilot's own GCS port, which answers any writer.
-        With ``signing_key`` everything sent is signed (MAVLink 2 signing, :mod:`contract.signing`)."""
+        With ``signing_key`` everything sent is signed (MAVLink 2 signing, :mod:`contract.signing`).
+        ``system``: the vehicle's system id; by default learnt from the first autopilot
+        HEARTBEAT (instance N's vehicle is system 1 + N)."""
+        self.system = system
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, reuse=True, connect=connect,
                                 bind=None if connect else (listen or (HOST, port(GCS_API_PORT, instance))),
-                                accept=(AUTOPILOT_SYSID, AUTOPILOT_COMPID), remote_only=True)
+                                accept=None if system is None else (system, AUTOPILOT_COMPID), remote_only=True)
         self.link.set_signing(signing_key, link_id=LINK_ID_GCS_CLIENT, require=False)
         self.mav = self.link.mav
         self.last: dict[str, object] = {}
@@ -47,6 +51,11 @@ class GcsClient:
         self.send_heartbeats = True
         self._chunks: dict[int, list] = {}
         self._next_hb = 0.0
+
+    @property
+    def target(self) -> int:
+        """The system id commands go to (0, every system, until the vehicle is known)."""
+        return self.system or 0
 
     @property
     def vehicle(self):
@@ -78,6 +87,12 @@ class GcsClient:
             got = False
             for m, addr in self.link.receive(max(0.0, min(0.05, t_end - time.monotonic()))):
                 got = True
+                if self.system is None:
+                    if not (m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID
+                            and m.type != zagi.MAV_TYPE_GCS):
+                        continue                 # until the vehicle is known, only its HEARTBEAT counts
+                    self.system = m.get_srcSystem()
+                    self.link.accept = (self.system, AUTOPILOT_COMPID)
                 if self.vehicle is None and m.get_type() == "HEARTBEAT":
                     self.link.remote = addr
                 self._note(m)
@@ -119,7 +134,7 @@ class GcsClient:
         """COMMAND_LONG with retries; returns the MAV_RESULT (raises LinkError on no answer)."""
         p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(retries + 1):
-            self.send(self.mav.command_long_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, cmd, attempt, *p))
+            self.send(self.mav.command_long_encode(self.target, AUTOPILOT_COMPID, cmd, attempt, *p))
             try:
                 ack = self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd, timeout, "")
                 return ack.result
@@ -131,7 +146,7 @@ class GcsClient:
                     timeout: float = 1.0, retries: int = 3) -> int:
         """COMMAND_INT (positions as degE7) with retries; returns the MAV_RESULT."""
         for _ in range(retries + 1):
-            self.send(self.mav.command_int_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, frame, cmd, 0, 0,
+            self.send(self.mav.command_int_encode(self.target, AUTOPILOT_COMPID, frame, cmd, 0, 0,
                                                   p1, p2, p3, p4, x, y, z))
             try:
                 return self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd, timeout, "").result
@@ -186,7 +201,7 @@ class GcsClient:
         count = len(items)
         n_before = len(self.statustexts)
         t_end = time.monotonic() + (deadline if deadline is not None else 5.0 + 1.5 * count)
-        count_msg = self.mav.mission_count_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, count,
+        count_msg = self.mav.mission_count_encode(self.target, AUTOPILOT_COMPID, count,
                                                   zagi.MAV_MISSION_TYPE_MISSION)
         self.send(count_msg)
         last_seq = None
@@ -229,7 +244,7 @@ class GcsClient:
                 progress(m.seq + 1, count)
 
     def _send_item(self, it) -> None:
-        self.send(self.mav.mission_item_int_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, it.seq, it.frame,
+        self.send(self.mav.mission_item_int_encode(self.target, AUTOPILOT_COMPID, it.seq, it.frame,
                                                    it.command, it.current, it.autocontinue, it.param1,
                                                    it.param2, it.param3, it.param4, it.x, it.y, it.z,
                                                    zagi.MAV_MISSION_TYPE_MISSION))
@@ -239,7 +254,7 @@ class GcsClient:
         with the spec's retries, then MISSION_ACK."""
         n_before = len(self.statustexts)
         for attempt in range(retries + 1):
-            self.send(self.mav.mission_request_list_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID,
+            self.send(self.mav.mission_request_list_encode(self.target, AUTOPILOT_COMPID,
                                                            zagi.MAV_MISSION_TYPE_MISSION))
             try:
                 count = self.wait(lambda m: m.get_type() == "MISSION_COUNT", timeout, "MISSION_COUNT").count
@@ -251,7 +266,7 @@ class GcsClient:
         items = []
         for seq in range(count):
             for attempt in range(retries + 1):
-                self.send(self.mav.mission_request_int_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, seq,
+                self.send(self.mav.mission_request_int_encode(self.target, AUTOPILOT_COMPID, seq,
                                                               zagi.MAV_MISSION_TYPE_MISSION))
                 try:
                     m = self.wait(lambda m: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq, timeout, "")
@@ -262,19 +277,19 @@ class GcsClient:
                                         + self._mission_reason(n_before)) from None
             items.append(mi.MissionItem(m.seq, m.frame, m.command, m.param1, m.param2, m.param3, m.param4,
                                         m.x, m.y, m.z, m.current, m.autocontinue))
-        self.send(self.mav.mission_ack_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, mi.ACCEPTED,
+        self.send(self.mav.mission_ack_encode(self.target, AUTOPILOT_COMPID, mi.ACCEPTED,
                                               zagi.MAV_MISSION_TYPE_MISSION))
         return items
 
     def clear_mission(self, timeout: float = 1.5) -> None:
-        self.send(self.mav.mission_clear_all_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, zagi.MAV_MISSION_TYPE_MISSION))
+        self.send(self.mav.mission_clear_all_encode(self.target, AUTOPILOT_COMPID, zagi.MAV_MISSION_TYPE_MISSION))
         ack = self.wait(lambda m: m.get_type() == "MISSION_ACK", timeout, "MISSION_ACK")
         if ack.type != mi.ACCEPTED:
             raise LinkError(f"mission clear: {MISSION_RESULT_NAMES.get(ack.type, ack.type)}")
 
     # -- parameters ------------------------------------------------------------------------------------
     def param_list(self, timeout: float = 3.0) -> dict:
-        self.send(self.mav.param_request_list_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID))
+        self.send(self.mav.param_request_list_encode(self.target, AUTOPILOT_COMPID))
         got: dict[str, float] = {}
         total = None
         t_end = time.monotonic() + timeout
@@ -291,7 +306,7 @@ class GcsClient:
     def param_set(self, name: str, value: float, timeout: float = 1.0) -> float:
         ptype = zagi.MAV_PARAM_TYPE_REAL32
         n_before = len(self.statustexts)
-        self.send(self.mav.param_set_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, name.encode(), float(value), ptype))
+        self.send(self.mav.param_set_encode(self.target, AUTOPILOT_COMPID, name.encode(), float(value), ptype))
         m = None
         t_end = time.monotonic() + timeout
         while time.monotonic() < t_end:
@@ -311,7 +326,7 @@ class GcsClient:
         return got
 
     def param_get(self, name: str, timeout: float = 1.0) -> float:
-        self.send(self.mav.param_request_read_encode(AUTOPILOT_SYSID, AUTOPILOT_COMPID, name.encode(), -1))
+        self.send(self.mav.param_request_read_encode(self.target, AUTOPILOT_COMPID, name.encode(), -1))
         n_before = len(self.statustexts)
         t_end = time.monotonic() + timeout
         while time.monotonic() < t_end:

@@ -38,7 +38,7 @@ def build_parser():
                                  epilog="Examples:\n  zagi-run\n  zagi-run --mission examples/square.plan\n"
                                         "  zagi-run --mission m.plan --wind 0,4,0 --turbulence light --instance 3")
     ap.add_argument("--mission", type=Path, metavar="FILE", help="fly this mission and exit when it completes")
-    ap.add_argument("--instance", type=int, default=0, help="add 10*N to every port (default 0)")
+    ap.add_argument("--instance", type=int, default=0, help="first instance N: its ports and system id 1+N (contract/ports.py), default 0")
     ap.add_argument("--name", default=None, help="name of the run folder (default: the mission's name or 'run')")
     ap.add_argument("--run-dir", type=Path, help="run folder (default runs/<UTC time>-<name>)")
     ap.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")

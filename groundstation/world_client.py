@@ -12,7 +12,7 @@ from pathlib import Path
 
 from contract.dialect import zagi
 from contract.endpoint import MavEndpoint
-from contract.ports import GCS_COMPID, GCS_SYSID, HOST, SITL_COMPID, SITL_SYSID, WORLD_PORT, port
+from contract.ports import GCS_COMPID, GCS_SYSID, HOST, SITL_COMPID, WORLD_PORT, port
 from contract.signing import LINK_ID_WORLD_CLIENT
 
 from .client import LinkError
@@ -34,7 +34,9 @@ class WorldClient:
     def __init__(self, instance: int = 0, addr: tuple[str, int] | None = None, signing_key: bytes | None = None):
         self.addr = addr or (HOST, port(WORLD_PORT, instance))
         # a large receive buffer: truth must not be lost under load
-        self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, connect=self.addr, accept=(SITL_SYSID, SITL_COMPID),
+        # the SITL's component of whichever vehicle (system 1 + N) answers at this address
+        self.system = None
+        self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, connect=self.addr, accept=(None, SITL_COMPID),
                                 remote_only=True, rcvbuf=4 << 20)
         self.link.set_signing(signing_key, link_id=LINK_ID_WORLD_CLIENT, require=False)
         self.mav = self.link.mav
@@ -64,7 +66,7 @@ class WorldClient:
             self.send(self.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, zagi.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
     def inject(self, unit, ftype, instance=0.0, mask=0.0, kind_axis=0.0, magnitude=float("nan"), duration=0.0):
-        self.send(self.mav.command_long_encode(SITL_SYSID, SITL_COMPID, zagi.MAV_CMD_INJECT_FAILURE, 0, float(unit), float(ftype),
+        self.send(self.mav.command_long_encode(self.system or 0, SITL_COMPID, zagi.MAV_CMD_INJECT_FAILURE, 0, float(unit), float(ftype),
                                                float(instance), float(mask), float(kind_axis), float(magnitude),
                                                float(duration)))
 
@@ -72,6 +74,8 @@ class WorldClient:
         self.keepalive()
         out = []
         for m, _ in self.link.receive():
+            if self.system is None:
+                self.system = m.get_srcSystem()
             self._note(m)
             out.append(m)
         if self.recorder is not None and out:
@@ -123,7 +127,7 @@ class WorldClient:
         followed to the end when ``final``). LinkError on no answer."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         for attempt in range(retries + 1):
-            self.send(self.mav.command_long_encode(SITL_SYSID, SITL_COMPID, cmd, attempt, *p))
+            self.send(self.mav.command_long_encode(self.system or 0, SITL_COMPID, cmd, attempt, *p))
             try:
                 ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK and m.command == cmd,
                                  timeout, "")
@@ -168,7 +172,7 @@ class WorldClient:
         """Steady wind N, E, D in m/s via the SITL's SIM_WIND_* parameters."""
         for name, value in zip(("SIM_WIND_N", "SIM_WIND_E", "SIM_WIND_D"), wind_ned):
             n = len(self.statustexts)
-            self.send(self.mav.param_set_encode(SITL_SYSID, SITL_COMPID, name.encode(), float(value),
+            self.send(self.mav.param_set_encode(self.system or 0, SITL_COMPID, name.encode(), float(value),
                                                 zagi.MAV_PARAM_TYPE_REAL32))
             m = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_PARAM_VALUE and m.param_id == name,
                            2.0, f"{name} from the SITL")

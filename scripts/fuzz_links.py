@@ -64,7 +64,7 @@ sys.path.insert(0, str(ROOT))
 
 from contract.dialect import new_mavlink, parse_datagram, zagi                        # noqa: E402
 from contract.signing import save_key                                  # noqa: E402
-from contract.ports import AUTOPILOT_GCS_PORT, HIL_PORT, HOST, WORLD_PORT, port   # noqa: E402
+from contract.ports import AUTOPILOT_GCS_PORT, HIL_PORT, HOST, WORLD_PORT, port, vehicle_sysid   # noqa: E402
 from groundstation.client import GcsClient, LinkError                  # noqa: E402
 from groundstation.missionfile import read_mission                    # noqa: E402
 from groundstation.stack import Stack, StackOptions                    # noqa: E402
@@ -123,9 +123,10 @@ def sitl_hil_port(pid: int, known: set[int]) -> int | None:
 class Fuzzer:
     """Builds and sends the datagrams; counts them per (port name, kind)."""
 
-    def __init__(self, rng: random.Random, ports: dict[str, int], open_run: bool = True):
+    def __init__(self, rng: random.Random, ports: dict[str, int], open_run: bool = True, sysid: int = 1):
         self.rng = rng
         self.ports = ports
+        self.sysid = sysid
         self.open_run = open_run
         self.mav = new_mavlink(255, 190)
         self._check = new_mavlink(0, 0)
@@ -225,7 +226,7 @@ class Fuzzer:
                 for _ in range(min(50, n - k)):
                     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
                         msg = (self.mav.heartbeat_encode(6, 8, 0, 0, 4) if rng.random() < 0.5 else
-                               self.mav.param_request_read_encode(1, 1, b"PID_H_P", -1))
+                               self.mav.param_request_read_encode(self.sysid, 1, b"PID_H_P", -1))
                         try:
                             s.sendto(msg.pack(self.mav), addr)
                         except OSError:
@@ -403,14 +404,14 @@ def main(argv=None) -> int:
         hil = sitl_hil_port(sitl_pid, set(ports.values()))
         if hil is not None:
             ports["SITL HIL"] = hil
-        fuzzer = Fuzzer(rng, ports, open_run=not args.signing)
+        fuzzer = Fuzzer(rng, ports, open_run=not args.signing, sysid=vehicle_sysid(args.instance))
         # the pool of valid packets to mutate: what ground stations and the SITL send
         for _ in range(300):
             data = fuzzer.hostile_message()
             if data:
                 fuzzer.remember(data)
-        for msg in (client.mav.heartbeat_encode(6, 8, 0, 0, 4), client.mav.param_request_list_encode(1, 1),
-                    client.mav.mission_request_list_encode(1, 1, 0)):
+        for msg in (client.mav.heartbeat_encode(6, 8, 0, 0, 4), client.mav.param_request_list_encode(client.target, 1),
+                    client.mav.mission_request_list_encode(client.target, 1, 0)):
             fuzzer.remember(msg.pack(fuzzer.mav))
         checker = Checker(client, world, items, fuzzer)
         checker.pump(1.0)

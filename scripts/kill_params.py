@@ -63,7 +63,7 @@ def main(argv=None) -> int:
                     spec = defaults.specs[name]
                     value = round(rng.uniform(spec.minimum, spec.maximum), 4)
                     sent[name].add(value)
-                    c.send(c.mav.param_set_encode(1, 1, name.encode(), value, 9))
+                    c.send(c.mav.param_set_encode(c.target, 1, name.encode(), value, 9))
                     c.recv(0.002)
                     n_set += 1
             finally:
@@ -75,8 +75,8 @@ def main(argv=None) -> int:
             if params.exists():
                 try:
                     loaded = store.load_file(params)
-                    if loaded != len(store.names):
-                        problem = f"only {loaded} of {len(store.names)} parameters in the file"
+                    if loaded != len(store.values):          # every value once (aliases are not saved)
+                        problem = f"only {loaded} of {len(store.values)} parameters in the file"
                 except ParamError as exc:
                     problem = str(exc)
             elif trial > 2:

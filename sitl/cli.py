@@ -107,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="ground-truth stream rate on the world endpoint, Hz of sim time (default 25)")
     run.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
     run.add_argument("--speedup", type=_positive, default=1.0, help="with --realtime: N times the wall clock")
-    run.add_argument("--instance", type=_instance, default=0, help="add 10*N to every port (default 0)")
+    run.add_argument("--instance", type=_instance, default=0, help="instance N: its ports and system id 1+N (contract/ports.py), default 0")
     run.add_argument("--duration", type=_positive, default=None, help="stop after this many simulated seconds")
     run.add_argument("--signing-key", type=key_file_arg, metavar="FILE",
                      help="MAVLink 2 signing key file (64 hex digits or a passphrase): HIL frames and world "

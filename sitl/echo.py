@@ -15,7 +15,7 @@ from contract.dialect import zagi
 from contract.endpoint import MavEndpoint
 from contract.hil import HIL_ACTUATOR_LOCKSTEP_FLAG
 from contract.modes import MAV_MODE_FLAG_SAFETY_ARMED
-from contract.ports import AUTOPILOT_COMPID, AUTOPILOT_SYSID, HIL_PORT, HOST, port
+from contract.ports import AUTOPILOT_COMPID, HIL_PORT, HOST, port, vehicle_sysid
 
 
 def trim_channels(airframe: str = "book", airspeed: float = 10.0) -> list[float]:
@@ -33,7 +33,7 @@ def run(instance: int = 0, channels=None, armed: bool = True, count: int | None 
     channels = list(channels if channels is not None else trim_channels())
     controls = channels + [0.0] * (16 - len(channels))
     mode = MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
-    link = MavEndpoint(AUTOPILOT_SYSID, AUTOPILOT_COMPID, bind=(host, port(HIL_PORT, instance)))
+    link = MavEndpoint(vehicle_sysid(instance), AUTOPILOT_COMPID, bind=(host, port(HIL_PORT, instance)))
     tx = link.mav
     answered = 0
     sensor_id = zagi.MAVLINK_MSG_ID_HIL_SENSOR
@@ -51,7 +51,7 @@ def run(instance: int = 0, channels=None, armed: bool = True, count: int | None 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sitl.echo", description=__doc__.splitlines()[0])
-    ap.add_argument("--instance", type=int, default=0, help="port instance (+10*N), default 0")
+    ap.add_argument("--instance", type=int, default=0, help="instance N: its ports and system id 1+N (contract/ports.py), default 0")
     ap.add_argument("--channels", type=lambda s: [float(v) for v in s.split(",")],
                     help="left,right,rudder,throttle (default: book trim at 10 m/s)")
     ap.add_argument("--disarmed", action="store_true", help="send without SAFETY_ARMED")

@@ -74,9 +74,10 @@ def _clamp_i16(v):
 class HilLink:
     """The HIL endpoint towards the autopilot's HIL port; packs frames and waits for lockstep replies."""
 
-    def __init__(self, autopilot_addr: tuple[str, int], signing_key: bytes | None = None):
+    def __init__(self, autopilot_addr: tuple[str, int], signing_key: bytes | None = None,
+                 system: int = SITL_SYSID):
         self.addr = autopilot_addr
-        self.link = MavEndpoint(SITL_SYSID, SITL_COMPID, bind=(autopilot_addr[0], 0), connect=autopilot_addr)
+        self.link = MavEndpoint(system, SITL_COMPID, bind=(autopilot_addr[0], 0), connect=autopilot_addr)
         self.link.set_signing(signing_key, link_id=LINK_ID_HIL)   # frames signed, unsigned replies not flown
         self.mav = self.link.mav
         self.stats = LinkStats()

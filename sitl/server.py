@@ -20,7 +20,7 @@ from __future__ import annotations
 import signal
 import time
 
-from contract.ports import HIL_PORT, HOST, WORLD_PORT, port
+from contract.ports import HIL_PORT, HOST, WORLD_PORT, port, vehicle_sysid
 from contract.severity import SEV_NOTICE, SEV_WARNING
 
 from .hil_link import HilLink
@@ -42,8 +42,9 @@ class SitlServer:
         self.realtime = realtime
         self.speedup = speedup
         self.log = log
-        self.hil = HilLink((host, port(HIL_PORT, instance)), signing_key)
-        self.world_link = WorldLink((host, port(WORLD_PORT, instance)), world, truth_rate, signing_key)
+        sysid = vehicle_sysid(instance)          # the vehicle's system id: the SITL is its component 200
+        self.hil = HilLink((host, port(HIL_PORT, instance)), signing_key, sysid)
+        self.world_link = WorldLink((host, port(WORLD_PORT, instance)), world, truth_rate, signing_key, sysid)
         self.world_link.log = log
         # becomes True at the first matching reply; a held (scripted) run has the autopilot
         # listening before its client lets time run, so it is in lockstep from frame 0 -- no

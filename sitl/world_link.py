@@ -1,6 +1,6 @@
 """The SITL's world endpoint: fault commands in, ground truth and the fault list out.
 
-Bound on 127.0.0.1:14600 (+10 N). Any peer that has written to it in the last 5 s (a
+Bound on 127.0.0.1:14700 (+N). Any peer that has written to it in the last 5 s (a
 HEARTBEAT is enough) receives HEARTBEAT (1 Hz wall clock), HIL_STATE_QUATERNION and
 ZAGI_WORLD_STATE (``truth_rate`` Hz of simulation time), ZAGI_FAULT_STATUS (1 Hz and on every
 change) and STATUSTEXT for events. MAV_CMD_INJECT_FAILURE (COMMAND_LONG) is answered with
@@ -95,10 +95,12 @@ def interpret_inject_failure(world: World, params) -> tuple[int, str, list | Non
 class WorldLink:
     """The world endpoint's socket, peers and streams."""
 
-    def __init__(self, bind: tuple[str, int], world: World, truth_rate: float = 25.0, signing_key: bytes | None = None):
+    def __init__(self, bind: tuple[str, int], world: World, truth_rate: float = 25.0, signing_key: bytes | None = None,
+                 system: int = SITL_SYSID):
         self.world = world
+        self.system = system
         # a flood of one-shot senders must not multiply the truth stream (as on the autopilot's GCS link)
-        self.link = MavEndpoint(SITL_SYSID, SITL_COMPID, bind=bind, reuse=True, peer_timeout=WORLD_PEER_TIMEOUT_S,
+        self.link = MavEndpoint(system, SITL_COMPID, bind=bind, reuse=True, peer_timeout=WORLD_PEER_TIMEOUT_S,
                                 max_peers=WORLD_MAX_PEERS, stream_after=2)
         self.link.set_signing(signing_key, link_id=LINK_ID_WORLD)   # faults and time control need a signature
         self.mav = self.link.mav
@@ -145,9 +147,8 @@ class WorldLink:
                     self._ack(addr, m, zagi.MAV_RESULT_DENIED, "refused: signing is on and it was not validly signed")
         self.link.expire_peers()
 
-    @staticmethod
-    def _for_us(m) -> bool:
-        return m.target_system in (0, SITL_SYSID) and m.target_component in (0, SITL_COMPID)
+    def _for_us(self, m) -> bool:
+        return m.target_system in (0, self.system) and m.target_component in (0, SITL_COMPID)
 
     def _command_long(self, m, addr):
         if not self._for_us(m):

@@ -9,7 +9,7 @@ from contract.dialect import parse_datagram, zagi
 from contract.endpoint import MavEndpoint
 from contract.hil import HIL_ACTUATOR_LOCKSTEP_FLAG
 from contract.modes import MAV_MODE_FLAG_SAFETY_ARMED
-from contract.ports import GCS_COMPID, GCS_SYSID, HIL_PORT, HOST, SITL_COMPID, SITL_SYSID, WORLD_PORT, port
+from contract.ports import GCS_COMPID, GCS_SYSID, HIL_PORT, HOST, SITL_COMPID, WORLD_PORT, port, vehicle_sysid
 
 
 def start_sitl(instance, *args):
@@ -36,7 +36,7 @@ class HilPeer:
     """Binds the autopilot's HIL port; receives frames, records them, answers in lockstep."""
 
     def __init__(self, instance):
-        self.link = MavEndpoint(1, 1, bind=(HOST, port(HIL_PORT, instance)))
+        self.link = MavEndpoint(vehicle_sysid(instance), 1, bind=(HOST, port(HIL_PORT, instance)))
         self.tx = self.link.mav
         self.raw = []            # every datagram received, in order
         self.addr = None
@@ -79,6 +79,7 @@ class WorldClient:
 
     def __init__(self, instance):
         self.addr = (HOST, port(WORLD_PORT, instance))
+        self.system = vehicle_sysid(instance)
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, connect=self.addr)
         self.mav = self.link.mav
         self.messages = []
@@ -98,7 +99,8 @@ class WorldClient:
         for _ in range(2):
             self.send(self.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, zagi.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
-    def inject(self, unit, ftype, instance=0, mask=0.0, p5=0.0, p6=0.0, p7=0.0, target=(SITL_SYSID, SITL_COMPID)):
+    def inject(self, unit, ftype, instance=0, mask=0.0, p5=0.0, p6=0.0, p7=0.0, target=None):
+        target = target or (self.system, SITL_COMPID)
         self.send(self.mav.command_long_encode(target[0], target[1], zagi.MAV_CMD_INJECT_FAILURE, 0, unit, ftype,
                                                instance, mask, p5, p6, p7))
 

@@ -109,7 +109,7 @@ def test_mission_upload_download_clear_and_set_current(lone):
     back = c.download_mission()
     key = lambda it: (it.seq, it.frame, it.command, it.param1, it.param2, it.param3, it.x, it.y, it.z)
     assert [key(i) for i in back] == [key(i) for i in items]
-    c.send(c.mav.mission_set_current_encode(1, 1, 2))
+    c.send(c.mav.mission_set_current_encode(c.target, 1, 2))
     cur = c.wait(lambda m: m.get_type() == "MISSION_CURRENT" and m.seq == 2, 3, "MISSION_CURRENT 2")
     assert cur.total == 4
     c.clear_mission()
@@ -135,10 +135,10 @@ def test_a_bad_item_refuses_the_upload_and_keeps_the_old_mission(lone, bad, code
 def test_out_of_order_and_duplicate_items_are_re_requested(lone):
     c = lone.client
     items = [wp(0, 300, 0), wp(1, 300, 300), wp(2, 0, 300)]
-    c.send(c.mav.mission_count_encode(1, 1, 3, 0))
+    c.send(c.mav.mission_count_encode(c.target, 1, 3, 0))
     req = c.wait(lambda m: m.get_type() == "MISSION_REQUEST_INT", 2, "request 0")
     assert req.seq == 0
-    send = lambda it: c.send(c.mav.mission_item_int_encode(1, 1, it.seq, it.frame, it.command, 0, 1, 0, 0, 0, 0,
+    send = lambda it: c.send(c.mav.mission_item_int_encode(c.target, 1, it.seq, it.frame, it.command, 0, 1, 0, 0, 0, 0,
                                                            it.x, it.y, it.z, 0))
     send(items[2])                                           # out of order
     assert c.wait(lambda m: m.get_type() == "MISSION_REQUEST_INT", 2, "re-request").seq == 0
@@ -155,9 +155,9 @@ def test_out_of_order_and_duplicate_items_are_re_requested(lone):
 
 def test_upload_limits_and_the_timeout(lone):
     c = lone.client
-    c.send(c.mav.mission_count_encode(1, 1, mi.MAX_ITEMS + 1, 0))
+    c.send(c.mav.mission_count_encode(c.target, 1, mi.MAX_ITEMS + 1, 0))
     assert c.wait(lambda m: m.get_type() == "MISSION_ACK", 2, "ack").type == mi.NO_SPACE
-    c.send(c.mav.mission_count_encode(1, 1, 2, 0))
+    c.send(c.mav.mission_count_encode(c.target, 1, 2, 0))
     # never answer: the request is repeated (1.5 s), then the upload is cancelled
     reqs = []
     t_end = time.monotonic() + 12
@@ -340,5 +340,5 @@ def test_every_px4_mode_the_menu_offers_is_flown_or_refused_with_a_reason(lone, 
     c.recv(0.2)
     assert any(f"mode {name}" in t for t in c.statustexts[n:]), c.statustexts[n:]
     n = len(c.statustexts)
-    c.send(c.mav.set_mode_encode(1, 1, (main << 16) | (sub << 24)))
+    c.send(c.mav.set_mode_encode(c.target, 1, (main << 16) | (sub << 24)))
     c.wait(lambda m: m.get_type() == "STATUSTEXT" and f"mode {name}" in m.text, 2, "the refusal of SET_MODE")

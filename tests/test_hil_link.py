@@ -14,6 +14,7 @@ import pytest
 from contract.channels import mix
 from contract.dialect import new_mavlink, zagi
 from contract.faults import FailureType, Kind, Unit, encode_kind_axis
+from contract.ports import vehicle_sysid
 from hil_peer import HilPeer, WorldClient, finish, start_sitl
 from zagi_airframe import trim
 
@@ -172,7 +173,7 @@ def test_world_endpoint_faults_and_truth(instance, peer):
         assert (420, zagi.MAV_RESULT_ACCEPTED) == tuple((a.command, a.result) for a in world.of_type("COMMAND_ACK"))[-1]
         world.messages.clear()
         world.inject(float(Unit.AOA), float(FailureType.WRONG), 7)
-        world.send(world.mav.command_long_encode(1, 200, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+        world.send(world.mav.command_long_encode(vehicle_sysid(instance), 200, 400, 0, 1, 0, 0, 0, 0, 0, 0))
         world.inject(float(Unit.AOA), float(FailureType.WRONG), 1, target=(42, 200))
         fly(peer, 30)
         world.poll()

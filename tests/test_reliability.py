@@ -7,7 +7,7 @@ import time
 import pytest
 
 from autopilot.params import ParamStore
-from contract.ports import AUTOPILOT_GCS_PORT, port
+from contract.ports import AUTOPILOT_GCS_PORT, port, vehicle_sysid
 from groundstation.client import GcsClient, LinkError
 
 pytestmark = pytest.mark.xdist_group("stack")
@@ -84,7 +84,7 @@ def test_mission_upload_through_a_lossy_link_completes_and_a_failure_keeps_the_o
         # a stranger's MISSION_COUNT followed by silence holds the upload for one protocol timeout only
         from contract.endpoint import MavEndpoint
         stranger = MavEndpoint(99, 190, connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, instance)))
-        stranger.send(stranger.mav.mission_count_encode(1, 1, 20, 0))
+        stranger.send(stranger.mav.mission_count_encode(vehicle_sysid(instance), 1, 20, 0))
         stranger.close()
         time.sleep(1.6)
         t0 = time.monotonic()

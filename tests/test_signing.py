@@ -8,7 +8,7 @@ import pytest
 
 from contract.dialect import zagi
 from contract.endpoint import MavEndpoint
-from contract.ports import AUTOPILOT_GCS_PORT, HOST, WORLD_PORT, port
+from contract.ports import AUTOPILOT_GCS_PORT, HOST, WORLD_PORT, port, vehicle_sysid
 from contract.signing import SigningError, key_from_text, load_key, save_key
 from groundstation.client import GcsClient
 
@@ -103,10 +103,10 @@ def test_with_signing_on_unsigned_and_wrongly_signed_writes_are_refused_and_sign
             c.wait_heartbeat(10)
             for cmd, p in ((zagi.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), (zagi.MAV_CMD_COMPONENT_ARM_DISARM, (0,)),
                            (zagi.MAV_CMD_DO_SET_MODE, (1, 4 << 16)), (zagi.MAV_CMD_NAV_RETURN_TO_LAUNCH, ())):
-                c.send(c.mav.command_long_encode(1, 1, cmd, 0, *p, *[0] * (7 - len(p))))
+                c.send(c.mav.command_long_encode(c.target, 1, cmd, 0, *p, *[0] * (7 - len(p))))
                 assert _ack(c, cmd) == zagi.MAV_RESULT_DENIED
-            c.send(c.mav.param_set_encode(1, 1, b"PID_H_P", before + 0.01, zagi.MAV_PARAM_TYPE_REAL32))
-            c.send(c.mav.mission_count_encode(1, 1, 3, 0))
+            c.send(c.mav.param_set_encode(c.target, 1, b"PID_H_P", before + 0.01, zagi.MAV_PARAM_TYPE_REAL32))
+            c.send(c.mav.mission_count_encode(c.target, 1, 3, 0))
             ack = c.wait(lambda m: m.get_type() == "MISSION_ACK", 3.0, "mission ack")
             assert ack.type == zagi.MAV_MISSION_DENIED
             assert any("not validly signed" in t for t in c.statustexts)
@@ -116,7 +116,7 @@ def test_with_signing_on_unsigned_and_wrongly_signed_writes_are_refused_and_sign
         # faults on the SITL's world endpoint need the signature too
         w = MavEndpoint(255, 190, connect=(HOST, port(WORLD_PORT, instance)))
         w.set_signing(key, require=False)
-        w.send(w.mav.command_long_encode(1, 200, zagi.MAV_CMD_INJECT_FAILURE, 0, zagi.FAILURE_UNIT_SENSOR_GYRO,
+        w.send(w.mav.command_long_encode(vehicle_sysid(instance), 200, zagi.MAV_CMD_INJECT_FAILURE, 0, zagi.FAILURE_UNIT_SENSOR_GYRO,
                                          zagi.FAILURE_TYPE_OFF, 0, 0, 0, 0, 0))
         deadline = time.monotonic() + 3
         result = None
@@ -140,7 +140,7 @@ def test_setup_signing_is_refused_unless_the_operator_allowed_it(instance, tmp_p
     c = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, instance)))
     try:
         c.wait_heartbeat(20)
-        c.send(c.mav.setup_signing_encode(1, 1, list(KEY), 0))
+        c.send(c.mav.setup_signing_encode(c.target, 1, list(KEY), 0))
         c.wait(lambda m: m.get_type() == "STATUSTEXT" and "SETUP_SIGNING refused" in m.text, 3.0, "the refusal")
         assert c.param_set("NAV_LOITER_RAD", 65.0, timeout=3) == 65.0
     finally:
@@ -155,13 +155,13 @@ def test_setup_signing_turns_signing_on_and_saves_the_key(instance, tmp_path):
     c = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, instance)))
     try:
         c.wait_heartbeat(20)
-        c.send(c.mav.setup_signing_encode(1, 1, list(KEY), 0))
+        c.send(c.mav.setup_signing_encode(c.target, 1, list(KEY), 0))
         c.wait(lambda m: m.get_type() == "STATUSTEXT" and "signing on" in m.text, 3.0, "signing on")
         assert load_key(keyfile) == KEY
-        c.send(c.mav.command_long_encode(1, 1, zagi.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+        c.send(c.mav.command_long_encode(c.target, 1, zagi.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
         assert _ack(c, zagi.MAV_CMD_COMPONENT_ARM_DISARM) == zagi.MAV_RESULT_DENIED
         c.link.set_signing(KEY, link_id=1, require=False)                     # now sign: obeyed, and signing off works
-        c.send(c.mav.setup_signing_encode(1, 1, [0] * 32, 0))
+        c.send(c.mav.setup_signing_encode(c.target, 1, [0] * 32, 0))
         c.wait(lambda m: m.get_type() == "STATUSTEXT" and "signing off" in m.text, 3.0, "signing off")
         assert not keyfile.exists()
     finally:

@@ -33,7 +33,7 @@ class CommandService:
         kind = m.get_type()
         if kind not in ("COMMAND_LONG", "COMMAND_INT"):
             if kind == "SET_MODE":                 # the message form (no ACK exists for it): say why
-                if m.target_system not in (0, 1):
+                if m.target_system not in (0, self.link.mav.srcSystem):
                     return True
                 mode = modes.decode(m.custom_mode)
                 if mode is None:
@@ -45,7 +45,7 @@ class CommandService:
                     self.link.statustext(SEV_WARNING, why, addr)
                 return True
             return False
-        if m.target_system not in (0, 1) or m.target_component not in (0, 1):
+        if m.target_system not in (0, self.link.mav.srcSystem) or m.target_component not in (0, 1):
             return True                          # for another system: not ours to answer
         is_int = kind == "COMMAND_INT"
         params = [m.param1, m.param2, m.param3, m.param4]

@@ -44,7 +44,7 @@ class SigningService:
     def handle(self, m, addr) -> bool:
         if m.get_type() != "SETUP_SIGNING":
             return False
-        if m.target_system not in (0, 1):
+        if m.target_system not in (0, self.link.mav.srcSystem):
             return True
         if self.on and not m.get_signed():
             self.refuse(m, addr)
@@ -80,7 +80,7 @@ class SigningService:
     def refuse(self, m, addr) -> None:
         kind = m.get_type()
         tgt = getattr(m, "target_system", 0)
-        if tgt not in (0, 1):
+        if tgt not in (0, self.link.mav.srcSystem):
             return
         mav = self.link.mav
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
