@@ -92,7 +92,9 @@ class AutopilotServer:
         self.event_log = None
         if self.run_dir:
             self.run_dir.mkdir(parents=True, exist_ok=True)
-            tlog = TlogWriter(self.run_dir / "gcs.tlog")
+            # stamped on simulation time (from the Unix time of this start): replays at the flight's pace
+            epoch0 = time.time()
+            tlog = TlogWriter(self.run_dir / "gcs.tlog", clock=lambda: epoch0 + core.nav.t)
             self.event_log = EventLog(self.run_dir / "events.csv")
             if record:
                 self.record = FlightRecord(self.run_dir / "flight.csv")
@@ -105,6 +107,8 @@ class AutopilotServer:
             self.hil.close()
             raise
         self.telemetry = TelemetryService(self.gcs, core, autopilot_type)
+        if tlog is not None:
+            self.telemetry.epoch0 = epoch0           # SYSTEM_TIME and the tlog share one clock
         self.gcs.mission_current = self.telemetry.mission_current
         self.commands = CommandService(self.gcs, core, self.telemetry, log)
         self.missions = MissionService(self.gcs, core, log)

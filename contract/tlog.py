@@ -1,7 +1,9 @@
 """Telemetry logs (``.tlog``): every MAVLink packet of a link, each prefixed by its time.
 
 The time is an 8-byte big-endian count of microseconds since the Unix epoch -- the format
-QGroundControl, MAVProxy and MAVExplorer replay.
+QGroundControl, MAVProxy and MAVExplorer replay. A writer given a ``clock`` stamps with it: the
+autopilot stamps with the Unix time of its start plus the *simulation* time, so a replay plays at
+the flight's pace however much faster than real time it was flown.
 """
 
 from __future__ import annotations
@@ -16,12 +18,13 @@ _TS = struct.Struct(">Q")
 
 
 class TlogWriter:
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, clock=None):
         self.path = Path(path)
+        self.clock = clock or time.time          #: seconds since the Unix epoch, for each record
         self.f = open(self.path, "wb")
 
     def write(self, data: bytes, t: float | None = None) -> None:
-        self.f.write(_TS.pack(int((time.time() if t is None else t) * 1e6)) + data)
+        self.f.write(_TS.pack(int((self.clock() if t is None else t) * 1e6)) + data)
 
     def close(self):
         self.f.close()

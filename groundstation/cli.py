@@ -115,8 +115,18 @@ def cmd_mission(args, s: Session) -> int:
         bar = ProgressBar(len(items), "upload", "items", enabled=not args.json)
         s.gcs().upload_mission(items, lambda done, total: bar.update(done))
         bar.close()
-        out(args, f"mission of {len(items)} items uploaded: MAV_MISSION_ACCEPTED",
-            {"result": "MAV_MISSION_ACCEPTED", "items": len(items)})
+        extra, layers = "", {}
+        if Path(args.file).suffix == ".plan":          # as QGC's Upload: the plan's fence and rally points too
+            from contract import mission as mi
+            from .missionfile import read_plan_fence_rally
+            fence, rally = read_plan_fence_rally(args.file)
+            for mtype, layer in ((mi.TYPE_FENCE, fence), (mi.TYPE_RALLY, rally)):
+                if layer:
+                    s.gcs().upload_mission(layer, mission_type=mtype)
+                    layers[mi.TYPE_NAMES[mtype]] = len(layer)
+            extra = "".join(f", {name} of {n} items" for name, n in layers.items())
+        out(args, f"mission of {len(items)} items{extra} uploaded: MAV_MISSION_ACCEPTED",
+            {"result": "MAV_MISSION_ACCEPTED", "items": len(items), **layers})
     elif args.action == "download":
         items = s.gcs().download_mission()
         if args.file:
@@ -134,6 +144,41 @@ def cmd_mission(args, s: Session) -> int:
     else:
         s.gcs().clear_mission()
         out(args, "mission cleared: MAV_MISSION_ACCEPTED")
+    return 0
+
+
+def cmd_plan_layer(args, s: Session) -> int:
+    """``zagi-gcs fence|rally upload FILE.plan | download [FILE] | clear``: the geofence and the
+    rally points (mission types FENCE and RALLY), read from and written to a QGC .plan."""
+    from contract import mission as mi
+    from .missionfile import MissionFileError, read_plan_fence_rally, write_plan
+    mtype = mi.TYPE_FENCE if args.command == "fence" else mi.TYPE_RALLY
+    what = mi.TYPE_NAMES[mtype]
+    if args.action == "upload":
+        try:
+            fence, rally = read_plan_fence_rally(args.file)
+        except MissionFileError as exc:
+            raise UsageError(str(exc)) from None
+        items = fence if mtype == mi.TYPE_FENCE else rally
+        s.gcs().upload_mission(items, mission_type=mtype)
+        out(args, f"{what} of {len(items)} items uploaded: MAV_MISSION_ACCEPTED",
+            {"result": "MAV_MISSION_ACCEPTED", "items": len(items)})
+    elif args.action == "download":
+        items = s.gcs().download_mission(mission_type=mtype)
+        if args.file:
+            write_plan([], Path(args.file), fence=items if mtype == mi.TYPE_FENCE else (),
+                       rally=items if mtype == mi.TYPE_RALLY else ())
+        if args.json:
+            from dataclasses import asdict
+            print(json.dumps({"items": [asdict(it) for it in items], "file": args.file}))
+        else:
+            for it in items:
+                print(f"{it.seq:3d} {mi.COMMAND_NAMES.get(it.command, it.command)} {it.lat:.7f} {it.lon:.7f} "
+                      f"{it.z:.1f}  p1 {it.param1:g}")
+            print(f"{len(items)} {what} items" + (f" written to {args.file}" if args.file else ""))
+    else:
+        s.gcs().clear_mission(mission_type=mtype)
+        out(args, f"{what} cleared: MAV_MISSION_ACCEPTED")
     return 0
 
 
@@ -462,6 +507,17 @@ def build_parser() -> argparse.ArgumentParser:
     down.add_argument("file", nargs="?")
     msub.add_parser("clear", help="clear the mission")
     m.set_defaults(func=cmd_mission)
+
+    for layer, helptext in (("fence", "upload, download or clear the geofence (a .plan's geoFence)"),
+                            ("rally", "upload, download or clear the rally points (a .plan's rallyPoints)")):
+        lp = sub.add_parser(layer, help=helptext)
+        lsub = lp.add_subparsers(dest="action", required=True, metavar="ACTION")
+        lu = lsub.add_parser("upload", help=f"upload the {layer} of a QGroundControl .plan")
+        lu.add_argument("file", type=Path)
+        ld = lsub.add_parser("download", help=f"download the {layer} (to FILE: a .plan)")
+        ld.add_argument("file", nargs="?")
+        lsub.add_parser("clear", help=f"clear the {layer}")
+        lp.set_defaults(func=cmd_plan_layer)
 
     sub.add_parser("arm", help="arm the vehicle").set_defaults(func=cmd_arm, force=False)
     da = sub.add_parser("disarm", help="disarm the vehicle (refused in flight without --force)")

@@ -45,6 +45,7 @@ class GcsClient:
         self.link.set_signing(signing_key, link_id=LINK_ID_GCS_CLIENT, require=False)
         self.mav = self.link.mav
         self.last: dict[str, object] = {}
+        self._mtype = mi.TYPE_MISSION      # the mission type of the upload in progress
         self.statustexts: list[str] = []
         self.reached: list[int] = []
         self.params: dict[str, float] = {}
@@ -188,7 +189,7 @@ class GcsClient:
         return f" ({texts[-1]})" if texts else ""
 
     def upload_mission(self, items: list, progress=None, timeout: float = 0.25, retries: int = 40,
-                       deadline: float | None = None) -> None:
+                       deadline: float | None = None, mission_type: int = mi.TYPE_MISSION) -> None:
         """Mission upload (mavlink.io): MISSION_COUNT, then answer every MISSION_REQUEST_INT with its
         MISSION_ITEM_INT until MISSION_ACK. The vehicle drives the transfer and re-requests what it
         misses, so a lost item costs one of its timeouts and never restarts the upload: MISSION_COUNT
@@ -197,12 +198,14 @@ class GcsClient:
         1.5 s timeout). Gives up after ``retries`` silent timeouts in a row (10 s by default), or at
         ``deadline`` seconds overall (default 5 s + 1.5 s per item). The previous mission stays on
         the vehicle on any failure. (At 50 % loss each way a round trip succeeds one time in four:
-        a 0.25 s nudge makes that about 1 s per item.)"""
+        a 0.25 s nudge makes that about 1 s per item.) ``mission_type``: mission, fence or rally
+        (contract.mission.TYPE_*), the same protocol."""
         count = len(items)
+        what = mi.TYPE_NAMES.get(mission_type, "mission")
+        self._mtype = mission_type
         n_before = len(self.statustexts)
         t_end = time.monotonic() + (deadline if deadline is not None else 5.0 + 1.5 * count)
-        count_msg = self.mav.mission_count_encode(self.target, AUTOPILOT_COMPID, count,
-                                                  zagi.MAV_MISSION_TYPE_MISSION)
+        count_msg = self.mav.mission_count_encode(self.target, AUTOPILOT_COMPID, count, mission_type)
         self.send(count_msg)
         last_seq = None
         silent = 0
@@ -210,16 +213,16 @@ class GcsClient:
             left = t_end - time.monotonic()
             if left <= 0:
                 done = 0 if last_seq is None else last_seq
-                raise LinkError(f"mission upload: not finished within the deadline ({done} of {count} items "
-                                f"acknowledged); the previous mission is unchanged" + self._mission_reason(n_before))
+                raise LinkError(f"{what} upload: not finished within the deadline ({done} of {count} items "
+                                f"acknowledged); the previous {what} is unchanged" + self._mission_reason(n_before))
             try:
                 m = self.wait(lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"),
                               min(timeout, left), "MISSION_REQUEST_INT")
             except LinkError:
                 silent += 1
                 if silent > retries:
-                    raise LinkError(f"mission upload: the vehicle went silent ({retries} timeouts of {timeout:g} s "
-                                    f"in a row); the previous mission is unchanged"
+                    raise LinkError(f"{what} upload: the vehicle went silent ({retries} timeouts of {timeout:g} s "
+                                    f"in a row); the previous {what} is unchanged"
                                     + self._mission_reason(n_before)) from None
                 if last_seq is None:
                     self.send(count_msg)                 # the count (or the first request) was lost
@@ -227,11 +230,13 @@ class GcsClient:
                     self._send_item(items[last_seq])     # the item (or the next request) was lost
                 continue
             silent = 0
+            if getattr(m, "mission_type", mi.TYPE_MISSION) != mission_type:
+                continue                                 # another type's transfer
             if m.get_type() == "MISSION_ACK":
                 if last_seq is None and m.type == mi.ACCEPTED and count:
                     continue                             # an ACK of an earlier transfer
                 if m.type != mi.ACCEPTED:
-                    raise LinkError(f"mission upload: {MISSION_RESULT_NAMES.get(m.type, m.type)}"
+                    raise LinkError(f"{what} upload: {MISSION_RESULT_NAMES.get(m.type, m.type)}"
                                     + self._mission_reason(n_before))
                 if progress:
                     progress(count, count)
@@ -247,45 +252,47 @@ class GcsClient:
         self.send(self.mav.mission_item_int_encode(self.target, AUTOPILOT_COMPID, it.seq, it.frame,
                                                    it.command, it.current, it.autocontinue, it.param1,
                                                    it.param2, it.param3, it.param4, it.x, it.y, it.z,
-                                                   zagi.MAV_MISSION_TYPE_MISSION))
+                                                   self._mtype))
 
-    def download_mission(self, timeout: float = 1.5, retries: int = 5) -> list:
+    def download_mission(self, timeout: float = 1.5, retries: int = 5, mission_type: int = mi.TYPE_MISSION) -> list:
         """Mission download: MISSION_REQUEST_LIST (resent on silence), MISSION_REQUEST_INT per item
-        with the spec's retries, then MISSION_ACK."""
+        with the spec's retries, then MISSION_ACK. ``mission_type``: mission, fence or rally."""
         n_before = len(self.statustexts)
+        what = mi.TYPE_NAMES.get(mission_type, "mission")
         for attempt in range(retries + 1):
-            self.send(self.mav.mission_request_list_encode(self.target, AUTOPILOT_COMPID,
-                                                           zagi.MAV_MISSION_TYPE_MISSION))
+            self.send(self.mav.mission_request_list_encode(self.target, AUTOPILOT_COMPID, mission_type))
             try:
-                count = self.wait(lambda m: m.get_type() == "MISSION_COUNT", timeout, "MISSION_COUNT").count
+                count = self.wait(lambda m: m.get_type() == "MISSION_COUNT" and m.mission_type == mission_type,
+                                  timeout, "MISSION_COUNT").count
                 break
             except LinkError:
                 if attempt == retries:
-                    raise LinkError(f"mission download: no MISSION_COUNT after {retries + 1} requests"
+                    raise LinkError(f"{what} download: no MISSION_COUNT after {retries + 1} requests"
                                     + self._mission_reason(n_before)) from None
         items = []
         for seq in range(count):
             for attempt in range(retries + 1):
-                self.send(self.mav.mission_request_int_encode(self.target, AUTOPILOT_COMPID, seq,
-                                                              zagi.MAV_MISSION_TYPE_MISSION))
+                self.send(self.mav.mission_request_int_encode(self.target, AUTOPILOT_COMPID, seq, mission_type))
                 try:
-                    m = self.wait(lambda m: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq, timeout, "")
+                    m = self.wait(lambda m: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq
+                                  and m.mission_type == mission_type, timeout, "")
                     break
                 except LinkError:
                     if attempt == retries:
-                        raise LinkError(f"mission download: no item {seq} of {count} after {retries + 1} requests"
+                        raise LinkError(f"{what} download: no item {seq} of {count} after {retries + 1} requests"
                                         + self._mission_reason(n_before)) from None
             items.append(mi.MissionItem(m.seq, m.frame, m.command, m.param1, m.param2, m.param3, m.param4,
                                         m.x, m.y, m.z, m.current, m.autocontinue))
-        self.send(self.mav.mission_ack_encode(self.target, AUTOPILOT_COMPID, mi.ACCEPTED,
-                                              zagi.MAV_MISSION_TYPE_MISSION))
+        self.send(self.mav.mission_ack_encode(self.target, AUTOPILOT_COMPID, mi.ACCEPTED, mission_type))
         return items
 
-    def clear_mission(self, timeout: float = 1.5) -> None:
-        self.send(self.mav.mission_clear_all_encode(self.target, AUTOPILOT_COMPID, zagi.MAV_MISSION_TYPE_MISSION))
-        ack = self.wait(lambda m: m.get_type() == "MISSION_ACK", timeout, "MISSION_ACK")
+    def clear_mission(self, timeout: float = 1.5, mission_type: int = mi.TYPE_MISSION) -> None:
+        self.send(self.mav.mission_clear_all_encode(self.target, AUTOPILOT_COMPID, mission_type))
+        ack = self.wait(lambda m: m.get_type() == "MISSION_ACK" and m.mission_type == mission_type, timeout,
+                        "MISSION_ACK")
         if ack.type != mi.ACCEPTED:
-            raise LinkError(f"mission clear: {MISSION_RESULT_NAMES.get(ack.type, ack.type)}")
+            raise LinkError(f"{mi.TYPE_NAMES.get(mission_type, 'mission')} clear: "
+                            f"{MISSION_RESULT_NAMES.get(ack.type, ack.type)}")
 
     # -- parameters ------------------------------------------------------------------------------------
     def param_list(self, timeout: float = 3.0) -> dict:

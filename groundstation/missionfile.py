@@ -77,6 +77,65 @@ def read_plan(path) -> list[mi.MissionItem]:
     return items
 
 
+def _latlon(v, where: str, n: int = 2) -> list[float]:
+    if not (isinstance(v, list) and len(v) >= n and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v[:n])):
+        raise MissionFileError(f"{where}: expected [lat, lon{', alt' if n == 3 else ''}] numbers, got {v!r}")
+    return [float(x) for x in v[:n]]
+
+
+def _e7(deg: float) -> int:
+    return int(round(deg * 1e7))
+
+
+def read_plan_fence_rally(path) -> tuple[list[mi.MissionItem], list[mi.MissionItem]]:
+    """The ``geoFence`` (polygons, circles, breach return point) and ``rallyPoints`` of a
+    QGroundControl .plan as the items of the FENCE and RALLY mission types (what QGC uploads).
+    A plan without them gives two empty lists."""
+    p = Path(path)
+    try:
+        doc = json.loads(_read(p))
+    except json.JSONDecodeError as exc:
+        raise MissionFileError(f"{p}:{exc.lineno}:{exc.colno}: {exc.msg}") from None
+    fence: list[mi.MissionItem] = []
+    gf = doc.get("geoFence") or {}
+    for k, poly in enumerate(gf.get("polygons") or []):
+        where = f"{p}: geoFence.polygons[{k}]"
+        if not isinstance(poly, dict) or not isinstance(poly.get("polygon"), list) or len(poly["polygon"]) < 3:
+            raise MissionFileError(f"{where}: a polygon needs 'polygon' with at least 3 [lat, lon] vertices")
+        cmd = mi.FENCE_POLYGON_INCLUSION if poly.get("inclusion", True) else mi.FENCE_POLYGON_EXCLUSION
+        n = len(poly["polygon"])
+        for j, v in enumerate(poly["polygon"]):
+            lat, lon = _latlon(v, f"{where}.polygon[{j}]")
+            fence.append(mi.MissionItem(len(fence), mi.FRAME_GLOBAL, cmd, float(n), x=_e7(lat), y=_e7(lon)))
+    for k, circ in enumerate(gf.get("circles") or []):
+        where = f"{p}: geoFence.circles[{k}]"
+        c = circ.get("circle") if isinstance(circ, dict) else None
+        if not isinstance(c, dict) or "center" not in c or not isinstance(c.get("radius"), (int, float)):
+            raise MissionFileError(f"{where}: a circle needs 'circle': {{'center': [lat, lon], 'radius': m}}")
+        lat, lon = _latlon(c["center"], f"{where}.circle.center")
+        cmd = mi.FENCE_CIRCLE_INCLUSION if circ.get("inclusion", True) else mi.FENCE_CIRCLE_EXCLUSION
+        fence.append(mi.MissionItem(len(fence), mi.FRAME_GLOBAL, cmd, float(c["radius"]), x=_e7(lat), y=_e7(lon)))
+    if gf.get("breachReturn"):
+        lat, lon, alt = _latlon(gf["breachReturn"], f"{p}: geoFence.breachReturn", 3)
+        fence.append(mi.MissionItem(len(fence), mi.FRAME_GLOBAL_RELATIVE_ALT, mi.FENCE_RETURN_POINT,
+                                    x=_e7(lat), y=_e7(lon), z=alt))
+    rally: list[mi.MissionItem] = []
+    rp = doc.get("rallyPoints") or {}
+    for k, pt in enumerate(rp.get("points") or []):
+        where = f"{p}: rallyPoints.points[{k}]"
+        frame = mi.FRAME_GLOBAL_RELATIVE_ALT              # version 2: [lat, lon, alt above home]
+        if isinstance(pt, dict):                          # version 3: {"coordinate": [...], "frame": N}
+            frame = int(pt.get("frame", frame))
+            pt = pt.get("coordinate")
+        lat, lon, alt = _latlon(pt, where, 3)
+        rally.append(mi.MissionItem(len(rally), frame, mi.RALLY_POINT, x=_e7(lat), y=_e7(lon), z=alt))
+    for mtype, items in ((mi.TYPE_FENCE, fence), (mi.TYPE_RALLY, rally)):
+        code, why = mi.check_plan(mtype, items)
+        if code != mi.ACCEPTED:
+            raise MissionFileError(f"{p}: {mi.TYPE_NAMES[mtype]}: {why}")
+    return fence, rally
+
+
 def _find_line(lines, index):
     """Best-effort line of the index-th mission item (the index-th '"type"' key after "items")."""
     count = -1
@@ -182,7 +241,30 @@ def read_mission(path) -> list[mi.MissionItem]:
     return items
 
 
-def write_plan(items, path, home=None, cruise_speed=10.0) -> None:
+def _fence_json(fence) -> dict:
+    polygons, circles, ret = [], [], None
+    k = 0
+    while k < len(fence):
+        it = fence[k]
+        if it.command in (mi.FENCE_POLYGON_INCLUSION, mi.FENCE_POLYGON_EXCLUSION):
+            n = int(it.param1)
+            polygons.append({"inclusion": it.command == mi.FENCE_POLYGON_INCLUSION, "version": 1,
+                             "polygon": [[v.lat, v.lon] for v in fence[k:k + n]]})
+            k += n
+            continue
+        if it.command in (mi.FENCE_CIRCLE_INCLUSION, mi.FENCE_CIRCLE_EXCLUSION):
+            circles.append({"inclusion": it.command == mi.FENCE_CIRCLE_INCLUSION, "version": 1,
+                            "circle": {"center": [it.lat, it.lon], "radius": it.param1}})
+        elif it.command == mi.FENCE_RETURN_POINT:
+            ret = [it.lat, it.lon, it.z]
+        k += 1
+    out = {"version": 2, "circles": circles, "polygons": polygons}
+    if ret:
+        out["breachReturn"] = ret
+    return out
+
+
+def write_plan(items, path, home=None, cruise_speed=10.0, fence=(), rally=()) -> None:
     out = []
     for i, it in enumerate(items):
         lat = it.lat if it.is_nav else 0.0
@@ -195,8 +277,8 @@ def write_plan(items, path, home=None, cruise_speed=10.0) -> None:
     doc = {"fileType": "Plan", "version": 1, "groundStation": "zagi-gcs",
            "mission": {"version": 2, "firmwareType": 0, "vehicleType": 1, "cruiseSpeed": cruise_speed,
                        "hoverSpeed": 5, "plannedHomePosition": list(home) if home else [0, 0, 0], "items": out},
-           "geoFence": {"version": 2, "circles": [], "polygons": []},
-           "rallyPoints": {"version": 2, "points": []}}
+           "geoFence": _fence_json(list(fence)),
+           "rallyPoints": {"version": 2, "points": [[r.lat, r.lon, r.z] for r in rally]}}
     Path(path).write_text(json.dumps(doc, indent=4))
 
 

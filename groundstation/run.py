@@ -14,14 +14,16 @@ import argparse
 import json
 import signal
 import sys
+import threading
 import time
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
 from contract.dialect import zagi
 from contract.geodesy import DEFAULT_HOME
 from contract.modes import Mode
-from contract.ports import AUTOPILOT_GCS_PORT, GCS_API_PORT, GCS_QGC_PORT, port
+from contract.ports import AUTOPILOT_GCS_PORT, GCS_API_PORT, GCS_QGC_PORT, MAX_INSTANCE, port, vehicle_sysid
 from contract.severity import SEV_CRITICAL
 from contract.signing import key_file_arg
 
@@ -36,9 +38,13 @@ def build_parser():
     ap = argparse.ArgumentParser(prog="zagi-run", description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog="Examples:\n  zagi-run\n  zagi-run --mission examples/square.plan\n"
-                                        "  zagi-run --mission m.plan --wind 0,4,0 --turbulence light --instance 3")
+                                        "  zagi-run --mission m.plan --wind 0,4,0 --turbulence light --instance 3\n"
+                                        "  zagi-run --count 3 --mission examples/square.plan   # three vehicles, one QGC")
     ap.add_argument("--mission", type=Path, metavar="FILE", help="fly this mission and exit when it completes")
     ap.add_argument("--instance", type=int, default=0, help="first instance N: its ports and system id 1+N (contract/ports.py), default 0")
+    ap.add_argument("--count", type=int, default=1, metavar="K",
+                    help="start K stacks, instances N..N+K-1 = systems N+1..N+K, all streaming to QGroundControl's "
+                         "14550; with --mission each flies it (default 1)")
     ap.add_argument("--name", default=None, help="name of the run folder (default: the mission's name or 'run')")
     ap.add_argument("--run-dir", type=Path, help="run folder (default runs/<UTC time>-<name>)")
     ap.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
@@ -141,48 +147,71 @@ def main(argv=None) -> int:
     except ValueError:
         print(f"zagi-run: --wind {args.wind!r}: give three numbers N,E,D in m/s", file=sys.stderr)
         return 2
+    if not 1 <= args.count <= 16 or args.instance + args.count - 1 > MAX_INSTANCE:
+        print(f"zagi-run: --count {args.count} from --instance {args.instance}: give 1..16 stacks within "
+              f"instances 0..{MAX_INSTANCE}", file=sys.stderr)
+        return 2
     key_file, key = args.signing_key if args.signing_key is not None else (None, None)
-    options = StackOptions(instance=args.instance, seed=args.seed, airframe=args.airframe, model=args.model,
-                           sensors=args.sensors,
-                           wind=wind, turbulence=args.turbulence, start=args.start, faults=args.faults,
-                           params=args.params, realtime=args.realtime, speedup=args.speedup,
-                           autopilot_type=args.autopilot_type, signing_key=key_file,
-                           state=run_dir / "state")
-    stack = Stack(options, run_dir)
-    client = world = recorder = None
+    vehicles = []
     try:
-        stack.start_autopilot()
-        # zagi-run's own client writes to the autopilot's port, leaving 14540 to MAVSDK / zagi-gcs
-        client = GcsClient(connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, args.instance)), signing_key=key)
-        stack.start_sitl()
-        print(f"zagi-run: SITL and autopilot started (instance {args.instance}); logs in {run_dir}")
-        print(f"zagi-run: QGroundControl connects by itself (it listens on UDP {port(GCS_QGC_PORT, args.instance)}); "
-              f"MAVSDK: udpin://0.0.0.0:{port(GCS_API_PORT, args.instance)}; "
-              f"MAVProxy: --master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, args.instance)}")
-        client.wait_heartbeat(15)
-        world = WorldClient(args.instance, signing_key=key)
-        world.keepalive()
-        recorder = TruthRecorder(run_dir / "truth.csv")
+        for k in range(args.count):
+            n = args.instance + k
+            folder = run_dir if args.count == 1 else run_dir / f"vehicle{vehicle_sysid(n)}"
+            folder.mkdir(parents=True, exist_ok=True)
+            options = StackOptions(instance=n, seed=args.seed + k, airframe=args.airframe, model=args.model,
+                                   sensors=args.sensors,
+                                   wind=wind, turbulence=args.turbulence, start=args.start, faults=args.faults,
+                                   params=args.params, realtime=args.realtime, speedup=args.speedup,
+                                   autopilot_type=args.autopilot_type, signing_key=key_file,
+                                   state=folder / "state")
+            v = Vehicle(n, folder, Stack(options, folder))
+            vehicles.append(v)
+            v.stack.start_autopilot()
+            # zagi-run's own client writes to the autopilot's port, leaving 14540 to MAVSDK / zagi-gcs
+            v.client = GcsClient(connect=("127.0.0.1", port(AUTOPILOT_GCS_PORT, n)), signing_key=key)
+            v.stack.start_sitl()
+            print(f"zagi-run: SITL and autopilot started (instance {n}, system {vehicle_sysid(n)}); logs in {folder}")
+            print(f"zagi-run: QGroundControl connects by itself (it listens on UDP {port(GCS_QGC_PORT, n)}); "
+                  f"MAVSDK: udpin://0.0.0.0:{port(GCS_API_PORT, n)}; "
+                  f"MAVProxy: --master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, n)}")
+        for v in vehicles:
+            v.client.wait_heartbeat(15)
+            v.world = WorldClient(v.instance, signing_key=key)
+            v.world.keepalive()
+            v.recorder = TruthRecorder(v.folder / "truth.csv")
         if items is None:
-            print("zagi-run: running; Ctrl-C stops both")
-            while not stack.dead():
-                client.recv(0.5)
+            print("zagi-run: running; Ctrl-C stops " + ("both" if args.count == 1 else f"all {args.count} stacks"))
+            while not any(v.stack.dead() for v in vehicles):
+                for v in vehicles:
+                    v.client.recv(0.5 / len(vehicles))
             print("zagi-run: a process exited; see the logs", file=sys.stderr)
             return 1
-        times = fly_mission(client, items, args.start, args.timeout, world=world, recorder=recorder)
-        recorder.close()
-        recorder = None
-        figures = flight_figures(read_truth(run_dir / "truth.csv"), mission_polyline(items, DEFAULT_HOME))
-        print(f"zagi-run: on ground truth: cross-track RMS {figures['crosstrack_rms']:.2f} m "
-              f"(max {figures['crosstrack_max']:.1f} m), altitude RMS {figures['altitude_rms']:.2f} m and "
-              f"airspeed error max {figures['airspeed_err_max']:.2f} m/s on level legs")
-        print(f"zagi-run: done; tlog {run_dir / 'gcs.tlog'}, flight record {run_dir / 'flight.csv'}, "
-              f"truth {run_dir / 'truth.csv'}")
+        _fly_all(vehicles, items, args)
+        failed = [v for v in vehicles if v.error]
+        for v in vehicles:
+            if v.error:
+                dead = v.stack.dead()
+                extra = f" ({', '.join(dead)} exited; see {v.folder})" if dead else ""
+                print(f"zagi-run: {v.label}{v.error}{extra}", file=sys.stderr)
+                continue
+            v.recorder.close()
+            v.recorder = None
+            v.figures = flight_figures(read_truth(v.folder / "truth.csv"), mission_polyline(items, DEFAULT_HOME))
+            f = v.figures
+            print(f"zagi-run: {v.label}on ground truth: cross-track RMS {f['crosstrack_rms']:.2f} m "
+                  f"(max {f['crosstrack_max']:.1f} m), altitude RMS {f['altitude_rms']:.2f} m and "
+                  f"airspeed error max {f['airspeed_err_max']:.2f} m/s on level legs")
+            print(f"zagi-run: {v.label}done; tlog {v.folder / 'gcs.tlog'}, flight record {v.folder / 'flight.csv'}, "
+                  f"truth {v.folder / 'truth.csv'}")
         if args.json:
-            print(json.dumps({"result": "complete", "run_dir": str(run_dir), **times, "figures": figures}))
-        return 0
+            runs = [{"system": vehicle_sysid(v.instance), "instance": v.instance, "run_dir": str(v.folder),
+                     "result": "failed" if v.error else "complete", "error": v.error, **(v.times or {}),
+                     "figures": v.figures} for v in vehicles]
+            out = runs[0] if args.count == 1 else {"result": "failed" if failed else "complete", "vehicles": runs}
+            print(json.dumps(out))
+        return 1 if failed else 0
     except LinkError as exc:
-        dead = stack.dead()
+        dead = [d for v in vehicles for d in v.stack.dead()]
         extra = f" ({', '.join(dead)} exited; see {run_dir})" if dead else ""
         print(f"zagi-run: {exc}{extra}", file=sys.stderr)
         return 1
@@ -190,10 +219,46 @@ def main(argv=None) -> int:
         print("zagi-run: stopped")
         return 130
     finally:
-        for c in (client, world, recorder):
-            if c:
-                c.close()
-        stack.stop()
+        for v in vehicles:
+            for c in (v.client, v.world, v.recorder):
+                if c:
+                    c.close()
+            v.stack.stop()
+
+
+@dataclass
+class Vehicle:
+    """One stack of a ``zagi-run --count K`` and what its flight gave."""
+    instance: int
+    folder: Path
+    stack: Stack
+    client: GcsClient | None = None
+    world: WorldClient | None = None
+    recorder: TruthRecorder | None = None
+    label: str = ""
+    times: dict | None = None
+    figures: dict | None = None
+    error: str | None = None
+
+
+def _fly_all(vehicles: list, items, args) -> None:
+    """Fly the mission with every vehicle at once (a thread each: the clients only wait on sockets)."""
+    many = len(vehicles) > 1
+
+    def fly(v):
+        v.label = f"vehicle {vehicle_sysid(v.instance)}: " if many else ""
+        try:
+            v.times = fly_mission(v.client, items, args.start, args.timeout, world=v.world, recorder=v.recorder,
+                                  say=(lambda text, v=v: print(text.replace("zagi-run: ", f"zagi-run: {v.label}", 1))))
+        except LinkError as exc:
+            v.error = str(exc)
+
+    threads = [threading.Thread(target=fly, args=(v,), daemon=True) for v in vehicles]
+    for t in threads:
+        t.start()
+    for t in threads:
+        while t.is_alive():
+            t.join(0.2)
 
 
 if __name__ == "__main__":

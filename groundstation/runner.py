@@ -139,6 +139,10 @@ class ScenarioRun:
             recorder = self.world.recorder = TruthRecorder(self.run_dir / "truth.csv")
             self.world.idle = self._drain
             self.gcs.upload_mission(sc.items)
+            if sc.fence:
+                self.gcs.upload_mission(sc.fence, mission_type=mi.TYPE_FENCE)
+            if sc.rally:
+                self.gcs.upload_mission(sc.rally, mission_type=mi.TYPE_RALLY)
             t = T_ARM
             self._hold(t)
             for _ in range(20):                       # arming waits for the GPS fix (home)

@@ -42,12 +42,14 @@ CHECKS = {
     "no_false_alarm": ("before", "fault detections before this time"),
     "touchdown": ("within", "time from the start to touchdown, s"),
     "landed": ("within", "time from the start to the autopilot's 'landed' (at rest, disarmed), s"),
+    "event": ("within", "time from the start to the first autopilot event (STATUSTEXT) containing 'text', s"),
     "estimate_rms": ("max", "RMS of the autopilot's estimate against truth"),
 }
 ESTIMATES = {"h": ("h", lambda r: -r["pd"]), "airspeed": ("airspeed", lambda r: r["airspeed"]),
              "roll": ("phi", lambda r: r["roll"]), "pitch": ("theta", lambda r: r["pitch"])}
 SIM_KEYS = {"seed", "airframe", "model", "sensors", "wind", "turbulence", "start", "home"}
-TOP_KEYS = {"name", "description", "sim", "params", "mission", "timeline", "expect", "duration", "timeout"}
+TOP_KEYS = {"name", "description", "sim", "params", "mission", "fence", "rally", "timeline", "expect", "duration",
+            "timeout"}
 
 
 @dataclass
@@ -91,13 +93,14 @@ class Expectation:
     fault: str = ""            # detected: the fault's id
     as_: str = ""              # detected: "sensor", "actuator" or a sensor name (TAS1, AoA3, ...)
     state: str = ""            # estimate_rms: h, airspeed, roll, pitch
+    text: str = ""             # event: a part of the event's text
     t_from: float | None = None
     t_to: float | None = None
 
     def label(self) -> str:
         key = CHECKS[self.check][0]
         extra = {"detected": f" {self.fault}" + (f" as {self.as_}" if self.as_ else ""),
-                 "estimate_rms": f" {self.state}"}.get(self.check, "")
+                 "estimate_rms": f" {self.state}", "event": f" '{self.text}'"}.get(self.check, "")
         window = ""
         if self.t_from is not None or self.t_to is not None:
             window = f" [{self.t_from if self.t_from is not None else 0:g}, " \
@@ -120,6 +123,8 @@ class Scenario:
     home: tuple = DEFAULT_HOME
     params: dict = field(default_factory=dict)
     items: list = field(default_factory=list)
+    fence: list = field(default_factory=list)    # FENCE plan items ([fence])
+    rally: list = field(default_factory=list)    # RALLY plan items ([rally])
     timeline: list = field(default_factory=list)
     expect: list = field(default_factory=list)
     duration: float | None = None          # stop this long after the start even if not complete
@@ -241,6 +246,63 @@ def _mission(table, base: Path, where: str, home) -> list:
     return items
 
 
+def _local_place(row, where: str, home, n: int) -> tuple:
+    if not isinstance(row, list) or len(row) != n:
+        raise ScenarioError(f"{where}: expected {n} numbers [north, east{', radius or height' if n == 3 else ''}] "
+                            f"(m from home), got {row!r}")
+    vals = [_number(v, where, -100_000, 100_000) for v in row]
+    lat, lon, _ = geodesy.ned_to_geodetic(vals[0], vals[1], 0.0, home)
+    return int(round(lat * 1e7)), int(round(lon * 1e7)), vals[2:]
+
+
+def _fence(table, base: Path, home) -> list:
+    """``[fence]``: ``inclusion`` / ``exclusion`` polygons (lists of [north, east] m from home),
+    ``inclusion_circles`` / ``exclusion_circles`` ([north, east, radius]), or ``file``: the
+    geoFence of a .plan beside the scenario."""
+    from .missionfile import MissionFileError, read_plan_fence_rally
+    if not isinstance(table, dict):
+        raise ScenarioError("fence: expected a table")
+    _unknown(table, {"file", "inclusion", "exclusion", "inclusion_circles", "exclusion_circles"}, "fence")
+    if "file" in table:
+        if len(table) > 1:
+            raise ScenarioError("fence: give 'file' alone, or the zones")
+        return _read_beside(table["file"], base, "fence.file", lambda p: read_plan_fence_rally(p)[0], MissionFileError)
+    items = []
+    for key, cmd in (("inclusion", mi.FENCE_POLYGON_INCLUSION), ("exclusion", mi.FENCE_POLYGON_EXCLUSION)):
+        polys = table.get(key, [])
+        if polys and not isinstance(polys[0][0], list):
+            polys = [polys]                     # one polygon given directly
+        for k, poly in enumerate(polys):
+            if not isinstance(poly, list) or len(poly) < 3:
+                raise ScenarioError(f"fence.{key}[{k}]: a polygon needs at least 3 [north, east] vertices")
+            for j, v in enumerate(poly):
+                x, y, _ = _local_place(v, f"fence.{key}[{k}][{j}]", home, 2)
+                items.append(mi.MissionItem(len(items), mi.FRAME_GLOBAL, cmd, float(len(poly)), x=x, y=y))
+    for key, cmd in (("inclusion_circles", mi.FENCE_CIRCLE_INCLUSION), ("exclusion_circles", mi.FENCE_CIRCLE_EXCLUSION)):
+        for k, c in enumerate(table.get(key, [])):
+            x, y, (r,) = _local_place(c, f"fence.{key}[{k}]", home, 3)
+            items.append(mi.MissionItem(len(items), mi.FRAME_GLOBAL, cmd, r, x=x, y=y))
+    code, why = mi.check_fence(items)
+    if code != mi.ACCEPTED:
+        raise ScenarioError(f"fence: {why}")
+    return items
+
+
+def _rally(table, base: Path, home) -> list:
+    """``[rally]``: ``local`` = [[north, east, height], ...] (m from home), or ``file``: a .plan's rallyPoints."""
+    from .missionfile import MissionFileError, read_plan_fence_rally
+    if not isinstance(table, dict):
+        raise ScenarioError("rally: expected a table")
+    _unknown(table, {"file", "local"}, "rally")
+    if "file" in table:
+        return _read_beside(table["file"], base, "rally.file", lambda p: read_plan_fence_rally(p)[1], MissionFileError)
+    items = []
+    for k, row in enumerate(table.get("local", [])):
+        x, y, (h,) = _local_place(row, f"rally.local[{k}]", home, 3)
+        items.append(mi.MissionItem(len(items), mi.FRAME_GLOBAL_RELATIVE_ALT, mi.RALLY_POINT, x=x, y=y, z=h))
+    return items
+
+
 def _action(entry, i: int, n_items: int) -> Action:
     where = f"timeline[{i}]"
     if not isinstance(entry, dict):
@@ -305,7 +367,8 @@ def _expectation(entry, i: int, fault_ids) -> Expectation:
     if check not in CHECKS:
         raise ScenarioError(f"{where}.check: {check!r}; choose from {', '.join(CHECKS)}")
     key = CHECKS[check][0]
-    allowed = {"check", key, "from", "to"} | {"detected": {"fault", "as"}, "estimate_rms": {"state"}}.get(check, set())
+    allowed = {"check", key, "from", "to"} | {"detected": {"fault", "as"}, "estimate_rms": {"state"},
+                                              "event": {"text"}}.get(check, set())
     _unknown(entry, allowed, where)
     if key not in entry:
         raise ScenarioError(f"{where}: '{check}' needs '{key}'")
@@ -318,6 +381,10 @@ def _expectation(entry, i: int, fault_ids) -> Expectation:
             raise ScenarioError(f"{where}.fault: {e.fault!r} is no fault of the timeline "
                                 f"({', '.join(fault_ids) or 'there are none'})")
         e.as_ = str(entry.get("as", ""))
+    if check == "event":
+        e.text = str(entry.get("text", ""))
+        if not e.text:
+            raise ScenarioError(f"{where}: 'event' needs 'text', a part of the event to look for")
     if check == "estimate_rms":
         e.state = str(entry.get("state", ""))
         if e.state not in ESTIMATES:
@@ -360,6 +427,10 @@ def parse_scenario(doc: dict, name: str, base: Path, path: Path | None = None) -
     result, why = mi.check_mission(sc.items)
     if result != mi.ACCEPTED:
         raise ScenarioError(f"mission: {why}")
+    if "fence" in doc:
+        sc.fence = _fence(doc["fence"], base, sc.home)
+    if "rally" in doc:
+        sc.rally = _rally(doc["rally"], base, sc.home)
     timeline = doc.get("timeline", [])
     if not isinstance(timeline, list):
         raise ScenarioError("timeline: expected [[timeline]] entries")
@@ -485,6 +556,13 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: list, events: list, a
             m = touchdown_at - t0 if touchdown_at is not None else math.inf
             ok = m <= e.limit
             note = "" if touchdown_at is not None else "no touchdown reported"
+        elif e.check == "event":
+            at = next((t for t, _, text in events if e.text.lower() in text.lower() and t >= t0 + (e.t_from or 0.0)),
+                      None)
+            m = at - t0 if at is not None else math.inf
+            ok = m <= e.limit
+            note = next((text for t, _, text in events if t == at and e.text.lower() in text.lower()), "") \
+                if at is not None else f"no event containing {e.text!r}"
         elif e.check == "landed":
             at = next((t for t, _, text in events if text == "landed"), None)
             disarmed = at is not None and any(text == "disarmed" and t >= at for t, _, text in events)
