@@ -13,9 +13,12 @@ from dataclasses import dataclass, replace
 # MAV_CMD
 NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME = 16, 17, 18, 19
 NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 20, 21, 22
+NAV_DELAY = 93            # MAVSDK writes its loiter_time_s as a NAV_DELAY after the waypoint
 DO_JUMP, DO_CHANGE_SPEED, DO_LAND_START = 177, 178, 189
 NAV_COMMANDS = (NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME,
-                NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF)
+                NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, NAV_DELAY)
+#: NAV commands without a position of their own
+UNPLACED_NAV = (NAV_RETURN_TO_LAUNCH, NAV_DELAY)
 DO_COMMANDS = (DO_JUMP, DO_CHANGE_SPEED, DO_LAND_START)
 SUPPORTED = NAV_COMMANDS + DO_COMMANDS
 # mission types (MAV_MISSION_TYPE) and the items of the fence and rally plans
@@ -30,7 +33,7 @@ POSITION_COMMANDS = FENCE_COMMANDS + (RALLY_POINT,)     #: plan items that are a
 COMMAND_NAMES = {NAV_WAYPOINT: "NAV_WAYPOINT", NAV_LOITER_UNLIM: "NAV_LOITER_UNLIM",
                  NAV_LOITER_TURNS: "NAV_LOITER_TURNS", NAV_LOITER_TIME: "NAV_LOITER_TIME",
                  NAV_RETURN_TO_LAUNCH: "NAV_RETURN_TO_LAUNCH", NAV_LAND: "NAV_LAND", NAV_TAKEOFF: "NAV_TAKEOFF",
-                 DO_JUMP: "DO_JUMP", DO_CHANGE_SPEED: "DO_CHANGE_SPEED", DO_LAND_START: "DO_LAND_START",
+                 NAV_DELAY: "NAV_DELAY", DO_JUMP: "DO_JUMP", DO_CHANGE_SPEED: "DO_CHANGE_SPEED", DO_LAND_START: "DO_LAND_START",
                  FENCE_RETURN_POINT: "NAV_FENCE_RETURN_POINT",
                  FENCE_POLYGON_INCLUSION: "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
                  FENCE_POLYGON_EXCLUSION: "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
@@ -94,7 +97,8 @@ class MissionItem:
 #: DO_CHANGE_SPEED carries z NaN, QGC's takeoff and loiters yaw NaN). The executor never reads them.
 NAN_ALLOWED = {NAV_WAYPOINT: {4}, NAV_LOITER_UNLIM: {4}, NAV_LOITER_TURNS: {4}, NAV_LOITER_TIME: {4},
                NAV_TAKEOFF: {1, 4}, NAV_RETURN_TO_LAUNCH: {1, 2, 3, 4, 7}, DO_CHANGE_SPEED: {3, 4, 7},
-               DO_JUMP: {3, 4, 7}, NAV_LAND: {1, 2, 3, 4, 7}, DO_LAND_START: {1, 2, 3, 4, 7}}
+               DO_JUMP: {3, 4, 7}, NAV_LAND: {1, 2, 3, 4, 7}, DO_LAND_START: {1, 2, 3, 4, 7},
+               NAV_DELAY: {2, 3, 4, 7}}
 
 
 def check_item(item: MissionItem, count: int) -> tuple[int, str]:
@@ -110,7 +114,7 @@ def check_item(item: MissionItem, count: int) -> tuple[int, str]:
             return code, f"item {item.seq}: param{i + 1 if i < 4 else 7} is infinite"
     if item.command not in SUPPORTED:
         return UNSUPPORTED, f"item {item.seq}: command {item.command} not supported"
-    if item.command in NAV_COMMANDS and item.command != NAV_RETURN_TO_LAUNCH:
+    if item.command in NAV_COMMANDS and item.command not in UNPLACED_NAV:
         if item.frame not in GLOBAL_FRAMES:
             return UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported (use a global frame)"
         if not -900_000_000 <= item.x <= 900_000_000 or (item.x == 0 and item.y == 0
@@ -127,6 +131,9 @@ def check_item(item: MissionItem, count: int) -> tuple[int, str]:
             return INVALID_PARAM2, f"item {item.seq}: acceptance radius {item.param2:g} m not in 0..5000"
         if abs(item.param3) > 5000:
             return INVALID_PARAM3, f"item {item.seq}: pass radius {item.param3:g} m beyond 5000 m"
+    if item.command == NAV_DELAY and not 0 <= item.param1 <= 86400:
+        return INVALID_PARAM1, (f"item {item.seq}: delay {item.param1:g} s not in 0..86400 (a time of day, "
+                                f"param1 -1, is not supported)")
     if item.command == NAV_LOITER_TURNS and not 0 < item.param1 <= 1000:
         return INVALID_PARAM1, f"item {item.seq}: loiter turns {item.param1:g} not in (0, 1000]"
     if item.command == NAV_LOITER_TIME and not 0 <= item.param1 <= 86400:

@@ -93,6 +93,21 @@ def refusal(main: float, sub: float) -> str:
     return f"mode {name} not supported here; use Hold, Mission, Return, Land or Takeoff"
 
 
+#: ArduPlane's custom mode numbers, which MAVProxy (and ArduPilot-minded tools) send as
+#: MAV_CMD_DO_SET_MODE param2 with param3 0 to a vehicle that is not PX4: AUTO, RTL, LOITER, TAKEOFF
+#: and GUIDED (here: hold, where a reposition takes it). No PX4 request has these mains with sub 0
+#: that means anything here, so both are understood.
+ARDUPLANE_MODES = {10: Mode.MISSION, 11: Mode.RTL, 12: Mode.HOLD, 13: Mode.TAKEOFF, 15: Mode.HOLD}
+
+
+def from_set_mode(main: float, sub: float) -> Mode | None:
+    """MAV_CMD_DO_SET_MODE param2/param3 -> Mode: PX4's encoding, or ArduPlane's number (sub 0)."""
+    mode = from_px4(main, sub)
+    if mode is None and sub == 0 and main == int(main):
+        mode = ARDUPLANE_MODES.get(int(main))
+    return mode
+
+
 def from_px4(main: int, sub: int) -> Mode | None:
     """MAV_CMD_DO_SET_MODE param2/param3 (PX4 encoding) -> Mode."""
     if int(main) != MAIN_AUTO:

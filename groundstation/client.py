@@ -47,6 +47,7 @@ class GcsClient:
         self.last: dict[str, object] = {}
         self._mtype = mi.TYPE_MISSION      # the mission type of the upload in progress
         self.statustexts: list[str] = []
+        self.severities: list[int] = []          # of every STATUSTEXT chunk, in order
         self.reached: list[int] = []
         self.params: dict[str, float] = {}
         self.send_heartbeats = True
@@ -106,6 +107,7 @@ class GcsClient:
         kind = m.get_type()
         self.last[kind] = m
         if kind == "STATUSTEXT":
+            self.severities.append(m.severity)
             # reassemble chunked texts (STATUSTEXT id/chunk_seq): a chunk under 50 bytes ends one
             sid = getattr(m, "id", 0)
             if sid:

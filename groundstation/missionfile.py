@@ -34,7 +34,7 @@ def _item(seq, frame, command, params, autocontinue=1, where=""):
     lat, lon = p[4], p[5]
     if command in mi.NAV_COMMANDS:
         if not (math.isfinite(lat) and math.isfinite(lon)):
-            if command not in (mi.NAV_RETURN_TO_LAUNCH, mi.NAV_TAKEOFF):
+            if command not in mi.UNPLACED_NAV + (mi.NAV_TAKEOFF, mi.NAV_LAND):   # no position of their own
                 raise MissionFileError(f"{where}: latitude/longitude missing")
             lat = lon = 0.0
         if not (-90 <= lat <= 90):

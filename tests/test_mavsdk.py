@@ -67,3 +67,117 @@ def test_mavsdk_flies_a_mission(instance, tmp_path):
     assert reached == [0, 1, 2, 3, 4]
     uploads = [msg for _, msg in read_tlog(tmp_path / "gcs.tlog") if msg.get_type() == "MISSION_ITEM_INT"]
     assert len(uploads) >= 5
+
+
+def _poll(predicate, timeout, what):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_mavsdk_plugins_telemetry_param_geofence_missionraw_failure_mission_and_action(instance, tmp_path):
+    """Every MAVSDK plugin a user reaches for, against the default stack: Telemetry before and
+    after arming, Param (int, float, the PX4 names MAVSDK reads), Geofence and MissionRaw (fence
+    and rally round trips), Failure (refused until SYS_FAILURE_EN, then forwarded to the SITL),
+    Mission with speed and loiter items, and Action: arm, hold, goto, orbit, speed, RTL, land --
+    which ends on the ground, disarmed."""
+    import subprocess
+    import sys
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.action import Action, OrbitYawBehavior
+    from mavsdk.plugins.failure import Failure, FailureError, FailureType, FailureUnit
+    from mavsdk.plugins.geofence import Circle, FenceType, Geofence, GeofenceData, Point, Polygon
+    from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
+    from mavsdk.plugins.mission_raw import MissionItem as RawItem, MissionRaw
+    from mavsdk.plugins.param import Param
+    from mavsdk.plugins.telemetry import FlightMode, Telemetry
+
+    home = ",".join(map(str, HOME))
+    log = open(tmp_path / "procs.log", "w")
+    ap = subprocess.Popen([sys.executable, "-m", "autopilot.cli", "--instance", str(instance), "--run-dir",
+                           str(tmp_path), "--home", home], stdout=log, stderr=subprocess.STDOUT)
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", "--instance", str(instance), "--home", home],
+                            stdout=log, stderr=subprocess.STDOUT)
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+
+    def ll(n, e):
+        lat, lon, _ = geodesy.ned_to_geodetic(n, e, 0, HOME)
+        return lat, lon
+
+    try:
+        m.add_any_connection(f"udpin://127.0.0.1:{port(GCS_API_PORT, instance)}")
+        system = m.first_autopilot(20.0)
+        assert system is not None
+        tel, act, param = Telemetry(system), Action(system), Param(system)
+        # -- Telemetry before arming: armable, a battery, a position, a PX4 mode name
+        health = _poll(lambda: (h := tel.health()).is_armable and h.is_global_position_ok and h, 20, "is_armable")
+        assert health.is_home_position_ok
+        bat = tel.battery()
+        assert 99.0 <= bat.remaining_percent <= 100.0 and 11.0 < bat.voltage_v < 12.7
+        assert tel.flight_mode() == FlightMode.HOLD and not tel.armed()
+        pos = tel.position()
+        assert abs(pos.latitude_deg - HOME[0]) < 1e-3 and pos.relative_altitude_m == pytest.approx(100, abs=5)
+        assert tel.scaled_pressure().absolute_pressure_hpa > 900
+        # -- Param: PX4's names where MAVSDK reads them, one value with ours
+        act.set_takeoff_altitude(40.0)
+        assert act.get_takeoff_altitude() == pytest.approx(40.0)
+        assert param.get_param_float("NAV_TKO_ALT") == pytest.approx(40.0)
+        assert act.get_return_to_launch_altitude() == pytest.approx(60.0)
+        # -- Failure: MAVSDK reads SYS_FAILURE_EN when the plugin starts, as with PX4: refused at
+        # 0, forwarded to the SITL at 1
+        with pytest.raises(FailureError):
+            _poll(lambda: Failure(system).inject(FailureUnit.SENSOR_AIRSPEED, FailureType.STUCK, 1) or True, 0.1, "")
+        param.set_param_int("SYS_FAILURE_EN", 1)
+        time.sleep(0.5)
+        fail = Failure(system)
+        fail.inject(FailureUnit.SENSOR_AIRSPEED, FailureType.STUCK, 1)
+        fail.inject(FailureUnit.SENSOR_AIRSPEED, FailureType.OK, 0)
+        # -- Geofence (polygon + circle) and MissionRaw's fence and rally downloads
+        square = [Point(*ll(n, e)) for n, e in ((-2000, -2000), (2000, -2000), (2000, 2000), (-2000, 2000))]
+        Geofence(system).upload_geofence(GeofenceData(
+            [Polygon(square, FenceType.INCLUSION)], [Circle(Point(*ll(1500, 1500)), 100.0, FenceType.EXCLUSION)]))
+        raw = MissionRaw(system)
+        fence = raw.download_geofence()
+        assert [it.command for it in fence] == [5001] * 4 + [5004] and fence[-1].param1 == pytest.approx(100.0)
+        lat, lon = ll(-300, 0)
+        raw.upload_rally_points([RawItem(0, 6, 5100, 0, 1, 0, 0, 0, 0, int(lat * 1e7), int(lon * 1e7), 70.0, 2)])
+        assert [it.command for it in raw.download_rallypoints()] == [5100]
+        # -- Mission with a speed and a loiter-time item (DO_CHANGE_SPEED with NaN, NAV_LOITER_TIME)
+        items = []
+        for k, (n, e) in enumerate([(300, 0), (300, 300), (0, 300)]):
+            lat, lon = ll(n, e)
+            items.append(MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=100.0,
+                                     speed_m_s=12.0 if k == 0 else float("nan"), is_fly_through=k != 1,
+                                     loiter_time_s=5.0 if k == 1 else float("nan")))
+        mission = Mission(system)
+        mission.upload_mission(MissionPlan(items))
+        act.arm()
+        mission.start_mission()
+        _poll(mission.is_mission_finished, 120, "the mission to finish")
+        assert tel.in_air() and tel.armed()
+        # -- Action: hold, goto, orbit, speed, RTL, land
+        act.hold()
+        _poll(lambda: tel.flight_mode() == FlightMode.HOLD, 10, "Hold")
+        lat, lon = ll(200, -200)
+        act.goto_location(lat, lon, HOME[2] + 90.0, float("nan"))
+        act.do_orbit(60.0, 10.0, OrbitYawBehavior.HOLD_FRONT_TANGENT_TO_CIRCLE, lat, lon, HOME[2] + 90.0)
+        act.set_current_speed(11.0)
+        act.return_to_launch()
+        _poll(lambda: tel.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 10, "Return")
+        act.land()
+        _poll(lambda: tel.flight_mode() == FlightMode.LAND, 10, "Land")
+        _poll(lambda: not tel.armed(), 240, "landed and disarmed")
+        assert tel.position().relative_altitude_m < 2.0
+    finally:
+        m.destroy()
+        for p in (sitl, ap):
+            p.terminate()
+            p.wait(10)
+        log.close()
+    texts = [msg.text for _, msg in read_tlog(tmp_path / "gcs.tlog") if msg.get_type() == "STATUSTEXT"]
+    assert "landed" in texts and "disarmed" in texts, texts[-10:]
+    assert any("SITL: " in t for t in texts)              # the SITL's word on the forwarded injection

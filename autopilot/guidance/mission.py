@@ -39,6 +39,7 @@ class MissionExecutor:
         self.first = 1 if mi.has_home_line(self.items) else 0
         self.current = self.first
         self._land = None                     # the NAV_LAND glide: (start n, e, h) when it began
+        self._delay_at = None                 # NAV_DELAY: where the aircraft waits (n, e, h)
         self.complete = False
         self.reached: list[int] = []          # seq of items reached since the last read
         self.jump_counts: dict[int, int] = {}
@@ -74,7 +75,7 @@ class MissionExecutor:
     def _advance(self, nav, t):
         self.reached.append(self.items[self.current].seq)
         prev = self.items[self.current]
-        if prev.is_nav and prev.command not in (mi.NAV_RETURN_TO_LAUNCH, mi.NAV_TAKEOFF):
+        if prev.is_nav and prev.command not in (mi.NAV_RETURN_TO_LAUNCH, mi.NAV_TAKEOFF, mi.NAV_DELAY):
             self._start = None  # next leg starts at this waypoint (set below)
         self.current += 1
         self._land = None
@@ -95,7 +96,7 @@ class MissionExecutor:
         if self.complete:
             n, e, h = self._hold
             last = self.items[-1]
-            if last.is_nav and last.command != mi.NAV_RETURN_TO_LAUNCH:
+            if last.is_nav and last.command not in mi.UNPLACED_NAV:
                 n, e, h = self._local(last, home)
             elif last.command == mi.NAV_RETURN_TO_LAUNCH:
                 n, e, h = 0.0, 0.0, p["NAV_RTL_ALT"]
@@ -143,6 +144,17 @@ class MissionExecutor:
             return Target("takeoff", nav.pn, nav.pe, h, airspeed=self.speed)
         if item.command == mi.NAV_LAND:
             return self._land_target(item, nav, home)
+        if item.command == mi.NAV_DELAY:
+            # wait param1 s circling where the last leg ended (PX4 holds position; a wing circles)
+            if self._loiter_start_t is None:
+                self._loiter_start_t = t
+                self._delay_at = (nav.pn, nav.pe, max(nav.h, p["NAV_MIN_ALT"]))
+            if t - self._loiter_start_t >= item.param1:
+                self._advance(nav, t)
+                self._start = (nav.pn, nav.pe)
+                return self.update(nav, t, home)
+            n, e, h = self._delay_at
+            return Target("orbit", n, e, h, radius=p["NAV_LOITER_RAD"], airspeed=self.speed)
         if item.command == mi.NAV_RETURN_TO_LAUNCH:
             n, e, h = 0.0, 0.0, p["NAV_RTL_ALT"]
         else:

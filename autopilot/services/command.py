@@ -86,7 +86,7 @@ class CommandService:
                 return DENIED, "set mode: params 1-3 must be numbers"
             if not int(p[0]) & modes.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return DENIED, "set mode: only custom modes (base mode flag 1)"
-            mode = modes.from_px4(p[1], p[2])
+            mode = modes.from_set_mode(p[1], p[2])
             if mode is None:
                 return DENIED, modes.refusal(p[1], p[2])
             ok, why = core.set_mode(mode)

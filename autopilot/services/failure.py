@@ -59,6 +59,11 @@ class FailureService:
             self._world = MavEndpoint(self.link.mav.srcSystem, self.link.mav.srcComponent, bind=(HOST, 0),
                                       connect=self.world_addr)
             self._world.set_signing(self.signing_key, link_id=LINK_ID_FAILURE_FORWARD)
+        # two heartbeats make us a peer of the world port for its next 5 s: its STATUSTEXT saying
+        # what the SITL did comes to us and is relayed (the truth stream that comes too is drained)
+        for _ in range(2):
+            self._world.send(self._world.mav.heartbeat_encode(zagi.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                              zagi.MAV_AUTOPILOT_INVALID, 0, 0, zagi.MAV_STATE_ACTIVE))
         if m.get_type() == "COMMAND_INT":
             p = (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z)
         else:

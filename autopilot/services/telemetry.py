@@ -195,11 +195,13 @@ class TelemetryService:
         enabled |= S.MAV_SYS_STATUS_PREARM_CHECK
         if self.core.arming_check()[0]:
             health |= S.MAV_SYS_STATUS_PREARM_CHECK
-        if self.core.fence_items:                # MAVProxy reads present+enabled+unhealthy as a breach
+        if self.core.fence_items:
             present |= S.MAV_SYS_STATUS_GEOFENCE
             enabled |= S.MAV_SYS_STATUS_GEOFENCE
-            if self.core.fence_breach is None:
-                health |= S.MAV_SYS_STATUS_GEOFENCE
+        if self.core.fence_breach is None:
+            # healthy unless breached, fence or none: MAVProxy starts from "healthy" and calls a
+            # cleared bit a breach, whether or not a fence is present
+            health |= S.MAV_SYS_STATUS_GEOFENCE
         b = self.core.battery
         return self.link.mav.sys_status_encode(present, enabled, health, 0, _u16(b.voltage * 1000),
                                                _i16(b.current_a * 100), int(round(b.remaining * 100)),
