@@ -532,3 +532,79 @@ def test_a_wpl_home_line_is_kept_but_not_flown():
     assert ex.current == 1
     ex.set_current(0)
     assert ex.current == 1
+
+
+def _flying_bench(**params):
+    bench = Bench(sensors="default", params=params)
+    bench.step()
+    assert bench.core.arm(True)[0]
+    bench.run(3.0)
+    return bench
+
+
+def test_land_mode_glides_flares_and_rests_disarmed_and_refuses_on_the_ground():
+    """Land (PX4's AUTO_LAND): a straight glide at NAV_LND_ANG, a flare, a belly landing the SITL
+    records gently, then 'landed' and the auto-disarm (NAV_LND_DISARM)."""
+    bench = _flying_bench(NAV_LND_ANG=6.0)
+    assert bench.core.set_mode(Mode.LAND) == (True, "")
+    for _ in range(200):
+        bench.run(1.0)
+        if not bench.core.armed:
+            break
+    td = bench.world.landed
+    assert td is not None and td["speed"] < 12.0 and td["vertical_speed"] < 1.5 and abs(td["roll"]) < 0.2
+    texts = [t for _, t in bench.core.events]
+    assert "landed" in texts and texts[-1] == "disarmed" and bench.core.on_ground
+    ok, why = bench.core.set_mode(Mode.LAND)
+    assert not ok and "not flying" in why
+
+
+def test_pause_change_altitude_orbit_and_takeoff_altitude():
+    bench = _flying_bench()
+    core = bench.core
+    assert core.pause() == (True, "") and core.mode == Mode.HOLD
+    assert core.change_altitude(120.0) == (True, "")
+    assert core.mode == Mode.REPOSITION and core._reposition.h == 120.0
+    assert not core.change_altitude(1.0)[0]                       # below NAV_MIN_ALT: refused, unchanged
+    assert core._reposition.h == 120.0
+    lat, lon, _ = geodesy.ned_to_geodetic(300, 300, 0, HOME)
+    assert core.orbit(lat, lon, 90.0, -70.0) == (True, "")
+    t = core._reposition
+    assert (round(t.n), round(t.e), t.h, t.radius, t.direction) == (300, 300, 90.0, 70.0, -1)
+    assert not core.orbit(lat, lon, 90.0, 5.0)[0]                 # tighter than the Zagi turns
+    assert core.takeoff(45.0) == (True, "") and core._takeoff_h == 45.0
+    assert not core.takeoff(1000.0)[0]
+
+
+def test_rtl_goes_to_the_nearest_rally_point_and_a_fence_breach_acts_as_gf_action():
+    bench = _flying_bench(GF_ACTION=2)
+    core = bench.core
+
+    def place(n, e, cmd, seq, p1=0.0, frame=mi.FRAME_GLOBAL):
+        lat, lon, _ = geodesy.ned_to_geodetic(n, e, 0, HOME)
+        return mi.MissionItem(seq, frame, cmd, p1, x=int(round(lat * 1e7)), y=int(round(lon * 1e7)), z=60.0)
+
+    n0, e0 = core.nav.pn, core.nav.pe
+    assert math.hypot(n0, e0) > 20                             # home is 20+ m away, the first rally point 10
+    core.set_rally([place(n0 + 10, e0, mi.RALLY_POINT, 0, frame=mi.FRAME_GLOBAL_RELATIVE_ALT),
+                    place(-3000, 0, mi.RALLY_POINT, 1, frame=mi.FRAME_GLOBAL_RELATIVE_ALT)])
+    assert core.set_mode(Mode.RTL) == (True, "")
+    bench.step()
+    assert abs(core._rtl_dest[0] - (n0 + 10)) < 1 and abs(core._rtl_dest[1] - e0) < 1
+    # a fence the aircraft is already outside of: the breach is reported once, and GF_ACTION 2 holds
+    core.set_fence([place(-1000, -1000, mi.FENCE_POLYGON_INCLUSION, 0, 3.0),
+                    place(-1000, -900, mi.FENCE_POLYGON_INCLUSION, 1, 3.0),
+                    place(-900, -1000, mi.FENCE_POLYGON_INCLUSION, 2, 3.0)])
+    bench.run(0.5)
+    breaches = [t for _, t in core.events if "geofence breached" in t]
+    assert len(breaches) == 1 and "action hold" in breaches[0] and core.mode == Mode.HOLD
+    assert core.fence_breach is not None
+
+
+def test_the_battery_estimate_drains_with_throttle():
+    from autopilot.battery import Battery
+    b = Battery(2200.0, 3, 20.0)
+    assert b.remaining == 1.0 and 12.5 < b.voltage < 12.6
+    for _ in range(300):
+        b.step(1.0, 1.0)                # five minutes at full throttle: 20.3 A x 300 s = 1692 mAh
+    assert b.used_mah == pytest.approx(1691.7, abs=1) and 0.2 < b.remaining < 0.25 and b.voltage < 11.0
