@@ -36,7 +36,7 @@ def test_parameter_table_is_complete_and_valid():
         assert len(name) <= 16 and name == name.upper() and spec.description
         # our groups, and PX4's names where QGroundControl and MAVSDK read them (FW_, RTL_, MIS_, GF_, SYS_)
         assert name.split("_")[0] in ("EST", "FDI", "ASPD", "CTRL", "PID", "LQR", "FZ", "NAV", "FS", "BAT",
-                                      "FW", "RTL", "MIS", "GF", "SYS")
+                                      "FW", "RTL", "MIS", "GF", "SYS", "COM")
     assert p["PID_H_P"] == 0.1794 and p["PID_H_D"] == 0.132 and p["PID_P_P"] == 0.165
 
 

@@ -342,3 +342,25 @@ def test_every_px4_mode_the_menu_offers_is_flown_or_refused_with_a_reason(lone, 
     n = len(c.statustexts)
     c.send(c.mav.set_mode_encode(c.target, 1, (main << 16) | (sub << 24)))
     c.wait(lambda m: m.get_type() == "STATUSTEXT" and f"mode {name}" in m.text, 2, "the refusal of SET_MODE")
+
+
+def test_inject_failure_through_the_autopilot_needs_sys_failure_en_and_reaches_the_sitl(stack):
+    """MAV_CMD_INJECT_FAILURE sent to the autopilot (what MAVSDK's Failure plugin and QGC's
+    console do): DENIED with a STATUSTEXT naming SYS_FAILURE_EN while it is 0; at 1 forwarded to
+    the SITL, whose ACK and STATUSTEXT come back; a fault the SITL refuses is refused here too."""
+    c = stack.client
+    stack.wait_position(30)
+    n = len(c.statustexts)
+    assert c.command(zagi.MAV_CMD_INJECT_FAILURE, zagi.FAILURE_UNIT_SENSOR_AIRSPEED, zagi.FAILURE_TYPE_STUCK, 1) \
+        == zagi.MAV_RESULT_DENIED
+    c.recv(0.2)
+    assert any("SYS_FAILURE_EN" in t for t in c.statustexts[n:])
+    c.param_set("SYS_FAILURE_EN", 1)
+    assert c.command(zagi.MAV_CMD_INJECT_FAILURE, zagi.FAILURE_UNIT_SENSOR_AIRSPEED, zagi.FAILURE_TYPE_STUCK, 1,
+                     timeout=3.0) == zagi.MAV_RESULT_ACCEPTED
+    c.recv(0.5)
+    assert any(t.startswith("SITL: fault injected: airspeed1") for t in c.statustexts), c.statustexts[-5:]
+    assert c.command(zagi.MAV_CMD_INJECT_FAILURE, zagi.FAILURE_UNIT_SENSOR_AIRSPEED, zagi.FAILURE_TYPE_STUCK, 9,
+                     timeout=3.0) == zagi.MAV_RESULT_DENIED                    # no airspeed sensor 9
+    assert c.command(zagi.MAV_CMD_INJECT_FAILURE, zagi.FAILURE_UNIT_SENSOR_AIRSPEED, zagi.FAILURE_TYPE_OK, 0,
+                     timeout=3.0) == zagi.MAV_RESULT_ACCEPTED

@@ -134,6 +134,12 @@ def test_an_unreadable_state_file_is_refused_and_a_new_flight_is_not_resumed(tmp
     assert p.returncode == 2 and "state file" in p.stderr and "move it away" in p.stderr
     core = FlightCore(ParamStore(), home=(47.397742, 8.545594, 488.0))
     core.set_mission(_square(4))
+    from contract import mission as mi
+    corner = _square(4)[1]
+    fence = [mi.MissionItem(0, mi.FRAME_GLOBAL, mi.FENCE_CIRCLE_INCLUSION, 2000.0, x=corner.x, y=corner.y)]
+    rally = [mi.MissionItem(0, mi.FRAME_GLOBAL_RELATIVE_ALT, mi.RALLY_POINT, x=corner.x, y=corner.y, z=50.0)]
+    core.set_fence(fence)
+    core.set_rally(rally)
     core.armed = True
     snap = vstate.snapshot(core, 50_000_000)
     vstate.save(sd, snap)
@@ -142,6 +148,7 @@ def test_an_unreadable_state_file_is_refused_and_a_new_flight_is_not_resumed(tmp
     fresh = FlightCore(ParamStore())
     vstate.restore(fresh, again)
     assert len(fresh.executor.items) == 4 and fresh.nav.home == (47.397742, 8.545594, 488.0)
+    assert fresh.fence_items == fence and fresh.rally_items == rally       # the fence and rally points too
     ok, why = vstate.resume(fresh, again, 0)                    # a restarted SITL: time went back
     assert not ok and "new flight" in why and not fresh.armed
 
