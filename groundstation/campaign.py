@@ -66,8 +66,10 @@ _claim_lock = threading.Lock()
 
 
 def _ports_free(n: int) -> bool:
-    from contract.ports import AUTOPILOT_GCS_PORT, GCS_API_PORT, GCS_QGC_PORT, HIL_PORT, WORLD_PORT, port
-    for base in (HIL_PORT, WORLD_PORT, GCS_QGC_PORT, GCS_API_PORT, AUTOPILOT_GCS_PORT):
+    from contract.ports import AUTOPILOT_GCS_PORT, GCS_API_PORT, HIL_PORT, WORLD_PORT, port
+    # the ports an instance's processes and clients bind; not QGroundControl's 14550, which every
+    # instance only sends to (a running QGroundControl holds it)
+    for base in (HIL_PORT, WORLD_PORT, GCS_API_PORT, AUTOPILOT_GCS_PORT):
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             s.bind(("127.0.0.1", port(base, n)))

@@ -24,10 +24,9 @@ def _free(port: int) -> bool:
 
 @pytest.fixture
 def instance():
-    """A port instance (``--instance N``) whose ports are free and cannot collide with another
-    test's or campaign's: DESIGN.md's plan puts instance N's API port on instance N-1's QGC port
-    and N+5/N+6 on N's world port, so tests claim multiples of 7 (differences never 1, 5 or 6)
-    with a lock file per instance, shared by every xdist worker."""
+    """A port instance (``--instance N``) whose ports are free, claimed with a lock file per
+    instance shared by every xdist worker. The port plan (contract/ports.py) has no collisions;
+    tests claim multiples of 7 so that N+1 and N+2 stay free for ``zagi-run --count 3``."""
     from groundstation.campaign import claim_instance
     try:
         n, lock = claim_instance(7)
