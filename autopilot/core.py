@@ -65,6 +65,7 @@ class FlightCore:
         self._land: Target | None = None        # Land mode's glide line (start, touchdown, h at start)
         self._takeoff_h: float | None = None    # a takeoff height asked for by NAV_TAKEOFF param7
         self._landed_since: float | None = None
+        self._home_noted = False
         self._rtl_dest = (0.0, 0.0)
         self.fence_items: list = []
         self.rally_items: list = []
@@ -297,6 +298,13 @@ class FlightCore:
             self.events.append((SEV_INFO, "airborne"))
         self._detect_landing(nav)
         self._check_fence(nav)
+        if not self.home_fixed and nav.home is not None and not self._home_noted:
+            self._home_noted = True
+            if self.on_ground is False:
+                # the SITL's air start holds the aircraft 100 m up: a home taken there puts the
+                # ground at its altitude, and the autopilot climbs to NAV_MIN_ALT at arming
+                self.events.append((SEV_WARNING, "home taken from the first GPS fix while airborne: heights are "
+                                                 "above this point, not the ground; give --home (zagi-run does)"))
         if not self.armed or nav.home is None:
             self.surfaces = Surfaces()
             self.channels = [0.0, 0.0, 0.0, 0.0]

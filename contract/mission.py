@@ -163,13 +163,22 @@ def has_home_line(items: list[MissionItem]) -> bool:
             and any(it.frame in RELATIVE_FRAMES for it in items[1:] if it.is_nav))
 
 
-def check_mission(items: list[MissionItem]) -> tuple[int, str]:
-    """Check a whole mission: sequence numbers, size, every item."""
+def _check_size_and_sequence(items: list[MissionItem]) -> tuple[int, str]:
+    """Every plan type: at most MAX_ITEMS, and item k carries seq k."""
     if len(items) > MAX_ITEMS:
         return NO_SPACE, f"{len(items)} items; at most {MAX_ITEMS}"
     for i, item in enumerate(items):
         if item.seq != i:
             return INVALID_SEQUENCE, f"item {i} carries seq {item.seq}"
+    return ACCEPTED, ""
+
+
+def check_mission(items: list[MissionItem]) -> tuple[int, str]:
+    """Check a whole mission: sequence numbers, size, every item."""
+    code, why = _check_size_and_sequence(items)
+    if code != ACCEPTED:
+        return code, why
+    for item in items:
         res, why = check_item(item, len(items))
         if res != ACCEPTED:
             return res, why
@@ -216,11 +225,9 @@ def _check_place(item: MissionItem) -> tuple[int, str]:
 def check_fence(items: list[MissionItem]) -> tuple[int, str]:
     """A fence plan (mavlink.io "Mission Protocol", fence): polygons as runs of vertices whose
     param1 is the vertex count (>= 3), circles with a radius (param1 > 0), at most one return point."""
-    if len(items) > MAX_ITEMS:
-        return NO_SPACE, f"{len(items)} items; at most {MAX_ITEMS}"
-    for i, it in enumerate(items):
-        if it.seq != i:
-            return INVALID_SEQUENCE, f"item {i} carries seq {it.seq}"
+    code, why = _check_size_and_sequence(items)
+    if code != ACCEPTED:
+        return code, why
     k, returns = 0, 0
     while k < len(items):
         it = items[k]
@@ -256,11 +263,10 @@ def check_fence(items: list[MissionItem]) -> tuple[int, str]:
 
 def check_rally(items: list[MissionItem]) -> tuple[int, str]:
     """A rally plan: NAV_RALLY_POINT items in a global frame."""
-    if len(items) > MAX_ITEMS:
-        return NO_SPACE, f"{len(items)} items; at most {MAX_ITEMS}"
+    code, why = _check_size_and_sequence(items)
+    if code != ACCEPTED:
+        return code, why
     for k, it in enumerate(items):
-        if it.seq != k:
-            return INVALID_SEQUENCE, f"item {k} carries seq {it.seq}"
         if it.command != RALLY_POINT:
             return UNSUPPORTED, f"item {k}: command {it.command} is not a rally point"
         code, why = _check_place(it)

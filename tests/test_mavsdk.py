@@ -16,20 +16,33 @@ mavsdk = pytest.importorskip("mavsdk", reason="mavsdk is in the test extra: pip 
 HOME = (47.397742, 8.545594, 488.0)
 
 
-def test_mavsdk_flies_a_mission(instance, tmp_path):
+def _start_stack(instance, tmp_path):
+    """zagi-autopilot and zagi-sitl as a user starts them, logging to procs.log."""
     import subprocess
     import sys
-    from mavsdk import ComponentType, Configuration, Mavsdk
-    from mavsdk.plugins.action import Action
-    from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
-    from mavsdk.plugins.param import Param
-
     home = ",".join(map(str, HOME))
     log = open(tmp_path / "procs.log", "w")
     ap = subprocess.Popen([sys.executable, "-m", "autopilot.cli", "--instance", str(instance), "--run-dir",
                            str(tmp_path), "--home", home], stdout=log, stderr=subprocess.STDOUT)
     sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", "--instance", str(instance), "--home", home],
                             stdout=log, stderr=subprocess.STDOUT)
+    return log, ap, sitl
+
+
+def _stop_stack(log, *procs):
+    for p in procs:
+        p.terminate()
+        p.wait(10)
+    log.close()
+
+
+def test_mavsdk_flies_a_mission(instance, tmp_path):
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
+    from mavsdk.plugins.param import Param
+
+    log, ap, sitl = _start_stack(instance, tmp_path)
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         m.add_any_connection(f"udpin://127.0.0.1:{port(GCS_API_PORT, instance)}")
@@ -59,10 +72,7 @@ def test_mavsdk_flies_a_mission(instance, tmp_path):
             time.sleep(0.2)
     finally:
         m.destroy()
-        for p in (sitl, ap):
-            p.terminate()
-            p.wait(10)
-        log.close()
+        _stop_stack(log, sitl, ap)
     reached = [msg.seq for _, msg in read_tlog(tmp_path / "gcs.tlog") if msg.get_type() == "MISSION_ITEM_REACHED"]
     assert reached == [0, 1, 2, 3, 4]
     uploads = [msg for _, msg in read_tlog(tmp_path / "gcs.tlog") if msg.get_type() == "MISSION_ITEM_INT"]
@@ -85,8 +95,6 @@ def test_mavsdk_plugins_telemetry_param_geofence_missionraw_failure_mission_and_
     and rally round trips), Failure (refused until SYS_FAILURE_EN, then forwarded to the SITL),
     Mission with speed and loiter items, and Action: arm, hold, goto, orbit, speed, RTL, land --
     which ends on the ground, disarmed."""
-    import subprocess
-    import sys
     from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.action import Action, OrbitYawBehavior
     from mavsdk.plugins.failure import Failure, FailureError, FailureType, FailureUnit
@@ -96,12 +104,7 @@ def test_mavsdk_plugins_telemetry_param_geofence_missionraw_failure_mission_and_
     from mavsdk.plugins.param import Param
     from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
-    home = ",".join(map(str, HOME))
-    log = open(tmp_path / "procs.log", "w")
-    ap = subprocess.Popen([sys.executable, "-m", "autopilot.cli", "--instance", str(instance), "--run-dir",
-                           str(tmp_path), "--home", home], stdout=log, stderr=subprocess.STDOUT)
-    sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", "--instance", str(instance), "--home", home],
-                            stdout=log, stderr=subprocess.STDOUT)
+    log, ap, sitl = _start_stack(instance, tmp_path)
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
 
     def ll(n, e):
@@ -174,10 +177,7 @@ def test_mavsdk_plugins_telemetry_param_geofence_missionraw_failure_mission_and_
         assert tel.position().relative_altitude_m < 2.0
     finally:
         m.destroy()
-        for p in (sitl, ap):
-            p.terminate()
-            p.wait(10)
-        log.close()
+        _stop_stack(log, sitl, ap)
     texts = [msg.text for _, msg in read_tlog(tmp_path / "gcs.tlog") if msg.get_type() == "STATUSTEXT"]
     assert "landed" in texts and "disarmed" in texts, texts[-10:]
     assert any("SITL: " in t for t in texts)              # the SITL's word on the forwarded injection
