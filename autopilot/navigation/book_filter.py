@@ -219,6 +219,12 @@ class BookFilter:
         # the surfaces as they move: the airframe's first-order actuator lags (Tables of the
         # airframe file), so a saturated aileron step is not read as a fault
         self._u_eff += (np.asarray(self.inputs, float) - self._u_eff) * self._lag
+        if not ready:
+            # the average is of the interval before a filter step only: summed over a long hold
+            # before arming, the idle surfaces of the hold made the first step's input wrong, and
+            # its beta (14 after a 5 s hold, 33 after 55 s) an "actuator fault" 2 s after arming
+            self._u_sum[:] = 0.0
+            self._u_n = 0
         self._u_sum += self._u_eff
         self._u_n += 1
         self._count += 1
@@ -231,7 +237,12 @@ class BookFilter:
                 if not np.isfinite(z).all():
                     raise FloatingPointError("non-finite measurement vector")
                 if self.filter is None:
+                    # the filter starts at this frame's measurements; its first step is the next
+                    # one (stepping now would predict 0.1 s ahead and compare it with the
+                    # measurement it started from: in a roll that read as a fault)
                     self._build(z)
+                    self._F, self._B = self._jacobians(self.filter.x, u)
+                    return None
                 if self._count % (DIV * JAC_EVERY) == 0 or self._F is None:
                     self._F, self._B = self._jacobians(self.filter.x, u)
                 r = self.filter.step(z, u)
