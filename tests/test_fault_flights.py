@@ -37,3 +37,29 @@ def test_rakf_keeps_the_path_and_the_okf_degrades(fault, fault_free, instance, t
     assert okf[key] >= 3.0 * fault_free[key], (key, okf, fault_free)
     if fault in ("TAS1 frozen", "AoA1 +5 deg"):        # the air-data FDI replaces the sensor
         assert rakf[key] <= 1.5 * fault_free[key], (key, rakf, fault_free)
+
+
+def test_no_fault_report_after_a_long_hold_and_none_for_single_gusty_steps():
+    """Two fault-free cases that used to raise "RAKF: ... fault detected" (issue 11): the first
+    filter step after arming following a long hold (its input averaged over the idle hold), and
+    moderate turbulence, whose single steps just over the chi-square threshold are now adapted
+    to but not reported (EST_CONFIRM); a theta spike is still reported in its step (EST_ALPHA_HI)."""
+    from contract.modes import Mode
+    from groundstation.missionfile import read_mission
+    from sitl.faults import make_fault
+    from zagi_lab import Bench
+    items = read_mission(ROOT / "examples" / "ten_minutes.plan")
+    for hold, kw in ((55.6, {}), (3.0, {"turbulence": "moderate", "wind_ned": (0, 4, 0)})):
+        b = Bench(sensors="default", **kw)
+        b.run(hold)
+        b.core.set_mission(items)
+        assert b.core.arm(True)[0] and b.core.set_mode(Mode.MISSION)[0]
+        b.run(12.0 if hold > 10 else 120.0)
+        assert not [t for _, t in b.core.events if "fault" in t], b.core.events
+    b = Bench(sensors="default")
+    b.world.faults.add(make_fault("attitude", 1, "spike", 0.5, axis=1, start=20.0, duration=0.1))
+    b.run(3.0)
+    b.core.set_mission(items)
+    b.core.arm(True), b.core.set_mode(Mode.MISSION)
+    b.run(18.5)
+    assert any("sensor fault detected" in t for _, t in b.core.events)

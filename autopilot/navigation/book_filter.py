@@ -21,6 +21,7 @@ import dataclasses
 import math
 
 import numpy as np
+from scipy.stats import chi2
 
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 from zagi_airframe import Airframe
@@ -62,6 +63,8 @@ class BookFilter:
         self._count = -1
         self._last_fault = "none"
         self._reported, self._quiet_steps = "none", 0      # what the events said, and for how long quiet
+        self._exceeded = 0                # steps over the threshold in this episode (confirmation)
+        self._t_hi = None                 # the EST_ALPHA_HI threshold
         self._F = self._B = None
         self.vel_ratio = 0.0              # beta / threshold at the last filter step
         self._u_sum = np.zeros(4)         # the inputs of the last filter interval, averaged:
@@ -104,18 +107,33 @@ class BookFilter:
         self._F = self._B = None
         self._last_fault = "none"
         self._reported, self._quiet_steps = "none", 0
+        self._exceeded = 0
         self._hold_until = t + hold
 
     def _report(self, r) -> None:
-        """Events for the ground station: a fault when its kind first appears, "cleared" once the
-        filter has been fault-free for CLEAR_REPORT_STEPS steps."""
+        """Events for the ground station: a fault when its kind first appears in a confirmed
+        episode, "cleared" once the filter has been fault-free for CLEAR_REPORT_STEPS steps.
+
+        Confirmation (ours, not the book's): the chi-square test at EST_ALPHA exceeds on about
+        that fraction of fault-free steps when the model is right, and more in turbulence the
+        model does not know (moderate Dryden gusts: 6.5 % of steps, mostly single steps just
+        over the threshold). The filter adapts from the first exceedance as Fig. 6.1 says; the
+        report waits for EST_CONFIRM exceedances in the episode, or one beta above the
+        EST_ALPHA_HI threshold (a spike or a large bias is reported in the step it starts)."""
         if r.fault == "none":
             self._quiet_steps += 1
+            self._exceeded = 0
             if self._reported != "none" and self._quiet_steps >= CLEAR_REPORT_STEPS:
                 self.events.append((SEV_NOTICE, f"{self.kind.upper()}: fault cleared"))
                 self._reported = "none"
             return
         self._quiet_steps = 0
+        if r.beta > r.threshold:
+            self._exceeded += 1
+        if self._t_hi is None:
+            self._t_hi = float(chi2.isf(self.params["EST_ALPHA_HI"], len(r.innovation)))
+        if self._exceeded < int(self.params["EST_CONFIRM"]) and r.beta < self._t_hi:
+            return                                   # not confirmed yet
         if r.fault != self._reported:
             worst = self.channel() or ""
             self.events.append((SEV_CRITICAL, f"{self.kind.upper()}: {r.fault} fault detected"
