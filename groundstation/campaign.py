@@ -33,8 +33,19 @@ class CampaignError(ValueError):
     """A campaign that cannot start (bad --vary, a broken scenario, no Dask)."""
 
 
+def _number_or_text(v: str):
+    v = v.strip()
+    for kind in (int, float):
+        try:
+            return kind(v)
+        except ValueError:
+            pass
+    return v
+
+
 def parse_vary(specs: list[str]) -> list[tuple[str, list]]:
-    """``["params.EST_TYPE=0,3"]`` -> ``[("params.EST_TYPE", [0, 3])]`` (numbers where they parse)."""
+    """``["params.EST_TYPE=0,3"]`` -> ``[("params.EST_TYPE", [0, 3])]`` (numbers where they parse;
+    ``sim.wind=0:0:0,0:4:0`` gives two list values)."""
     out = []
     for spec in specs:
         key, sep, values = spec.partition("=")
@@ -43,13 +54,10 @@ def parse_vary(specs: list[str]) -> list[tuple[str, list]]:
         vals = []
         for v in values.split(","):
             v = v.strip()
-            try:
-                vals.append(int(v))
-            except ValueError:
-                try:
-                    vals.append(float(v))
-                except ValueError:
-                    vals.append(v)
+            if ":" in v:                                 # a list value: sim.wind=0:4:0 is [0, 4, 0]
+                vals.append([_number_or_text(x) for x in v.split(":")])
+            else:
+                vals.append(_number_or_text(v))
         out.append((key.strip(), vals))
     return out
 
@@ -109,7 +117,9 @@ def claim_instance(base: int = 0, step: int = 7) -> tuple[int, Path]:
 def run_label(variant: dict, seed: int) -> str:
     """The folder name of one campaign run: only letters, digits and ``. _ - + = ,`` (a --vary
     value may hold anything, a '/' or '..' included), never hidden, at most 120 characters."""
-    raw = "-".join(f"{k.split('.')[-1]}{x}" for k, x in variant.items()) + f"-seed{seed}"
+    def text(x):
+        return "_".join(map(str, x)) if isinstance(x, (list, tuple)) else str(x)
+    raw = "-".join(f"{k.split('.')[-1]}{text(x)}" for k, x in variant.items()) + f"-seed{seed}"
     return re.sub(r"[^A-Za-z0-9._+=,-]", "_", raw).lstrip(".")[:120] or f"seed{seed}"
 
 

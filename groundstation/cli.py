@@ -597,7 +597,7 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     ca.add_argument("--jobs", type=int, default=2, help="stacks at a time (default 2)")
     ca.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
-                    help="params.NAME or sim.KEY values to compare (repeatable)")
+                    help="params.NAME or sim.KEY values to compare (repeatable); a list value with colons: sim.wind=0:0:0,0:4:0")
     ca.add_argument("--cluster", metavar="ADDRESS", help="Dask scheduler address (tcp://host:8786), or 'local' "
                                                          "for a LocalCluster of --jobs workers")
     ca.add_argument("--out", type=Path, help="campaign folder (default runs/campaign-<UTC time>-<name>)")

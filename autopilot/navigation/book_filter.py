@@ -72,6 +72,7 @@ class BookFilter:
         self._hold_until = hold_until     # the filter starts at arming (restart)
         self._failed = False              # a numerical failure was reported and not yet recovered
         self._u_eff = np.asarray(self.inputs, float)
+        self._wind_up = 0.0               # the vertical wind (m/s, up) the h prediction carries
         taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
         self._lag = np.array([min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus])
 
@@ -90,6 +91,10 @@ class BookFilter:
         k3 = self._deriv(self.af, [a + 0.5 * dt * b for a, b in zip(s, k2)], u)
         k4 = self._deriv(self.af, [a + dt * b for a, b in zip(s, k3)], u)
         s2 = [a + dt / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        # the states are air-relative (Eq. 4.30) but the barometer measures the height over the
+        # ground: the vertical wind moves it too. Without it, a 2-3 m/s vertical gust of moderate
+        # turbulence drifted h by metres in seconds, and the RAKF read that as a barometer fault
+        s2[2] -= self._wind_up * dt
         return self._nine(s2)
 
     @staticmethod
@@ -249,6 +254,17 @@ class BookFilter:
         if ready and self._count % DIV == 0:
             z = self._z(nav, m)
             u = self._u_sum / self._u_n
+            # vertical wind = the inertial climb rate (GPS/INS) minus the air-relative one of this
+            # filter's own estimate -- not of the measured attitude, which would hide a pitch bias
+            # (the height channel is what shows a biased theta)
+            if self.filter is not None:
+                uu, ww, th, ph, bb = (float(self.filter.x[i]) for i in (0, 1, 3, 8, 5))
+                vv = math.hypot(uu, ww) * math.tan(max(-1.2, min(1.2, bb)))
+                sth, cth, sph, cph = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
+                wind_up = -nav.vd - (uu * sth - vv * sph * cth - ww * cph * cth)
+            else:
+                wind_up = 0.0
+            self._wind_up = max(-10.0, min(10.0, wind_up)) if math.isfinite(wind_up) else 0.0
             self._u_sum = np.zeros(4)
             self._u_n = 0
             try:
