@@ -169,7 +169,8 @@ def run_row(result: dict, variant: dict, seed: int, sc) -> dict:
 def aggregate(rows: list[dict], keys: list[str]) -> list[dict]:
     groups: dict[tuple, list] = {}
     for r in rows:
-        groups.setdefault(tuple(r[k] for k in keys), []).append(r)
+        # a list value (sim.wind) groups as a tuple
+        groups.setdefault(tuple(tuple(r[k]) if isinstance(r[k], list) else r[k] for k in keys), []).append(r)
 
     def mean(rs, col):
         v = [r[col] for r in rs if r[col] is not None]
