@@ -21,6 +21,15 @@ def test_parse_vary_and_variants():
     assert len(variants(vary)) == 4 and variants([]) == [{}]
     with pytest.raises(CampaignError, match="KEY=V1,V2"):
         parse_vary(["EST_TYPE"])
+    # a list value (the wind vector), its run folder name, and its group in the table
+    from groundstation.campaign import aggregate, run_label
+    wind = parse_vary(["sim.wind=0:0:0,0:4:0"])
+    assert wind == [("sim.wind", [[0, 0, 0], [0, 4, 0]])]
+    assert run_label({"sim.wind": [0, 4, 0]}, 2) == "wind0_4_0-seed2"
+    row = {"sim.wind": [0, 4, 0], "completed": 1, "passed": 1, "crosstrack_rms": 1.0, "altitude_rms": 0.1,
+           "detected": 0, "detection_delay": None, "isolation_correct": None, "false_alarms": 0, "error": ""}
+    groups = aggregate([row, dict(row)], ["sim.wind"])
+    assert len(groups) == 1 and groups[0]["runs"] == 2
 
 
 def test_bad_vary_key_is_refused(capsys):
