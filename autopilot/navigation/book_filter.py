@@ -178,8 +178,10 @@ class BookFilter:
         sig = np.array([p["FDI_TAS_SD"], p["NAV_CRUISE_SPD"] * p["FDI_AOA_SD"], p["EST_GYRO_SD"], p["EST_ATTU_SD"],
                         p["EST_BARO_SD"], p["FDI_AOS_SD"], p["EST_GYRO_SD"], p["EST_GYRO_SD"], p["EST_ATTU_SD"]])
         R = np.diag(sig ** 2)
-        # model error per 0.1 s: gusts in u, w, beta and the rates; theta, phi and h are kinematic
-        Q = np.diag(np.array([0.3, 0.3, 0.05, 3e-4, 0.05, 0.01, 0.05, 0.05, 3e-4]) ** 2) * p["EST_Q_SCALE"]
+        # model error per 0.1 s: gusts in u, w, beta and the rates; theta, phi and h are kinematic.
+        # The side gust is the same 0.3 m/s as the others: 0.03 rad of beta at 10 m/s (it was
+        # 0.01, a third of it, and moderate turbulence's side gusts read as sideslip-vane faults)
+        Q = np.diag(np.array([0.3, 0.3, 0.05, 3e-4, 0.05, 0.03, 0.05, 0.05, 3e-4]) ** 2) * p["EST_Q_SCALE"]
         eps_x = np.array([1e-3, 1e-3, 1e-4, 1e-4, 1e-3, 1e-4, 1e-4, 1e-4, 1e-4])
         self._eps_x = eps_x
         # the Jacobians are taken once per step, at the filter's estimate, and shared by the
