@@ -213,7 +213,9 @@ def test_sitl_free_wheels_before_the_autopilot_answers(instance, peer):
     times = []
     try:
         while True:
-            for m in peer.receive(timeout=3):
+            # the first frame waits for the process to start (slow on a loaded machine), the next
+            # ones come 0.1 s apart until the SITL ends
+            for m in peer.receive(timeout=3 if times else 60):
                 if m.get_msgId() == HIL_SENSOR:
                     times.append(m.time_usec)
     except (TimeoutError, OSError):
