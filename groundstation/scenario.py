@@ -91,7 +91,7 @@ class Expectation:
     check: str
     limit: float
     fault: str = ""            # detected: the fault's id
-    as_: str = ""              # detected: "sensor", "actuator" or a sensor name (TAS1, AoA3, ...)
+    as_: str = ""              # detected: "sensor", "actuator", "sensor:theta", "actuator:left elevon" or an air-data sensor (TAS1, AoA3)
     state: str = ""            # estimate_rms: h, airspeed, roll, pitch
     text: str = ""             # event: a part of the event's text
     t_from: float | None = None
@@ -496,11 +496,18 @@ def is_detection(text: str) -> bool:
 
 
 def _matches(text: str, as_: str) -> bool:
+    """Whether a detection report says what ``as`` expects: "sensor" / "actuator" (the verdict),
+    "sensor:theta" / "actuator:right elevon" (the verdict and the channel the RAKF names), or an
+    air-data sensor the Ch. 7 FDI isolates ("TAS1", "AoA3")."""
     if not as_:
         return True
-    if as_ in ("sensor", "actuator"):
-        return f"{as_} fault detected" in text
-    return f"{as_.lower()} faulty" in text.lower()
+    text = text.lower()
+    kind, _, channel = as_.lower().partition(":")
+    if kind in ("sensor", "actuator"):
+        if f"{kind} fault detected" not in text:
+            return False
+        return not channel or f"detected: {channel.strip()}" in text or f"worst channel {channel.strip()})" in text
+    return f"{as_.lower()} faulty" in text
 
 
 def evaluate(sc: Scenario, t0: float, truth: list, flight: list, events: list, applied: dict,

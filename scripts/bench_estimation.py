@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Cost of one estimator step on this machine: the RAKF on the book's 9 states (with its
-isolation filter) plus the Ch. 7 air-data FDI (three local filters, federated fusion). Prints
-microseconds per step. Target (issue 4): <= 1 ms for both together.
+"""Cost of one estimator step on this machine: the RAKF on the book's 9 states -- the flight
+default ``rakf_bank`` (its bank of 13 hypothesis filters) and the book's ``rakf`` (its one
+isolation filter) -- plus the Ch. 7 air-data FDI (three local filters, federated fusion). Prints
+microseconds per step. Target (issues 4 and 11): <= 1 ms for the RAKF and the FDI together.
 
 Usage: ``python scripts/bench_estimation.py [--steps 3000] [--json]``.
 """
@@ -30,7 +31,7 @@ def main(argv=None) -> int:
     F, B = bm.discrete()
     R = np.diag(bm.SIGMA ** 2)
     results = {}
-    for kind in ("okf", "rkf_multiple", "rakf"):
+    for kind in ("okf", "rkf_multiple", "rakf", "rakf_bank"):
         f = make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, R, np.zeros(9), np.eye(9), window=bc.WINDOW)
         zs = rng.standard_normal((args.steps, 9)) * bm.SIGMA
         t0 = time.perf_counter()
@@ -48,12 +49,14 @@ def main(argv=None) -> int:
         fdi.step(tas[i], aoa[i], aos[i], v, c)
     results["airdata_fdi"] = (time.perf_counter() - t0) / args.steps * 1e6
     results["rakf_plus_airdata"] = results["rakf"] + results["airdata_fdi"]
+    results["rakf_bank_plus_airdata"] = results["rakf_bank"] + results["airdata_fdi"]
     if args.json:
         print(json.dumps(results, indent=2))
     else:
         for k, v in results.items():
             print(f"{k:20s} {v:8.1f} us/step")
-        print(f"target: rakf + air-data FDI <= 1000 us/step -> {'met' if results['rakf_plus_airdata'] <= 1000 else 'NOT met'}")
+        worst = max(results["rakf_plus_airdata"], results["rakf_bank_plus_airdata"])
+        print(f"target: RAKF + air-data FDI <= 1000 us/step -> {'met' if worst <= 1000 else 'NOT met'}")
     return 0
 
 

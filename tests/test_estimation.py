@@ -183,13 +183,103 @@ def test_fault_matrix_rows_cover_every_channel_kind_and_actuator():
     assert "sensor:theta:bias" in fm.table(res, ("okf", "rkf_multiple"))
 
 
-def test_rakf_bank_names_the_column_the_book_filter_cannot():
-    """The bank of column filters (Eq. 6.11 once per input) names the failed actuator, and a
-    zero-output sensor is no longer taken for an actuator (issue: fault detection that tells the truth)."""
+def test_rakf_bank_names_the_sensor_or_actuator_the_book_filter_cannot():
+    """The hypothesis bank (one filter per sensor left out, one per actuator ignored) names the
+    failed actuator and the failed sensor, where the book's isolation (blind to the elevator only)
+    names no column and takes a noisy rate gyro for an actuator (issue 11's cases)."""
     from zagi_lab import fault_matrix as fm
     book = fm.run(fm.Row("loe50", "elevator"), "rakf", 0)
     bank = fm.run(fm.Row("loe50", "elevator"), "rakf_bank", 0)
-    assert book["channel_pct"] == 0 and bank["channel_pct"] > 80 and bank["verdict_pct"] > 80
-    assert fm.run(fm.Row("loe90", "aileron"), "rakf_bank", 0)["channel_pct"] > 70
+    assert book["channel_pct"] == 0 and bank["channel_pct"] > 90 and bank["verdict_pct"] > 90
+    assert bank["error_ratio"] < fm.run(fm.Row("loe50", "elevator"), "okf", 0)["error_ratio"] / 3
+    aileron = fm.run(fm.Row("loe90", "aileron"), "rakf_bank", 0)
+    assert aileron["channel_pct"] > 90
+    assert aileron["error_ratio"] < fm.run(fm.Row("loe90", "aileron"), "okf", 0)["error_ratio"] / 3
+    noisy_q = fm.run(fm.Row("noise", "q"), "rakf_bank", 0)           # the book's RAKF: 87x, 10 % right
+    assert noisy_q["channel_pct"] > 90 and noisy_q["error_ratio"] < 5
     zero_book, zero_bank = fm.run(fm.Row("zero", "u"), "rakf", 0), fm.run(fm.Row("zero", "u"), "rakf_bank", 0)
-    assert zero_bank["verdict_pct"] > 90 and zero_bank["error_ratio"] < zero_book["error_ratio"] / 3
+    assert zero_bank["channel_pct"] > 90 and zero_bank["error_ratio"] < zero_book["error_ratio"] / 3
+
+
+def _linear_run(kind, faults, steps=1000, seed=0, **options):
+    """The fault matrix's linear model with the given faults: ``faults(t, z, b)`` edits the
+    measurement z or the true input matrix b in place (one of them is None). Returns per step
+    (t, result, true state)."""
+    from zagi_lab import fault_matrix as fm
+    from zagi_lab.bookcases import Q_BOOK, WINDOW
+    F, Bd = bm.discrete(fm.DT)
+    f = make_filter(kind, F, Bd, np.eye(9), Q_BOOK, np.diag(bm.SIGMA ** 2), np.zeros(9), np.eye(9), alpha=0.01,
+                    window=WINDOW, **options)
+    rng = np.random.default_rng(seed)
+    x, out = np.zeros(9), []
+    for i in range(1, steps + 1):
+        t = i * fm.DT
+        u = fm.input_signal(t - fm.DT, "varying")
+        b = Bd.copy()
+        faults(t, None, b)
+        x = F @ x + b @ u
+        z = x + rng.standard_normal(9) * bm.SIGMA
+        faults(t, z, None)
+        out.append((t, f.step(z, u), x.copy()))
+    return out
+
+
+def test_rakf_bank_keeps_a_lasting_bias_verdict_and_decides_again_when_the_fault_changes():
+    """A pitch bias from 30 to 50 s, then the elevator at 10 % from 60 to 80 s: every alarm of the
+    bias names theta (a lasting verdict does not flip), the bias is forgotten when it ends, the
+    elevator is named when it fails, and theta is estimated through the bias."""
+    def faults(t, z, b):
+        if b is not None and 60 <= t < 80:
+            b[:, 0] *= 0.1
+        if z is not None and 30 <= t < 50:
+            z[3] += 10 * bm.SIGMA[3]
+    run = _linear_run("rakf_bank", faults)
+    named = lambda lo, hi: [(r.fault, r.channel_index) for t, r, _ in run if lo <= t < hi and r.fault != "none"]
+    bias = named(30, 50)
+    assert len(bias) > 190 and set(bias) == {("sensor", 3)}
+    assert len(named(55, 60)) <= 2                              # forgotten when it ends
+    elevator = named(60, 80)
+    assert elevator and elevator.count(("actuator", 0)) > 0.9 * len(elevator)
+    err = lambda lo, hi: np.mean([abs(r.x[3] - x[3]) for t, r, x in run if lo <= t < hi])
+    assert err(30, 50) < 3 * err(10, 30)
+
+
+def test_rakf_bank_falls_back_on_the_book_when_no_single_fault_explains_a_step():
+    """Every rate gyro wrong at once is no single sensor or actuator: the filter scales R on every
+    channel (the book's MNSF), names none, and stays finite."""
+    def faults(t, z, b):
+        if z is not None and t >= 30:
+            z[[2, 6, 7]] += 5.0
+    run = _linear_run("rakf_bank", faults, steps=500)
+    late = [r for t, r, _ in run if t >= 31]
+    assert all(np.isfinite(r.x).all() for _, r, _ in run)
+    assert all(r.fault == "sensor" for r in late) and any(r.channel_index is None for r in late)
+
+
+def test_fault_estimator_learns_a_bias_and_an_effectiveness():
+    """The augmented filter of a named fault, alone on the linear model: a 10-sigma theta bias is
+    learnt to 10 %, an elevator at half effectiveness to 0.1 (its input moves: doublets)."""
+    from autopilot.estimation import FaultEstimator
+    from zagi_lab import fault_matrix as fm
+    from zagi_lab.bookcases import Q_BOOK
+    F, Bd = bm.discrete(fm.DT)
+    R = np.diag(bm.SIGMA ** 2)
+    rng = np.random.default_rng(1)
+    est_a = FaultEstimator("actuator", 0, np.zeros(9), np.eye(9) * 1e-2, R, window=20)
+    est_b = FaultEstimator("sensor", 3, np.zeros(9), np.eye(9) * 1e-2, R, window=20)
+    half = Bd.copy()
+    half[:, 0] *= 0.5
+    xa, xb = np.zeros(9), np.zeros(9)
+    for i in range(1, 601):
+        u = fm.input_signal((i - 1) * fm.DT, "varying")
+        xa, xb = F @ xa + half @ u, F @ xb + Bd @ u
+        za = xa + rng.standard_normal(9) * bm.SIGMA
+        zb = xb + rng.standard_normal(9) * bm.SIGMA
+        zb[3] += 10 * bm.SIGMA[3]
+        for est, z in ((est_a, za), (est_b, zb)):
+            x_nom = est.x[:9].copy()
+            pred = F @ x_nom + Bd @ u
+            est.step(z, u, x_nom, F, Bd, np.eye(9), pred, pred, Q_BOOK)
+    assert est_b.params()[0] == pytest.approx(10 * bm.SIGMA[3], rel=0.1)
+    assert est_a.params()[0] == pytest.approx(0.5, abs=0.1)
+    assert est_a.significant() == [True] and est_b.significant() == [True]

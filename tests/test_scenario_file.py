@@ -95,3 +95,20 @@ def test_evaluate_times_detections_and_false_alarms():
     late = evaluate(sc, t0, [], [], [(12.0, 2, "RAKF: sensor fault detected")], {"f": 11.0}, None, None, {})
     assert not late[0].passed and math.isclose(late[0].measured, 1.0)
     assert not late[2].passed and late[2].note == "not completed"
+
+
+def test_detected_as_a_named_channel_matches_what_the_rakf_names():
+    """`as = "sensor:theta"` / `"actuator:left elevon"` checks the channel the RAKF names, not only
+    the verdict; the filters that point at a worst channel match too."""
+    def check(as_, text):
+        doc = {**BASE, "timeline": [{"action": "fault", "at": 10, "id": "f", "unit": "attitude", "kind": "bias"}],
+               "expect": [{"check": "detected", "fault": "f", "within": 0.5, "as": as_}]}
+        sc = parse_scenario(doc, "t", ROOT)
+        return evaluate(sc, 1.0, [], [], [(11.1, 2, text)], {"f": 11.0}, None, None, {})[0].passed
+    assert check("sensor:theta", "RAKF: sensor fault detected: theta")
+    assert check("sensor:theta", "RKF_M: sensor fault detected (worst channel theta)")
+    assert not check("sensor:theta", "RAKF: sensor fault detected: phi")
+    assert not check("sensor:theta", "RAKF: actuator fault detected: left elevon")
+    assert check("actuator:left elevon", "RAKF: actuator fault detected: left elevon")
+    assert not check("actuator:left elevon", "RAKF: actuator fault detected: right elevon")
+    assert check("actuator", "RAKF: actuator fault detected: throttle")

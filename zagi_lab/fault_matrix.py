@@ -40,7 +40,7 @@ __all__ = ["ACTUATOR_KINDS", "FILTERS", "INPUTS", "Row", "SENSOR_KINDS", "rows",
 STATES = bm.STATES
 SIGMA = bm.SIGMA
 INPUTS = ("elevator", "throttle", "aileron", "rudder")
-FILTERS = ("okf", "rkf_multiple", "rakf", "gating")
+FILTERS = ("okf", "rkf_multiple", "rakf", "rakf_bank", "gating")
 #: sensor fault kinds (§3.12) and the size used, in units of the channel's sigma (Eq. 4.36)
 SENSOR_KINDS = {"bias": 10.0, "drift": 1.0, "noise": 10.0, "zero": None, "freeze": None, "scale": 3.0,
                 "spike": 30.0}

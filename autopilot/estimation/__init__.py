@@ -12,7 +12,7 @@ rkf_single     robust KF, single measurement-noise scale factor Eqs. 5.1-5.8
 rkf_multiple   robust KF, multiple MNSF                         Eqs. 5.9-5.13
 q_adaptive     Q-adaptation with multiple fading factors       Eqs. 6.1-6.6
 rakf           robust adaptive KF: detection, isolation, R/Q   Fig. 6.1, Eqs. 6.7-6.11
-rakf_bank      RAKF isolating by a bank of column filters      Eq. 6.11 per input column (ours)
+rakf_bank      RAKF: hypothesis-bank isolation, fault estimation Fig. 6.1 generalised (ours)
 gating         per-measurement innovation gate (PX4 EKF2)       not in the book: the baseline
 iae, rae       innovation / residual based adaptive baselines  Sec. 4.6.2-4.6.3
 =============  ===============================================  ===================
@@ -20,7 +20,7 @@ iae, rae       innovation / residual based adaptive baselines  Sec. 4.6.2-4.6.3
 Chapter 7's air-data FDI with federated fusion is :class:`AirDataFDI` (:mod:`.airdata`).
 
 Options: ``alpha`` (significance of the chi-square test, default 0.01), ``window`` (mu, default
-10), ``q_r`` and ``V`` (RAKF isolation filter, Eq. 6.11), ``gate`` (sigmas of the gating
+10), ``q_r`` and ``V`` (RAKF isolation filter, Eq. 6.11), ``evidence`` and ``linger`` (rakf_bank), ``gate`` (sigmas of the gating
 filter, default 5), ``G`` (process-noise input matrix), and ``f``/``h`` for the EKF form (F, B, H
 may also be callables returning Jacobians).
 """
@@ -29,7 +29,9 @@ from .airdata import AirDataFDI, AirDataResult
 from .gating import GatingKalmanFilter
 from .adaptive import FadingKalmanFilter, InnovationAdaptiveFilter, ResidualAdaptiveFilter, fading_factors
 from .kalman import KalmanFilter, StepResult, chi2_threshold, guard_covariance
+from .fault_estimation import FaultEstimator
 from .rakf import RobustAdaptiveKalmanFilter
+from .rakf_bank import BankRobustAdaptiveKalmanFilter
 from .robust import RobustKalmanFilter, multiple_scale_factors, single_scale_factor
 from .stability import filter_poles, is_stable
 
@@ -49,7 +51,7 @@ def make_filter(kind: str, F, B, H, Q, R, x0, P0, **options):
     if kind == "rakf":
         return RobustAdaptiveKalmanFilter(F, B, H, Q, R, x0, P0, **options)
     if kind == "rakf_bank":
-        return RobustAdaptiveKalmanFilter(F, B, H, Q, R, x0, P0, isolation="bank", **options)
+        return BankRobustAdaptiveKalmanFilter(F, B, H, Q, R, x0, P0, **options)
     if kind == "iae":
         return InnovationAdaptiveFilter(F, B, H, Q, R, x0, P0, **options)
     if kind == "rae":
@@ -60,6 +62,7 @@ def make_filter(kind: str, F, B, H, Q, R, x0, P0, **options):
 
 
 __all__ = ["AirDataFDI", "AirDataResult", "KINDS", "make_filter", "StepResult", "KalmanFilter", "RobustKalmanFilter",
-           "FadingKalmanFilter", "GatingKalmanFilter", "RobustAdaptiveKalmanFilter", "InnovationAdaptiveFilter",
+           "FadingKalmanFilter", "GatingKalmanFilter", "RobustAdaptiveKalmanFilter", "BankRobustAdaptiveKalmanFilter",
+           "FaultEstimator", "InnovationAdaptiveFilter",
            "ResidualAdaptiveFilter", "chi2_threshold", "guard_covariance", "single_scale_factor",
            "multiple_scale_factors", "fading_factors", "filter_poles", "is_stable"]

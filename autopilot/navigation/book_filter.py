@@ -3,7 +3,8 @@
 Beside the navigation filter (:mod:`autopilot.navigation.nav_filter`), which always runs, a
 filter of the library :mod:`autopilot.estimation` (0 OKF, 1 RKF with a single MNSF, 2 RKF with
 multiple MNSF, 3 RAKF, and 4 the innovation-gating baseline of PX4's EKF2) runs at 10 Hz (the book's dt) on ``x = [u, w, q, theta, h, beta, p, r, phi]``
-in the EKF form: the prediction is one step of the nonlinear equations of the autopilot's own
+(5 the RAKF with the hypothesis-bank isolation of :mod:`autopilot.estimation.rakf_bank`, which
+names the sensor or the actuator -- left or right elevon, throttle) in the EKF form: the prediction is one step of the nonlinear equations of the autopilot's own
 airframe model (:mod:`zagi_airframe`, ``zagi-autopilot --model``: by default the model the SITL
 flies, but it need not be); the covariance uses Jacobians by finite differences, refreshed at
 2 Hz (every 5th step), so turns and climbs are inside the model. The measurements are the sensors' own readings of the nine states:
@@ -18,6 +19,7 @@ theta, say) is then replaced by the model's estimate at the full rate.
 from __future__ import annotations
 
 import dataclasses
+from collections import deque
 import math
 
 import numpy as np
@@ -29,10 +31,26 @@ from zagi_airframe.dynamics import euler_derivative
 
 from ..estimation import make_filter
 
-__all__ = ["BookFilter", "KINDS", "NAMES"]
+__all__ = ["ACTUATORS", "BookFilter", "KINDS", "LABELS", "NAMES", "SENSOR_OF"]
 
-KINDS = {0: "okf", 1: "rkf_single", 2: "rkf_multiple", 3: "rakf", 4: "gating"}
+KINDS = {0: "okf", 1: "rkf_single", 2: "rkf_multiple", 3: "rakf", 4: "gating", 5: "rakf_bank"}
+#: how the reports name each filter
+LABELS = {"okf": "OKF", "rkf_single": "RKF_S", "rkf_multiple": "RKF_M", "rakf": "RAKF", "gating": "GATING",
+          "rakf_bank": "RAKF-bank"}
 NAMES = ("u", "w", "q", "theta", "h", "beta", "p", "r", "phi")
+#: the actuators the RAKF's bank tells apart: the command of each from the filter's inputs
+#: (delta_e, delta_t, delta_a, delta_r) -- left = delta_e + delta_a, right = delta_e - delta_a
+#: (contract.channels.mix) -- and how a change of it moves them (half a left-elevon deflection is
+#: elevator, half aileron). "both elevons" is a fault common to the two (their supply, or the
+#: elevator authority of Ch. 6's case)
+ACTUATORS = ("left elevon", "right elevon", "both elevons", "throttle", "rudder")
+ACTUATOR_COMMAND = np.array([[1.0, 0.0, 1.0, 0.0], [1.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0],
+                             [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+ACTUATOR_EFFECT = np.array([[0.5, 0.0, 0.5, 0.0], [0.5, 0.0, -0.5, 0.0], [1.0, 0.0, 0.0, 0.0],
+                            [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]).T
+#: the sensor family each measured state comes from (the SYS_STATUS health bit it clears)
+SENSOR_OF = {"u": "airspeed", "w": "airspeed", "beta": "airspeed", "q": "gyro", "p": "gyro", "r": "gyro",
+             "theta": "attitude", "phi": "attitude", "h": "baro"}
 DIV = 10
 JAC_EVERY = 5         # re-linearise every 5th filter step (2 Hz): the Jacobians change over seconds
 #: filter steps (1 s) without a fault before "fault cleared" is reported: under a lasting bias the
@@ -55,6 +73,8 @@ class BookFilter:
         self.af = model
         self._deriv = euler_derivative
         self.kind = KINDS[int(kind)]
+        #: whether the filter is given the sensors' own frame rather than the substituted one
+        self.measures_raw = self.kind == "rakf_bank"
         self.events: list[tuple[int, str]] = []
         self.inputs = (params["CTRL_TRIM_DE"], params["CTRL_TRIM_DT"], 0.0, 0.0)
         self.filter = None
@@ -62,8 +82,8 @@ class BookFilter:
         self.result = None
         self._count = -1
         self._last_fault = "none"
-        self._reported, self._quiet_steps = "none", 0      # what the events said, and for how long quiet
-        self._exceeded = 0                # steps over the threshold in this episode (confirmation)
+        self._reported, self._quiet_steps = ("none", None), 0   # what the events said (fault, channel), how long quiet
+        self._exceeded = deque(maxlen=7)  # the last filter steps: over the threshold? (confirmation)
         self._t_hi = None                 # the EST_ALPHA_HI threshold
         self._F = self._B = None
         self.vel_ratio = 0.0              # beta / threshold at the last filter step
@@ -111,8 +131,8 @@ class BookFilter:
         self.correction = np.zeros(9)
         self._F = self._B = None
         self._last_fault = "none"
-        self._reported, self._quiet_steps = "none", 0
-        self._exceeded = 0
+        self._reported, self._quiet_steps = ("none", None), 0
+        self._exceeded.clear()
         self._hold_until = t + hold
 
     def _report(self, r) -> None:
@@ -123,27 +143,42 @@ class BookFilter:
         that fraction of fault-free steps when the model is right, and more in turbulence the
         model does not know (moderate Dryden gusts: 6.5 % of steps, mostly single steps just
         over the threshold). The filter adapts from the first exceedance as Fig. 6.1 says; the
-        report waits for EST_CONFIRM exceedances in the episode, or one beta above the
-        EST_ALPHA_HI threshold (a spike or a large bias is reported in the step it starts)."""
+        report waits for EST_CONFIRM exceedances within 2 EST_CONFIRM + 1 filter steps, or one
+        beta above the EST_ALPHA_HI threshold (a spike or a large bias is reported in the step
+        it starts). The span is fixed, not the episode's: the RAKF's episodes last as long as
+        the fault it estimates looks present, and scattered gusty steps over a long episode are
+        no confirmation. The RAKF's report also waits until the named fault's estimated
+        parameters are clear of the healthy ones at EST_ALPHA_HI (chi^2, 2 dof): a gust moves
+        them for a moment, a real bias or a lost surface for good."""
+        label = LABELS[self.kind]
+        n_confirm = int(self.params["EST_CONFIRM"])
+        if self._exceeded.maxlen != 2 * n_confirm + 1:
+            self._exceeded = deque(self._exceeded, maxlen=2 * n_confirm + 1)
+        self._exceeded.append(r.beta > r.threshold)
         if r.fault == "none":
             self._quiet_steps += 1
-            self._exceeded = 0
-            if self._reported != "none" and self._quiet_steps >= CLEAR_REPORT_STEPS:
-                self.events.append((SEV_NOTICE, f"{self.kind.upper()}: fault cleared"))
-                self._reported = "none"
+            if self._reported != ("none", None) and self._quiet_steps >= CLEAR_REPORT_STEPS:
+                self.events.append((SEV_NOTICE, f"{label}: fault cleared"))
+                self._reported = ("none", None)
             return
         self._quiet_steps = 0
-        if r.beta > r.threshold:
-            self._exceeded += 1
         if self._t_hi is None:
             self._t_hi = float(chi2.isf(self.params["EST_ALPHA_HI"], len(r.innovation)))
-        if self._exceeded < int(self.params["EST_CONFIRM"]) and r.beta < self._t_hi:
+            self._t_named = float(chi2.isf(self.params["EST_ALPHA_HI"], 2))
+        if sum(self._exceeded) < n_confirm and r.beta < self._t_hi and self._reported[0] == "none":
             return                                   # not confirmed yet
-        if r.fault != self._reported:
-            worst = self.channel() or ""
-            self.events.append((SEV_CRITICAL, f"{self.kind.upper()}: {r.fault} fault detected"
-                                   + (f" (worst channel {worst})" if worst else "")))
-            self._reported = r.fault
+        evidence = getattr(self.filter, "evidence_of_named", None)
+        if evidence is not None and r.channel_index is not None and evidence() < self._t_named:
+            return                                   # the named fault not (yet) clear enough
+        named = self.channel()
+        if (r.fault, named) != self._reported and (named is not None or r.fault != self._reported[0]):
+            # a new fault, or the same kind named on another channel (the RAKF decided again)
+            if r.channel_index is not None:
+                text = f"{label}: {r.fault} fault detected: {named}"
+            else:                                    # a filter that only points at the worst channel
+                text = f"{label}: {r.fault} fault detected" + (f" (worst channel {named})" if named else "")
+            self.events.append((SEV_CRITICAL, text))
+            self._reported = (r.fault, named)
 
     def _jacobians(self, x0, u, dt=0.1):
         """F and B of the RK4 step: the continuous A and B by finite differences of one Euler
@@ -192,18 +227,31 @@ class BookFilter:
         opts = {"alpha": p["EST_ALPHA"], "window": int(p["EST_WINDOW"])}
         if self.kind == "gating":
             opts["gate"] = p["EST_GATE"]
+        if self.kind == "rakf_bank":
+            opts["actuators"] = (ACTUATOR_EFFECT, ACTUATOR_COMMAND)
+            # the mean test sees the seconds-long gusts of moderate turbulence as a shifted mean:
+            # with it, 10 reports in five 10-minute flights, without it 3 (docs/estimation.md)
+            opts["mean_test"] = False
         self.filter = make_filter(self.kind, F, B, np.eye(9), Q, R, x0, np.diag(sig ** 2), f=f, **opts)
 
     def distrusted(self) -> np.ndarray | None:
-        """Per measured state, whether the last sensor verdict holds it faulty: its MNSF S*_ii
-        above 10 (the scaled R makes the filter ignore it), or for the gating filter, rejected
-        by the gate. None without a sensor verdict."""
+        """Per measured state, whether the last sensor verdict holds it faulty: the one the RAKF
+        names; else its MNSF S*_ii above 10 (the scaled R makes the filter ignore it), or for the
+        gating filter, rejected by the gate. None without a sensor verdict."""
         r = self.result
         if self._last_fault != "sensor" or r is None:
             return None
+        if r.channel_index is not None:                # the RAKF's bank names one sensor
+            return np.arange(9) == r.channel_index
         if r.test_ratio is not None:
             return np.array([bool(r.rejected >> i & 1) for i in range(9)])
         return np.diag(r.scale) > 10
+
+    def unhealthy_sensors(self) -> set[str]:
+        """The sensor families (:data:`SENSOR_OF`) the last sensor verdict holds faulty: their
+        SYS_STATUS health bits are cleared while it does."""
+        bad = self.distrusted()
+        return set() if bad is None else {SENSOR_OF[NAMES[i]] for i in np.flatnonzero(bad)}
 
     def substitute(self, m):
         """The frame the navigation filter should see: while the attitude unit is isolated, the
@@ -218,14 +266,17 @@ class BookFilter:
         return m
 
     def channel(self) -> str | None:
-        """The channel a sensor verdict points at: the largest measurement-noise scale factor
-        (S*, Eq. 5.11) of the last step, or the largest test ratio of the gating filter; None
-        without a sensor verdict."""
+        """What the last verdict names: the sensor (a state's name, :data:`NAMES`) or the actuator
+        (:data:`ACTUATORS`) the RAKF's bank isolated; for the filters that do not isolate, the
+        channel a sensor verdict points at -- the largest measurement-noise scale factor (S*,
+        Eq. 5.11), or the largest test ratio of the gating filter. None without a verdict."""
         r = self.result
-        if r is None or r.fault != "sensor":
+        if r is None or r.fault == "none":
             return None
         if r.channel_index is not None:
-            return NAMES[r.channel_index]
+            return (NAMES if r.fault == "sensor" else ACTUATORS)[r.channel_index]
+        if r.fault != "sensor":
+            return None
         if r.test_ratio is not None:
             return NAMES[int(np.argmax(r.test_ratio))]
         return NAMES[int(np.argmax(np.diag(r.scale)))]
@@ -288,7 +339,7 @@ class BookFilter:
                 # a numerical failure restarts this filter (on the next good frame), it does not
                 # end the autopilot; the navigation filter's values fly meanwhile
                 if not self._failed:          # once per failure spell, not at 10 Hz
-                    self.events.append((SEV_CRITICAL, f"{self.kind.upper()}: numerical failure ({exc}); "
+                    self.events.append((SEV_CRITICAL, f"{LABELS[self.kind]}: numerical failure ({exc}); "
                                                       "filter restarted"))
                 self._failed = True
                 self.filter, self.result, self._F, self._B = None, None, None, None

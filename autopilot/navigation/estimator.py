@@ -127,10 +127,18 @@ class FlightEstimator:
         """One sensor frame; ``inputs`` are the surfaces commanded last (Eq. 4.31 order)."""
         book = self.book
         nav = self.nav
+        raw = m
         if book is not None:
             self._restore_raw()                 # the navigation filter integrates its own values
             m = book.substitute(m)
         self.nav_filter.step(m)
+        if book is not None and book.measures_raw:
+            # the RAKF-bank measures the sensors themselves: fed its own substitute for an
+            # isolated sensor, it would see the fault vanish, drop its estimate, see it again --
+            # a verdict that flips every step. (The book's filters keep the substituted frame
+            # they were measured with: with the raw one the book's RAKF holds a pitch bias
+            # worse, altitude RMS 0.59 m instead of below half the OKF's 0.63 m.)
+            m = raw
         st = self.status
         if book is not None:
             nav_x = np.array([nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi])
@@ -140,8 +148,8 @@ class FlightEstimator:
                 n, x = nav, nav_x + corr
                 n.u, n.w, n.q, n.theta, n.h, n.beta, n.p, n.r, n.phi = (float(v) for v in x)
                 st.attitude_isolated = book.attitude_isolated()
-                if st.attitude_isolated:
-                    nav.healthy["attitude"] = False
+                for family in book.unhealthy_sensors():
+                    nav.healthy[family] = False
             r = book.result
             if r is not None and r is not self._seen:     # a new 10 Hz filter step
                 self._seen = r

@@ -188,6 +188,9 @@ class TelemetryService:
         present |= CONTROL_BITS
         if self.core.armed:
             health |= CONTROL_BITS
+            if self.core.estimator.status.verdict == "actuator":
+                # the RAKF holds an actuator (an elevon, the motor) faulty
+                health &= ~S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
         enabled = present if self.core.armed else present & ~CONTROL_BITS
         health |= ~enabled & present & CONTROL_BITS
         # the pre-arm check, as PX4 reports it: MAVSDK's health.is_armable reads this bit

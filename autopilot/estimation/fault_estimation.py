@@ -1,0 +1,190 @@
+"""Estimating the faults the isolation named, so the filter keeps using what still works (ours,
+not the book's: the book's RAKF discounts a faulty sensor by scaling R and a faulty actuator by
+fading Q, and both throw information away).
+
+Once the RAKF's isolation names sensor ``i`` or actuator ``j`` (:mod:`.rakf_bank`), a filter on
+the states augmented with the fault's parameters takes over:
+
+- **sensor i**: ``z_i = (H x)_i + b + v_i`` with a bias ``b`` that drifts at a rate ``b_dot``
+  (both slow random walks): a bias, a drift, and, through the channel's own measurement-noise
+  scale factor (Eqs. 5.10-5.12 on that channel, from this filter's innovations, so a bias it has
+  estimated does not inflate it), a noise increment; a zeroed, frozen or scaled reading shows as
+  a large factor, and the filter then does without the channel;
+- **actuator j**: the actuator moves ``eta a_j + d`` instead of its command ``a_j``: ``eta`` the
+  effectiveness (1 healthy, 0.5 half lost, 0 stuck) and ``d`` an offset (where it is stuck),
+  random walks. They separate only while ``a_j`` moves: with a constant command one equation
+  holds two unknowns -- the observability condition of an actuator fault.
+
+Several faults at once (a biased pitch and, while it lasts, a lost elevon) are several
+parameter blocks of the same filter: :meth:`FaultEstimator.add` adds one, keeping what has been
+learnt of the others; :meth:`FaultEstimator.remove` drops one. The filter shares the nominal
+filter's linearisation (``F``, ``B``, ``H`` at the nominal estimate), as the hypothesis filters
+do. :meth:`FaultEstimator.significant` tests per fault whether its parameters still differ from
+the healthy ones.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from scipy.stats import chi2
+
+__all__ = ["FaultEstimator"]
+
+#: sensor fault: prior and random walk (per step) of the bias and of its rate, in the channel's sigmas
+BIAS_PRIOR, BIAS_WALK = 1e3, 0.02
+RATE_PRIOR, RATE_WALK = 1.0, 0.005
+#: actuator fault: prior and random walk (per step) of the effectiveness and the offset
+ETA_PRIOR, ETA_WALK = 1.0, 0.02
+OFFSET_PRIOR, OFFSET_WALK = 1.0, 0.02
+#: what an actuator fault can be: effectiveness between these, offset within +- this (input units)
+ETA_RANGE, OFFSET_RANGE = (-0.2, 1.5), 1.0
+
+
+class FaultEstimator:
+    """Augmented-state filter for the named faults, each ``(kind, index)``: "sensor" (measurement
+    ``index``) or "actuator" (actuator ``index``); started with the first at ``x``, ``P``; ``R``
+    the nominal measurement noise; ``window`` the innovations kept for the scale factor and the
+    detection tests."""
+
+    def __init__(self, kind: str, index: int, x, P, R, *, window: int = 10, alpha: float = 0.01):
+        self.n = len(x)
+        self.R = np.asarray(R, float)
+        self.x = np.asarray(x, float).copy()
+        self.P = np.asarray(P, float).copy()
+        self.faults: list[tuple[str, int]] = []
+        self.threshold = float(chi2.isf(alpha, 2))
+        self.age = 0                           # steps taken
+        self.quiet: list[int] = []             # per fault: steps in a row its parameters were healthy
+        self.scale = np.ones(len(self.R))      # per measurement: the MNSF of a faulty sensor
+        self.beta = 0.0                        # e^T S^-1 e of the last step (its own innovation)
+        self.S = None                          # and that innovation's covariance
+        self.innovations: deque = deque(maxlen=int(window))
+        self.betas_unscaled: deque = deque(maxlen=int(window))
+        self.add(kind, index)
+
+    # -- the faults ---------------------------------------------------------------------------
+    def add(self, kind: str, index: int) -> None:
+        """One more fault (its parameters at the healthy values, with a broad prior)."""
+        if kind not in ("sensor", "actuator"):
+            raise ValueError(f"kind must be 'sensor' or 'actuator', got {kind!r}")
+        if kind == "sensor":
+            sd = float(np.sqrt(self.R[index, index]))
+            prior, healthy = np.array([BIAS_PRIOR * sd, RATE_PRIOR * sd]), np.zeros(2)
+        else:
+            prior, healthy = np.array([ETA_PRIOR, OFFSET_PRIOR]), np.array([1.0, 0.0])
+        k = len(self.x)
+        self.x = np.concatenate([self.x, healthy])
+        P = np.zeros((k + 2, k + 2))
+        P[:k, :k] = self.P
+        P[k:, k:] = np.diag(prior ** 2)
+        self.P = P
+        self.faults.append((kind, int(index)))
+        self.quiet.append(0)
+
+    def remove(self, pos: int) -> None:
+        """Drop fault number ``pos`` (its parameters and their covariance)."""
+        keep = np.r_[np.arange(self.n), [i for f in range(len(self.faults)) if f != pos
+                                         for i in (self.n + 2 * f, self.n + 2 * f + 1)]].astype(int)
+        self.x, self.P = self.x[keep], self.P[np.ix_(keep, keep)]
+        del self.faults[pos], self.quiet[pos]
+
+    @property
+    def kind(self) -> str:
+        """The most recent fault's kind (what a report names)."""
+        return self.faults[-1][0]
+
+    @property
+    def index(self) -> int:
+        return self.faults[-1][1]
+
+    def params(self, pos: int = -1) -> np.ndarray:
+        """(b, b_dot) of a sensor fault, (eta, d) of an actuator fault (default: the latest)."""
+        pos = pos % len(self.faults)
+        return self.x[self.n + 2 * pos:self.n + 2 * pos + 2]
+
+    # -- the filter ---------------------------------------------------------------------------
+    def step(self, z, a, x_nom, F, B, H, xn_pred, zn, Q):
+        """One step; ``a`` the actuators' commands, ``B`` their columns, ``x_nom`` the nominal
+        estimate the linearisation was taken at, ``xn_pred`` and ``zn`` its prediction and
+        predicted measurement, ``Q`` the process noise."""
+        n, k = self.n, len(self.x)
+        self.age += 1
+        Fa = np.eye(k)
+        Fa[:n, :n] = F
+        x_pred = xn_pred + F @ (self.x[:n] - x_nom)
+        Ha = np.zeros((H.shape[0], k))
+        Ha[:, :n] = H
+        Qa = np.zeros((k, k))
+        Qa[:n, :n] = Q
+        par = self.x[n:].copy()
+        for f, (kind, idx) in enumerate(self.faults):
+            c = n + 2 * f
+            if kind == "actuator":
+                bj, aj = B[:, idx], float(a[idx])
+                x_pred = x_pred + bj * ((self.x[c] - 1.0) * aj + self.x[c + 1])
+                Fa[:n, c] = bj * aj
+                Fa[:n, c + 1] = bj
+                Qa[c, c], Qa[c + 1, c + 1] = ETA_WALK ** 2, OFFSET_WALK ** 2
+            else:
+                Fa[c, c + 1] = 1.0             # b_k = b_{k-1} + b_dot
+                par[2 * f] += par[2 * f + 1]
+                sd = float(np.sqrt(self.R[idx, idx]))
+                Qa[c, c], Qa[c + 1, c + 1] = (BIAS_WALK * sd) ** 2, (RATE_WALK * sd) ** 2
+                Ha[idx, c] = 1.0
+        xa = np.concatenate([x_pred, par])
+        Pa = Fa @ self.P @ Fa.T + Qa
+        zp = zn + H @ (x_pred - xn_pred)
+        for f, (kind, idx) in enumerate(self.faults):
+            if kind == "sensor":
+                zp[idx] += par[2 * f]
+        e = np.asarray(z, float) - zp
+        hph = Ha @ Pa @ Ha.T
+        self.innovations.append(e)
+        R = self.R.copy()
+        for kind, idx in self.faults:
+            if kind == "sensor":
+                c_ii = float(np.mean([v[idx] ** 2 for v in self.innovations]))
+                self.scale[idx] = max(1.0, (c_ii - hph[idx, idx]) / self.R[idx, idx])
+                R[idx, idx] *= self.scale[idx]
+        S = hph + R
+        self.beta = float(e @ np.linalg.solve(S, e))
+        self.S = S
+        # the same statistic without the faulty channels' scale factors: what the fault model's
+        # prediction is worth beside the healthy model's (a noise factor grown to cover a bias
+        # that has gone would otherwise make any prediction look right)
+        self.betas_unscaled.append(float(e @ np.linalg.solve(hph + self.R, e)))
+        K = np.linalg.solve(S, Ha @ Pa).T
+        self.x = xa + K @ e
+        for f, (kind, _) in enumerate(self.faults):
+            if kind == "actuator":
+                # an actuator cannot do more than its range: a lost surface's effectiveness is
+                # between none and a little over full, its offset within the deflection limits (a
+                # measurement far outside the model -- a gyro at full range -- cannot be read as
+                # a surface deflected 30 rad and blow the estimate up)
+                c = n + 2 * f
+                self.x[c] = min(ETA_RANGE[1], max(ETA_RANGE[0], self.x[c]))
+                self.x[c + 1] = min(OFFSET_RANGE, max(-OFFSET_RANGE, self.x[c + 1]))
+        ikh = np.eye(k) - K @ Ha
+        P = ikh @ Pa @ ikh.T + K @ R @ K.T
+        self.P = 0.5 * (P + P.T)
+        return self.x[:n].copy(), self.P[:n, :n].copy()
+
+    def deviation(self, pos: int = -1) -> float:
+        """The chi^2 statistic (2 dof) of fault ``pos``'s parameters against the healthy ones."""
+        pos = pos % len(self.faults)
+        c = self.n + 2 * pos
+        dev = self.x[c:c + 2] - (np.zeros(2) if self.faults[pos][0] == "sensor" else np.array([1.0, 0.0]))
+        return float(dev @ np.linalg.solve(self.P[c:c + 2, c:c + 2], dev))
+
+    def significant(self) -> list[bool]:
+        """Per fault, whether its parameters differ from the healthy ones (b 0, b_dot 0; eta 1,
+        d 0) at the significance alpha: their deviation against their covariance, chi^2 with
+        2 dof. Updates the per-fault ``quiet`` counts."""
+        out = []
+        for f in range(len(self.faults)):
+            ok = self.deviation(f) > self.threshold
+            self.quiet[f] = 0 if ok else self.quiet[f] + 1
+            out.append(ok)
+        return out

@@ -1,0 +1,302 @@
+"""The RAKF with an isolation that does not assume the failed sensor or actuator (ours, not the
+book's; kind ``rakf_bank``, EST_TYPE 3 in flight).
+
+The book's RAKF (:mod:`.rakf`, Fig. 6.1) tells a sensor fault from an actuator fault with one
+filter made blind to the elevator column (Eq. 6.11): it can only be right about that actuator,
+and it cannot say which sensor. This filter keeps the book's structure -- detect (Eqs. 6.7-6.9),
+isolate, adapt -- and generalises the two later steps:
+
+1. **Detection** on the nominal filter's innovation: the book's chi-square test of beta, and the
+   same test on the mean of the last ``window`` innovations (a fault too small for one step -- a
+   partly lost aileron -- shifts the mean of many), each at alpha / 2, so together they alarm on
+   at most alpha of fault-free steps.
+2. **Isolation by a bank of hypothesis filters**, one per measurement i ("sensor i faulty": its
+   R_ii made huge, so the filter does without z_i) and one per input column j ("actuator j
+   faulty": Eq. 6.11 with V = e_j e_j^T, blind to that input only). Each leaves one direction of
+   the innovation unexplained, so under its own hypothesis each statistic e^T S^-1 e is chi^2
+   with m - 1 dof and they compare directly: over the last ``evidence`` steps the smallest sum
+   names the fault and its channel (``StepResult.channel_index``) -- the generalised likelihood
+   ratio between equal-sized hypotheses.
+3. **Adaptation by estimating the named fault** (:class:`.FaultEstimator`): a sensor's bias and
+   drift (and its noise, by its own MNSF, Eqs. 5.10-5.12 on that channel); an actuator's
+   effectiveness and offset. The estimate is the estimator's while the fault is known, started
+   from the hypothesis filter that never used the failed sensor or input. While a fault is known,
+   detection runs on the estimator's own innovation: an alarm then means the explanation no
+   longer holds -- a second fault, or the evidence now points elsewhere -- and the bank decides
+   again; the named channel changes only when another hypothesis explains the last ``evidence``
+   steps clearly better (by the one-step chi-square threshold), so a lasting sensor-bias verdict
+   does not flip. The fault is reported while the alarm sounds or its estimated parameters differ
+   from the healthy ones; the estimator is dropped when the healthy model, predicting from the
+   same estimate, explains a step the fault model cannot (the fault has gone), or after
+   ``linger`` steps with healthy parameters.
+
+``StepResult.scale`` and ``fading`` still carry the book's MNSF S* (sensor faults) and fading
+factors Lambda* (actuator faults) of the nominal innovation, for display.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from scipy.stats import chi2
+
+from .adaptive import fading_factors
+from .fault_estimation import FaultEstimator
+from .kalman import KalmanFilter, StepResult, guard_covariance
+from .robust import multiple_scale_factors
+
+__all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT"]
+
+#: the factor on R_ii of the hypothesis "sensor i faulty" (the filter then does without z_i)
+SENSOR_OUT = 1e8
+
+
+class BankRobustAdaptiveKalmanFilter(KalmanFilter):
+    """RAKF with the hypothesis-bank isolation and fault estimation (see the module docstring).
+
+    Parameters beyond the optimal filter's: ``q_r`` (the actuator hypotheses' input uncertainty,
+    Eq. 6.11, large enough to be blind to that input), ``evidence`` (steps the bank's statistics
+    are summed over, default 20), ``linger`` (steps with healthy fault parameters before the
+    estimator is dropped, default 200), ``actuators`` (``(T, C)``: actuator j is commanded
+    ``a_j = C[j] @ u`` and a change of it moves the filter's inputs by ``T[:, j]``, so the bank's
+    hypotheses are the real actuators -- the Zagi's left and right elevons, not the virtual
+    elevator and aileron; default one per input column, T = C = I), ``max_faults`` (how many
+    faults are estimated at once: with 2, a second fault while the first lasts is added -- the
+    bank then tests "the known faults and one more" -- rather than replacing the first; default 1,
+    which the fault matrix measures better on single faults)."""
+
+    kind = "rakf_bank"
+
+    def __init__(self, F, B, H, Q, R, x0, P0, alpha: float = 0.01, window: int = 10, q_r: float = 10.0,
+                 f=None, h=None, G=None, evidence: int = 20, linger: int = 200, actuators=None,
+                 max_faults: int = 1, mean_test: bool = True):
+        super().__init__(F, B, H, Q, R, x0, P0, alpha=alpha, window=window, f=f, h=h, G=G)
+        if B is None:
+            raise ValueError("the RAKF needs the control matrix B (its actuator hypotheses are built on it)")
+        if evidence < 1 or linger < 1:
+            raise ValueError(f"evidence and linger must be >= 1, got {evidence}, {linger}")
+        self.q_r = float(q_r)
+        self.T = self.C = None
+        if actuators is not None:
+            self.T, self.C = (np.atleast_2d(np.asarray(a, dtype=float)) for a in actuators)
+            if self.T.shape[1] != self.C.shape[0]:
+                raise ValueError(f"actuators: T has {self.T.shape[1]} columns but C {self.C.shape[0]} rows")
+        self.evidence = int(evidence)
+        if max_faults < 1:
+            raise ValueError(f"max_faults must be >= 1, got {max_faults}")
+        self.max_faults = int(max_faults)
+        self.mean_test = bool(mean_test)
+        self.linger = int(linger)
+        self.channel: int | None = None               # the sensor or input column named
+        self.estimator: FaultEstimator | None = None  # the named fault's estimator
+        self._hx = self._hp = self._hr = None         # the hypothesis filters: states, P, R
+        self._stats: deque = deque(maxlen=self.evidence)
+        self._lin = None                              # this step's linearisation (shared)
+        self._t_half = float(chi2.isf(self.alpha / 2, self.m))
+        self._healthy_betas: deque = deque(maxlen=self.window)   # the healthy model's betas while faults are known
+        # the test a single-fault hypothesis fails in one step (chi^2 with m - 1 dof, at alpha^2:
+        # it is the last resort, not a detection)
+        self._t_single = float(chi2.isf(self.alpha ** 2, self.m - 1))
+
+    # -- the bank -------------------------------------------------------------------------------
+    def _bank_init(self, p: int) -> None:
+        k = self.m + p
+        self._hx = np.repeat(self.x[None, :], k, axis=0)
+        self._hp = np.repeat(self.P[None, :, :], k, axis=0)
+        r = np.repeat(self.R[None, :, :], k, axis=0)
+        for i in range(self.m):
+            r[i, i, i] *= SENSOR_OUT
+        self._hr = r
+
+    def _bank_step(self, z, u) -> np.ndarray:
+        """Advance every hypothesis filter one step (all at once, stacked); returns their
+        statistics. They share the nominal filter's linearisation: x_pred = f(x_nom, u) +
+        F (x_h - x_nom), exact for a linear model."""
+        b = self.model.B(self.x, u)
+        if self.T is not None:
+            b = b @ self.T                                # one column per physical actuator
+        if self._hx is None:
+            self._bank_init(b.shape[1])
+        F = self.model.F(self.x, u)
+        xn = self.model.predict(self.x, u)
+        x_pred = xn + (self._hx - self.x) @ F.T
+        q = self.process_noise()
+        p_pred = F @ self._hp @ F.T + q
+        for j in range(b.shape[1]):                       # actuator j: Eq. 6.11 with V = e_j e_j^T
+            p_pred[self.m + j] += self.q_r ** 2 * np.outer(b[:, j], b[:, j])
+        # while faults are known every hypothesis is "the known faults and one more": the bank
+        # also does without the known faulty sensors and inputs
+        known = self.estimator.faults if self.estimator is not None and self.max_faults > 1 else []
+        r = self._hr
+        if known:
+            r = r.copy()
+            for kind, idx in known:
+                if kind == "sensor":
+                    r[:, idx, idx] *= SENSOR_OUT
+                else:
+                    p_pred += self.q_r ** 2 * np.outer(b[:, idx], b[:, idx])
+        H = self.model.H(xn)
+        zn = self.model.measure(xn)
+        self._lin = (self.x.copy(), F, b, H, xn, zn, q)
+        e = np.asarray(z, dtype=float) - (zn + (x_pred - xn) @ H.T)
+        ph = p_pred @ H.T
+        s = H @ ph + r
+        stats = np.einsum("ki,ki->k", e, np.linalg.solve(s, e[:, :, None])[:, :, 0])
+        # an actuator that moves nothing the sensors see (a rudder the airframe does not have)
+        # is no hypothesis: its filter is the nominal one, and its statistic not chi^2(m - 1)
+        idle = np.abs(H @ b).sum(axis=0) < 1e-12
+        stats[self.m:][idle] = np.inf
+        for kind, idx in known:                           # not a candidate: known already
+            stats[self._hypothesis(kind, idx)] = np.inf
+        K = np.swapaxes(np.linalg.solve(s, np.swapaxes(ph, 1, 2)), 1, 2)   # P H^T S^-1 (S symmetric)
+        ikh = np.eye(self.n) - K @ H
+        self._hx = x_pred + np.einsum("kij,kj->ki", K, e)
+        p_new = ikh @ p_pred @ np.swapaxes(ikh, 1, 2) + K @ r @ np.swapaxes(K, 1, 2)
+        self._hp = 0.5 * (p_new + np.swapaxes(p_new, 1, 2))
+        return stats
+
+    def _hypothesis(self, kind: str, idx: int) -> int:
+        return idx if kind == "sensor" else self.m + idx
+
+    def _margin(self, est: FaultEstimator) -> float:
+        """How much better the bank's best hypothesis explains the evidence than the named one."""
+        tot = np.sum(self._stats, axis=0)
+        return float(tot[self._hypothesis(est.kind, est.index)] - tot.min())
+
+    def bank_verdict(self) -> tuple[str, int]:
+        """("sensor", i) or ("actuator", j): the hypothesis with the smallest statistic summed
+        over the last ``evidence`` steps."""
+        k = int(np.argmin(np.sum(self._stats, axis=0)))
+        return ("sensor", k) if k < self.m else ("actuator", k - self.m)
+
+    def evidence_of_named(self) -> float:
+        """How far the named fault's estimated parameters are from the healthy ones (chi^2, 2 dof;
+        0 without a named fault): what a report can ask for beyond the alarm."""
+        est = self.estimator
+        if est is None or self.channel is None:
+            return 0.0
+        pos = next((i for i, f in enumerate(est.faults) if f[1] == self.channel), -1)
+        return est.deviation(pos)
+
+    # -- detection ------------------------------------------------------------------------------
+    def _alarm(self, beta, innovations, s) -> bool:
+        """beta against chi^2_{alpha/2, m} (Eqs. 6.7-6.9), or the mean of the last ``window``
+        innovations, ``mu e_bar^T S^-1 e_bar`` (chi^2 with m dof while they are white), against it."""
+        if beta > self._t_half:
+            return True
+        if not self.mean_test or len(innovations) < self.window:
+            return False
+        e_bar = np.mean(innovations, axis=0)
+        return float(self.window * e_bar @ np.linalg.solve(s, e_bar)) > self._t_half
+
+    # -- adaptation -----------------------------------------------------------------------------
+    def _start_estimator(self, kind: str, idx: int, p_pred) -> None:
+        """The estimator starts at the hypothesis filter's estimate, untouched by the fault --
+        except, for a sensor, the faulty channel's own state: the hypothesis filter has done
+        without that sensor all along, and a state only it measures (h) has drifted there; the
+        nominal prediction is the better start, and the jump is the bias's to explain."""
+        k = self._hypothesis(kind, idx)
+        x0, p0 = self._hx[k].copy(), self._hp[k].copy()
+        if kind == "sensor":
+            H, xn = self._lin[3], self._lin[4]
+            c = int(np.argmax(np.abs(H[idx])))                  # the state measurement idx reads
+            x0[c] = xn[c]
+            p0[c, :] = 0.0
+            p0[:, c] = 0.0
+            p0[c, c] = p_pred[c, c]
+        self.estimator = FaultEstimator(kind, idx, x0, p0, self.R, window=self.window, alpha=self.alpha)
+        self.channel = idx
+        self._healthy_betas.clear()
+
+    def adapt(self, beta, e, H, hph, fpf, gqg, u):
+        est = self.estimator
+        healthy_alarm = self._alarm(beta, self._innovations, hph + self.R)
+        if est is None:
+            alarm = healthy_alarm
+        else:
+            alarm = self._alarm(est.beta, est.innovations, est.S)
+            self._healthy_betas.append(beta)
+            full = len(est.betas_unscaled) == self.window and len(self._healthy_betas) == self.window
+            if full and sum(self._healthy_betas) + self._t_half < sum(est.betas_unscaled):
+                # the healthy model, predicting from the fault estimator's own estimate, has
+                # explained the last window better than the fault model: the faults have gone.
+                # The healthy window starts afresh (it still holds the faults' innovations,
+                # which its mean test would read as a new fault)
+                self.estimator = self.channel = est = None
+                self._innovations.clear()
+                self._innovations.append(e)
+                alarm = False
+        if alarm and self._stats[-1].min() > self._t_single:
+            # no sensor or actuator (beyond those known) explains this step -- every gyro at once,
+            # say: the bank has no hypothesis for it, and the filter falls back on the book's
+            # answer to a sensor fault, the multiple MNSF on every channel (Eqs. 5.9-5.13)
+            self.estimator = self.channel = None
+            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), np.eye(self.n)
+        if alarm:
+            # a new fault, or the known ones no longer explain the data: the bank, conditioned on
+            # what is known, names one more (a second fault while the first lasts, or -- if the
+            # first verdict was wrong -- the right one, while the wrong one's parameters stay
+            # healthy and it is dropped after ``linger`` steps)
+            kind, idx = self.bank_verdict()
+            if est is None:
+                self._start_estimator(kind, idx, fpf + gqg)
+            elif (kind, idx) not in est.faults:
+                if self.max_faults == 1:
+                    # one fault at a time: the named one changes when another explains the last
+                    # ``evidence`` steps better by more than the one-step threshold (a first verdict
+                    # that was wrong), not whenever two are close (a lasting bias is not re-named
+                    # while the evidence wavers)
+                    if self._margin(est) > self._t_half:
+                        self._start_estimator(kind, idx, fpf + gqg)
+                else:
+                    if len(est.faults) >= self.max_faults:
+                        est.remove(int(np.argmax(est.quiet)))
+                    est.add(kind, idx)
+        est = self.estimator
+        named = None
+        if est is not None:
+            sig = est.significant()
+            if not alarm:
+                for pos in reversed(range(len(est.faults))):
+                    if est.quiet[pos] >= self.linger and len(est.faults) > 1:
+                        est.remove(pos)
+                        del sig[pos]
+                if est.quiet[-1] >= self.linger:
+                    self.estimator = self.channel = est = None
+            if est is not None and (alarm or any(sig)):
+                # a report names the latest fault whose parameters are not healthy (else the latest)
+                named = next((f for f, s in zip(reversed(est.faults), reversed(sig)) if s), est.faults[-1])
+        self.channel = None if named is None else named[1]
+        if named is None:
+            return "none", np.eye(self.m), np.eye(self.n)
+        if named[0] == "sensor":
+            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), np.eye(self.n)
+        return "actuator", np.eye(self.m), fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
+
+    def step(self, z, u=None) -> StepResult:
+        stats = self._bank_step(z, u)
+        if not (np.isfinite(self._hx).all() and np.isfinite(self._hp).all()):
+            # a measurement far outside anything modelled (a gyro at its full range) blew a
+            # hypothesis filter up: the bank starts again from the nominal estimate
+            self._hx = None
+            self._stats.clear()
+            stats = np.zeros_like(stats)
+        self._stats.append(np.nan_to_num(stats, nan=np.inf))
+        if self.estimator is not None:
+            x0, F, b, H, xn, zn, q = self._lin
+            a = u if self.C is None else self.C @ np.asarray(u, dtype=float)
+            self.estimator.step(z, a, x0, F, b, H, xn, zn, q)
+            if not (np.isfinite(self.estimator.x).all() and np.isfinite(self.estimator.P).all()):
+                self.estimator = self.channel = None
+        result = super().step(z, u)
+        result.beta_robust = float(stats[self.m:].min())
+        result.channel_index = self.channel if result.fault != "none" else None
+        if self.estimator is not None and self.estimator.faults:
+            # while a fault is known the estimate is the fault estimator's: estimated with the
+            # fault's own parameters, not by discounting what the fault has corrupted
+            n = self.n
+            self.x = self.estimator.x[:n].copy()
+            self.P = guard_covariance(self.estimator.P[:n, :n].copy())
+            result.x, result.P = self.x.copy(), self.P.copy()
+        return result
