@@ -54,7 +54,7 @@ def build_parser():
     ap.add_argument("--home", type=_home, metavar="LAT,LON,ALT",
                     help="home position (deg, deg, m MSL); default: the first GPS fix")
     ap.add_argument("--run-dir", type=Path, metavar="DIR",
-                    help="folder for gcs.tlog and flight.csv (default runs/<UTC time>-autopilot)")
+                    help="folder for gcs.tlog and flight.ulg (default runs/<UTC time>-autopilot)")
     ap.add_argument("--no-record", action="store_true", help="do not write the per-step flight record")
     ap.add_argument("--signing-key", type=new_key_file_arg, metavar="FILE",
                     help="MAVLink 2 signing: a file with 64 hex digits or a passphrase (its SHA-256, as MAVProxy's "

@@ -1,4 +1,4 @@
-"""Logs of a run: the per-step flight record (``flight.csv``) and the events (``events.csv``).
+"""Logs of a run: the per-step flight record (``flight.ulg``, ULog) and the events (``events.csv``).
 
 The GCS link's ``gcs.tlog`` is written by the link itself (:mod:`contract.tlog`).
 """
@@ -8,35 +8,34 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-FIELDS = ["t", "mode", "armed", "phi", "theta", "psi", "p", "q", "r", "pn", "pe", "h", "vn", "ve", "vd",
-          "airspeed", "alpha", "beta", "wind_n", "wind_e", "cmd_h", "cmd_airspeed", "cmd_chi", "phi_ref",
-          "theta_ref", "crosstrack", "mission_seq", "elevator", "throttle", "aileron", "rudder",
-          "ch_left", "ch_right", "ch_rudder", "ch_throttle", "est_beta", "est_threshold", "est_fault"]
-FAULT_CODES = {"none": 0, "sensor": 1, "actuator": 2}
+from contract.flightlog import FAULT_CODES, MODE_CODES, FlightLogWriter
 
 
 class FlightRecord:
-    """One CSV row per control step: estimates, commands, actuator outputs."""
+    """One ULog row per control step (:mod:`contract.flightlog`): estimates, commands, outputs."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, version: str = ""):
         self.path = Path(path)
-        self.f = open(self.path, "w", newline="")
-        self.w = csv.writer(self.f)
-        self.w.writerow(FIELDS)
+        self.log = FlightLogWriter(self.path, version=version)
 
-    def write(self, core) -> None:
+    def write(self, core, time_usec: int) -> None:
         n, c, s = core.nav, core.command, core.surfaces
         ctrl = core.controller
-        st = core.estimator.status                           # the book filter's last step (EST_TYPE 0-3)
-        row = [n.t, core.mode.value, int(core.armed), n.phi, n.theta, n.psi, n.p, n.q, n.r, n.pn, n.pe, n.h,
-               n.vn, n.ve, n.vd, n.airspeed, n.alpha, n.beta, n.wind_n, n.wind_e, c.h, c.airspeed, c.chi,
-               ctrl.phi_ref, ctrl.theta_ref, core.crosstrack, core.executor.current,
-               s.elevator, s.throttle, s.aileron, s.rudder, *core.channels,
-               st.beta, st.threshold, FAULT_CODES.get(st.verdict, -1)]
-        self.w.writerow(row)          # floats as repr: exact, and about three times faster than formatting
+        st = core.estimator.status                           # the book filter's last step
+        ch = core.channels
+        self.log.write(time_usec, (
+            MODE_CODES.get(core.mode.value, 0), core.armed, FAULT_CODES.get(st.verdict, -1),
+            max(-32768, min(32767, core.executor.current)),
+            n.phi, n.theta, n.psi, n.p, n.q, n.r, n.pn, n.pe, n.h, n.vn, n.ve, n.vd, n.airspeed, n.alpha,
+            n.beta, n.wind_n, n.wind_e, c.h, c.airspeed, c.chi, ctrl.phi_ref, ctrl.theta_ref,
+            core.crosstrack, s.elevator, s.throttle, s.aileron, s.rudder, ch[0], ch[1], ch[2], ch[3],
+            st.beta, st.threshold))
+
+    def event(self, time_usec: int, severity: int, text: str) -> None:
+        self.log.event(time_usec, severity, text)
 
     def close(self):
-        self.f.close()
+        self.log.close()
 
 
 class EventLog:

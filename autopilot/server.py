@@ -97,7 +97,7 @@ class AutopilotServer:
             tlog = TlogWriter(self.run_dir / "gcs.tlog", clock=lambda: epoch0 + core.nav.t)
             self.event_log = EventLog(self.run_dir / "events.csv")
             if record:
-                self.record = FlightRecord(self.run_dir / "flight.csv")
+                self.record = FlightRecord(self.run_dir / "flight.ulg")
         self.sysid = vehicle_sysid(instance)
         self.hil = MavEndpoint(self.sysid, AUTOPILOT_COMPID, bind=(HOST, port(HIL_PORT, instance)))
         self.hil_tx = self.hil.mav
@@ -300,10 +300,12 @@ class AutopilotServer:
             self.log(f"zagi-autopilot: t={core.nav.t:.2f} s: {text}")
             if self.event_log:
                 self.event_log.write(core.nav.t, severity, text)
+            if self.record:
+                self.record.event(usec, severity, text)
             self.gcs.statustext(severity, text)
         self.telemetry.stream(usec)
         if self.record:
-            self.record.write(core)
+            self.record.write(core, usec)
 
     # -- GCS ---------------------------------------------------------------------------------------
     def _service_gcs(self):

@@ -403,6 +403,8 @@ def cmd_watch(args, s):
 
 # -- logs ------------------------------------------------------------------------------------------------
 def cmd_log(args, s):
+    if args.action == "export":
+        return cmd_log_export(args)
     from .logsummary import summarize_tlog
     try:
         summary = summarize_tlog(args.file)
@@ -421,6 +423,25 @@ def cmd_log(args, s):
             print(f"  {name:28s} {n}")
         for t in summary["statustexts"][:30]:
             print(f"  STATUSTEXT {t}")
+    return 0
+
+
+def cmd_log_export(args):
+    """The flight record (flight.ulg, or the run folder holding it) as CSV."""
+    from contract.flightlog import export_csv
+    src = args.file / "flight.ulg" if args.file.is_dir() else args.file
+    if not src.exists():
+        raise UsageError(f"{src}: no such flight record (zagi-autopilot writes flight.ulg in its --run-dir)")
+    out = args.output or src.with_suffix(".csv")
+    try:
+        rows = export_csv(src, sys.stdout if str(out) == "-" else out)
+    except (OSError, ValueError, IndexError, KeyError) as exc:
+        raise UsageError(f"{src}: not a readable flight record ({exc})") from None
+    if str(out) != "-":
+        if args.json:
+            print(json.dumps({"source": str(src), "csv": str(out), "rows": rows}))
+        else:
+            print(f"{src}: {rows} rows -> {out}")
     return 0
 
 
@@ -570,10 +591,14 @@ def build_parser() -> argparse.ArgumentParser:
     wa.add_argument("--seconds", type=float, default=0.0, help="stop after this many seconds (default: Ctrl-C)")
     wa.set_defaults(func=cmd_watch)
 
-    lo = sub.add_parser("log", help="summaries of logs")
+    lo = sub.add_parser("log", help="summaries of logs; the flight record as CSV")
     lsub = lo.add_subparsers(dest="action", required=True, metavar="ACTION")
     ls = lsub.add_parser("summary", help="what a .tlog holds: messages, modes, flight, STATUSTEXT")
     ls.add_argument("file", type=Path)
+    le = lsub.add_parser("export", help="the flight record (flight.ulg, ULog) as CSV, one row per control step")
+    le.add_argument("--csv", action="store_true", help="CSV (the only export format; accepted for clarity)")
+    le.add_argument("file", type=Path, help="a flight.ulg, or the run folder holding it")
+    le.add_argument("-o", "--output", type=Path, help="the CSV file (default: beside the record; - for stdout)")
     lo.set_defaults(func=cmd_log)
 
     ru = sub.add_parser("run", help="fly scenario files on a stack of their own and check them",

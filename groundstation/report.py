@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from .track import mission_polyline
 
 
@@ -34,7 +36,8 @@ def _shade(ax, windows):
         ax.axvspan(a, b, color="tab:red", alpha=0.12, lw=0)
 
 
-def write_report(run_dir, sc, result: dict, truth: list, flight: list) -> Path:
+def write_report(run_dir, sc, result: dict, truth: list, flight: dict) -> Path:
+    """``flight``: the record's columns (:func:`contract.flightlog.load_flight`)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -42,11 +45,12 @@ def write_report(run_dir, sc, result: dict, truth: list, flight: list) -> Path:
     d = Path(run_dir)
     t0 = result["mission_start"] or 0.0
     tr = [r for r in truth if r["t"] >= t0]
-    fl = [r for r in flight if r["t"] >= t0]
+    keep = flight["t"] >= t0 if len(flight.get("t", ())) else slice(0, 0)
+    fl = {k: v[keep] for k, v in flight.items()} if len(flight.get("t", ())) else {}
     t_end = (tr[-1]["t"] - t0) if tr else 0.0
     windows = fault_windows(result, t_end)
     tt = [r["t"] - t0 for r in tr]
-    ft = [r["t"] - t0 for r in fl]
+    ft = (fl["t"] - t0) if fl else []
     plots = []
 
     if tr:
@@ -72,8 +76,8 @@ def write_report(run_dir, sc, result: dict, truth: list, flight: list) -> Path:
         axs[0].plot(tt, [-r["pd"] for r in tr], label="true height")
         axs[1].plot(tt, [r["airspeed"] for r in tr], label="true airspeed")
         if fl:
-            axs[0].plot(ft, [r["cmd_h"] for r in fl], "k--", lw=1, label="command")
-            axs[1].plot(ft, [r["cmd_airspeed"] for r in fl], "k--", lw=1, label="command")
+            axs[0].plot(ft, fl["cmd_h"], "k--", lw=1, label="command")
+            axs[1].plot(ft, fl["cmd_airspeed"], "k--", lw=1, label="command")
         axs[0].set_ylabel("h, m")
         axs[1].set_ylabel("Va, m/s")
         axs[1].set_xlabel("time after mission start, s")
@@ -92,7 +96,7 @@ def write_report(run_dir, sc, result: dict, truth: list, flight: list) -> Path:
                 ("pitch, deg", "theta", lambda r: r["pitch"], 180 / math.pi)]
         for ax, (label, col, true, k) in zip(axs, spec):
             ax.plot(tt, [k * true(r) for r in tr], label="truth", lw=1.2)
-            ax.plot(ft[::10], [k * r[col] for r in fl[::10]], label="estimate", lw=0.9)
+            ax.plot(ft[::10], k * fl[col][::10], label="estimate", lw=0.9)
             ax.set_ylabel(label)
             _shade(ax, windows)
         axs[0].legend(loc="best", fontsize=8)
@@ -102,12 +106,12 @@ def write_report(run_dir, sc, result: dict, truth: list, flight: list) -> Path:
         plt.close(fig)
         plots.append(("Estimate against truth", "estimate.png"))
 
-    beta = [(r["t"] - t0, r["est_beta"], r["est_threshold"]) for r in fl
-            if isinstance(r.get("est_beta"), float) and math.isfinite(r["est_beta"])]
-    if beta:
+    finite = np.isfinite(fl["est_beta"]) if fl else np.zeros(0, bool)
+    if finite.any():
+        bt, bb, bth = ft[finite][::10], fl["est_beta"][finite][::10], fl["est_threshold"][finite][::10]
         fig, ax = plt.subplots(figsize=(8, 3))
-        ax.semilogy([b[0] for b in beta[::10]], [max(b[1], 1e-3) for b in beta[::10]], lw=0.8, label="β_k")
-        ax.semilogy([b[0] for b in beta[::10]], [b[2] for b in beta[::10]], "k--", lw=1, label="χ² threshold")
+        ax.semilogy(bt, np.maximum(bb, 1e-3), lw=0.8, label="β_k")
+        ax.semilogy(bt, bth, "k--", lw=1, label="χ² threshold")
         _shade(ax, windows)
         ax.set_xlabel("time after mission start, s")
         ax.legend(loc="best", fontsize=8)

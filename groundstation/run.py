@@ -201,7 +201,7 @@ def main(argv=None) -> int:
             print(f"zagi-run: {v.label}on ground truth: cross-track RMS {f['crosstrack_rms']:.2f} m "
                   f"(max {f['crosstrack_max']:.1f} m), altitude RMS {f['altitude_rms']:.2f} m and "
                   f"airspeed error max {f['airspeed_err_max']:.2f} m/s on level legs")
-            print(f"zagi-run: {v.label}done; tlog {v.folder / 'gcs.tlog'}, flight record {v.folder / 'flight.csv'}, "
+            print(f"zagi-run: {v.label}done; tlog {v.folder / 'gcs.tlog'}, flight record {v.folder / 'flight.ulg'}, "
                   f"truth {v.folder / 'truth.csv'}")
         if args.json:
             runs = [{"system": vehicle_sysid(v.instance), "instance": v.instance, "run_dir": str(v.folder),

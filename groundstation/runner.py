@@ -21,6 +21,7 @@ from pathlib import Path
 
 from contract import mission as mi
 from contract.dialect import zagi
+from contract.flightlog import load_flight
 from contract.modes import Mode
 from contract.ports import AUTOPILOT_GCS_PORT, HOST, WORLD_PORT, port
 from contract.severity import SEV_CRITICAL
@@ -210,7 +211,7 @@ class ScenarioRun:
         sc, d = self.sc, self.run_dir
         truth = read_truth(d / "truth.csv") if (d / "truth.csv").exists() else []
         events = read_events(d / "events.csv")
-        flight = _read_csv(d / "flight.csv")
+        flight = load_flight(d) if (d / "flight.ulg").exists() else {}
         t0 = self.t0 if self.t0 is not None else 0.0
         complete_at = next((t for t, _, text in events if text == "mission complete"), None)
         touchdown = next((r["t"] for r in truth if r.get("state") == 2), None)

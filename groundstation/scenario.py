@@ -510,12 +510,12 @@ def _matches(text: str, as_: str) -> bool:
     return f"{as_.lower()} faulty" in text
 
 
-def evaluate(sc: Scenario, t0: float, truth: list, flight: list, events: list, applied: dict,
+def evaluate(sc: Scenario, t0: float, truth: list, flight: dict, events: list, applied: dict,
              complete_at: float | None, touchdown_at: float | None, figures: dict) -> list[Check]:
     """One :class:`Check` per expectation.
 
-    ``t0`` is the simulation time of the mission start; ``truth`` and ``flight`` rows carry
-    simulation time ``t``; ``events`` are (t, severity, text) of the autopilot; ``applied`` maps
+    ``t0`` is the simulation time of the mission start; ``truth`` rows and the ``flight``
+    record's columns carry simulation time ``t``; ``events`` are (t, severity, text) of the autopilot; ``applied`` maps
     a fault id to the simulation time it was injected; ``figures`` come from
     :func:`groundstation.track.flight_figures` over the mission.
     """
@@ -586,19 +586,21 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: list, events: list, a
     return out
 
 
-def estimate_rms(flight: list, truth: list, state: str, t_from: float, t_to: float) -> float:
+def estimate_rms(flight: dict, truth: list, state: str, t_from: float, t_to: float) -> float:
     """RMS of the autopilot's estimate of ``state`` against truth (truth rows, nearest earlier
-    autopilot row; angles wrapped)."""
+    autopilot row; angles wrapped). ``flight``: the record's columns
+    (:func:`contract.flightlog.load_flight`)."""
+    import numpy as np
     col, true = ESTIMATES[state]
-    j, acc, n = 0, 0.0, 0
+    ft = flight.get("t", np.zeros(0)) if flight else np.zeros(0)
+    acc, n = 0.0, 0
     for r in truth:
         if not (t_from <= r["t"] <= t_to) or r.get("state", 1) != 1:
             continue
-        while j + 1 < len(flight) and flight[j + 1]["t"] <= r["t"] + 1e-9:
-            j += 1
-        if not flight or flight[j]["t"] > r["t"] + 1e-9:
+        j = int(np.searchsorted(ft, r["t"] + 1e-9, side="right")) - 1
+        if j < 0:
             continue
-        d = flight[j][col] - true(r)
+        d = float(flight[col][j]) - true(r)
         if state in ("roll", "pitch"):
             d = math.atan2(math.sin(d), math.cos(d))
         acc += d * d

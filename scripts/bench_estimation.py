@@ -2,7 +2,10 @@
 """Cost of one estimator step on this machine: the RAKF on the book's 9 states -- the flight
 default ``rakf_bank`` (its bank of 13 hypothesis filters) and the book's ``rakf`` (its one
 isolation filter) -- plus the Ch. 7 air-data FDI (three local filters, federated fusion). Prints
-microseconds per step. Target (issues 4 and 11): <= 1 ms for the RAKF and the FDI together.
+microseconds per step. Targets: <= 1 ms for the RAKF and the FDI together (issues 4, 11);
+<= 150 us, and our OKF no slower than filterpy's ``KalmanFilter`` (``predict`` + ``update`` on the
+same 9-state model, timed in the same run when filterpy is installed: ``pip install .[bench]``)
+(issue 14).
 
 Usage: ``python scripts/bench_estimation.py [--steps 3000] [--json]``.
 """
@@ -20,6 +23,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from autopilot.estimation import AirDataFDI, make_filter  # noqa: E402
 from zagi_lab import book_model as bm  # noqa: E402
 from zagi_lab import bookcases as bc  # noqa: E402
+
+
+def filterpy_step(F, B, R, steps: int, rng) -> float | None:
+    """filterpy's KalmanFilter on the same model: predict(u) + update(z), us per step."""
+    try:
+        from filterpy.kalman import KalmanFilter as FilterpyKF
+    except ImportError:
+        return None
+    kf = FilterpyKF(dim_x=9, dim_z=9, dim_u=B.shape[1])
+    kf.F, kf.B, kf.H, kf.Q, kf.R = F, B, np.eye(9), bc.Q_BOOK, R
+    kf.x, kf.P = np.zeros(9), np.eye(9)
+    zs = rng.standard_normal((steps, 9)) * bm.SIGMA
+    t0 = time.perf_counter()
+    for z in zs:
+        kf.predict(u=bm.U_BOOK)
+        kf.update(z)
+    return (time.perf_counter() - t0) / steps * 1e6
 
 
 def main(argv=None) -> int:
@@ -50,13 +70,21 @@ def main(argv=None) -> int:
     results["airdata_fdi"] = (time.perf_counter() - t0) / args.steps * 1e6
     results["rakf_plus_airdata"] = results["rakf"] + results["airdata_fdi"]
     results["rakf_bank_plus_airdata"] = results["rakf_bank"] + results["airdata_fdi"]
+    results["filterpy_kf"] = filterpy_step(F, B, R, args.steps, rng)
+    if results["filterpy_kf"] is not None:
+        results["okf_over_filterpy"] = results["okf"] / results["filterpy_kf"]
     if args.json:
         print(json.dumps(results, indent=2))
     else:
         for k, v in results.items():
-            print(f"{k:20s} {v:8.1f} us/step")
-        worst = max(results["rakf_plus_airdata"], results["rakf_bank_plus_airdata"])
-        print(f"target: RAKF + air-data FDI <= 1000 us/step -> {'met' if worst <= 1000 else 'NOT met'}")
+            if k == "okf_over_filterpy":
+                print(f"{'okf / filterpy':22s} {v:8.2f}        (target <= 1)")
+            elif v is None:
+                print(f"{k:22s}   not installed (pip install .[bench])")
+            else:
+                print(f"{k:22s} {v:8.1f} us/step")
+        print(f"target: RAKF + air-data FDI <= 150 us/step -> "
+              f"{'met' if results['rakf_plus_airdata'] <= 150 else 'NOT met'}")
     return 0
 
 

@@ -4,13 +4,17 @@
 1. physics + sensors alone: ``World.sample()`` + ``World.step()`` in a loop (100 Hz sensors,
    200 Hz RK4, the default sensors), in calm air and in light turbulence;
 2. lockstep against a minimal pymavlink echo client (``python -m sitl.echo``) in its own
-   process, both real processes on loopback UDP, 100 Hz.
+   process, both real processes on loopback UDP, 100 Hz;
+3. when the ``jsbsim`` package is installed (``pip install .[bench]``), JSBSim's c172x in the
+   same run, as a user would drive it from Python: 200 Hz, two property writes (throttle,
+   elevator) per step, in level flight at 3000 ft and 100 kt -- and the ratio of our physics +
+   sensors to it.
 
 Each figure is the best of ``--repeat`` runs (default 3): this machine's speed wanders by tens of
 percent from minute to minute, and the best run is the one least disturbed.
 
 Usage: ``python scripts/bench_sitl.py [--seconds 60] [--repeat 3] [--instance 9] [--json]``.
-Targets (issue 2): >= 100x and >= 40x.
+Targets (issue 14): physics + sensors at least as fast as JSBSim c172x (ratio >= 1), lockstep >= 100x.
 """
 
 from __future__ import annotations
@@ -41,6 +45,40 @@ def physics_and_sensors(seconds: float, turbulence: str) -> float:
     return w.t / (time.perf_counter() - t0)
 
 
+def jsbsim_c172x(seconds: float) -> float | None:
+    """JSBSim's c172x at 200 Hz, driven from Python; None when jsbsim is not installed."""
+    try:
+        import jsbsim
+    except ImportError:
+        return None
+    import os
+    out = os.dup(1)                  # JSBSim prints its banner on the C stdout: keep --json clean
+    null = os.open(os.devnull, os.O_WRONLY)
+    sys.stdout.flush()
+    os.dup2(null, 1)
+    try:
+        fdm = jsbsim.FGFDMExec(None)
+        fdm.set_debug_level(0)
+        fdm.load_model("c172x")
+    finally:
+        os.dup2(out, 1)
+        os.close(null)
+        os.close(out)
+    fdm.set_dt(1.0 / 200.0)
+    for k, v in (("ic/h-sl-ft", 3000.0), ("ic/vt-kts", 100.0), ("ic/psi-true-deg", 0.0),
+                 ("ic/lat-geod-deg", 41.0), ("ic/long-gc-deg", 29.0)):
+        fdm[k] = v
+    fdm.run_ic()
+    fdm["propulsion/engine/set-running"] = 1
+    n = int(seconds * 200)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fdm["fcs/throttle-cmd-norm"] = 0.75
+        fdm["fcs/elevator-cmd-norm"] = -0.02
+        fdm.run()
+    return fdm.get_sim_time() / (time.perf_counter() - t0)
+
+
 def lockstep(seconds: float, instance: int) -> dict:
     echo = subprocess.Popen([sys.executable, "-m", "sitl.echo", "--instance", str(instance)], cwd=ROOT)
     try:
@@ -65,16 +103,25 @@ def main(argv=None) -> int:
     turb = max(physics_and_sensors(args.seconds, "light") for _ in range(args.repeat))
     ls = max((lockstep(args.seconds, args.instance) for _ in range(args.repeat)),
              key=lambda r: r["realtime_factor"])
+    # interleaved with ours, so both see the same machine
+    jsb = [jsbsim_c172x(args.seconds) for _ in range(args.repeat)]
+    jsb = None if jsb[0] is None else max(jsb)
     result = {"physics_sensors_calm": calm, "physics_sensors_light_turbulence": turb,
               "lockstep_echo_100hz": ls["realtime_factor"], "lockstep_replies": ls["link"]["replies"],
-              "targets": {"physics_sensors": 100.0, "lockstep": 40.0}}
+              "jsbsim_c172x_200hz": jsb, "ratio_to_jsbsim": None if jsb is None else calm / jsb,
+              "targets": {"ratio_to_jsbsim": 1.0, "lockstep": 100.0}}
     if args.json:
         print(json.dumps(result, indent=2))
     else:
         print(f"physics + sensors, calm air        : {calm:7.1f} sim s / wall s   (target >= 100)")
         print(f"physics + sensors, light turbulence: {turb:7.1f} sim s / wall s")
-        print(f"lockstep vs pymavlink echo, 100 Hz : {ls['realtime_factor']:7.1f} sim s / wall s   (target >= 40)"
+        print(f"lockstep vs pymavlink echo, 100 Hz : {ls['realtime_factor']:7.1f} sim s / wall s   (target >= 100)"
               f"  [{ls['link']['replies']} replies in {ls['wall_time']:.1f} s]")
+        if jsb is None:
+            print("JSBSim c172x                       :   not installed (pip install .[bench])")
+        else:
+            print(f"JSBSim c172x, 200 Hz, from Python  : {jsb:7.1f} sim s / wall s   "
+                  f"(ours / JSBSim = {calm / jsb:.2f}, target >= 1)")
     return 0
 
 

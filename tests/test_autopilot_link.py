@@ -12,6 +12,7 @@ from autopilot.params import ParamStore
 from contract import geodesy
 from contract import mission as mi
 from contract.dialect import new_mavlink, zagi
+from contract.flightlog import load_flight
 from contract.modes import Mode, custom_mode
 from contract.ports import HIL_PORT, port
 from contract.tlog import read_tlog
@@ -291,8 +292,8 @@ def test_tlog_and_flight_record_are_written(instance, tmp_path):
         s.close()
     msgs = [m.get_type() for _, m in read_tlog(tmp_path / "gcs.tlog")]
     assert "HEARTBEAT" in msgs and "PARAM_VALUE" in msgs and "PARAM_REQUEST_LIST" in msgs
-    lines = (tmp_path / "flight.csv").read_text().splitlines()
-    assert lines[0].startswith("t,mode,armed") and len(lines) > 10
+    flight = load_flight(tmp_path / "flight.ulg")        # ULog, read back by PX4's pyulog
+    assert len(flight["t"]) > 10 and (flight["t"][1:] > flight["t"][:-1]).all()
 
 
 def test_extreme_but_finite_hil_frames_do_not_end_the_autopilot(lone, instance):
