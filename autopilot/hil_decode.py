@@ -30,8 +30,11 @@ _GPS_ALT_MM = (-1_000_000, 100_000_000)
 
 
 def _within(limit: float, *vals) -> bool:
-    """Finite and at most ``limit`` in magnitude."""
-    return all(math.isfinite(v) and abs(v) <= limit for v in vals)
+    """Finite and at most ``limit`` in magnitude (NaN fails the comparison, inf exceeds it)."""
+    for v in vals:
+        if not abs(v) <= limit:
+            return False
+    return True
 
 
 def measurements_from_messages(msgs):

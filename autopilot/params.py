@@ -112,7 +112,10 @@ class ParamStore:
         return [n for n in self.names if self.canonical(n) == c]
 
     def __getitem__(self, name: str) -> float:
-        return self.values[self.canonical(name)]
+        try:                        # the flight code reads canonical names, every step
+            return self.values[name]
+        except KeyError:
+            return self.values[self.canonical(name)]
 
     def get(self, name: str) -> float:
         if name not in self.specs:

@@ -20,7 +20,7 @@ import traceback
 from pathlib import Path
 
 from contract.dialect import zagi
-from contract.endpoint import SPIN_S, MavEndpoint
+from contract.endpoint import MavEndpoint, WaitPolicy
 from contract.hil import HIL_ACTUATOR_LOCKSTEP_FLAG
 from contract.modes import Mode, base_mode
 from contract.ports import (AUTOPILOT_COMPID, AUTOPILOT_GCS_PORT, GCS_API_PORT, GCS_QGC_PORT, HIL_PORT, HOST,
@@ -30,6 +30,7 @@ from contract.signing import LINK_ID_HIL
 from contract.tlog import TlogWriter
 
 from .core import FlightCore
+from .estimation.kernels import warm_up as warm_up_kernels
 from .hil_decode import measurements_from_messages
 from . import state as vstate
 from .logs import EventLog, FlightRecord
@@ -85,6 +86,7 @@ class AutopilotServer:
         self.core = core
         self.params = params
         self.log = log
+        warm_up_kernels(core.model)           # load the compiled kernels now, not mid-flight
         self.params_file = params_file
         self.run_dir = Path(run_dir) if run_dir else None
         tlog = None
@@ -99,6 +101,7 @@ class AutopilotServer:
             if record:
                 self.record = FlightRecord(self.run_dir / "flight.ulg")
         self.sysid = vehicle_sysid(instance)
+        self.wait_policy = WaitPolicy()          # spin or sleep between HIL frames
         self.hil = MavEndpoint(self.sysid, AUTOPILOT_COMPID, bind=(HOST, port(HIL_PORT, instance)))
         self.hil_tx = self.hil.mav
         try:
@@ -291,7 +294,8 @@ class AutopilotServer:
 
     def _after_step(self, usec):
         core = self.core
-        self._persist(usec)
+        if self.stats["steps"] % 10 == 0:        # what the state folder holds changes on commands
+            self._persist(usec)
         for seq in core.take_reached():
             self.gcs.send(self.gcs.mav.mission_item_reached_encode(seq))
             self.gcs.send_mission_current()
@@ -379,7 +383,10 @@ class AutopilotServer:
     def run(self, duration_wall: float | None = None) -> dict:
         t_end = None if duration_wall is None else time.monotonic() + duration_wall
         socks = [self.hil.sock, self.gcs.sock]
+        policy = self.wait_policy
         spin_until = 0.0
+        next_gcs = 0.0
+        waiting = False
         n = 0
         while not self._stop:
             now = time.monotonic()
@@ -392,13 +399,19 @@ class AutopilotServer:
                 got = False
             n += 1
             if got:
-                spin_until = now + SPIN_S
-            if not got or n % 8 == 0:
+                if waiting:
+                    policy.end()
+                waiting = True
+            # the ground stations: every 8th frame in lockstep, every millisecond while waiting
+            if (got and n % 8 == 0) or (not got and now >= next_gcs):
+                next_gcs = now + 0.001
                 try:
                     self._service_gcs()
                     self._supervise(now)
                 except Exception as exc:
                     self._internal_error("link supervision", exc)
-            if not got and now >= spin_until:
+            if got:
+                spin_until = time.monotonic() + policy.begin()
+            elif now >= spin_until:
                 select.select(socks, [], [], 0.05)
         return dict(self.stats, gcs_bad=self.gcs.bad, gcs_unsigned=self.gcs.unsigned)

@@ -35,13 +35,82 @@ from .dialect import new_mavlink, parse_datagram, saturate, statustext_messages,
 from .ports import HOST
 from .signing import KEY_BYTES, is_read, timestamp_now
 
-__all__ = ["SPIN_S", "MavEndpoint"]
+__all__ = ["SPIN_S", "MavEndpoint", "WaitPolicy"]
 
-#: Lockstep peers busy-poll this long (s) before they sleep in ``select``: on loopback the
+#: Lockstep peers busy-poll at most this long (s) before they sleep in ``select``: on loopback the
 #: scheduler's wake-up from a blocking receive costs more than a whole simulation step (NOTES.md,
-#: "Speed facts"), so while each process has a core, spinning is fastest; parallel stacks on few
-#: cores set ZAGI_SPIN_S=0 (a campaign and the tests do).
+#: "Speed facts"), so while each process has a core, spinning is fastest. :class:`WaitPolicy`
+#: decides how much of it to use; ZAGI_SPIN_S=0 never spins (the tests set it).
 SPIN_S = float(os.environ.get("ZAGI_SPIN_S", "0.002"))
+
+
+class WaitPolicy:
+    """How long a lockstep peer spins before it sleeps: fast on an idle machine, fair on a shared one.
+
+    Spinning pays only while this process has a core to itself: then the peer's answer is seen
+    the microsecond it lands, where a sleep would add the scheduler's wake-up. Whether it has one
+    shows in the spin itself: a process that spins uncontended gets all the CPU time of the wall
+    time it waits; on a busy machine (two stacks, a CPU-bound neighbour) it is descheduled and gets
+    much less -- and it takes that time from the peer it waits for. So each wait is timed in wall
+    and CPU time (:meth:`begin`, :meth:`end`); while the CPU share of the spins stays high the
+    budget is ``spin_max``, when it drops the process sleeps in ``select`` at once and leaves the
+    core to whoever needs it, and every :data:`PROBE_EVERY` waits one spin asks again. Written
+    once; the SITL's HIL link and the autopilot's loop share it.
+    """
+
+    #: the share of CPU time in wall time below which a spin counts as contended
+    CONTENDED = 0.7
+    #: waits between two probing spins while sleeping
+    PROBE_EVERY = 200
+
+    def __init__(self, spin_max: float = SPIN_S):
+        self.spin_max = max(0.0, float(spin_max))
+        self.budget = self.spin_max
+        self.share = 1.0              # moving average of CPU time / wall time while spinning
+        self.spins = self.sleeps = 0  # waits that ended spinning / sleeping (for the figures)
+        self.waited_s = 0.0           # wall time in waits that ended with the datagram
+        self._until_probe = 0
+        self._w0 = self._c0 = self._spin = 0.0
+
+    def begin(self) -> float:
+        """A wait starts now; returns how long it may spin (s)."""
+        self._w0, self._c0 = time.perf_counter(), time.process_time()
+        self._spin = self.budget
+        if self.spin_max > 0.0 and self.budget == 0.0:
+            self._until_probe -= 1
+            if self._until_probe <= 0:
+                self._spin = self.spin_max    # a probe: one spin, to measure the share again
+                self._until_probe = self.PROBE_EVERY
+        return self._spin
+
+    def figures(self) -> dict:
+        """Waits that ended spinning and sleeping, and the CPU share of the spins."""
+        return {"spins": self.spins, "sleeps": self.sleeps, "cpu_share": round(self.share, 3),
+                "spin_budget_s": self.budget, "waited_s": round(self.waited_s, 6)}
+
+    def end(self) -> None:
+        """The awaited datagram came."""
+        if self.spin_max <= 0.0:
+            self.sleeps += 1
+            self.waited_s += time.perf_counter() - self._w0
+            return
+        wall = time.perf_counter() - self._w0
+        self.waited_s += wall
+        if wall > self._spin:                          # it slept: no measure of the share
+            self.sleeps += 1
+            return
+        if wall < 2e-5:                                # answered at once: nothing to measure
+            self.spins += 1
+            return
+        self.spins += 1
+        cpu = time.process_time() - self._c0
+        self.share += 0.2 * (min(1.0, cpu / wall) - self.share)
+        if self.share < self.CONTENDED:
+            self.budget = 0.0
+            self._until_probe = self.PROBE_EVERY
+        else:
+            self.budget = self.spin_max
+
 
 _BAD_DATA = zagi.MAVLINK_MSG_ID_BAD_DATA
 _IFLAG_SIGNED = zagi.MAVLINK_IFLAG_SIGNED

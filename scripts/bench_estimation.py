@@ -54,6 +54,8 @@ def main(argv=None) -> int:
     for kind in ("okf", "rkf_multiple", "rakf", "rakf_bank"):
         f = make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, R, np.zeros(9), np.eye(9), window=bc.WINDOW)
         zs = rng.standard_normal((args.steps, 9)) * bm.SIGMA
+        for z in zs[:20]:               # warm up: numba's compiled kernels load (or compile) at first use
+            f.step(z, bm.U_BOOK)
         t0 = time.perf_counter()
         for z in zs:
             f.step(z, bm.U_BOOK)
@@ -64,6 +66,8 @@ def main(argv=None) -> int:
     aoa = 0.2 + 0.0087 * rng.standard_normal((args.steps, 3))
     aos = 0.0087 * rng.standard_normal((args.steps, 2))
     v = np.array([9.8, 0.0, 0.0])
+    for i in range(20):
+        fdi.step(tas[i], aoa[i], aos[i], v, c)
     t0 = time.perf_counter()
     for i in range(args.steps):
         fdi.step(tas[i], aoa[i], aos[i], v, c)

@@ -52,14 +52,19 @@ def jsbsim_c172x(seconds: float) -> float | None:
     except ImportError:
         return None
     import os
+    import tempfile
     out = os.dup(1)                  # JSBSim prints its banner on the C stdout: keep --json clean
     null = os.open(os.devnull, os.O_WRONLY)
     sys.stdout.flush()
     os.dup2(null, 1)
+    here = os.getcwd()
+    tmp = tempfile.TemporaryDirectory()
+    os.chdir(tmp.name)               # c172x writes a CSV (JSBout172B.csv) in the working folder
     try:
         fdm = jsbsim.FGFDMExec(None)
         fdm.set_debug_level(0)
         fdm.load_model("c172x")
+        fdm.disable_output()
     finally:
         os.dup2(out, 1)
         os.close(null)
@@ -76,7 +81,11 @@ def jsbsim_c172x(seconds: float) -> float | None:
         fdm["fcs/throttle-cmd-norm"] = 0.75
         fdm["fcs/elevator-cmd-norm"] = -0.02
         fdm.run()
-    return fdm.get_sim_time() / (time.perf_counter() - t0)
+    rate = fdm.get_sim_time() / (time.perf_counter() - t0)
+    del fdm
+    os.chdir(here)
+    tmp.cleanup()
+    return rate
 
 
 def lockstep(seconds: float, instance: int) -> dict:

@@ -11,9 +11,14 @@ With ``--one-shot-peers N`` every flight runs twice, alternately: once quiet and
 fresh sockets each send one HEARTBEAT to the autopilot's GCS port, spread over the flight (a
 flood of one-shot ground stations); it prints both figures and the slowdown.
 
+With ``--contention`` it also flies two stacks at once and one beside a CPU-bound process
+(``python -c "while True: pass"``) and prints each against the single figure, with the SITL
+lost-link reports the autopilot sent.
+
 Usage: ``python scripts/bench_stack.py [--wind 0,4,0 --turbulence light] [--repeat 2] [--instance 8]
-[--one-shot-peers 1000] [--json]``.
-Target (issue 3): >= 20x on this 2-core machine.
+[--one-shot-peers 1000] [--contention] [--json]``.
+Targets (issue 14): >= 50x on this 2-core machine; >= 40 % of it for each of two stacks at once and
+beside a CPU hog, no lost link.
 """
 
 import argparse
@@ -62,10 +67,61 @@ def _fly(args, flood: int) -> dict:
             th.start()
         out, err = proc.communicate()
         stop.set()
-    if proc.returncode != 0:
-        print(out + err, file=sys.stderr)
-        raise SystemExit(1)
-    return json.loads(out.strip().splitlines()[-1])
+        if proc.returncode != 0:
+            print(out + err, file=sys.stderr)
+            raise SystemExit(1)
+        result = json.loads(out.strip().splitlines()[-1])
+        result.update(_budget(Path(tmp), result))
+    return result
+
+
+def _budget(run_dir: Path, result: dict) -> dict:
+    """The per-frame budget from the SITL's summary line (its work, and its wait for the
+    autopilot, which is the autopilot's work plus the two link crossings), and the lost-link
+    reports in the autopilot's tlog."""
+    import re
+    from contract.tlog import read_tlog
+    out = {"lost_link_reports": 0}
+    text = (run_dir / "sitl.log").read_text() if (run_dir / "sitl.log").exists() else ""
+    m = re.search(r"([0-9.]+) s simulated in ([0-9.]+) s .*waits spun (\d+), slept (\d+).*waited ([0-9.]+) s", text)
+    if m:
+        sim, wall, spun, slept, waited = (float(v) for v in m.groups())
+        frames = sim * 100.0
+        out.update(frame_us=1e6 * wall / frames, sitl_work_us=1e6 * (wall - waited) / frames,
+                   wait_for_autopilot_us=1e6 * waited / frames, sitl_waits_spun=int(spun), sitl_waits_slept=int(slept))
+    tlog = run_dir / "gcs.tlog"
+    if tlog.exists():
+        out["lost_link_reports"] = sum(1 for _, msg in read_tlog(tlog) if msg.get_type() == "STATUSTEXT"
+                                       and "link lost" in msg.text)
+    return out
+
+
+def _contention(args) -> dict:
+    """Issue 14's fairness figures: the best single flight, two stacks at once (each against it),
+    one beside a CPU-bound process."""
+    import copy
+    single = max((_fly(args, 0) for _ in range(args.repeat)), key=lambda r: r["realtime_factor"])
+    results = {}
+    a2 = copy.copy(args)
+    a2.instance = args.instance + 2
+    pair = []
+    threads = [threading.Thread(target=lambda a=a: pair.append(_fly(a, 0))) for a in (args, a2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    results["two_at_once"] = pair
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        results["beside_cpu_hog"] = [_fly(args, 0)]
+    finally:
+        hog.kill()
+        hog.wait()
+    out = {"single": single["realtime_factor"], "single_frame_us": single.get("frame_us")}
+    for k, runs in results.items():
+        out[k] = [{"realtime_factor": r["realtime_factor"], "share_of_single": r["realtime_factor"] / single["realtime_factor"],
+                   "lost_link_reports": r["lost_link_reports"]} for r in runs]
+    return out
 
 
 def main(argv=None) -> int:
@@ -78,8 +134,22 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="flights; the fastest is reported (default 2)")
     ap.add_argument("--one-shot-peers", type=int, default=0, metavar="N",
                     help="also fly each repeat with N one-shot HEARTBEAT senders and print the slowdown")
+    ap.add_argument("--contention", action="store_true",
+                    help="also fly two stacks at once and one beside a CPU-bound process; print each "
+                         "against the single figure (target: >= 40 %%, no lost link)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if args.contention:
+        res = _contention(args)
+        if args.json:
+            print(json.dumps(res, indent=2))
+        else:
+            print(f"single stack, best of {args.repeat}: {res['single']:.1f}x ({res['single_frame_us']:.0f} us per frame)")
+            for k in ("two_at_once", "beside_cpu_hog"):
+                for r in res[k]:
+                    print(f"  {k.replace('_', ' '):15s}: {r['realtime_factor']:5.1f}x = {100 * r['share_of_single']:3.0f} % "
+                          f"of single (target >= 40 %), lost-link reports {r['lost_link_reports']}")
+        return 0
     runs, flooded = [], []
     for _ in range(args.repeat):
         runs.append(_fly(args, 0))
@@ -108,7 +178,11 @@ def main(argv=None) -> int:
         return 0
     f = summary["figures"]
     print(f"stack in lockstep, 10-minute mission: {summary['sim_time']:.0f} s simulated in "
-          f"{summary['wall_time']:.1f} s = {summary['realtime_factor']:.1f} sim s / wall s   (target >= 20)")
+          f"{summary['wall_time']:.1f} s = {summary['realtime_factor']:.1f} sim s / wall s   (target >= 50)")
+    if "frame_us" in fastest:
+        print(f"per 100 Hz frame: {fastest['frame_us']:.0f} us = SITL {fastest['sitl_work_us']:.0f} us + waiting for the "
+              f"autopilot {fastest['wait_for_autopilot_us']:.0f} us (its step and two loopback crossings); "
+              f"lost-link reports {fastest['lost_link_reports']}")
     print(f"on ground truth: cross-track RMS {f['crosstrack_rms']:.2f} m (max {f['crosstrack_max']:.1f}), "
           f"altitude RMS {f['altitude_rms']:.2f} m, airspeed error max {f['airspeed_err_max']:.2f} m/s "
           f"(RMS {f['airspeed_err_rms']:.2f}) on level legs")

@@ -221,7 +221,9 @@ def cmd_run(args) -> int:
         link = summary["link"]
         log(f"zagi-sitl: {summary['sim_time']:.2f} s simulated in {summary['wall_time']:.2f} s "
             f"({summary['realtime_factor']:.1f}x); replies {link['replies']}, stale {link['stale']}, "
-            f"bad datagrams {link['bad']}, foreign {link['foreign']}, rejected commands {link['rejected']}")
+            f"bad datagrams {link['bad']}, foreign {link['foreign']}, rejected commands {link['rejected']}; "
+            f"waits spun {summary['wait']['spins']}, slept {summary['wait']['sleeps']} "
+            f"(CPU share of the spins {summary['wait']['cpu_share']:.2f}), waited {summary['wait']['waited_s']:.2f} s")
     return 0
 
 

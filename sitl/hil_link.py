@@ -16,7 +16,7 @@ import math
 import time
 
 from contract.dialect import zagi
-from contract.endpoint import SPIN_S, MavEndpoint
+from contract.endpoint import MavEndpoint, WaitPolicy
 from contract.modes import MAV_MODE_FLAG_SAFETY_ARMED
 from contract.ports import SITL_COMPID, SITL_SYSID
 from contract.signing import LINK_ID_HIL
@@ -77,6 +77,7 @@ class HilLink:
     def __init__(self, autopilot_addr: tuple[str, int], signing_key: bytes | None = None,
                  system: int = SITL_SYSID):
         self.addr = autopilot_addr
+        self.policy = WaitPolicy()
         self.link = MavEndpoint(system, SITL_COMPID, bind=(autopilot_addr[0], 0), connect=autopilot_addr)
         self.link.set_signing(signing_key, link_id=LINK_ID_HIL)   # frames signed, unsigned replies not flown
         self.mav = self.link.mav
@@ -137,11 +138,15 @@ class HilLink:
         return got
 
     def wait(self, want_usec: int, timeout: float) -> bool:
-        """Wait up to ``timeout`` wall seconds for the reply carrying ``want_usec``."""
-        t_end = time.perf_counter() + timeout
-        spin_end = min(t_end, time.perf_counter() + SPIN_S)
+        """Wait up to ``timeout`` wall seconds for the reply carrying ``want_usec``: spin as long
+        as :attr:`policy` allows, then sleep in ``select``."""
+        spin = self.policy.begin()
+        t0 = time.perf_counter()
+        t_end = t0 + timeout
+        spin_end = min(t_end, t0 + spin)
         while True:
             if self.poll(want_usec):
+                self.policy.end()
                 return True
             now = time.perf_counter()
             if now >= t_end:

@@ -137,7 +137,7 @@ class SitlServer:
         wall = time.perf_counter() - wall0
         return {"sim_time": w.t - sim0, "wall_time": wall,
                 "realtime_factor": (w.t - sim0) / wall if wall > 0 else float("inf"),
-                "lockstep": self.lockstep, "link": self.hil.stats.as_dict(),
+                "lockstep": self.lockstep, "link": self.hil.stats.as_dict(), "wait": self.hil.policy.figures(),
                 "world_bad_datagrams": self.world_link.bad, "landed": w.landed}
 
 

@@ -22,10 +22,9 @@ import math
 
 from contract.faults import Unit
 from contract.geodesy import DEFAULT_HOME
-from zagi_airframe.aerodynamics import air_data, forces_moments
+from zagi_airframe.aerodynamics import air_data, coefficients, forces_moments
 from zagi_airframe.airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
-from zagi_airframe.dynamics import (euler_to_quaternion, quaternion_to_euler, rk4_step,
-                                    rotation_body_to_ned)
+from zagi_airframe.dynamics import euler_to_quaternion, quaternion_to_euler, rk4_step_c, rotation_body_to_ned
 from zagi_airframe.trim import trim as solve_trim
 
 from .actuators import Actuators
@@ -35,6 +34,11 @@ from .wind import Wind
 
 HAND_LAUNCH_HEIGHT = 1.8
 LAUNCH_THROTTLE = 0.5
+
+
+def _state(*x) -> tuple:
+    """The 13-state as the RK4 kernel takes it: a tuple of floats."""
+    return tuple(float(v) for v in x)
 
 
 class World:
@@ -82,9 +86,9 @@ class World:
         self.rejected_commands = 0
         e = euler_to_quaternion(0.0, tr.theta, heading)
         if start == "air":
-            self.x = [0.0, 0.0, -altitude, *self._trim_velocity(e), *e, tr.p, tr.q, tr.r]
+            self.x = _state(0.0, 0.0, -altitude, *self._trim_velocity(e), *e, tr.p, tr.q, tr.r)
         else:
-            self.x = [0.0, 0.0, -HAND_LAUNCH_HEIGHT, 0.0, 0.0, 0.0, *e, 0.0, 0.0, 0.0]
+            self.x = _state(0.0, 0.0, -HAND_LAUNCH_HEIGHT, 0.0, 0.0, 0.0, *e, 0.0, 0.0, 0.0)
 
     @property
     def t(self) -> float:
@@ -124,7 +128,7 @@ class World:
     def _launch(self):
         tr = self.trim
         e = euler_to_quaternion(0.0, tr.theta, self.heading)
-        self.x = [self.x[0], self.x[1], self.x[2], *self._trim_velocity(e), *e, 0.0, 0.0, 0.0]
+        self.x = _state(self.x[0], self.x[1], self.x[2], *self._trim_velocity(e), *e, 0.0, 0.0, 0.0)
         self.frozen = False
         self.events.append(f"t={self.t:.2f} s: hand launch at {tr.Va:.1f} m/s")
 
@@ -137,10 +141,11 @@ class World:
             eff = self.actuators.step(self.h, ts, self.faults)
             if self.frozen:
                 continue
-            va = math.sqrt(self.x[3] ** 2 + self.x[4] ** 2 + self.x[5] ** 2)
-            gust = self.wind.step(self.h, va)
-            self.x = rk4_step(self.af, self.x, self.h, eff[0], eff[1], eff[2], eff[3],
-                              self.wind.steady_ned, gust, self.actuators.thrust_scale)
+            x = self.x
+            gu, gv, gw = self.wind.step(self.h, math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5]))
+            wn, we, wd = self.wind.steady_ned
+            self.x = rk4_step_c(coefficients(self.af), x, self.h, eff[0], eff[1], eff[2], eff[3],
+                                wn, we, wd, gu, gv, gw, float(self.actuators.thrust_scale))
             if self.x[2] >= 0.0:
                 self._touchdown(ts + self.h)
                 break
@@ -158,7 +163,7 @@ class World:
         self.landed = {"t": t, "speed": math.sqrt(u * u + v * v + w * w),
                        "ground_speed": math.hypot(vn, ve), "vertical_speed": vd,
                        "roll": phi, "pitch": theta, "yaw": psi, "north": pn, "east": pe}
-        self.x = [pn, pe, 0.0, 0.0, 0.0, 0.0, e0, e1, e2, e3, 0.0, 0.0, 0.0]
+        self.x = _state(pn, pe, 0.0, 0.0, 0.0, 0.0, e0, e1, e2, e3, 0.0, 0.0, 0.0)
         self.frozen = True
         self.events.append(f"t={t:.2f} s: touchdown at {self.landed['speed']:.1f} m/s, "
                            f"sink {vd:.1f} m/s, roll {math.degrees(phi):.0f} deg, "

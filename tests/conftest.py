@@ -11,6 +11,20 @@ os.environ.setdefault("ZAGI_SPIN_S", "0")
 sys.path.insert(0, str(ROOT / "tests"))
 
 
+def pytest_configure(config):
+    """Compile numba's kernels once, here in the controller, before the xdist workers and the
+    processes they start: each would otherwise compile them at the same time on a fresh clone
+    (zagi_airframe/jit.py; the cache is written next to the sources)."""
+    if hasattr(config, "workerinput"):
+        return
+    from autopilot.estimation.kernels import warm_up
+    from sitl import World
+    world = World()
+    warm_up(world.af)
+    world.set_controls([0.0, 0.0, 0.0, 0.5], True)      # armed: released from trim, so RK4 runs
+    world.step()
+
+
 def _free(port: int) -> bool:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:

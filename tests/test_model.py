@@ -123,7 +123,7 @@ def test_holds_trim_for_20_s_within_1_m_and_0p1_m_s():
 
 def test_airborne_start_is_frozen_until_armed():
     w = World(sensors="ideal")
-    x0 = list(w.x)
+    x0 = tuple(w.x)
     for _ in range(200):
         w.set_controls([0.0, 0.0, 0.0, 0.0], False)
         w.step()
@@ -158,7 +158,7 @@ def test_ground_contact_reports_touchdown_and_holds():
     assert w.landed["speed"] > 1.0 and "pitch" in w.landed
     for _ in range(100):
         w.step()
-    assert w.x[2] == 0.0 and w.x[3:6] == [0.0, 0.0, 0.0]
+    assert w.x[2] == 0.0 and tuple(w.x[3:6]) == (0.0, 0.0, 0.0)
     assert any("touchdown" in e for e in w.events)
 
 

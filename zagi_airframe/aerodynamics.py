@@ -15,11 +15,10 @@ Model (coefficients per radian, angles in radians):
 - propulsion ``F = 1/2 rho S_prop C_prop [(k_motor delta_t)^2 - Va^2]`` along body x, floored at
   zero (the formula's negative branch is a windmilling prop it does not model).
 
-Speed: this runs four times per RK4 step, hundreds of times per simulated second, so
-:func:`make_model` binds an airframe's coefficients into closures of scalar ``math`` once
-(local names are read about twice as fast as attributes, and numpy's per-call overhead would
-dominate; NOTES.md, "Speed facts"). The module-level functions take an airframe and use the
-cached closures.
+Speed: this runs four times per RK4 step, hundreds of times per simulated second, so it is a
+compiled kernel (:mod:`zagi_airframe.jit`): scalar math on the airframe's coefficients packed
+once into a tuple (:func:`coefficients`). The module-level functions take an airframe and use
+the cached tuple.
 """
 
 from __future__ import annotations
@@ -27,85 +26,117 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
+from .jit import njit
+
 _CACHE: dict = {}
+
+#: the order of the coefficient tuple the kernels take (drag_model polar as 1.0, linear as 0.0;
+#: k_polar = 1 / (pi e AR), k_prop = rho S_prop C_prop / 2); the last eleven are the rigid body's
+#: (:mod:`zagi_airframe.dynamics`)
+COEFFICIENTS = ("rho", "S", "b", "c", "CL0", "CL_alpha", "CD0", "CD_alpha", "CL_q", "CD_q", "CL_de", "CD_de",
+                "Cm0", "Cm_alpha", "Cm_q", "Cm_de", "CY0", "CY_beta", "CY_p", "CY_r", "CY_da", "CY_dr",
+                "Cl0", "Cl_beta", "Cl_p", "Cl_r", "Cl_da", "Cl_dr", "Cn0", "Cn_beta", "Cn_p", "Cn_r", "Cn_da",
+                "Cn_dr", "M", "alpha0", "polar", "CD_p", "k_polar", "k_prop", "k_motor",
+                "g", "mass", "Jy", "gamma1", "gamma2", "gamma3", "gamma4", "gamma5", "gamma6", "gamma7", "gamma8")
+
+
+def coefficients(af) -> tuple:
+    """The airframe's coefficients as the kernels take them (:data:`COEFFICIENTS`), cached."""
+    m = _CACHE.get(id(af))
+    if m is None or m[0] is not af:
+        derived = {"polar": 1.0 if af.drag_model == "polar" else 0.0,
+                   "k_polar": 1.0 / (math.pi * af.e * af.aspect_ratio),
+                   "k_prop": 0.5 * af.rho * af.S_prop * af.C_prop, "alpha0": af.alpha0}
+        m = _CACHE[id(af)] = (af, tuple(float(derived[k] if k in derived else getattr(af, k))
+                                        for k in COEFFICIENTS))
+    return m[1]
+
+
+@njit
+def stall_blend_c(c, alpha):
+    """Sigmoid blend s(alpha): 0 attached flow, 1 flat plate."""
+    M, a0 = c[34], c[35]
+    e_minus = math.exp(-M * (alpha - a0))
+    e_plus = math.exp(M * (alpha + a0))
+    return (1.0 + e_minus + e_plus) / ((1.0 + e_minus) * (1.0 + e_plus))
+
+
+@njit
+def lift_drag_c(c, alpha):
+    """Static CL(alpha), CD(alpha) with the stall blend."""
+    cl = c[4] + c[5] * alpha
+    if c[36] > 0.5:                                  # the polar
+        cd = c[37] + cl * cl * c[38]
+    else:                                            # Table 2.2's linear drag on |alpha|
+        cd = c[6] + c[7] * abs(alpha)
+    s = stall_blend_c(c, alpha)
+    sa = math.sin(alpha)
+    return ((1.0 - s) * cl + s * 2.0 * math.copysign(1.0, alpha) * sa * sa * math.cos(alpha),
+            (1.0 - s) * cd + s * 2.0 * sa * sa)
+
+
+@njit
+def thrust_c(c, va, dt):
+    """Propeller thrust (N), floored at zero."""
+    kd = c[40] * dt
+    f = c[39] * (kd * kd - va * va)
+    return f if f > 0.0 else 0.0
+
+
+@njit
+def forces_moments_c(c, ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale):
+    """Forces (N, body) and moments (N m) without gravity, and (Va, alpha, beta)."""
+    rho, S, b, cbar = c[0], c[1], c[2], c[3]
+    va = math.sqrt(ur * ur + vr * vr + wr * wr)
+    kd = c[40] * dt
+    fprop = c[39] * (kd * kd - va * va)
+    fprop = fprop * thrust_scale if fprop > 0.0 else 0.0
+    if va < 1e-6:
+        return fprop, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    alpha = math.atan2(wr, ur)
+    x = vr / va
+    beta = math.asin(1.0 if x > 1.0 else -1.0 if x < -1.0 else x)
+    cl, cd = lift_drag_c(c, alpha)
+    sa, ca = math.sin(alpha), math.cos(alpha)
+    qbar_s = 0.5 * rho * va * va * S
+    k = 0.5 / va
+    ph, qh, rh = b * p * k, cbar * q * k, b * r * k
+    ade = abs(de)                       # elevator drag acts on |delta_e|
+    CLq, CDq, CLde, CDde = c[8], c[9], c[10], c[11]
+    fx = qbar_s * (-cd * ca + cl * sa - CDde * ca * ade + (-CDq * ca + CLq * sa) * qh
+                   + CLde * sa * de) + fprop
+    fy = qbar_s * (c[16] + c[17] * beta + c[18] * ph + c[19] * rh + c[20] * da + c[21] * dr)
+    fz = qbar_s * (-cd * sa - cl * ca - CDde * sa * ade + (-CDq * sa - CLq * ca) * qh
+                   - CLde * ca * de)
+    qsb = qbar_s * b
+    l_mom = qsb * (c[22] + c[23] * beta + c[24] * ph + c[25] * rh + c[26] * da + c[27] * dr)
+    m_mom = qbar_s * cbar * (c[12] + c[13] * alpha + c[14] * qh + c[15] * de)
+    n_mom = qsb * (c[28] + c[29] * beta + c[30] * ph + c[31] * rh + c[32] * da + c[33] * dr)
+    return fx, fy, fz, l_mom, m_mom, n_mom, va, alpha, beta
 
 
 def make_model(af) -> SimpleNamespace:
-    """Closures ``stall_blend(alpha)``, ``lift_drag(alpha)``, ``thrust(va, dt)`` and
-    ``forces_moments(ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale)`` for airframe ``af``."""
-    sqrt, atan2, asin, sin, cos, exp, copysign = (math.sqrt, math.atan2, math.asin, math.sin,
-                                                  math.cos, math.exp, math.copysign)
-    rho, S, b, c = af.rho, af.S, af.b, af.c
-    CL0, CLa, CD0, CDa = af.CL0, af.CL_alpha, af.CD0, af.CD_alpha
-    CLq, CDq, CLde, CDde = af.CL_q, af.CD_q, af.CL_de, af.CD_de
-    Cm0, Cma, Cmq, Cmde = af.Cm0, af.Cm_alpha, af.Cm_q, af.Cm_de
-    CY0, CYb, CYp, CYr, CYda, CYdr = af.CY0, af.CY_beta, af.CY_p, af.CY_r, af.CY_da, af.CY_dr
-    Cl0, Clb, Clp, Clr, Clda, Cldr = af.Cl0, af.Cl_beta, af.Cl_p, af.Cl_r, af.Cl_da, af.Cl_dr
-    Cn0, Cnb, Cnp, Cnr, Cnda, Cndr = af.Cn0, af.Cn_beta, af.Cn_p, af.Cn_r, af.Cn_da, af.Cn_dr
-    M, a0 = af.M, af.alpha0
-    polar = af.drag_model == "polar"
-    CDp, k_polar = af.CD_p, 1.0 / (math.pi * af.e * af.aspect_ratio)
-    k_prop, k_motor = 0.5 * rho * af.S_prop * af.C_prop, af.k_motor
-
-    def stall_blend(alpha):
-        """Sigmoid blend s(alpha): 0 attached flow, 1 flat plate."""
-        e_minus = exp(-M * (alpha - a0))
-        e_plus = exp(M * (alpha + a0))
-        return (1.0 + e_minus + e_plus) / ((1.0 + e_minus) * (1.0 + e_plus))
-
-    def lift_drag(alpha):
-        """Static CL(alpha), CD(alpha) with the stall blend."""
-        cl = CL0 + CLa * alpha
-        cd = CDp + cl * cl * k_polar if polar else CD0 + CDa * abs(alpha)
-        s = stall_blend(alpha)
-        sa = sin(alpha)
-        return ((1.0 - s) * cl + s * 2.0 * copysign(1.0, alpha) * sa * sa * cos(alpha),
-                (1.0 - s) * cd + s * 2.0 * sa * sa)
-
-    def thrust(va, dt):
-        """Propeller thrust (N), floored at zero."""
-        kd = k_motor * dt
-        f = k_prop * (kd * kd - va * va)
-        return f if f > 0.0 else 0.0
-
-    def forces_moments(ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale=1.0):
-        """Forces (N, body) and moments (N m) without gravity, and (Va, alpha, beta)."""
-        va = sqrt(ur * ur + vr * vr + wr * wr)
-        kd = k_motor * dt
-        fprop = k_prop * (kd * kd - va * va)
-        fprop = fprop * thrust_scale if fprop > 0.0 else 0.0
-        if va < 1e-6:
-            return fprop, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        alpha = atan2(wr, ur)
-        x = vr / va
-        beta = asin(1.0 if x > 1.0 else -1.0 if x < -1.0 else x)
-        cl, cd = lift_drag(alpha)
-        sa, ca = sin(alpha), cos(alpha)
-        qbar_s = 0.5 * rho * va * va * S
-        k = 0.5 / va
-        ph, qh, rh = b * p * k, c * q * k, b * r * k
-        ade = abs(de)                       # elevator drag acts on |delta_e|
-        fx = qbar_s * (-cd * ca + cl * sa - CDde * ca * ade + (-CDq * ca + CLq * sa) * qh
-                       + CLde * sa * de) + fprop
-        fy = qbar_s * (CY0 + CYb * beta + CYp * ph + CYr * rh + CYda * da + CYdr * dr)
-        fz = qbar_s * (-cd * sa - cl * ca - CDde * sa * ade + (-CDq * sa - CLq * ca) * qh
-                       - CLde * ca * de)
-        qsb = qbar_s * b
-        l_mom = qsb * (Cl0 + Clb * beta + Clp * ph + Clr * rh + Clda * da + Cldr * dr)
-        m_mom = qbar_s * c * (Cm0 + Cma * alpha + Cmq * qh + Cmde * de)
-        n_mom = qsb * (Cn0 + Cnb * beta + Cnp * ph + Cnr * rh + Cnda * da + Cndr * dr)
-        return fx, fy, fz, l_mom, m_mom, n_mom, va, alpha, beta
-
-    return SimpleNamespace(stall_blend=stall_blend, lift_drag=lift_drag, thrust=thrust,
-                           forces_moments=forces_moments)
+    """``stall_blend(alpha)``, ``lift_drag(alpha)``, ``thrust(va, dt)`` and
+    ``forces_moments(ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale)`` of airframe ``af``."""
+    c = coefficients(af)
+    return SimpleNamespace(
+        stall_blend=lambda alpha: stall_blend_c(c, float(alpha)),
+        lift_drag=lambda alpha: lift_drag_c(c, float(alpha)),
+        thrust=lambda va, dt: thrust_c(c, float(va), float(dt)),
+        forces_moments=lambda ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale=1.0: forces_moments_c(
+            c, float(ur), float(vr), float(wr), float(p), float(q), float(r), float(de), float(dt), float(da),
+            float(dr), float(thrust_scale)))
 
 
 def model(af) -> SimpleNamespace:
     """The cached :func:`make_model` of ``af``."""
-    m = _CACHE.get(id(af))
+    m = _MODELS.get(id(af))
     if m is None or m[0] is not af:
-        m = _CACHE[id(af)] = (af, make_model(af))
+        m = _MODELS[id(af)] = (af, make_model(af))
     return m[1]
+
+
+_MODELS: dict = {}
 
 
 def air_data(ur: float, vr: float, wr: float) -> tuple[float, float, float]:

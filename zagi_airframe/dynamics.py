@@ -12,14 +12,17 @@ State (13 floats, NED about home, body x forward / y right / z down)::
 - attitude kinematics: the quaternion form of Eq. 2.26 (normalised after every RK4 step).
 
 Inputs held constant over a step (zero-order hold): effective deflections, throttle, steady wind
-(NED) and gust (body). Scalar math, for speed (see :mod:`zagi_airframe.aerodynamics`).
+(NED) and gust (body). The derivative and the RK4 step are compiled kernels
+(:mod:`zagi_airframe.jit`) on the airframe's coefficient tuple
+(:func:`zagi_airframe.aerodynamics.coefficients`).
 """
 
 from __future__ import annotations
 
 import math
 
-from .aerodynamics import model as aero_model
+from .aerodynamics import coefficients, forces_moments_c
+from .jit import njit
 
 N_STATE = 13
 PN, PE, PD, U, V, W, E0, E1, E2, E3, P, Q, R = range(N_STATE)
@@ -51,92 +54,113 @@ def rotation_body_to_ned(e0, e1, e2, e3):
             (2 * (e1 * e3 - e2 * e0), 2 * (e2 * e3 + e1 * e0), e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2))
 
 
+@njit
+def derivative_c(c, x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v, gust_w, thrust_scale):
+    """The 13-state derivative on the coefficient tuple ``c``: ``(xdot, specific_force, air)``:
+    the 13-tuple derivative, the non-gravitational force per unit mass in body axes, and
+    (Va, alpha, beta)."""
+    g, inv_m, inv_jy = c[41], 1.0 / c[42], 1.0 / c[43]
+    g1, g2, g3, g4, g5, g6, g7, g8 = c[44], c[45], c[46], c[47], c[48], c[49], c[50], c[51]
+    pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = x
+    # C_b^n (Eq. 2.25 as a quaternion rotation)
+    c00 = e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3
+    c01 = 2.0 * (e1 * e2 - e3 * e0)
+    c02 = 2.0 * (e1 * e3 + e2 * e0)
+    c10 = 2.0 * (e1 * e2 + e3 * e0)
+    c11 = e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3
+    c12 = 2.0 * (e2 * e3 - e1 * e0)
+    c20 = 2.0 * (e1 * e3 - e2 * e0)
+    c21 = 2.0 * (e2 * e3 + e1 * e0)
+    c22 = e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2
+    # wind in body axes: C_n^b w_ned + gust (Beard & McLain, Sec. 4.4)
+    wu = c00 * wind_n + c10 * wind_e + c20 * wind_d + gust_u
+    wv = c01 * wind_n + c11 * wind_e + c21 * wind_d + gust_v
+    ww = c02 * wind_n + c12 * wind_e + c22 * wind_d + gust_w
+    fx, fy, fz, l_mom, m_mom, n_mom, va, alpha, beta = forces_moments_c(
+        c, u - wu, v - wv, w - ww, p, q, r, de, dt, da, dr, thrust_scale)
+    ax, ay, az = fx * inv_m, fy * inv_m, fz * inv_m
+    xdot = (c00 * u + c01 * v + c02 * w,                 # Eq. 2.25
+            c10 * u + c11 * v + c12 * w,
+            c20 * u + c21 * v + c22 * w,
+            r * v - q * w + ax + g * c20,                 # Eq. 2.24, forces
+            p * w - r * u + ay + g * c21,
+            q * u - p * v + az + g * c22,
+            0.5 * (-p * e1 - q * e2 - r * e3),            # Eq. 2.26, quaternion form
+            0.5 * (p * e0 + r * e2 - q * e3),
+            0.5 * (q * e0 - r * e1 + p * e3),
+            0.5 * (r * e0 + q * e1 - p * e2),
+            g1 * p * q - g2 * q * r + g3 * l_mom + g4 * n_mom,   # Eq. 2.24, moments
+            g5 * p * r - g6 * (p * p - r * r) + m_mom * inv_jy,
+            g7 * p * q - g1 * q * r + g4 * l_mom + g8 * n_mom)
+    return xdot, (ax, ay, az), (va, alpha, beta)
+
+
+@njit
+def _axpy(x, h, k):
+    """x + h k on 13-tuples."""
+    return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3], x[4] + h * k[4],
+            x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7], x[8] + h * k[8], x[9] + h * k[9],
+            x[10] + h * k[10], x[11] + h * k[11], x[12] + h * k[12])
+
+
+@njit
+def rk4_step_c(c, x, h, de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale):
+    """One classical Runge-Kutta step of length ``h`` on the 13-tuple ``x``; the quaternion is
+    renormalised. Returns the new 13-tuple."""
+    k1 = derivative_c(c, x, de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
+    h2 = 0.5 * h
+    k2 = derivative_c(c, _axpy(x, h2, k1), de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
+    k3 = derivative_c(c, _axpy(x, h2, k2), de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
+    k4 = derivative_c(c, _axpy(x, h, k3), de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
+    h6 = h / 6.0
+    s = (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0], k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1],
+         k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2], k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3],
+         k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4], k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5],
+         k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6], k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7],
+         k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8], k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9],
+         k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10], k1[11] + 2.0 * (k2[11] + k3[11]) + k4[11],
+         k1[12] + 2.0 * (k2[12] + k3[12]) + k4[12])
+    o = _axpy(x, h6, s)
+    n = 1.0 / math.sqrt(o[6] * o[6] + o[7] * o[7] + o[8] * o[8] + o[9] * o[9])
+    return (o[0], o[1], o[2], o[3], o[4], o[5], o[6] * n, o[7] * n, o[8] * n, o[9] * n, o[10], o[11], o[12])
+
+
+def _state(x) -> tuple:
+    return tuple(float(v) for v in x)
+
+
 def make_derivative(af):
-    """The 13-state derivative of airframe ``af`` as a closure (coefficients bound once).
+    """The 13-state derivative of airframe ``af`` as a function of the state and inputs.
 
     ``f(x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v, gust_w, thrust_scale)``
-    returns ``(xdot, specific_force, air)``: the 13-tuple derivative, the non-gravitational
-    force per unit mass in body axes, and (Va, alpha, beta).
+    returns ``(xdot, specific_force, air)`` (see :func:`derivative_c`).
     """
-    forces = aero_model(af).forces_moments
-    g, inv_m, inv_jy = af.g, 1.0 / af.mass, 1.0 / af.Jy
-    g1, g2, g3, g4, g5, g6, g7, g8 = (af.gamma1, af.gamma2, af.gamma3, af.gamma4, af.gamma5,
-                                      af.gamma6, af.gamma7, af.gamma8)
+    c = coefficients(af)
 
     def f(x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v, gust_w, thrust_scale=1.0):
-        pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = x
-        # C_b^n (Eq. 2.25 as a quaternion rotation)
-        c00 = e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3
-        c01 = 2.0 * (e1 * e2 - e3 * e0)
-        c02 = 2.0 * (e1 * e3 + e2 * e0)
-        c10 = 2.0 * (e1 * e2 + e3 * e0)
-        c11 = e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3
-        c12 = 2.0 * (e2 * e3 - e1 * e0)
-        c20 = 2.0 * (e1 * e3 - e2 * e0)
-        c21 = 2.0 * (e2 * e3 + e1 * e0)
-        c22 = e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2
-        # wind in body axes: C_n^b w_ned + gust (Beard & McLain, Sec. 4.4)
-        wu = c00 * wind_n + c10 * wind_e + c20 * wind_d + gust_u
-        wv = c01 * wind_n + c11 * wind_e + c21 * wind_d + gust_v
-        ww = c02 * wind_n + c12 * wind_e + c22 * wind_d + gust_w
-        fx, fy, fz, l_mom, m_mom, n_mom, va, alpha, beta = forces(
-            u - wu, v - wv, w - ww, p, q, r, de, dt, da, dr, thrust_scale)
-        ax, ay, az = fx * inv_m, fy * inv_m, fz * inv_m
-        xdot = (c00 * u + c01 * v + c02 * w,                 # Eq. 2.25
-                c10 * u + c11 * v + c12 * w,
-                c20 * u + c21 * v + c22 * w,
-                r * v - q * w + ax + g * c20,                 # Eq. 2.24, forces
-                p * w - r * u + ay + g * c21,
-                q * u - p * v + az + g * c22,
-                0.5 * (-p * e1 - q * e2 - r * e3),            # Eq. 2.26, quaternion form
-                0.5 * (p * e0 + r * e2 - q * e3),
-                0.5 * (q * e0 - r * e1 + p * e3),
-                0.5 * (r * e0 + q * e1 - p * e2),
-                g1 * p * q - g2 * q * r + g3 * l_mom + g4 * n_mom,   # Eq. 2.24, moments
-                g5 * p * r - g6 * (p * p - r * r) + m_mom * inv_jy,
-                g7 * p * q - g1 * q * r + g4 * l_mom + g8 * n_mom)
-        return xdot, (ax, ay, az), (va, alpha, beta)
+        return derivative_c(c, _state(x), float(de), float(dt), float(da), float(dr), float(wind_n),
+                            float(wind_e), float(wind_d), float(gust_u), float(gust_v), float(gust_w),
+                            float(thrust_scale))
 
     return f
-
-
-_DERIVATIVES: dict = {}
-
-
-def derivative_function(af):
-    """The cached :func:`make_derivative` of ``af``."""
-    d = _DERIVATIVES.get(id(af))
-    if d is None or d[0] is not af:
-        d = _DERIVATIVES[id(af)] = (af, make_derivative(af))
-    return d[1]
 
 
 def derivative(af, x, de, dt, da, dr, wind_n=0.0, wind_e=0.0, wind_d=0.0, gust_u=0.0,
                gust_v=0.0, gust_w=0.0, thrust_scale=1.0):
     """Time derivative of the 13-state ``x`` (quaternion form). Returns a 13-tuple."""
-    return derivative_function(af)(x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v,
-                                   gust_w, thrust_scale)[0]
+    return derivative_c(coefficients(af), _state(x), float(de), float(dt), float(da), float(dr),
+                        float(wind_n), float(wind_e), float(wind_d), float(gust_u), float(gust_v),
+                        float(gust_w), float(thrust_scale))[0]
 
 
 def rk4_step(af, x, h, de, dt, da, dr, wind_ned=(0.0, 0.0, 0.0), gust_body=(0.0, 0.0, 0.0),
              thrust_scale=1.0):
-    """One classical Runge-Kutta step of length ``h``; the quaternion is renormalised."""
-    f = derivative_function(af)
+    """One classical Runge-Kutta step of length ``h``; the quaternion is renormalised.
+    Returns the new state as a 13-tuple."""
     wn, we, wd = wind_ned
     gu, gv, gw = gust_body
-    k1 = f(x, de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
-    h2 = 0.5 * h
-    k2 = f([a + h2 * b for a, b in zip(x, k1)], de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
-    k3 = f([a + h2 * b for a, b in zip(x, k2)], de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
-    k4 = f([a + h * b for a, b in zip(x, k3)], de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)[0]
-    h6 = h / 6.0
-    out = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
-    n = 1.0 / math.sqrt(out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9])
-    out[6] *= n
-    out[7] *= n
-    out[8] *= n
-    out[9] *= n
-    return out
+    return rk4_step_c(coefficients(af), _state(x), float(h), float(de), float(dt), float(da), float(dr),
+                      float(wn), float(we), float(wd), float(gu), float(gv), float(gw), float(thrust_scale))
 
 
 def euler_derivative(af, s, controls, wind_ned=(0.0, 0.0, 0.0)):

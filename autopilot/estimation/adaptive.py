@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from zagi_airframe.jit import njit
+
 from .kalman import KalmanFilter
 
 
+@njit
 def fading_factors(c_window, H, fpf, R, gqg) -> np.ndarray:
-    """Lambda* of Eqs. 6.2-6.5."""
+    """Lambda* of Eqs. 6.2-6.5 (a compiled kernel: :mod:`zagi_airframe.jit`)."""
     h_inv = np.linalg.pinv(H)
     lam = h_inv @ (c_window - H @ fpf @ H.T - R) @ np.linalg.pinv(gqg @ H.T)
     return np.diag(np.maximum(1.0, np.diag(lam)))
@@ -30,8 +33,8 @@ class FadingKalmanFilter(KalmanFilter):
 
     def adapt(self, beta, e, H, hph, fpf, gqg, u):
         if beta <= self.threshold:
-            return "none", np.eye(self.m), np.eye(self.n)
-        return "actuator", np.eye(self.m), fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
+            return "none", self.I_m, self.I_n
+        return "actuator", self.I_m, fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
 
 
 class InnovationAdaptiveFilter(KalmanFilter):

@@ -38,6 +38,7 @@ federated estimate.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -45,6 +46,7 @@ import numpy as np
 
 from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT
 
+from . import kernels
 from .kalman import chi2_threshold
 
 SETS = (("aoa", 0, "aos", 0, "tas", 0), ("aoa", 1, "aos", 1, "tas", 1), ("aoa", 2, "aos", 1, "tas", 2))
@@ -58,7 +60,7 @@ TWINS = {("tas", 0): [1, 2], ("tas", 1): [0, 2], ("tas", 2): [1, 0],
 
 def air_velocity_body(tas, aoa, aos):
     """Eq. 3.7 in body axes (z down): [V cos(a) cos(b), V sin(b), V sin(a) cos(b)]."""
-    ca, sa, cb, sb = np.cos(aoa), np.sin(aoa), np.cos(aos), np.sin(aos)
+    ca, sa, cb, sb = math.cos(aoa), math.sin(aoa), math.cos(aos), math.sin(aos)
     return np.array([tas * ca * cb, tas * sb, tas * sa * cb])
 
 
@@ -77,11 +79,45 @@ class AirDataResult:
 
 
 NAMES = {"tas": "TAS", "aoa": "AoA", "aos": "AoS"}
+_VALID: dict = {}
 
 
 def sensor_name(kind, i):
     """The book's name of sensor ``i`` (0-based) of ``kind``: ("aoa", 2) -> "AoA3"."""
     return f"{NAMES[kind]}{i + 1}"
+
+
+class _Window:
+    """The last ``size`` rows of ``width`` numbers (a ring buffer) and their column sums."""
+
+    __slots__ = ("buf", "n", "i", "tag")
+
+    def __init__(self, size: int, width: int):
+        self.buf = np.zeros((size, width))
+        self.n = self.i = 0
+        self.tag = None
+
+    def append(self, row) -> None:
+        size = self.buf.shape[0]
+        w = len(row)
+        self.buf[self.i, :w] = row
+        self.buf[self.i, w:] = 0.0
+        self.i = (self.i + 1) % size
+        self.n = min(self.n + 1, size)
+
+    def clear(self) -> None:
+        self.buf[:] = 0.0
+        self.n = self.i = 0
+
+    @property
+    def full(self) -> bool:
+        return self.n == self.buf.shape[0]
+
+    def __len__(self) -> int:
+        return self.n
+
+    def sums(self) -> np.ndarray:
+        return self.buf.sum(axis=0)
 
 
 class AirDataFDI:
@@ -110,12 +146,13 @@ class AirDataFDI:
         self.att_cov = np.diag(np.asarray(sigma_attitude, float) ** 2)     # attitude used to rotate
         self.x = [np.zeros(3) for _ in SETS]
         self.P = [np.eye(3) * wind_sigma ** 2 for _ in SETS]
-        self._norm = [deque(maxlen=self.window) for _ in SETS]            # normalised innovations (body)
+        self._norm = [_Window(self.window, 3) for _ in SETS]             # squared normalised innovations (body)
         self.threshold = chi2_threshold(alpha, self.window * 3)            # chi^2_{alpha, M s}
         self.iso_threshold = chi2_threshold(alpha, self.window - 1)        # chi^2_{alpha, M-1}
         self.replaced: dict = {}                                           # (kind, i) -> twin index
         self._heal = {}                                                    # (kind, i) -> deque
-        self._twin_d2 = {(k, i): deque(maxlen=self.window) for k, n in COUNTS.items() for i in range(n)}
+        self._twin_d2 = {(k, i): _Window(self.window, len(TWINS[(k, i)])) for k, n in COUNTS.items()
+                         for i in range(n)}
         self.twin_threshold = chi2_threshold(confirm_alpha, self.window)
         self.sigmas = {"tas": sigma_tas, "aoa": sigma_aoa, "aos": sigma_aos}
 
@@ -130,9 +167,13 @@ class AirDataFDI:
 
     @staticmethod
     def _valid(valid_mask: int) -> dict:
-        valid = {("aoa", i): bool(valid_mask & (1 << (AOA_BIT + i))) for i in range(3)}
-        valid.update({("aos", i): bool(valid_mask & (1 << (AOS_BIT + i))) for i in range(2)})
-        valid.update({("tas", i): bool(valid_mask & (1 << (TAS_BIT + i))) for i in range(3)})
+        """Sensor -> valid, from ZAGI_AIR_DATA.valid (one dict per mask value, built once: read-only)."""
+        valid = _VALID.get(valid_mask)
+        if valid is None:
+            valid = {("aoa", i): bool(valid_mask & (1 << (AOA_BIT + i))) for i in range(3)}
+            valid.update({("aos", i): bool(valid_mask & (1 << (AOS_BIT + i))) for i in range(2)})
+            valid.update({("tas", i): bool(valid_mask & (1 << (TAS_BIT + i))) for i in range(3)})
+            _VALID[int(valid_mask)] = valid
         return valid
 
     def fused(self, tas, aoa, aos, valid_mask: int = 0xFF) -> tuple[float, float, float]:
@@ -150,20 +191,24 @@ class AirDataFDI:
         (sigma sqrt 2); per pair one squared value per step. A mean over the twins would let one
         faulty twin make its healthy sibling look faulty."""
         for (kind, i), d2 in self._twin_d2.items():
-            twins = [t for t in TWINS[(kind, i)] if valid.get((kind, t), True) and (kind, t) not in self.replaced]
+            twins = tuple(t for t in TWINS[(kind, i)] if valid.get((kind, t), True) and (kind, t) not in self.replaced)
             if not twins or not valid.get((kind, i), True):
                 d2.clear()
                 continue
-            m, k = float(meas[kind][i]), 0.5 / self.sigmas[kind] ** 2
-            d2.append(tuple(k * (m - float(meas[kind][t])) ** 2 for t in twins))
+            if twins != d2.tag:               # another set of twins: a new window
+                d2.clear()
+                d2.tag = twins
+            values = meas[kind]
+            m, k = float(values[i]), 0.5 / self.sigmas[kind] ** 2
+            d2.append([k * (m - float(values[t])) ** 2 for t in twins])
 
     def disagrees_with_twins(self, key) -> bool:
         """The confirmation test: over a whole window the sensor ``key`` differs from every one of
         its twins by more than their noise allows (chi^2_{alpha_c, M} per pair)."""
         d2 = self._twin_d2[key]
-        if len(d2) < self.window or len({len(x) for x in d2}) != 1:
+        if not d2.full:
             return False
-        return all(sum(col) > self.twin_threshold for col in zip(*d2))
+        return bool((d2.sums()[:len(d2.tag)] > self.twin_threshold).all())
 
     def _odd_one_out(self):
         """The 2-out-of-3 vote for the kinds with three sensors (TAS, AoA): the one sensor that
@@ -212,32 +257,16 @@ class AirDataFDI:
             v = self._value(meas, kt, it, valid)
             values.append((v, a, b))
             v_b = air_velocity_body(v, a, b)
-            v_air_n = c_bn @ v_b
-            z = v_gps - v_air_n                                               # wind measurement
-            # R: air-data noise in body axes, attitude error (d v = d att x v_b), GPS velocity
-            vx = np.array([[0, -v_b[2], v_b[1]], [v_b[2], 0, -v_b[0]], [-v_b[1], v_b[0], 0]])
-            r = c_bn @ (self.R_body + vx @ self.att_cov @ vx.T) @ c_bn.T + self.r_gps
-            xp = self.phi @ self.x[s]
-            pp = self.phi @ self.P[s] @ self.phi.T + self.Q
-            e = z - xp                                                        # innovation (7.5)
-            S = pp + r
-            K = pp @ np.linalg.inv(S)
-            self.x[s] = xp + K @ e
-            ikh = np.eye(3) - K
-            self.P[s] = ikh @ pp @ ikh.T + K @ r @ K.T
-            # normalised innovation (7.11) in body axes: S_b = C^T S C
-            s_b = c_bn.T @ S @ c_bn
-            w, vecs = np.linalg.eigh(s_b)
-            n_b = (vecs / np.sqrt(w)) @ vecs.T @ (c_bn.T @ e)
-            self._norm[s].append(n_b)
-            arr = np.array(self._norm[s])
-            beta = float(np.sum(arr * arr))                                  # (7.10)
+            self.x[s], self.P[s], e, n_b = kernels.airdata_local_step(
+                self.x[s], self.P[s], self.phi, self.Q, self.R_body, self.att_cov, self.r_gps, c_bn, v_b, v_gps)
+            win = self._norm[s]
+            win.append(n_b * n_b)
+            stats = win.sums()                                               # v_i per body axis (7.15)
+            beta = float(stats.sum())                                        # (7.10)
             set_beta.append(beta)
-            full = len(arr) == self.window
-            det = full and beta > self.threshold
+            det = win.full and beta > self.threshold
             detected.append(det)
             if det and self.isolate:
-                stats = np.sum(arr * arr, axis=0)                            # v_i per body axis (7.15)
                 sensors = {AXIS[kt]: (kt, it), AXIS[kb]: (kb, ib), AXIS[ka]: (ka, ia)}
                 for axis in range(3):
                     key = sensors[axis]
@@ -263,9 +292,7 @@ class AirDataFDI:
                 del self._heal[key]
                 events.append(("restored", sensor_name(*key), sensor_name(kind, twin)))
         # federated fusion (7.9)
-        infos = [np.linalg.inv(p) for p in self.P]
-        p_m = np.linalg.inv(sum(infos))
-        x_m = p_m @ sum(i @ x for i, x in zip(infos, self.x))
+        x_m, p_m = kernels.federated(np.array(self.x), np.array(self.P))
         vals = np.array(values)
         return AirDataResult(x_m, p_m, float(vals[:, 0].mean()), float(vals[:, 1].mean()),
                              float(vals[:, 2].mean()), set_beta, self.threshold, detected,

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
+from . import kernels
+
 FAULTS = ("none", "sensor", "actuator")
 
 
@@ -54,13 +56,13 @@ class StepResult:
 
 def guard_covariance(p: np.ndarray, floor: float = 1e-12) -> np.ndarray:
     """Symmetrise and keep positive definite (eigenvalues clipped at ``floor``)."""
-    p = 0.5 * (p + p.T)
-    w = np.linalg.eigvalsh(p)
-    if w[0] < floor:
-        w_full, v = np.linalg.eigh(p)
-        p = (v * np.maximum(w_full, floor)) @ v.T
-        p = 0.5 * (p + p.T)
-    return p
+    return kernels.guard(np.ascontiguousarray(p, dtype=float), float(floor))
+
+
+def _identity(n: int) -> np.ndarray:
+    i = np.eye(n)
+    i.flags.writeable = False
+    return i
 
 
 class LinearModel:
@@ -124,6 +126,10 @@ class KalmanFilter:
                 raise ValueError(f"{name} must be {shape[0]}x{shape[1]}, got {mat.shape[0]}x{mat.shape[1]}")
         self.threshold = chi2_threshold(alpha, self.m)
         self.last: StepResult | None = None
+        # the "no adaptation" S* and Lambda*, shared and read-only: a step without adaptation
+        # skips their products
+        self.I_m, self.I_n = _identity(self.m), _identity(self.n)
+        self._r_diag = np.diag(self.R).copy()
 
     # -- pieces ----------------------------------------------------------------------------------
     def process_noise(self) -> np.ndarray:
@@ -140,18 +146,12 @@ class KalmanFilter:
         H = self.model.H(x_pred)
         e = np.asarray(z, dtype=float) - self.model.measure(x_pred)
         hph = H @ p_pred @ H.T
-        s_nom = hph + self.R
-        beta = float(e @ np.linalg.solve(s_nom, e))                # Eq. 5.6 / 6.7
+        beta = kernels.nis(e, hph + self.R)                        # Eq. 5.6 / 6.7
         return H, e, hph, beta
 
     def update(self, x_pred, p_pred, H, e, r_eff):
         """Gain (Eq. 4.9 / 5.2 / 5.13 with the effective R) and Joseph update."""
-        s = H @ p_pred @ H.T + r_eff
-        K = np.linalg.solve(s.T, (p_pred @ H.T).T).T
-        x = x_pred + K @ e
-        ikh = np.eye(self.n) - K @ H
-        P = guard_covariance(ikh @ p_pred @ ikh.T + K @ r_eff @ K.T)
-        return x, P, K
+        return kernels.joseph_update(x_pred, p_pred, np.asarray(H, dtype=float), e, r_eff, 1e-12)
 
     def window_covariance(self):
         """(1/mu) sum of e_j e_j^T over the moving window (Eqs. 5.9, 6.1)."""
@@ -162,7 +162,7 @@ class KalmanFilter:
     def adapt(self, beta, e, H, hph, fpf, gqg, u):
         """The adaptation of a step: returns ``(fault, scale S*, fading Lambda*)``. The optimal
         filter never adapts; the robust and adaptive filters override this."""
-        return "none", np.eye(self.m), np.eye(self.n)
+        return "none", self.I_m, self.I_n
 
     def after_update(self, z, x_pred, fpf, H, K) -> None:
         """Hook after the measurement update (the adaptive baselines re-estimate R and Q here)."""
@@ -175,9 +175,10 @@ class KalmanFilter:
         H, e, hph, beta = self.innovation_stats(z, x_pred, fpf + gqg)
         self._innovations.append(e)
         fault, scale, fading = self.adapt(beta, e, H, hph, fpf, gqg, u)
-        p_pred = fpf + fading @ gqg
-        self.x, self.P, K = self.update(x_pred, p_pred, H, e, scale @ self.R)
+        p_pred = fpf + (gqg if fading is self.I_n else fading @ gqg)
+        self.x, self.P, K = self.update(x_pred, p_pred, H, e, self.R if scale is self.I_m else scale @ self.R)
         self.after_update(z, x_pred, fpf, H, K)
-        self.last = StepResult(self.x.copy(), self.P.copy(), e, beta, self.threshold, fault, scale, fading, K,
-                               innovation_var=np.diag(hph) + np.diag(self.R))
+        # x and P are new arrays every step (the kernels return new ones): no copies needed
+        self.last = StepResult(self.x, self.P, e, beta, self.threshold, fault, scale, fading, K,
+                               innovation_var=hph.diagonal() + self._r_diag)
         return self.last

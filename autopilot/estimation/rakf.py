@@ -27,7 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from .adaptive import fading_factors
-from .kalman import KalmanFilter, StepResult, guard_covariance
+from . import kernels
+from .kalman import KalmanFilter, StepResult
 from .robust import multiple_scale_factors
 
 
@@ -48,30 +49,32 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
         self._votes = [0, 0]                          # sensor, actuator verdicts in this episode
         self._quiet = 0                               # steps below the threshold in an episode
         self._beta_r = 0.0
+        self._q_robust = None
 
     def robust_process_noise(self, u) -> np.ndarray:
-        """Q(q_r) = Q + q_r^2 B V B^T (Eq. 6.11)."""
+        """Q(q_r) = Q + q_r^2 B V B^T (Eq. 6.11); computed once when B and Q are constant."""
+        if self._q_robust is not None:
+            return self._q_robust
         b = self.model.B(self.x_r, u)
         if self.V is None:
             v = np.eye(b.shape[1]) * 1e-4
             v[0, 0] = 1.0
         else:
             v = self.V
-        return self.process_noise() + self.q_r ** 2 * b @ v @ b.T
+        q = self.process_noise() + self.q_r ** 2 * b @ v @ b.T
+        if not callable(self.model._B) and type(self).process_noise is KalmanFilter.process_noise:
+            self._q_robust = q
+        return q
 
     def _isolation_step(self, z, u) -> float:
         """Advance the robust filter; returns its beta."""
         F = self.model.F(self.x_r, u)
         x_pred = self.model.predict(self.x_r, u)
         p_pred = F @ self.P_r @ F.T + self.robust_process_noise(u)
-        H = self.model.H(x_pred)
+        H = np.asarray(self.model.H(x_pred), dtype=float)
         e = np.asarray(z, dtype=float) - self.model.measure(x_pred)
-        s = H @ p_pred @ H.T + self.R
-        beta = float(e @ np.linalg.solve(s, e))
-        K = np.linalg.solve(s.T, (p_pred @ H.T).T).T
-        ikh = np.eye(self.n) - K @ H
-        self.x_r = x_pred + K @ e
-        self.P_r = guard_covariance(ikh @ p_pred @ ikh.T + K @ self.R @ K.T)
+        beta = kernels.nis(e, H @ p_pred @ H.T + self.R)
+        self.x_r, self.P_r, _ = kernels.joseph_update(x_pred, p_pred, H, e, self.R, 1e-12)
         return beta
 
     def step(self, z, u=None) -> StepResult:
@@ -92,7 +95,7 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
             if self._quiet >= self.release:
                 self._votes = [0, 0]
         if sum(self._votes) == 0:
-            return "none", np.eye(self.m), np.eye(self.n)
+            return "none", self.I_m, self.I_n
         if self._votes[0] >= self._votes[1]:                       # R-adaptation (5.9-5.13)
-            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), np.eye(self.n)
-        return "actuator", np.eye(self.m), fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
+            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), self.I_n
+        return "actuator", self.I_m, fading_factors(self.window_covariance(), H, fpf, self.R, gqg)

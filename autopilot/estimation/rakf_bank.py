@@ -232,7 +232,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             # say: the bank has no hypothesis for it, and the filter falls back on the book's
             # answer to a sensor fault, the multiple MNSF on every channel (Eqs. 5.9-5.13)
             self.estimator = self.channel = None
-            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), np.eye(self.n)
+            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), self.I_n
         if alarm:
             # a new fault, or the known ones no longer explain the data: the bank, conditioned on
             # what is known, names one more (a second fault while the first lasts, or -- if the
@@ -269,10 +269,10 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 named = next((f for f, s in zip(reversed(est.faults), reversed(sig)) if s), est.faults[-1])
         self.channel = None if named is None else named[1]
         if named is None:
-            return "none", np.eye(self.m), np.eye(self.n)
+            return "none", self.I_m, self.I_n
         if named[0] == "sensor":
-            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), np.eye(self.n)
-        return "actuator", np.eye(self.m), fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
+            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), self.I_n
+        return "actuator", self.I_m, fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
 
     def step(self, z, u=None) -> StepResult:
         stats = self._bank_step(z, u)

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from zagi_airframe.jit import njit
+
 from .kalman import KalmanFilter
 
 
@@ -22,8 +24,9 @@ def single_scale_factor(e, hph, R) -> float:
     return max(1.0, float((e @ e - np.trace(hph)) / np.trace(R)))
 
 
+@njit
 def multiple_scale_factors(c_window, hph, R) -> np.ndarray:
-    """Eqs. 5.10-5.12: S* = diag(max(1, S_ii)) with S = (C - H P H^T) R^-1."""
+    """Eqs. 5.10-5.12: S* = diag(max(1, S_ii)) with S = (C - H P H^T) R^-1 (a compiled kernel)."""
     s = (c_window - hph) @ np.linalg.inv(R)
     return np.diag(np.maximum(1.0, np.diag(s)))
 
@@ -38,9 +41,9 @@ class RobustKalmanFilter(KalmanFilter):
 
     def adapt(self, beta, e, H, hph, fpf, gqg, u):
         if beta <= self.threshold:                                  # Eq. 5.8: operating normally
-            return "none", np.eye(self.m), np.eye(self.n)
+            return "none", self.I_m, self.I_n
         if self.multiple:
             scale = multiple_scale_factors(self.window_covariance(), hph, self.R)
         else:
             scale = single_scale_factor(e, hph, self.R) * np.eye(self.m)
-        return "sensor", scale, np.eye(self.n)
+        return "sensor", scale, self.I_n

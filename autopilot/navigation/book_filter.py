@@ -53,6 +53,7 @@ SENSOR_OF = {"u": "airspeed", "w": "airspeed", "beta": "airspeed", "q": "gyro", 
              "theta": "attitude", "phi": "attitude", "h": "baro"}
 DIV = 10
 JAC_EVERY = 5         # re-linearise every 5th filter step (2 Hz): the Jacobians change over seconds
+FAILURE_QUIET = 3000    # frames (30 s) without a numerical failure end a burst of them
 #: filter steps (1 s) without a fault before "fault cleared" is reported: under a lasting bias the
 #: adapted beta hovers at the threshold and the verdict flips every few steps (a STATUSTEXT storm)
 CLEAR_REPORT_STEPS = 10
@@ -91,6 +92,7 @@ class BookFilter:
         self._u_n = 0                     # the surfaces move at 100 Hz, the filter steps at 10 Hz
         self._hold_until = hold_until     # the filter starts at arming (restart)
         self._failed = False              # a numerical failure was reported and not yet recovered
+        self._failed_at = None            # the frame of the last failure (reports: once per burst)
         self._u_eff = np.asarray(self.inputs, float)
         self._wind_up = 0.0               # the vertical wind (m/s, up) the h prediction carries
         taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
@@ -338,10 +340,14 @@ class BookFilter:
             except (np.linalg.LinAlgError, FloatingPointError, ValueError, OverflowError) as exc:
                 # a numerical failure restarts this filter (on the next good frame), it does not
                 # end the autopilot; the navigation filter's values fly meanwhile
-                if not self._failed:          # once per failure spell, not at 10 Hz
+                # once per burst, not at 10 Hz: a spell of failures with good steps between them
+                # (a state the model cannot hold, as a gyro bias of 35 rad/s) is one burst until
+                # FAILURE_QUIET frames pass without one
+                if not self._failed and (self._failed_at is None or self._count - self._failed_at > FAILURE_QUIET):
                     self.events.append((SEV_CRITICAL, f"{LABELS[self.kind]}: numerical failure ({exc}); "
                                                       "filter restarted"))
                 self._failed = True
+                self._failed_at = self._count
                 self.filter, self.result, self._F, self._B = None, None, None, None
                 self.correction = np.zeros(9)
                 self._last_fault = "none"

@@ -120,8 +120,8 @@ class FlightEstimator:
 
     def _restore_raw(self) -> None:
         if self._raw is not None:
-            n, x = self.nav, self._raw
-            n.u, n.w, n.q, n.theta, n.h, n.beta, n.p, n.r, n.phi = (float(v) for v in x)
+            n = self.nav
+            n.u, n.w, n.q, n.theta, n.h, n.beta, n.p, n.r, n.phi = self._raw.tolist()
 
     def step(self, m: Measurements, inputs) -> NavState:
         """One sensor frame; ``inputs`` are the surfaces commanded last (Eq. 4.31 order)."""
@@ -145,8 +145,7 @@ class FlightEstimator:
             self._raw = nav_x
             corr = book.step(nav, m, inputs, nav_x)
             if corr is not None:
-                n, x = nav, nav_x + corr
-                n.u, n.w, n.q, n.theta, n.h, n.beta, n.p, n.r, n.phi = (float(v) for v in x)
+                nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi = (nav_x + corr).tolist()
                 st.attitude_isolated = book.attitude_isolated()
                 for family in book.unhealthy_sensors():
                     nav.healthy[family] = False

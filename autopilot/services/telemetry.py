@@ -17,6 +17,8 @@ from zagi_airframe.dynamics import euler_to_quaternion
 
 MSG = zagi
 S = zagi  # enum access
+#: the most one telemetry datagram carries (below the 1500-byte Ethernet MTU, as MAVLink routers do)
+DATAGRAM_BYTES = 1200
 
 DEFAULT_HZ = {
     MSG.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
@@ -149,14 +151,29 @@ class TelemetryService:
 
     # -- scheduling ----------------------------------------------------------------------------
     def stream(self, time_usec: int) -> None:
-        """Send every stream that is due at simulation time ``time_usec``."""
+        """Send every stream that is due at simulation time ``time_usec``: the messages of one
+        step go out together, one datagram per ground station (QGroundControl, MAVSDK and
+        pymavlink parse every packet of a datagram), up to :data:`DATAGRAM_BYTES` each -- a
+        system call per step instead of one per message."""
+        due = []
         for mid, interval in self.interval_us.items():
             if interval < 0 or time_usec < self.next_usec[mid]:
                 continue
             self.next_usec[mid] = time_usec + interval
             msg = self.builders[mid]()
             if msg is not None:
-                self.link.send(msg)
+                due.append(msg)
+        if not due:
+            return
+        link = self.link
+        data = b""
+        for msg in due:
+            packet = link.pack(msg)
+            if data and len(data) + len(packet) > DATAGRAM_BYTES:
+                link.send_bytes(data)
+                data = b""
+            data += packet
+        link.send_bytes(data)
 
     # -- messages ------------------------------------------------------------------------------
     def heartbeat(self):

@@ -90,7 +90,40 @@ def new_mavlink(system: int, component: int):
 
 def parse_datagram(mav, data: bytes) -> list:
     """The messages of one UDP datagram. A datagram is self-contained, so the parser's state is
-    cleared first: a truncated or garbage datagram must not swallow the next good one."""
+    cleared first: a truncated or garbage datagram must not swallow the next good one.
+
+    A datagram of whole, well-formed packets (every HIL frame, every ground station's message)
+    is cut at the packets' lengths and each decoded with ``mav.decode`` -- what pymavlink's
+    ``parse_char`` does for it, without the byte-wise state machine (half the cost). Anything
+    else (a bad prefix, a cut packet, unknown incompat flags, a bad CRC or signature) takes
+    pymavlink's robust parser over the whole datagram, as before; so does every datagram when
+    signing is on (decoding checks a signature's timestamp, which must not be done twice).
+    """
+    if mav.signing.secret_key is not None:
+        return _parse_robust(mav, data)
+    out = []
+    i, n = 0, len(data)
+    try:
+        while i < n:
+            magic = data[i]
+            if magic == 0xFD and i + 3 <= n and not data[i + 2] & ~1:
+                size = 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+            elif magic == 0xFE and i + 2 <= n:
+                size = 8 + data[i + 1]
+            else:
+                break
+            if i + size > n:
+                break
+            out.append(mav.decode(bytearray(data[i:i + size])))
+            i += size
+        else:
+            return out
+    except Exception:                       # pymavlink's MAVError and the like: the robust path
+        pass
+    return _parse_robust(mav, data)
+
+
+def _parse_robust(mav, data: bytes) -> list:
     mav.buf = bytearray()
     mav.buf_index = 0
     mav.expected_length = zagi.HEADER_LEN_V1 + 2

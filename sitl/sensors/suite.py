@@ -29,16 +29,14 @@ class NoiseStream:
 
     def __init__(self, seed: int, stream_id: int):
         self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream_id,)))
-        self._buf: list[float] = []
-        self._i = 0
+        self._it = iter(())
 
     def normal(self) -> float:
-        if self._i >= len(self._buf):
-            self._buf = self._rng.standard_normal(2048).tolist()
-            self._i = 0
-        v = self._buf[self._i]
-        self._i += 1
-        return v
+        try:
+            return next(self._it)          # a list iterator: the cheapest read Python has
+        except StopIteration:
+            self._it = iter(self._rng.standard_normal(2048).tolist())
+            return next(self._it)
 
 
 class SensorSuite:

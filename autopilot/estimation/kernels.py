@@ -1,0 +1,140 @@
+"""The filters' small matrix algebra as compiled kernels (:mod:`zagi_airframe.jit`).
+
+Every filter of this package spends its step in the same few products of 3x3 to 9x9 matrices;
+as numpy calls each costs a microsecond or two of call overhead, more than the arithmetic. Here
+they are written once, compiled by numba where it is installed (plain numpy otherwise):
+
+- :func:`joseph_update` -- the gain (Eq. 4.9 with the effective R), the update of the estimate
+  (Eq. 4.10) and of the covariance in Joseph form (Eq. 4.11), then the covariance guard;
+- :func:`nis` -- the normalised innovation square e^T S^-1 e (Eqs. 5.6, 6.7);
+- :func:`predict_covariance` -- F P F^T + Q (Eq. 4.4);
+- :func:`guard` -- symmetrise and clip eigenvalues below the floor;
+- :func:`airdata_local_step` -- one local filter of the Ch. 7 air-data FDI (Eqs. 7.2-7.7 and the
+  body-axis normalised innovation of Eq. 7.11);
+- :func:`federated` -- the federated fusion of Eqs. 7.8/7.9.
+
+Arguments are float64 numpy arrays (C-contiguous); results are new arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from zagi_airframe.jit import njit
+
+__all__ = ["airdata_local_step", "federated", "guard", "joseph_update", "nis", "predict_covariance"]
+
+
+@njit
+def _above(p, floor):
+    """True if every eigenvalue of the symmetric ``p`` exceeds ``floor``: the Cholesky factor of
+    ``p - floor I`` exists (a fraction of the cost of the eigenvalues)."""
+    try:
+        np.linalg.cholesky(p - floor * np.eye(p.shape[0]))
+        return True
+    except Exception:           # numpy's and numba's LinAlgError: not positive definite
+        return False
+
+
+@njit
+def guard(p, floor):
+    """Symmetrise ``p`` and keep it positive definite: eigenvalues below ``floor`` are clipped."""
+    p = 0.5 * (p + p.T)
+    if _above(p, floor):
+        return p
+    w, v = np.linalg.eigh(p)
+    p = (v * np.maximum(w, floor)) @ v.T
+    return 0.5 * (p + p.T)
+
+
+@njit
+def nis(e, s):
+    """e^T S^-1 e."""
+    return float(e @ np.linalg.solve(s, e))
+
+
+@njit
+def predict_covariance(F, P, Q):
+    """F P F^T + Q (Eq. 4.4)."""
+    return F @ P @ F.T + Q
+
+
+@njit
+def joseph_update(x_pred, p_pred, H, e, r_eff, floor):
+    """``(x, P, K)``: K = P H^T (H P H^T + R)^-1 (Eq. 4.9), x = x + K e (4.10) and
+    P = (I - K H) P (I - K H)^T + K R K^T (4.11, Joseph form), guarded."""
+    ph = p_pred @ H.T
+    s = H @ ph + r_eff
+    K = np.linalg.solve(s, ph.T).T                 # S symmetric: (S^-1 (P H^T)^T)^T = P H^T S^-1
+    x = x_pred + K @ e
+    ikh = np.eye(x_pred.shape[0]) - K @ H
+    P = guard(ikh @ p_pred @ ikh.T + K @ r_eff @ K.T, floor)
+    return x, P, K
+
+
+@njit
+def airdata_local_step(x, P, phi, Q, r_body, att_cov, r_gps, c_bn, v_b, v_gps):
+    """One local filter of the air-data FDI (its state: the wind, NED).
+
+    R is the air-data noise in body axes plus the attitude error (d v = d att x v_b) rotated to
+    NED, plus the GPS velocity noise. Returns ``(x, P, e, n_b)``: the new estimate and covariance,
+    the innovation (Eq. 7.5) and the normalised innovation in body axes, ``S_b^-1/2 C^T e`` with
+    ``S_b = C^T S C`` (Eq. 7.11).
+    """
+    vx = np.zeros((3, 3))
+    vx[0, 1], vx[0, 2] = -v_b[2], v_b[1]
+    vx[1, 0], vx[1, 2] = v_b[2], -v_b[0]
+    vx[2, 0], vx[2, 1] = -v_b[1], v_b[0]
+    r = c_bn @ (r_body + vx @ att_cov @ vx.T) @ c_bn.T + r_gps
+    z = v_gps - c_bn @ v_b                          # the wind measurement
+    xp = phi @ x
+    pp = phi @ P @ phi.T + Q
+    e = z - xp
+    S = pp + r
+    K = pp @ np.linalg.inv(S)
+    ikh = np.eye(3) - K
+    x_new = xp + K @ e
+    P_new = ikh @ pp @ ikh.T + K @ r @ K.T
+    s_b = c_bn.T @ S @ c_bn
+    w, vecs = np.linalg.eigh(s_b)
+    n_b = (vecs / np.sqrt(w)) @ vecs.T @ (c_bn.T @ e)
+    return x_new, P_new, e, n_b
+
+
+@njit
+def federated(xs, Ps):
+    """Federated fusion (Eqs. 7.8/7.9) of the local estimates ``xs`` (k x n) with covariances
+    ``Ps`` (k x n x n): ``P_m = (sum P_i^-1)^-1``, ``x_m = P_m sum P_i^-1 x_i``."""
+    n = xs.shape[1]
+    info = np.zeros((n, n))
+    vec = np.zeros(n)
+    for i in range(xs.shape[0]):
+        pi = np.linalg.inv(Ps[i])
+        info += pi
+        vec += pi @ xs[i]
+    p_m = np.linalg.inv(info)
+    return p_m @ vec, p_m
+
+
+def warm_up(model=None) -> None:
+    """Call every kernel once with the argument types the flight uses, so numba loads (or, the
+    first time on a machine, compiles) them now -- at start-up, not in the middle of the first
+    flight, where a second's stall would hold a ground station's command past its timeout.
+    ``model``: the airframe model, whose derivative the book filter's model uses."""
+    if model is not None:
+        from zagi_airframe.dynamics import derivative
+        derivative(model, (0.0, 0.0, -100.0, 10.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.5, 0.0, 0.0)
+    from .adaptive import fading_factors
+    from .robust import multiple_scale_factors
+    n = 9
+    eye = np.eye(n)
+    x = np.zeros(n)
+    guard(eye, 1e-12)
+    nis(x, eye)
+    predict_covariance(eye, eye, eye)
+    joseph_update(x, eye, eye, x, eye, 1e-12)
+    fading_factors(eye, eye, eye, eye, eye)
+    multiple_scale_factors(eye, eye, eye)
+    i3, z3 = np.eye(3), np.array([10.0, 0.0, 0.5])
+    airdata_local_step(np.zeros(3), i3, i3, i3, i3, i3, i3, i3, z3, z3)
+    federated(np.zeros((3, 3)), np.array([i3, i3, i3]))

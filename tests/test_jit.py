@@ -1,0 +1,62 @@
+"""The compiled kernels are the Python they are written in: the same flight, the same filter
+steps, with numba (the default) and without it (ZAGI_JIT=0), in two processes."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from zagi_airframe import jit
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PROGRAM = """
+import json
+import numpy as np
+from contract.channels import mix
+from sitl import World
+from autopilot.estimation import AirDataFDI, make_filter
+from zagi_airframe import jit
+from zagi_lab import book_model as bm, bookcases as bc
+w = World(sensors="default", turbulence="light", seed=3)
+lim = w.af.max_deflection
+w.set_controls([*mix(w.trim.elevator / lim, 0.1), 0.0, w.trim.throttle], True)
+for _ in range(300):
+    w.sample()
+    w.step()
+F, B = bm.discrete()
+rng = np.random.default_rng(1)
+out = {"jit": jit.ENABLED, "x": list(w.x)}
+for kind in ("okf", "rkf_multiple", "rakf"):
+    f = make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, np.diag(bm.SIGMA ** 2), np.zeros(9), np.eye(9),
+                    window=bc.WINDOW)
+    for z in rng.standard_normal((60, 9)) * bm.SIGMA:
+        r = f.step(z, bm.U_BOOK)
+    out[kind] = [float(r.beta)] + r.x.tolist() + r.P.ravel().tolist()
+fdi = AirDataFDI(0.2, 0.0087, 0.0087, 0.1, 0.01, sigma_attitude=(0.0087, 0.0087, 0.0175))
+for i in range(40):
+    r = fdi.step(10 + 0.2 * rng.standard_normal(3), 0.2 + 0.0087 * rng.standard_normal(3),
+                 0.0087 * rng.standard_normal(2), np.array([9.8, 0.3, 0.0]), np.eye(3))
+out["fdi"] = r.wind.tolist() + r.wind_P.ravel().tolist() + list(r.set_beta)
+print(json.dumps(out))
+"""
+
+
+def _run(jit_on: bool) -> dict:
+    env = dict(os.environ, ZAGI_JIT="1" if jit_on else "0")
+    p = subprocess.run([sys.executable, "-c", PROGRAM], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="numba is not installed: nothing is compiled")
+def test_compiled_and_python_kernels_give_the_same_numbers():
+    compiled, python = _run(True), _run(False)
+    assert compiled["jit"] and not python["jit"]
+    for key in ("x", "okf", "rkf_multiple", "rakf", "fdi"):
+        np.testing.assert_allclose(compiled[key], python[key], rtol=1e-9, atol=1e-12, err_msg=key)
