@@ -7,10 +7,12 @@ MAVLink shell around it. It knows its airframe through :mod:`zagi_airframe` (``-
 through the simulator.
 
 Public entry points for other packages: the parameter table (:func:`load_param_table`,
-:class:`ParamStore`, :class:`ParamError`) and the ``zagi-autopilot`` command (:mod:`autopilot.cli`).
+:class:`ParamStore`, :class:`ParamError`), :func:`warm_up_kernels` (load or compile the compiled
+kernels before a stack starts) and the ``zagi-autopilot`` command (:mod:`autopilot.cli`).
 """
 
+from .estimation.kernels import warm_up as warm_up_kernels
 from .params import ParamError, ParamStore
 from .params import load_table as load_param_table
 
-__all__ = ["ParamError", "ParamStore", "load_param_table"]
+__all__ = ["ParamError", "ParamStore", "load_param_table", "warm_up_kernels"]

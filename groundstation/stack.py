@@ -68,6 +68,39 @@ class StackOptions:
         return cmd + list(self.extra_autopilot)
 
 
+_KERNELS_READY = False
+
+
+def compile_kernels(say=None) -> float:
+    """Load numba's compiled kernels of both processes here first, once per process (the first
+    time on a machine this compiles them, about half a minute, and caches them next to the
+    sources): then the processes of a stack start in a second and do not stall mid-flight, and
+    no heartbeat wait runs out. Returns the seconds it took."""
+    global _KERNELS_READY
+    if _KERNELS_READY:
+        return 0.0
+    from zagi_airframe import jit
+    if not jit.ENABLED:
+        _KERNELS_READY = True
+        return 0.0
+    from autopilot import warm_up_kernels
+    from sitl import World
+    say = say or (lambda text: print(text, file=sys.stderr, flush=True))
+    cold = not jit.cached(warm_up_kernels)       # its module's cache: the estimation kernels
+    if cold:
+        say("zagi: compiling the flight kernels (numba; the first run on this machine, about half a minute, once)")
+    t0 = time.monotonic()
+    world = World()
+    warm_up_kernels(world.af)
+    world.set_controls([0.0, 0.0, 0.0, 0.5], True)
+    world.step()
+    _KERNELS_READY = True
+    took = time.monotonic() - t0
+    if cold:
+        say(f"zagi: kernels compiled in {took:.0f} s and cached")
+    return took
+
+
 class Stack:
     """The two processes of one instance; a context manager that always stops them."""
 
@@ -77,6 +110,7 @@ class Stack:
         self.procs: list[tuple[subprocess.Popen, object, str]] = []
 
     def start_autopilot(self) -> None:
+        compile_kernels()
         self._popen("autopilot", self.options.autopilot_command(self.run_dir))
 
     def start_sitl(self) -> None:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["ENABLED", "njit"]
+__all__ = ["ENABLED", "cached", "njit"]
 
 ENABLED = False
 if os.environ.get("ZAGI_JIT", "1") != "0" and os.environ.get("NUMBA_DISABLE_JIT", "0") != "1":
@@ -32,3 +32,13 @@ def njit(fn):
     if not ENABLED:
         return fn
     return _numba.njit(cache=True)(fn)
+
+
+def cached(fn) -> bool:
+    """Whether numba's cache next to ``fn``'s module holds compiled kernels (the first run on a
+    machine finds none)."""
+    import sys
+    from pathlib import Path
+    module = sys.modules.get(getattr(fn, "__module__", ""), None)
+    path = Path(getattr(module, "__file__", "") or "")
+    return any((path.parent / "__pycache__").glob(f"{path.stem}.*.nbi"))
