@@ -108,13 +108,15 @@ def main(argv=None) -> int:
     ap.add_argument("--instance", type=int, default=9, help="port instance for the lockstep run (default 9)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
-    calm = max(physics_and_sensors(args.seconds, "none") for _ in range(args.repeat))
+    calm_runs, jsb_runs = [], []
+    for _ in range(args.repeat):        # interleaved with JSBSim's, so both see the same machine
+        calm_runs.append(physics_and_sensors(args.seconds, "none"))
+        jsb_runs.append(jsbsim_c172x(args.seconds))
+    calm = max(calm_runs)
+    jsb = None if jsb_runs[0] is None else max(jsb_runs)
     turb = max(physics_and_sensors(args.seconds, "light") for _ in range(args.repeat))
     ls = max((lockstep(args.seconds, args.instance) for _ in range(args.repeat)),
              key=lambda r: r["realtime_factor"])
-    # interleaved with ours, so both see the same machine
-    jsb = [jsbsim_c172x(args.seconds) for _ in range(args.repeat)]
-    jsb = None if jsb[0] is None else max(jsb)
     result = {"physics_sensors_calm": calm, "physics_sensors_light_turbulence": turb,
               "lockstep_echo_100hz": ls["realtime_factor"], "lockstep_replies": ls["link"]["replies"],
               "jsbsim_c172x_200hz": jsb, "ratio_to_jsbsim": None if jsb is None else calm / jsb,

@@ -27,6 +27,7 @@ class Actuators:
         self.surfaces = [elevator + aileron, elevator - aileron, rudder]   # left, right, rudder (rad)
         self.thrust_scale = 1.0
         self._tau = (af.tau_elevator, af.tau_throttle, af.tau_aileron, af.tau_rudder)
+        self._gain_cache: dict = {}
 
     def set_channels(self, left: float, right: float, rudder: float, throttle: float,
                      armed: bool) -> None:
@@ -40,17 +41,23 @@ class Actuators:
         self.command = [de * lim, max(0.0, min(1.0, throttle)), da * lim,
                         clip(rudder) * lim if self.af.has_rudder else 0.0]
 
+    def _gains(self, h: float) -> tuple:
+        """1 - exp(-h / tau) of each lag (the exact discretisation) and the rate limit per step, for ``h``."""
+        g = self._gain_cache.get(h)
+        if g is None:
+            g = self._gain_cache[h] = (tuple(1.0 - math.exp(-h / tau) for tau in self._tau), self.af.rate_limit * h)
+        return g
+
     def step(self, h: float, t: float, faults: FaultTable) -> tuple[float, float, float, float]:
         """Advance the lags by ``h`` s; returns the effective (de, dt, da, dr) for the dynamics."""
-        rate = self.af.rate_limit * h
-        for i in range(4):
-            target = self.command[i]
-            x = self.state[i]
-            dx = (target - x) * (1.0 - math.exp(-h / self._tau[i]))
-            if i != 1:                       # surfaces are rate-limited, the motor is not
-                dx = max(-rate, min(rate, dx))
-            self.state[i] = x + dx
-        de, dt, da, dr = self.state
+        (k0, k1, k2, k3), rate = self._gains(h)
+        c, x = self.command, self.state
+        # surfaces are rate-limited, the motor is not
+        de = x[0] + max(-rate, min(rate, (c[0] - x[0]) * k0))
+        dt = x[1] + (c[1] - x[1]) * k1
+        da = x[2] + max(-rate, min(rate, (c[2] - x[2]) * k2))
+        dr = x[3] + max(-rate, min(rate, (c[3] - x[3]) * k3))
+        self.state = [de, dt, da, dr]
         lim = self.af.max_deflection
         left = max(-lim, min(lim, de + da))
         right = max(-lim, min(lim, de - da))

@@ -63,6 +63,7 @@ class World:
         self.period_usec = int(round(1e6 / sensor_rate))
         self.n_sub = max(1, math.ceil(physics_rate * self.period_usec / 1e6 - 1e-9))
         self.h = self.period_usec * 1e-6 / self.n_sub
+        self._coef = coefficients(self.af)            # the airframe as the RK4 kernel takes it
         if airspeed is None:
             airspeed = self.af.cruise_airspeed       # the airframe file says where it flies
         self.trim = solve_trim(airspeed, 0.0, math.inf, self.af)
@@ -144,7 +145,7 @@ class World:
             x = self.x
             gu, gv, gw = self.wind.step(self.h, math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5]))
             wn, we, wd = self.wind.steady_ned
-            self.x = rk4_step_c(coefficients(self.af), x, self.h, eff[0], eff[1], eff[2], eff[3],
+            self.x = rk4_step_c(self._coef, x, self.h, eff[0], eff[1], eff[2], eff[3],
                                 wn, we, wd, gu, gv, gw, float(self.actuators.thrust_scale))
             if self.x[2] >= 0.0:
                 self._touchdown(ts + self.h)
