@@ -47,69 +47,90 @@ SPIN_S = float(os.environ.get("ZAGI_SPIN_S", "0.002"))
 class WaitPolicy:
     """How long a lockstep peer spins before it sleeps: fast on an idle machine, fair on a shared one.
 
-    Spinning pays only while this process has a core to itself: then the peer's answer is seen
-    the microsecond it lands, where a sleep would add the scheduler's wake-up. Whether it has one
-    shows in the spin itself: a process that spins uncontended gets all the CPU time of the wall
-    time it waits; on a busy machine (two stacks, a CPU-bound neighbour) it is descheduled and gets
-    much less -- and it takes that time from the peer it waits for. So each wait is timed in wall
-    and CPU time (:meth:`begin`, :meth:`end`); while the CPU share of the spins stays high the
-    budget is ``spin_max``, when it drops the process sleeps in ``select`` at once and leaves the
-    core to whoever needs it, and every :data:`PROBE_EVERY` waits one spin asks again. Written
-    once; the SITL's HIL link and the autopilot's loop share it.
+    Spinning pays only while both processes of the pair have a core each: then the answer is seen
+    the microsecond it lands, where a sleep adds the scheduler's wake-up. On a shared machine (two
+    stacks, a CPU-bound neighbour) a spin holds a core the peer may need to compute the very
+    answer it waits for. Two signs tell, and each wait reports them (:meth:`begin`, :meth:`end`):
+
+    - *the answer is late*: it normally comes within the peer's step (a few hundred microseconds,
+      learnt from the waits that ended while spinning); the spin budget is three times that, and a
+      wait that outlasts it is a miss;
+    - *the spin is descheduled*: a process that spins uncontended gets all the CPU time of the
+      wall time it waits; much less means others want the core.
+
+    While misses are rare and the spins get their CPU, it spins up to the budget; when misses
+    dominate (a moving average over the waits above one half) or the CPU share drops below
+    :data:`CONTENDED`, it sleeps in ``select`` at once, and every :data:`PROBE_EVERY` waits one
+    spin asks again. Written once; the SITL's HIL link and the autopilot's loop share it.
     """
 
     #: the share of CPU time in wall time below which a spin counts as contended
     CONTENDED = 0.7
     #: waits between two probing spins while sleeping
     PROBE_EVERY = 200
+    #: the budget is this many times the typical answer time (never less than MIN_SPIN_S)
+    BUDGET_FACTOR = 3.0
+    MIN_SPIN_S = 0.0002
 
     def __init__(self, spin_max: float = SPIN_S):
         self.spin_max = max(0.0, float(spin_max))
-        self.budget = self.spin_max
         self.share = 1.0              # moving average of CPU time / wall time while spinning
+        self.miss = 0.0               # moving average of the waits that outlasted their spin
+        self.typical = None           # moving average of the answer time of the waits that spun (s)
+        self.sleeping = False
         self.spins = self.sleeps = 0  # waits that ended spinning / sleeping (for the figures)
         self.waited_s = 0.0           # wall time in waits that ended with the datagram
         self._until_probe = 0
         self._w0 = self._c0 = self._spin = 0.0
 
+    @property
+    def budget(self) -> float:
+        """How long the next wait may spin (s)."""
+        if self.spin_max <= 0.0 or self.sleeping:
+            return 0.0
+        if self.typical is None:
+            return self.spin_max
+        return min(self.spin_max, max(self.MIN_SPIN_S, self.BUDGET_FACTOR * self.typical))
+
     def begin(self) -> float:
         """A wait starts now; returns how long it may spin (s)."""
         self._w0, self._c0 = time.perf_counter(), time.process_time()
         self._spin = self.budget
-        if self.spin_max > 0.0 and self.budget == 0.0:
+        if self.sleeping:
             self._until_probe -= 1
-            if self._until_probe <= 0:
-                self._spin = self.spin_max    # a probe: one spin, to measure the share again
+            if self._until_probe <= 0:        # a probe: one spin, to measure again
                 self._until_probe = self.PROBE_EVERY
+                self._spin = self.spin_max if self.typical is None else min(
+                    self.spin_max, max(self.MIN_SPIN_S, self.BUDGET_FACTOR * self.typical))
         return self._spin
 
     def figures(self) -> dict:
-        """Waits that ended spinning and sleeping, and the CPU share of the spins."""
+        """Waits that ended spinning and sleeping, the CPU share of the spins, the miss rate."""
         return {"spins": self.spins, "sleeps": self.sleeps, "cpu_share": round(self.share, 3),
-                "spin_budget_s": self.budget, "waited_s": round(self.waited_s, 6)}
+                "miss_rate": round(self.miss, 3), "sleeping": self.sleeping,
+                "typical_answer_s": self.typical, "waited_s": round(self.waited_s, 6)}
 
     def end(self) -> None:
         """The awaited datagram came."""
-        if self.spin_max <= 0.0:
-            self.sleeps += 1
-            self.waited_s += time.perf_counter() - self._w0
-            return
         wall = time.perf_counter() - self._w0
         self.waited_s += wall
-        if wall > self._spin:                          # it slept: no measure of the share
+        if self._spin <= 0.0:                          # did not spin: nothing learnt
             self.sleeps += 1
             return
-        if wall < 2e-5:                                # answered at once: nothing to measure
-            self.spins += 1
-            return
-        self.spins += 1
-        cpu = time.process_time() - self._c0
-        self.share += 0.2 * (min(1.0, cpu / wall) - self.share)
-        if self.share < self.CONTENDED:
-            self.budget = 0.0
-            self._until_probe = self.PROBE_EVERY
+        if wall > self._spin:                          # outlasted its spin: a miss
+            self.sleeps += 1
+            self.miss += 0.1 * (1.0 - self.miss)
         else:
-            self.budget = self.spin_max
+            self.spins += 1
+            self.miss -= 0.1 * self.miss
+            self.typical = wall if self.typical is None else self.typical + 0.05 * (wall - self.typical)
+            if wall >= 2e-5:
+                cpu = time.process_time() - self._c0
+                self.share += 0.2 * (min(1.0, cpu / wall) - self.share)
+        contended = self.miss > 0.5 or self.share < self.CONTENDED
+        if contended and not self.sleeping:
+            self._until_probe = self.PROBE_EVERY
+        self.sleeping = contended
 
 
 _BAD_DATA = zagi.MAVLINK_MSG_ID_BAD_DATA

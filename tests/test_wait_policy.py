@@ -1,7 +1,10 @@
-"""The lockstep wait strategy (contract.endpoint.WaitPolicy): spin while the process has a core
-to itself, sleep when spinning only takes CPU time from others, and ask again now and then."""
+"""The lockstep wait strategy (contract.endpoint.WaitPolicy): spin while the answer comes within
+the peer's usual time and the spin gets its CPU; sleep when answers come late (the spin holds a
+core the peer needs) or the spin is descheduled; ask again now and then."""
 
 import time
+
+import pytest
 
 from contract import endpoint
 from contract.endpoint import WaitPolicy
@@ -18,57 +21,57 @@ class _Clock:
         self.cpu += wall * cpu_share
 
 
-def _fake(monkeypatch):
+@pytest.fixture
+def clock(monkeypatch):
     c = _Clock()
     monkeypatch.setattr(endpoint.time, "perf_counter", lambda: c.wall)
     monkeypatch.setattr(endpoint.time, "process_time", lambda: c.cpu)
     return c
 
 
-def test_uncontended_spins_keep_the_full_budget(monkeypatch):
-    c = _fake(monkeypatch)
-    p = WaitPolicy(0.002)
-    for _ in range(50):
-        assert p.begin() == 0.002
-        c.advance(0.0003, 1.0)          # the answer came while spinning, with all the CPU time
-        p.end()
-    assert p.spins == 50 and p.sleeps == 0 and p.budget == 0.002
+def _wait(p, clock, answer_s, cpu_share=1.0):
+    """One wait whose answer comes after ``answer_s``: spun through if the spin lasts, else slept."""
+    spin = p.begin()
+    clock.advance(answer_s, cpu_share if answer_s <= spin else 0.0)
+    p.end()
+    return spin
 
 
-def test_contended_spins_turn_into_sleeps_and_a_probe_asks_again(monkeypatch):
-    c = _fake(monkeypatch)
+def test_quick_answers_keep_it_spinning_three_times_the_answer_time(clock):
     p = WaitPolicy(0.002)
-    for _ in range(10):                 # spinning, but descheduled most of the time
-        p.begin()
-        c.advance(0.0008, 0.2)
-        p.end()
-    assert p.budget == 0.0
-    budgets = []
-    for _ in range(WaitPolicy.PROBE_EVERY):
-        budgets.append(p.begin())
-        c.advance(0.003, 0.0)           # slept in select until the answer came
-        p.end()
-    assert budgets.count(0.002) == 1 and budgets.count(0.0) == WaitPolicy.PROBE_EVERY - 1   # one probe
-    assert p.sleeps >= WaitPolicy.PROBE_EVERY
-    for _ in range(10):                 # the machine is quiet again: probes that spin at full share
-        for _ in range(WaitPolicy.PROBE_EVERY):
-            s = p.begin()
-            c.advance(0.0003 if s else 0.003, 1.0 if s else 0.0)
-            p.end()
-            if p.budget:
-                break
-        if p.budget:
+    for _ in range(100):
+        _wait(p, clock, 0.0003)
+    assert p.spins == 100 and p.sleeps == 0 and not p.sleeping
+    assert p.budget == pytest.approx(3 * 0.0003)
+
+
+def test_late_answers_turn_it_to_sleep_and_a_probe_asks_again(clock):
+    p = WaitPolicy(0.002)
+    for _ in range(30):
+        _wait(p, clock, 0.0003)
+    for _ in range(30):                 # the peer has no core while this one spins: answers come late
+        _wait(p, clock, 0.003)
+    assert p.sleeping and p.budget == 0.0
+    spins = [_wait(p, clock, 0.003) for _ in range(WaitPolicy.PROBE_EVERY)]
+    assert sum(1 for s in spins if s > 0) == 1          # one probe in PROBE_EVERY waits
+    for _ in range(20 * WaitPolicy.PROBE_EVERY):       # the machine is quiet again
+        _wait(p, clock, 0.0003)
+        if not p.sleeping:
             break
-    assert p.budget == 0.002
+    assert not p.sleeping and p.budget > 0
 
 
-def test_no_spin_when_told_so(monkeypatch):
-    c = _fake(monkeypatch)
+def test_a_descheduled_spin_turns_it_to_sleep(clock):
+    p = WaitPolicy(0.002)
+    for _ in range(20):
+        _wait(p, clock, 0.0003, cpu_share=0.2)
+    assert p.sleeping and p.share < WaitPolicy.CONTENDED
+
+
+def test_no_spin_when_told_so(clock):
     p = WaitPolicy(0.0)
     for _ in range(5):
-        assert p.begin() == 0.0
-        c.advance(0.001, 0.0)
-        p.end()
+        assert _wait(p, clock, 0.001) == 0.0
     assert p.spins == 0 and p.sleeps == 5 and p.figures()["waited_s"] > 0
 
 
