@@ -88,36 +88,43 @@ def sensor_name(kind, i):
 
 
 class _Window:
-    """The last ``size`` rows of ``width`` numbers (a ring buffer) and their column sums."""
+    """The last ``size`` rows of ``width`` numbers and their column sums, kept as they change
+    (recomputed exactly once per window, so round-off does not build up). Plain Python: the rows
+    are two or three numbers, where numpy's per-call cost is the whole cost."""
 
-    __slots__ = ("buf", "n", "i", "tag")
+    __slots__ = ("rows", "size", "sums", "tag", "_since")
 
     def __init__(self, size: int, width: int):
-        self.buf = np.zeros((size, width))
-        self.n = self.i = 0
+        self.rows: deque = deque()
+        self.size = size
+        self.sums = [0.0] * width
         self.tag = None
+        self._since = 0
 
     def append(self, row) -> None:
-        size = self.buf.shape[0]
-        w = len(row)
-        self.buf[self.i, :w] = row
-        self.buf[self.i, w:] = 0.0
-        self.i = (self.i + 1) % size
-        self.n = min(self.n + 1, size)
+        rows, s = self.rows, self.sums
+        if len(rows) == self.size:
+            for k, v in enumerate(rows.popleft()):
+                s[k] -= v
+        rows.append(row)
+        for k, v in enumerate(row):
+            s[k] += v
+        self._since += 1
+        if self._since >= self.size:
+            self._since = 0
+            self.sums = [sum(col) for col in zip(*rows)] + [0.0] * (len(s) - len(row))
 
     def clear(self) -> None:
-        self.buf[:] = 0.0
-        self.n = self.i = 0
+        self.rows.clear()
+        self.sums = [0.0] * len(self.sums)
+        self._since = 0
 
     @property
     def full(self) -> bool:
-        return self.n == self.buf.shape[0]
+        return len(self.rows) == self.size
 
     def __len__(self) -> int:
-        return self.n
-
-    def sums(self) -> np.ndarray:
-        return self.buf.sum(axis=0)
+        return len(self.rows)
 
 
 class AirDataFDI:
@@ -208,7 +215,8 @@ class AirDataFDI:
         d2 = self._twin_d2[key]
         if not d2.full:
             return False
-        return bool((d2.sums()[:len(d2.tag)] > self.twin_threshold).all())
+        thr = self.twin_threshold
+        return all(v > thr for v in d2.sums[:len(d2.tag)])
 
     def _odd_one_out(self):
         """The 2-out-of-3 vote for the kinds with three sensors (TAS, AoA): the one sensor that
@@ -260,9 +268,9 @@ class AirDataFDI:
             self.x[s], self.P[s], e, n_b = kernels.airdata_local_step(
                 self.x[s], self.P[s], self.phi, self.Q, self.R_body, self.att_cov, self.r_gps, c_bn, v_b, v_gps)
             win = self._norm[s]
-            win.append(n_b * n_b)
-            stats = win.sums()                                               # v_i per body axis (7.15)
-            beta = float(stats.sum())                                        # (7.10)
+            win.append((n_b * n_b).tolist())
+            stats = win.sums                                                 # v_i per body axis (7.15)
+            beta = stats[0] + stats[1] + stats[2]                            # (7.10)
             set_beta.append(beta)
             det = win.full and beta > self.threshold
             detected.append(det)
@@ -293,7 +301,7 @@ class AirDataFDI:
                 events.append(("restored", sensor_name(*key), sensor_name(kind, twin)))
         # federated fusion (7.9)
         x_m, p_m = kernels.federated(np.array(self.x), np.array(self.P))
-        vals = np.array(values)
-        return AirDataResult(x_m, p_m, float(vals[:, 0].mean()), float(vals[:, 1].mean()),
-                             float(vals[:, 2].mean()), set_beta, self.threshold, detected,
+        k = 1.0 / len(values)
+        return AirDataResult(x_m, p_m, k * sum(float(v[0]) for v in values), k * sum(float(v[1]) for v in values),
+                             k * sum(float(v[2]) for v in values), set_beta, self.threshold, detected,
                              dict(self.replaced), events)
