@@ -18,6 +18,14 @@ def _row(k):
     return ints + floats
 
 
+def _record(path, rows: int):
+    w = FlightLogWriter(path)
+    for k in range(rows):
+        w.write(10_000 * k, _row(k))
+    w.close()
+    return path
+
+
 def test_rows_and_events_come_back_through_pyulog(tmp_path):
     path = tmp_path / "flight.ulg"
     w = FlightLogWriter(path, version="test")
@@ -36,11 +44,7 @@ def test_rows_and_events_come_back_through_pyulog(tmp_path):
 
 
 def test_csv_export_has_every_column_and_row(tmp_path):
-    path = tmp_path / "flight.ulg"
-    w = FlightLogWriter(path)
-    for k in range(30):
-        w.write(10_000 * k, _row(k))
-    w.close()
+    path = _record(tmp_path / "flight.ulg", 30)
     buf = io.StringIO()
     assert export_csv(path, buf) == 30
     rows = list(csv.DictReader(io.StringIO(buf.getvalue())))
@@ -53,11 +57,7 @@ def test_an_empty_record_loads_as_empty_columns_and_a_cut_one_keeps_its_whole_ro
     empty = tmp_path / "empty.ulg"
     FlightLogWriter(empty).close()
     assert all(len(v) == 0 for v in load_flight(empty).values())
-    cut = tmp_path / "cut.ulg"
-    w = FlightLogWriter(cut)
-    for k in range(100):
-        w.write(10_000 * k, _row(k))
-    w.close()
+    cut = _record(tmp_path / "cut.ulg", 100)
     data = cut.read_bytes()
     cut.write_bytes(data[:-40])                 # a process killed in the middle of a write
     d = load_flight(cut)
