@@ -28,6 +28,7 @@ class Actuators:
         self.thrust_scale = 1.0
         self._tau = (af.tau_elevator, af.tau_throttle, af.tau_aileron, af.tau_rudder)
         self._gain_cache: dict = {}
+        self._lim = af.max_deflection
 
     def set_channels(self, left: float, right: float, rudder: float, throttle: float,
                      armed: bool) -> None:
@@ -52,16 +53,20 @@ class Actuators:
         """Advance the lags by ``h`` s; returns the effective (de, dt, da, dr) for the dynamics."""
         (k0, k1, k2, k3), rate = self._gains(h)
         c, x = self.command, self.state
-        # surfaces are rate-limited, the motor is not
-        de = x[0] + max(-rate, min(rate, (c[0] - x[0]) * k0))
+        # surfaces are rate-limited, the motor is not (conditionals: min/max calls cost more here)
+        d = (c[0] - x[0]) * k0
+        de = x[0] + (rate if d > rate else -rate if d < -rate else d)
         dt = x[1] + (c[1] - x[1]) * k1
-        da = x[2] + max(-rate, min(rate, (c[2] - x[2]) * k2))
-        dr = x[3] + max(-rate, min(rate, (c[3] - x[3]) * k3))
+        d = (c[2] - x[2]) * k2
+        da = x[2] + (rate if d > rate else -rate if d < -rate else d)
+        d = (c[3] - x[3]) * k3
+        dr = x[3] + (rate if d > rate else -rate if d < -rate else d)
         self.state = [de, dt, da, dr]
-        lim = self.af.max_deflection
-        left = max(-lim, min(lim, de + da))
-        right = max(-lim, min(lim, de - da))
-        rud = max(-lim, min(lim, dr))
+        lim = self._lim
+        left, right = de + da, de - da
+        left = lim if left > lim else -lim if left < -lim else left
+        right = lim if right > lim else -lim if right < -lim else right
+        rud = lim if dr > lim else -lim if dr < -lim else dr
         if faults.faults:
             left = faults.surface(1, t, left)
             right = faults.surface(2, t, right)
@@ -70,5 +75,6 @@ class Actuators:
         else:
             self.thrust_scale = 1.0
         self.surfaces = [left, right, rud]
-        self.effective = [0.5 * (left + right), dt, 0.5 * (left - right), rud]
-        return tuple(self.effective)
+        eff = (0.5 * (left + right), dt, 0.5 * (left - right), rud)
+        self.effective = list(eff)
+        return eff

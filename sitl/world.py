@@ -22,9 +22,10 @@ import math
 
 from contract.faults import Unit
 from contract.geodesy import DEFAULT_HOME
-from zagi_airframe.aerodynamics import air_data, coefficients, forces_moments
+from zagi_airframe.aerodynamics import air_data, coefficients
 from zagi_airframe.airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
-from zagi_airframe.dynamics import euler_to_quaternion, quaternion_to_euler, rk4_step_c, rotation_body_to_ned
+from zagi_airframe.dynamics import (euler_to_quaternion, flight_outputs_c, quaternion_to_euler, rk4_step_c,
+                                    rotation_body_to_ned)
 from zagi_airframe.trim import trim as solve_trim
 
 from .actuators import Actuators
@@ -173,6 +174,19 @@ class World:
     # -- outputs -------------------------------------------------------------------------------
     def truth(self) -> Truth:
         """The true state at the current time, as the sensors see it."""
+        if not self.frozen:                  # in flight: one compiled kernel
+            eff = self.actuators.effective
+            gu, gv, gw = self.wind.gust_body
+            wn, we, wd = self.wind.steady_ned
+            x = self.x
+            phi, theta, psi, vn, ve, vd, fx, fy, fz, va, alpha, beta, c = flight_outputs_c(
+                self._coef, x, eff[0], eff[1], eff[2], eff[3], wn, we, wd, gu, gv, gw,
+                float(self.actuators.thrust_scale))
+            return Truth(self.t, x[0], x[1], x[2], vn, ve, vd, phi, theta, psi, x[10], x[11], x[12], fx, fy, fz,
+                         va, alpha, beta, c)
+        # frozen: held in the hand, resting on the ground, or (airborne start, before release)
+        # held still in the trim airflow, a wind tunnel, so every sensor agrees; the reaction
+        # cancels gravity and nothing moves
         pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = self.x
         c = rotation_body_to_ned(e0, e1, e2, e3)
         phi, theta, psi = quaternion_to_euler(e0, e1, e2, e3)
@@ -182,30 +196,13 @@ class World:
         wv = c[0][1] * wn + c[1][1] * we + c[2][1] * wd + gv
         ww = c[0][2] * wn + c[1][2] * we + c[2][2] * wd + gw
         g = self.af.g
-        held = self.frozen
-        if self.frozen and (self.start == "ground" or self.landed is not None):
-            # held in the hand or resting on the ground: the reaction cancels gravity
-            fx, fy, fz = -g * c[2][0], -g * c[2][1], -g * c[2][2]
+        fx, fy, fz = -g * c[2][0], -g * c[2][1], -g * c[2][2]
+        if self.start == "ground" or self.landed is not None:
             va, alpha, beta = air_data(-wu, -wv, -ww)
-        elif self.frozen:
-            # airborne start, before release: held still in the trim airflow (a wind tunnel), so
-            # every sensor agrees -- no ground velocity, the trim air data, the reaction cancels gravity
-            fx, fy, fz = -g * c[2][0], -g * c[2][1], -g * c[2][2]
+        else:
             va, alpha, beta = air_data(u - wu, v - wv, w - ww)
-        else:
-            eff = self.actuators.effective
-            f = forces_moments(self.af, u - wu, v - wv, w - ww, p, q, r, eff[0], eff[1], eff[2],
-                               eff[3], self.actuators.thrust_scale)
-            m = self.af.mass
-            fx, fy, fz, va, alpha, beta = f[0] / m, f[1] / m, f[2] / m, f[6], f[7], f[8]
-        if held:
-            vn = ve = vd = 0.0
-            p = q = r = 0.0
-        else:
-            vn = c[0][0] * u + c[0][1] * v + c[0][2] * w
-            ve = c[1][0] * u + c[1][1] * v + c[1][2] * w
-            vd = c[2][0] * u + c[2][1] * v + c[2][2] * w
-        return Truth(self.t, pn, pe, pd, vn, ve, vd, phi, theta, psi, p, q, r, fx, fy, fz, va, alpha, beta, c)
+        return Truth(self.t, pn, pe, pd, 0.0, 0.0, 0.0, phi, theta, psi, 0.0, 0.0, 0.0, fx, fy, fz, va, alpha,
+                     beta, c)
 
     def sample(self) -> SensorFrame:
         """Every sensor reading at the current time."""

@@ -125,6 +125,36 @@ def rk4_step_c(c, x, h, de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale):
     return (o[0], o[1], o[2], o[3], o[4], o[5], o[6] * n, o[7] * n, o[8] * n, o[9] * n, o[10], o[11], o[12])
 
 
+@njit
+def flight_outputs_c(c, x, de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale):
+    """What sensors see of the 13-state ``x`` in flight: ``(phi, theta, psi, vn, ve, vd, fx, fy,
+    fz, va, alpha, beta, C_b^n)`` -- Euler angles, NED velocity (Eq. 2.25), the specific force in
+    body axes (the aerodynamic and propulsive force per unit mass, Eq. 2.24 without gravity) and
+    the air data (Eqs. 3.4-3.6) against the air mass moving with the wind and gust."""
+    pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = x
+    c00 = e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3
+    c01 = 2.0 * (e1 * e2 - e3 * e0)
+    c02 = 2.0 * (e1 * e3 + e2 * e0)
+    c10 = 2.0 * (e1 * e2 + e3 * e0)
+    c11 = e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3
+    c12 = 2.0 * (e2 * e3 - e1 * e0)
+    c20 = 2.0 * (e1 * e3 - e2 * e0)
+    c21 = 2.0 * (e2 * e3 + e1 * e0)
+    c22 = e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2
+    phi = math.atan2(2.0 * (e0 * e1 + e2 * e3), e0 * e0 + e3 * e3 - e1 * e1 - e2 * e2)
+    s = 2.0 * (e0 * e2 - e1 * e3)
+    theta = math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
+    psi = math.atan2(2.0 * (e0 * e3 + e1 * e2), e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3)
+    wu = c00 * wn + c10 * we + c20 * wd + gu
+    wv = c01 * wn + c11 * we + c21 * wd + gv
+    ww = c02 * wn + c12 * we + c22 * wd + gw
+    f = forces_moments_c(c, u - wu, v - wv, w - ww, p, q, r, de, dt, da, dr, thrust_scale)
+    m = c[42]
+    return (phi, theta, psi, c00 * u + c01 * v + c02 * w, c10 * u + c11 * v + c12 * w,
+            c20 * u + c21 * v + c22 * w, f[0] / m, f[1] / m, f[2] / m, f[6], f[7], f[8],
+            ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22)))
+
+
 def _state(x) -> tuple:
     return tuple(float(v) for v in x)
 

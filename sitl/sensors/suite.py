@@ -24,6 +24,11 @@ _STREAM = {(Unit.GYRO, 1): 1, (Unit.ACCEL, 1): 2, (Unit.MAG, 1): 3, (Unit.BARO, 
 
 
 
+#: every air-data sensor valid (ZAGI_AIR_DATA.valid)
+_ALL_AIR_DATA = sum(1 << (TAS_BIT + i) for i in range(3)) | sum(1 << (AOA_BIT + i) for i in range(3)) | sum(
+    1 << (AOS_BIT + i) for i in range(2))
+
+
 class NoiseStream:
     """Seeded standard normals drawn in blocks (one numpy call per 2048 samples)."""
 
@@ -71,6 +76,13 @@ class SensorSuite:
         self._gm = [s * g.normal() for s in stat]
         self._last_t = None
         self._hold = {}             # last valid readings, reported while a sensor is dropped out
+        self._air_normals = [self._normal[(u, i)] for u, i in ((Unit.AIRSPEED, 1), (Unit.AIRSPEED, 2), (Unit.AIRSPEED, 3),
+                                                              (Unit.AOA, 1), (Unit.AOA, 2), (Unit.AOA, 3),
+                                                              (Unit.AOS, 1), (Unit.AOS, 2))]
+        # the bias random walks: (bias, walk per sqrt(s), the unit's noise stream), those that walk
+        self._walks = [(bias, config[key]["bias_walk"], self._streams[(unit, 1)].normal)
+                       for bias, key, unit in ((self._gyro_bias, "gyro", Unit.GYRO), (self._acc_bias, "accel", Unit.ACCEL))
+                       if config[key]["bias_walk"] > 0]
 
     # -- helpers ---------------------------------------------------------------------------------
     def _read(self, unit, inst, t, clean, sigmas):
@@ -101,12 +113,12 @@ class SensorSuite:
         cfg = self.cfg
         updated = 0
         # gyro and accelerometer, slow biases as random walks
-        for bias, walk_key, key in ((self._gyro_bias, cfg["gyro"]["bias_walk"], Unit.GYRO),
-                                    (self._acc_bias, cfg["accel"]["bias_walk"], Unit.ACCEL)):
-            if walk_key > 0 and dt > 0:
-                s = self._streams[(key, 1)]
-                for i in range(3):
-                    bias[i] += walk_key * math.sqrt(dt) * s.normal()
+        if dt > 0:
+            sq = math.sqrt(dt)
+            for bias, walk, normal in self._walks:
+                bias[0] += walk * sq * normal()
+                bias[1] += walk * sq * normal()
+                bias[2] += walk * sq * normal()
         gyro, ok = self._read(Unit.GYRO, 1, t, [tr.p + self._gyro_bias[0], tr.q + self._gyro_bias[1],
                                                 tr.r + self._gyro_bias[2]], cfg["gyro"]["sigma"])
         updated |= GYRO_BITS if ok else 0
@@ -134,9 +146,28 @@ class SensorSuite:
         if not math.isfinite(p_alt):
             p_alt = 0.0 if p_meas <= 0 else p_alt
         # air data (Ch. 7): three TAS, three AoA vanes, two AoS vanes
+        s_tas, s_aoa, s_aos = cfg["airspeed"]["sigma"], cfg["aoa"]["sigma"], cfg["aos"]["sigma"]
+        if not self.faults.faults:              # fast path: every sensor its clean value + its own noise
+            n = self._air_normals
+            va, alpha, beta = tr.va, tr.alpha, tr.beta
+            tas = [va + s_tas * n[0](), va + s_tas * n[1](), va + s_tas * n[2]()]
+            aoa = [alpha + s_aoa * n[3](), alpha + s_aoa * n[4](), alpha + s_aoa * n[5]()]
+            aos = [beta + s_aos * n[6](), beta + s_aos * n[7]()]
+            valid = _ALL_AIR_DATA
+        else:
+            tas, aoa, aos, valid = self._air_data_with_faults(t, tr, s_tas, s_aoa, s_aos)
+        # pitot of HIL_SENSOR = TAS1: q_c = 1/2 rho V^2 (incompressible at these speeds)
+        diff_pa = 0.5 * self.rho * tas[0] * abs(tas[0])
+        updated |= DIFF_PRESSURE if valid & (1 << TAS_BIT) else 0
+        att, ok = self._read(Unit.ATTITUDE, 1, t, [tr.phi, tr.theta, tr.psi], cfg["attitude"]["sigma"])
+        gps = self._gps(t, tr) if t + 1e-9 >= self._next_gps else None
+        return SensorFrame(time_usec, acc, gyro, mag, p_meas / 100.0, diff_pa / 100.0, p_alt, temp,
+                           updated, gps, aoa, aos, tas, valid, att, 1 if ok else 0)
+
+    def _air_data_with_faults(self, t, tr, s_tas, s_aoa, s_aos):
+        """The air-data sensors through the fault table: (tas, aoa, aos, valid bits)."""
         valid = 0
         tas, aoa, aos = [], [], []
-        s_tas, s_aoa, s_aos = cfg["airspeed"]["sigma"], cfg["aoa"]["sigma"], cfg["aos"]["sigma"]
         read1 = self._read1
         for i in range(3):
             v, ok = read1(Unit.AIRSPEED, i + 1, t, tr.va, s_tas)
@@ -150,13 +181,7 @@ class SensorSuite:
             v, ok = read1(Unit.AOS, i + 1, t, tr.beta, s_aos)
             aos.append(v)
             valid |= (1 << (AOS_BIT + i)) if ok else 0
-        # pitot of HIL_SENSOR = TAS1: q_c = 1/2 rho V^2 (incompressible at these speeds)
-        diff_pa = 0.5 * self.rho * tas[0] * abs(tas[0])
-        updated |= DIFF_PRESSURE if valid & (1 << TAS_BIT) else 0
-        att, ok = self._read(Unit.ATTITUDE, 1, t, [tr.phi, tr.theta, tr.psi], cfg["attitude"]["sigma"])
-        gps = self._gps(t, tr) if t + 1e-9 >= self._next_gps else None
-        return SensorFrame(time_usec, acc, gyro, mag, p_meas / 100.0, diff_pa / 100.0, p_alt, temp,
-                           updated, gps, aoa, aos, tas, valid, att, 1 if ok else 0)
+        return tas, aoa, aos, valid
 
     def _gps(self, t: float, tr: Truth) -> dict | None:
         self._next_gps += self._gps_period
