@@ -92,8 +92,10 @@ def compile_kernels(say=None) -> float:
     t0 = time.monotonic()
     world = World()
     warm_up_kernels(world.af)
+    world.sample()                                      # frozen: the truth's Python path
     world.set_controls([0.0, 0.0, 0.0, 0.5], True)
     world.step()
+    world.sample()                                      # in flight: the truth's kernel
     _KERNELS_READY = True
     took = time.monotonic() - t0
     if cold:

@@ -21,8 +21,10 @@ def pytest_configure(config):
     from sitl import World
     world = World()
     warm_up(world.af)
+    world.sample()                                      # frozen: the truth's Python path
     world.set_controls([0.0, 0.0, 0.0, 0.5], True)      # armed: released from trim, so RK4 runs
     world.step()
+    world.sample()                                      # in flight: the truth's kernel
 
 
 def _free(port: int) -> bool:

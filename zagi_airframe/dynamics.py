@@ -39,6 +39,7 @@ def euler_to_quaternion(phi: float, theta: float, psi: float) -> tuple[float, fl
             sps * cth * cph - cps * sth * sph)
 
 
+@njit
 def quaternion_to_euler(e0: float, e1: float, e2: float, e3: float) -> tuple[float, float, float]:
     """Unit quaternion -> 3-2-1 Euler angles (phi, theta, psi), psi in (-pi, pi]."""
     phi = math.atan2(2.0 * (e0 * e1 + e2 * e3), e0 * e0 + e3 * e3 - e1 * e1 - e2 * e2)
@@ -47,8 +48,10 @@ def quaternion_to_euler(e0: float, e1: float, e2: float, e3: float) -> tuple[flo
     return phi, theta, psi
 
 
+@njit
 def rotation_body_to_ned(e0, e1, e2, e3):
-    """Direction cosine matrix C_b^n (rows: N, E, D) of Eq. 2.25, from the quaternion."""
+    """Direction cosine matrix C_b^n (rows: N, E, D) of Eq. 2.25, from the quaternion (a compiled
+    kernel, shared by the derivative and the sensors' truth)."""
     return ((e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3, 2 * (e1 * e2 - e3 * e0), 2 * (e1 * e3 + e2 * e0)),
             (2 * (e1 * e2 + e3 * e0), e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3, 2 * (e2 * e3 - e1 * e0)),
             (2 * (e1 * e3 - e2 * e0), 2 * (e2 * e3 + e1 * e0), e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2))
@@ -62,16 +65,7 @@ def derivative_c(c, x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v, g
     g, inv_m, inv_jy = c[41], 1.0 / c[42], 1.0 / c[43]
     g1, g2, g3, g4, g5, g6, g7, g8 = c[44], c[45], c[46], c[47], c[48], c[49], c[50], c[51]
     pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = x
-    # C_b^n (Eq. 2.25 as a quaternion rotation)
-    c00 = e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3
-    c01 = 2.0 * (e1 * e2 - e3 * e0)
-    c02 = 2.0 * (e1 * e3 + e2 * e0)
-    c10 = 2.0 * (e1 * e2 + e3 * e0)
-    c11 = e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3
-    c12 = 2.0 * (e2 * e3 - e1 * e0)
-    c20 = 2.0 * (e1 * e3 - e2 * e0)
-    c21 = 2.0 * (e2 * e3 + e1 * e0)
-    c22 = e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2
+    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = rotation_body_to_ned(e0, e1, e2, e3)   # Eq. 2.25
     # wind in body axes: C_n^b w_ned + gust (Beard & McLain, Sec. 4.4)
     wu = c00 * wind_n + c10 * wind_e + c20 * wind_d + gust_u
     wv = c01 * wind_n + c11 * wind_e + c21 * wind_d + gust_v
@@ -132,27 +126,16 @@ def flight_outputs_c(c, x, de, dt, da, dr, wn, we, wd, gu, gv, gw, thrust_scale)
     body axes (the aerodynamic and propulsive force per unit mass, Eq. 2.24 without gravity) and
     the air data (Eqs. 3.4-3.6) against the air mass moving with the wind and gust."""
     pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = x
-    c00 = e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3
-    c01 = 2.0 * (e1 * e2 - e3 * e0)
-    c02 = 2.0 * (e1 * e3 + e2 * e0)
-    c10 = 2.0 * (e1 * e2 + e3 * e0)
-    c11 = e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3
-    c12 = 2.0 * (e2 * e3 - e1 * e0)
-    c20 = 2.0 * (e1 * e3 - e2 * e0)
-    c21 = 2.0 * (e2 * e3 + e1 * e0)
-    c22 = e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2
-    phi = math.atan2(2.0 * (e0 * e1 + e2 * e3), e0 * e0 + e3 * e3 - e1 * e1 - e2 * e2)
-    s = 2.0 * (e0 * e2 - e1 * e3)
-    theta = math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
-    psi = math.atan2(2.0 * (e0 * e3 + e1 * e2), e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3)
+    dcm = rotation_body_to_ned(e0, e1, e2, e3)
+    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = dcm
+    phi, theta, psi = quaternion_to_euler(e0, e1, e2, e3)
     wu = c00 * wn + c10 * we + c20 * wd + gu
     wv = c01 * wn + c11 * we + c21 * wd + gv
     ww = c02 * wn + c12 * we + c22 * wd + gw
     f = forces_moments_c(c, u - wu, v - wv, w - ww, p, q, r, de, dt, da, dr, thrust_scale)
     m = c[42]
     return (phi, theta, psi, c00 * u + c01 * v + c02 * w, c10 * u + c11 * v + c12 * w,
-            c20 * u + c21 * v + c22 * w, f[0] / m, f[1] / m, f[2] / m, f[6], f[7], f[8],
-            ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22)))
+            c20 * u + c21 * v + c22 * w, f[0] / m, f[1] / m, f[2] / m, f[6], f[7], f[8], dcm)
 
 
 def _state(x) -> tuple:
