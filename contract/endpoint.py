@@ -83,14 +83,18 @@ class WaitPolicy:
         self._until_probe = 0
         self._w0 = self._c0 = self._spin = 0.0
 
+    def _spin_budget(self) -> float:
+        """A spin long enough for the usual answer (all of ``spin_max`` until one is known)."""
+        if self.typical is None:
+            return self.spin_max
+        return min(self.spin_max, max(self.MIN_SPIN_S, self.BUDGET_FACTOR * self.typical))
+
     @property
     def budget(self) -> float:
         """How long the next wait may spin (s)."""
         if self.spin_max <= 0.0 or self.sleeping:
             return 0.0
-        if self.typical is None:
-            return self.spin_max
-        return min(self.spin_max, max(self.MIN_SPIN_S, self.BUDGET_FACTOR * self.typical))
+        return self._spin_budget()
 
     def begin(self) -> float:
         """A wait starts now; returns how long it may spin (s)."""
@@ -100,8 +104,7 @@ class WaitPolicy:
             self._until_probe -= 1
             if self._until_probe <= 0:        # a probe: one spin, to measure again
                 self._until_probe = self.PROBE_EVERY
-                self._spin = self.spin_max if self.typical is None else min(
-                    self.spin_max, max(self.MIN_SPIN_S, self.BUDGET_FACTOR * self.typical))
+                self._spin = self._spin_budget()
         return self._spin
 
     def figures(self) -> dict:
@@ -416,11 +419,22 @@ class MavEndpoint:
         """Pack ``msg`` and send it (to ``addr``, the remote, or every destination)."""
         return self.send_bytes(self.pack(msg), addr)
 
-    def send_many(self, msgs, addr=None) -> bool:
-        """Several messages in one datagram (a HIL frame, an ACK with its reason, a truth pair)."""
+    def send_many(self, msgs, addr=None, max_bytes: int | None = None) -> bool:
+        """Several messages in one datagram (a HIL frame, an ACK with its reason, a truth pair);
+        with ``max_bytes``, in as few datagrams of at most that size as they fit (a step's
+        telemetry: QGroundControl, MAVSDK and pymavlink parse every packet of a datagram)."""
         if not msgs:
             return True
-        return self.send_bytes(b"".join(self.pack(m) for m in msgs), addr)
+        if max_bytes is None:
+            return self.send_bytes(b"".join(self.pack(m) for m in msgs), addr)
+        sent, data = False, b""
+        for m in msgs:
+            packet = self.pack(m)
+            if data and len(data) + len(packet) > max_bytes:
+                sent = self.send_bytes(data, addr) or sent
+                data = b""
+            data += packet
+        return self.send_bytes(data, addr) or sent
 
     def statustext(self, severity: int, text: str, addr=None) -> bool:
         """``text`` as STATUSTEXT (chunked when long, one datagram)."""

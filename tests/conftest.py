@@ -17,14 +17,8 @@ def pytest_configure(config):
     (zagi_airframe/jit.py; the cache is written next to the sources)."""
     if hasattr(config, "workerinput"):
         return
-    from autopilot.estimation.kernels import warm_up
-    from sitl import World
-    world = World()
-    warm_up(world.af)
-    world.sample()                                      # frozen: the truth's Python path
-    world.set_controls([0.0, 0.0, 0.0, 0.5], True)      # armed: released from trim, so RK4 runs
-    world.step()
-    world.sample()                                      # in flight: the truth's kernel
+    from groundstation.stack import compile_kernels
+    compile_kernels()
 
 
 def _free(port: int) -> bool:

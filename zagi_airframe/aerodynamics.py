@@ -24,7 +24,6 @@ the cached tuple.
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 from .jit import njit
 
@@ -115,30 +114,6 @@ def forces_moments_c(c, ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale):
     return fx, fy, fz, l_mom, m_mom, n_mom, va, alpha, beta
 
 
-def make_model(af) -> SimpleNamespace:
-    """``stall_blend(alpha)``, ``lift_drag(alpha)``, ``thrust(va, dt)`` and
-    ``forces_moments(ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale)`` of airframe ``af``."""
-    c = coefficients(af)
-    return SimpleNamespace(
-        stall_blend=lambda alpha: stall_blend_c(c, float(alpha)),
-        lift_drag=lambda alpha: lift_drag_c(c, float(alpha)),
-        thrust=lambda va, dt: thrust_c(c, float(va), float(dt)),
-        forces_moments=lambda ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale=1.0: forces_moments_c(
-            c, float(ur), float(vr), float(wr), float(p), float(q), float(r), float(de), float(dt), float(da),
-            float(dr), float(thrust_scale)))
-
-
-def model(af) -> SimpleNamespace:
-    """The cached :func:`make_model` of ``af``."""
-    m = _MODELS.get(id(af))
-    if m is None or m[0] is not af:
-        m = _MODELS[id(af)] = (af, make_model(af))
-    return m[1]
-
-
-_MODELS: dict = {}
-
-
 def air_data(ur: float, vr: float, wr: float) -> tuple[float, float, float]:
     """Airspeed, angle of attack and sideslip from the air-relative body velocity (Eqs. 3.4-3.6)."""
     va = math.sqrt(ur * ur + vr * vr + wr * wr)
@@ -148,15 +123,15 @@ def air_data(ur: float, vr: float, wr: float) -> tuple[float, float, float]:
 
 
 def stall_blend(af, alpha: float) -> float:
-    return model(af).stall_blend(alpha)
+    return stall_blend_c(coefficients(af), float(alpha))
 
 
 def lift_drag(af, alpha: float) -> tuple[float, float]:
-    return model(af).lift_drag(alpha)
+    return lift_drag_c(coefficients(af), float(alpha))
 
 
 def thrust(af, va: float, throttle: float) -> float:
-    return model(af).thrust(va, throttle)
+    return thrust_c(coefficients(af), float(va), float(throttle))
 
 
 def forces_moments(af, ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale=1.0):
@@ -166,4 +141,5 @@ def forces_moments(af, ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale=1.0):
     the effective deflections (rad) and ``dt`` the throttle (0..1). ``thrust_scale`` models
     motor faults (0 = motor off). Returns ``(Fx, Fy, Fz, L, M, N, Va, alpha, beta)``.
     """
-    return model(af).forces_moments(ur, vr, wr, p, q, r, de, dt, da, dr, thrust_scale)
+    return forces_moments_c(coefficients(af), float(ur), float(vr), float(wr), float(p), float(q), float(r),
+                            float(de), float(dt), float(da), float(dr), float(thrust_scale))

@@ -142,22 +142,6 @@ def _state(x) -> tuple:
     return tuple(float(v) for v in x)
 
 
-def make_derivative(af):
-    """The 13-state derivative of airframe ``af`` as a function of the state and inputs.
-
-    ``f(x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v, gust_w, thrust_scale)``
-    returns ``(xdot, specific_force, air)`` (see :func:`derivative_c`).
-    """
-    c = coefficients(af)
-
-    def f(x, de, dt, da, dr, wind_n, wind_e, wind_d, gust_u, gust_v, gust_w, thrust_scale=1.0):
-        return derivative_c(c, _state(x), float(de), float(dt), float(da), float(dr), float(wind_n),
-                            float(wind_e), float(wind_d), float(gust_u), float(gust_v), float(gust_w),
-                            float(thrust_scale))
-
-    return f
-
-
 def derivative(af, x, de, dt, da, dr, wind_n=0.0, wind_e=0.0, wind_d=0.0, gust_u=0.0,
                gust_v=0.0, gust_w=0.0, thrust_scale=1.0):
     """Time derivative of the 13-state ``x`` (quaternion form). Returns a 13-tuple."""

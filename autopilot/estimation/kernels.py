@@ -7,7 +7,6 @@ they are written once, compiled by numba where it is installed (plain numpy othe
 - :func:`joseph_update` -- the gain (Eq. 4.9 with the effective R), the update of the estimate
   (Eq. 4.10) and of the covariance in Joseph form (Eq. 4.11), then the covariance guard;
 - :func:`nis` -- the normalised innovation square e^T S^-1 e (Eqs. 5.6, 6.7);
-- :func:`predict_covariance` -- F P F^T + Q (Eq. 4.4);
 - :func:`guard` -- symmetrise and clip eigenvalues below the floor;
 - :func:`airdata_local_step` -- one local filter of the Ch. 7 air-data FDI (Eqs. 7.2-7.7 and the
   body-axis normalised innovation of Eq. 7.11);
@@ -22,7 +21,7 @@ import numpy as np
 
 from zagi_airframe.jit import njit
 
-__all__ = ["airdata_local_step", "federated", "guard", "joseph_update", "nis", "predict_covariance"]
+__all__ = ["airdata_local_step", "federated", "guard", "joseph_update", "nis", "warm_up"]
 
 
 @njit
@@ -51,12 +50,6 @@ def guard(p, floor):
 def nis(e, s):
     """e^T S^-1 e."""
     return float(e @ np.linalg.solve(s, e))
-
-
-@njit
-def predict_covariance(F, P, Q):
-    """F P F^T + Q (Eq. 4.4)."""
-    return F @ P @ F.T + Q
 
 
 @njit
@@ -131,7 +124,6 @@ def warm_up(model=None) -> None:
     x = np.zeros(n)
     guard(eye, 1e-12)
     nis(x, eye)
-    predict_covariance(eye, eye, eye)
     joseph_update(x, eye, eye, x, eye, 1e-12)
     fading_factors(eye, eye, eye, eye, eye)
     multiple_scale_factors(eye, eye, eye)

@@ -152,8 +152,7 @@ class TelemetryService:
     # -- scheduling ----------------------------------------------------------------------------
     def stream(self, time_usec: int) -> None:
         """Send every stream that is due at simulation time ``time_usec``: the messages of one
-        step go out together, one datagram per ground station (QGroundControl, MAVSDK and
-        pymavlink parse every packet of a datagram), up to :data:`DATAGRAM_BYTES` each -- a
+        step go out together, one datagram per ground station up to :data:`DATAGRAM_BYTES` -- a
         system call per step instead of one per message."""
         due = []
         for mid, interval in self.interval_us.items():
@@ -163,17 +162,7 @@ class TelemetryService:
             msg = self.builders[mid]()
             if msg is not None:
                 due.append(msg)
-        if not due:
-            return
-        link = self.link
-        data = b""
-        for msg in due:
-            packet = link.pack(msg)
-            if data and len(data) + len(packet) > DATAGRAM_BYTES:
-                link.send_bytes(data)
-                data = b""
-            data += packet
-        link.send_bytes(data)
+        self.link.send_many(due, max_bytes=DATAGRAM_BYTES)
 
     # -- messages ------------------------------------------------------------------------------
     def heartbeat(self):
