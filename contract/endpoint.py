@@ -31,7 +31,7 @@ import time
 from collections import deque
 from collections.abc import Iterator
 
-from .dialect import new_mavlink, parse_datagram, saturate, statustext_messages, zagi
+from .dialect import lean, new_mavlink, parse_datagram, saturate, statustext_messages, zagi
 from .ports import HOST
 from .signing import KEY_BYTES, is_read, timestamp_now
 
@@ -53,8 +53,10 @@ class WaitPolicy:
     answer it waits for. Two signs tell, and each wait reports them (:meth:`begin`, :meth:`end`):
 
     - *the answer is late*: it normally comes within the peer's step (a few hundred microseconds,
-      learnt from the waits that ended while spinning); the spin budget is three times that, and a
-      wait that outlasts it is a miss;
+      learnt from the waits that ended while spinning); the spin budget is three times that but
+      at least :data:`MIN_SPIN_S` (the autopilot's 10 Hz filter frames take several times its
+      usual step: a tighter budget counted them as misses, and the sleeps that followed cost an
+      idle machine a quarter of its speed), and a wait that outlasts it is a miss;
     - *the spin is descheduled*: a process that spins uncontended gets all the CPU time of the
       wall time it waits; much less means others want the core.
 
@@ -70,7 +72,7 @@ class WaitPolicy:
     PROBE_EVERY = 200
     #: the budget is this many times the typical answer time (never less than MIN_SPIN_S)
     BUDGET_FACTOR = 3.0
-    MIN_SPIN_S = 0.0002
+    MIN_SPIN_S = 0.001
 
     def __init__(self, spin_max: float = SPIN_S):
         self.spin_max = max(0.0, float(spin_max))
@@ -387,7 +389,7 @@ class MavEndpoint:
         per sender, +1 per packet; pymavlink advances it only in ``MAVLink.send``, which a UDP
         endpoint does not use). A field its wire type cannot hold is clamped (:func:`saturate`)."""
         try:
-            data = msg.pack(self.mav)
+            data = lean.pack(self.mav, msg) or msg.pack(self.mav)
         except (struct.error, OverflowError, ValueError, TypeError):
             saturate(msg)
             self.saturated += 1

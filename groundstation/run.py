@@ -70,6 +70,10 @@ def build_parser():
     return ap
 
 
+#: how often (wall s) zagi-run reads what the stack sent while a mission flies
+POLL_S = 0.01
+
+
 def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print, world=None, recorder=None) -> dict:
     """Upload, arm, start and wait for completion; raises LinkError with the reason.
 
@@ -104,7 +108,10 @@ def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print,
             msgs = world.poll()
             if recorder is not None:
                 recorder.feed(msgs)
-        for m in client.recv(0.05):
+        # in batches, 100 times a wall second: woken for every datagram (two thousand a second
+        # at 30x), this process took a core from the lockstep pair 13 % of the time
+        time.sleep(POLL_S)
+        for m in client.recv(0):
             kind = m.get_type()
             if kind == "GLOBAL_POSITION_INT":
                 t = t_sim = m.time_boot_ms * 1e-3

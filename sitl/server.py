@@ -95,11 +95,22 @@ class SitlServer:
         sim0 = self._sim0 = w.t
         step = 0
         while not self._stop and (end_usec is None or w.time_usec < end_usec):
-            if self.world_link.holding():
+            if self.world_link.hold_reached():
+                # the truth due now goes out before the hold's final ACK, so a client that stops
+                # reading at the ACK has read the same rows every time
+                self.world_link.stream()
                 self._hold()
                 continue
             frame = w.sample()
             self.hil.send_frame(frame)
+            # the world link's work while the autopilot computes (lockstep is serial: the time
+            # between a frame and its reply is the only time that is not on the critical path)
+            step += 1
+            if step % 5 == 0:
+                self.world_link.poll()
+            self.world_link.stream()
+            if len(w.events) > self._events_seen or self.hil.stats.rejected > self._rejected_seen:
+                self._report()
             if self.realtime:
                 target = self._wall0 + (w.t - sim0) / self.speedup
                 delay = target - time.perf_counter()
@@ -128,12 +139,6 @@ class SitlServer:
                 controls, armed = self.hil.last_controls
                 w.set_controls(controls, armed)
             w.step()
-            step += 1
-            if step % 5 == 0:
-                self.world_link.poll()
-            self.world_link.stream()
-            if len(w.events) > self._events_seen or self.hil.stats.rejected > self._rejected_seen:
-                self._report()
         wall = time.perf_counter() - wall0
         return {"sim_time": w.t - sim0, "wall_time": wall,
                 "realtime_factor": (w.t - sim0) / wall if wall > 0 else float("inf"),

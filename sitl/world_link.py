@@ -212,10 +212,14 @@ class WorldLink:
         self._hold_waiters = [(addr, m)]
         self._ack(addr, m, zagi.MAV_RESULT_IN_PROGRESS, None)
 
+    def hold_reached(self) -> bool:
+        """True when the simulation has reached the time of MAV_CMD_ZAGI_SIM_RUN_UNTIL."""
+        return self.hold_usec is not None and self.world.time_usec >= self.hold_usec
+
     def holding(self) -> bool:
         """True when the simulation has reached the time of MAV_CMD_ZAGI_SIM_RUN_UNTIL; the
         first call there sends the final ACK (with the truth at that time) to whoever asked."""
-        if self.hold_usec is None or self.world.time_usec < self.hold_usec:
+        if not self.hold_reached():
             return False
         if self._hold_waiters:
             for addr, m in self._hold_waiters:

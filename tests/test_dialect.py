@@ -88,3 +88,71 @@ def test_integer_parameters_travel_bytewise():
     assert param_to_wire(3, real32) == 3.0 and param_from_wire(0.25, real32) == 0.25
     assert param_from_wire(3.0, int32) == 1077936128            # a C-cast 3 read bytewise: what MAVSDK saw
     assert math.isnan(param_from_wire(1e300, int32))
+
+
+def _random_message(cls, rng, zero_tail: bool):
+    """An instance of ``cls`` with random values its wire types hold (the last fields zero
+    with ``zero_tail``: MAVLink 2 cuts trailing zeros)."""
+    import struct as st
+    ints = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-2 ** 15, 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 1),
+            "int32_t": (-2 ** 31, 2 ** 31 - 1), "uint32_t": (0, 2 ** 32 - 1), "int64_t": (-2 ** 63, 2 ** 63 - 1),
+            "uint64_t": (0, 2 ** 64 - 1)}
+
+    def one(ftype):
+        if ftype in ("float", "double"):
+            v = float(rng.normal() * 10.0 ** int(rng.integers(-3, 6)))
+            return st.unpack("<f", st.pack("<f", v))[0] if ftype == "float" else v
+        lo, hi = ints[ftype]
+        return int(rng.integers(lo, hi, endpoint=True, dtype="int64" if hi < 2 ** 63 else "uint64"))
+
+    args = []
+    n = len(cls.fieldnames)
+    alens = dict(zip(cls.ordered_fieldnames, cls.array_lengths))     # (wire order)
+    for k, (name, ftype) in enumerate(zip(cls.fieldnames, cls.fieldtypes)):
+        alen = alens[name]
+        zero = zero_tail and k >= n // 2
+        if ftype == "char":
+            args.append(b"" if zero else b"zagi"[:max(alen, 1)])
+        elif alen:
+            args.append([0 if zero else one(ftype) for _ in range(alen)])
+        else:
+            args.append(type(one(ftype))(0) if zero else one(ftype))
+    return cls(*args)
+
+
+def test_lean_pack_and_decode_are_pymavlinks_over_every_message_type():
+    """contract.dialect.lean packs the bytes pymavlink packs and decodes the object pymavlink
+    decodes, for every message type it takes (all but those with strings), random values, with
+    and without trailing zeros; a bad CRC, a signed packet, a string message are left to pymavlink."""
+    import numpy as np
+
+    from contract.dialect import lean, new_mavlink, parse_datagram
+    rng = np.random.default_rng(7)
+    a, b, rx = new_mavlink(7, 9), new_mavlink(7, 9), new_mavlink(255, 0)
+    covered = 0
+    for cls in zagi.mavlink_map.values():
+        for zero_tail in (False, True):
+            msg = _random_message(cls, rng, zero_tail)
+            theirs = bytes(msg.pack(a))
+            ours = lean.pack(b, msg)
+            a.seq = b.seq = (a.seq + 1) % 256
+            if any(t.startswith("char") for t in cls.fieldtypes):
+                assert ours is None
+                continue
+            covered += 1
+            assert ours == theirs, cls.msgname
+            got = lean.decode(ours, 0, len(ours))
+            ref = rx.decode(bytearray(ours))
+            assert type(got) is type(ref) and got.to_dict() == ref.to_dict(), cls.msgname
+            assert (got.get_msgbuf(), got.get_crc(), got.get_seq(), got.get_srcSystem(), got.get_srcComponent()) == (
+                ref.get_msgbuf(), ref.get_crc(), ref.get_seq(), ref.get_srcSystem(), ref.get_srcComponent())
+            bad = bytearray(ours)
+            bad[-1] ^= 0xFF
+            assert lean.decode(bytes(bad), 0, len(bad)) is None
+            assert [m.get_type() for m in parse_datagram(rx, bytes(bad))] == ["BAD_DATA"]
+    assert covered > 200
+    signer = new_mavlink(7, 9)
+    signer.signing.secret_key, signer.signing.sign_outgoing, signer.signing.link_id = bytes(32), True, 1
+    assert lean.pack(signer, zagi.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)) is None
+    signed = zagi.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(signer)
+    assert lean.decode(signed, 0, len(signed)) is None

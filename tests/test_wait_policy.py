@@ -40,9 +40,17 @@ def _wait(p, clock, answer_s, cpu_share=1.0):
 def test_quick_answers_keep_it_spinning_three_times_the_answer_time(clock):
     p = WaitPolicy(0.002)
     for _ in range(100):
-        _wait(p, clock, 0.0003)
+        _wait(p, clock, 0.0005)
     assert p.spins == 100 and p.sleeps == 0 and not p.sleeping
-    assert p.budget == pytest.approx(3 * 0.0003)
+    assert p.budget == pytest.approx(3 * 0.0005)
+
+
+def test_every_tenth_answer_several_times_slower_is_no_reason_to_sleep(clock):
+    """The autopilot's 10 Hz filter frames: 0.2 ms answers, every tenth 0.8 ms."""
+    p = WaitPolicy(0.002)
+    for k in range(1000):
+        _wait(p, clock, 0.0008 if k % 10 == 0 else 0.0002)
+    assert p.sleeps == 0 and not p.sleeping and p.budget == WaitPolicy.MIN_SPIN_S
 
 
 def test_late_answers_turn_it_to_sleep_and_a_probe_asks_again(clock):

@@ -28,6 +28,7 @@ N_STATE = 13
 PN, PE, PD, U, V, W, E0, E1, E2, E3, P, Q, R = range(N_STATE)
 
 
+@njit
 def euler_to_quaternion(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
     """3-2-1 Euler angles (Sec. 2.2) -> unit quaternion (e0 scalar first)."""
     cph, sph = math.cos(phi / 2), math.sin(phi / 2)
@@ -160,20 +161,55 @@ def rk4_step(af, x, h, de, dt, da, dr, wind_ned=(0.0, 0.0, 0.0), gust_body=(0.0,
                       float(wn), float(we), float(wd), float(gu), float(gv), float(gw), float(thrust_scale))
 
 
+@njit
+def euler_derivative_c(c, s, de, dt, da, dr, wn, we, wd):
+    """The derivative in Euler-angle form on the 12-tuple ``s`` (see :func:`euler_derivative`)."""
+    pn, pe, pd, u, v, w, phi, theta, psi, p, q, r = s
+    e0, e1, e2, e3 = euler_to_quaternion(phi, theta, psi)
+    d = derivative_c(c, (pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r), de, dt, da, dr, wn, we, wd,
+                     0.0, 0.0, 0.0, 1.0)[0]
+    sph, cph = math.sin(phi), math.cos(phi)
+    tth, cth = math.tan(theta), math.cos(theta)
+    return (d[0], d[1], d[2], d[3], d[4], d[5],
+            p + sph * tth * q + cph * tth * r,       # Eq. 2.26b
+            cph * q - sph * r,
+            (sph * q + cph * r) / cth,
+            d[10], d[11], d[12])
+
+
+@njit
+def _axpy12(x, h, k):
+    """x + h k on 12-tuples."""
+    return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3], x[4] + h * k[4],
+            x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7], x[8] + h * k[8], x[9] + h * k[9],
+            x[10] + h * k[10], x[11] + h * k[11])
+
+
+@njit
+def euler_rk4_c(c, s, h, de, dt, da, dr):
+    """One classical Runge-Kutta step of length ``h`` of the Euler-angle form, calm air (the
+    book filters' model prediction, Eq. 4.30 over their 0.1 s step). Returns a 12-tuple."""
+    k1 = euler_derivative_c(c, s, de, dt, da, dr, 0.0, 0.0, 0.0)
+    h2 = 0.5 * h
+    k2 = euler_derivative_c(c, _axpy12(s, h2, k1), de, dt, da, dr, 0.0, 0.0, 0.0)
+    k3 = euler_derivative_c(c, _axpy12(s, h2, k2), de, dt, da, dr, 0.0, 0.0, 0.0)
+    k4 = euler_derivative_c(c, _axpy12(s, h, k3), de, dt, da, dr, 0.0, 0.0, 0.0)
+    t = (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0], k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1],
+         k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2], k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3],
+         k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4], k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5],
+         k1[6] + 2 * k2[6] + 2 * k3[6] + k4[6], k1[7] + 2 * k2[7] + 2 * k3[7] + k4[7],
+         k1[8] + 2 * k2[8] + 2 * k3[8] + k4[8], k1[9] + 2 * k2[9] + 2 * k3[9] + k4[9],
+         k1[10] + 2 * k2[10] + 2 * k3[10] + k4[10], k1[11] + 2 * k2[11] + 2 * k3[11] + k4[11])
+    return _axpy12(s, h / 6.0, t)
+
+
 def euler_derivative(af, s, controls, wind_ned=(0.0, 0.0, 0.0)):
     """Derivative in Euler-angle form for trim and linearisation.
 
     ``s = [pn, pe, pd, u, v, w, phi, theta, psi, p, q, r]``, ``controls = (de, dt, da, dr)``.
     Attitude rates follow Eq. 2.26b. Returns a 12-list.
     """
-    pn, pe, pd, u, v, w, phi, theta, psi, p, q, r = s
-    e = euler_to_quaternion(phi, theta, psi)
-    xq = [pn, pe, pd, u, v, w, e[0], e[1], e[2], e[3], p, q, r]
-    d = derivative(af, xq, *controls, *wind_ned)
-    sph, cph = math.sin(phi), math.cos(phi)
-    tth, cth = math.tan(theta), math.cos(theta)
-    return [d[0], d[1], d[2], d[3], d[4], d[5],
-            p + sph * tth * q + cph * tth * r,       # Eq. 2.26b
-            cph * q - sph * r,
-            (sph * q + cph * r) / cth,
-            d[10], d[11], d[12]]
+    de, dt, da, dr = controls
+    wn, we, wd = wind_ned
+    return list(euler_derivative_c(coefficients(af), _state(s), float(de), float(dt), float(da), float(dr),
+                                   float(wn), float(we), float(wd)))

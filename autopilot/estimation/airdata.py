@@ -58,12 +58,6 @@ TWINS = {("tas", 0): [1, 2], ("tas", 1): [0, 2], ("tas", 2): [1, 0],
          ("aos", 0): [1], ("aos", 1): [0]}
 
 
-def air_velocity_body(tas, aoa, aos):
-    """Eq. 3.7 in body axes (z down): [V cos(a) cos(b), V sin(b), V sin(a) cos(b)]."""
-    ca, sa, cb, sb = math.cos(aoa), math.sin(aoa), math.cos(aos), math.sin(aos)
-    return np.array([tas * ca * cb, tas * sb, tas * sa * cb])
-
-
 @dataclass
 class AirDataResult:
     wind: np.ndarray                 # fused wind, NED (m/s)
@@ -77,6 +71,8 @@ class AirDataResult:
     isolated: dict                   # ("tas", 0) -> twin index in use
     events: list = field(default_factory=list)   # ("isolated"|"restored", sensor name, twin name)
 
+
+_TWIN_TUPLES = {key: tuple(t) for key, t in TWINS.items()}
 
 NAMES = {"tas": "TAS", "aoa": "AoA", "aos": "AoS"}
 _VALID: dict = {}
@@ -151,8 +147,8 @@ class AirDataFDI:
         self.R_body = np.diag([sigma_tas ** 2, (va * sigma_aos) ** 2, (va * sigma_aoa) ** 2])
         self.r_gps = sigma_gps_vel ** 2 * np.eye(3)
         self.att_cov = np.diag(np.asarray(sigma_attitude, float) ** 2)     # attitude used to rotate
-        self.x = [np.zeros(3) for _ in SETS]
-        self.P = [np.eye(3) * wind_sigma ** 2 for _ in SETS]
+        self.x = np.zeros((len(SETS), 3))                                   # one row per set
+        self.P = np.array([np.eye(3) * wind_sigma ** 2 for _ in SETS])
         self._norm = [_Window(self.window, 3) for _ in SETS]             # squared normalised innovations (body)
         self.threshold = chi2_threshold(alpha, self.window * 3)            # chi^2_{alpha, M s}
         self.iso_threshold = chi2_threshold(alpha, self.window - 1)        # chi^2_{alpha, M-1}
@@ -162,6 +158,7 @@ class AirDataFDI:
                          for i in range(n)}
         self.twin_threshold = chi2_threshold(confirm_alpha, self.window)
         self.sigmas = {"tas": sigma_tas, "aoa": sigma_aoa, "aos": sigma_aos}
+        self._half_inv_var = {kind: 0.5 / sig ** 2 for kind, sig in self.sigmas.items()}
 
     def _value(self, meas, kind, i, valid):
         j = self.replaced.get((kind, i), i) if self.isolate else i
@@ -197,17 +194,22 @@ class AirDataFDI:
         """Each sensor against each of its twins, normalised by the noise of the difference
         (sigma sqrt 2); per pair one squared value per step. A mean over the twins would let one
         faulty twin make its healthy sibling look faulty."""
+        everything = not self.replaced and valid is _VALID.get(0xFF)    # the usual case: all twins
         for (kind, i), d2 in self._twin_d2.items():
-            twins = tuple(t for t in TWINS[(kind, i)] if valid.get((kind, t), True) and (kind, t) not in self.replaced)
-            if not twins or not valid.get((kind, i), True):
-                d2.clear()
-                continue
+            if everything:
+                twins = _TWIN_TUPLES[(kind, i)]
+            else:
+                twins = tuple(t for t in TWINS[(kind, i)]
+                              if valid.get((kind, t), True) and (kind, t) not in self.replaced)
+                if not twins or not valid.get((kind, i), True):
+                    d2.clear()
+                    continue
             if twins != d2.tag:               # another set of twins: a new window
                 d2.clear()
                 d2.tag = twins
             values = meas[kind]
-            m, k = float(values[i]), 0.5 / self.sigmas[kind] ** 2
-            d2.append([k * (m - float(values[t])) ** 2 for t in twins])
+            m, k = values[i], self._half_inv_var[kind]
+            d2.append([k * (m - values[t]) ** 2 for t in twins])
 
     def disagrees_with_twins(self, key) -> bool:
         """The confirmation test: over a whole window the sensor ``key`` differs from every one of
@@ -251,24 +253,23 @@ class AirDataFDI:
     def step(self, tas, aoa, aos, v_gps, c_bn, valid_mask: int = 0xFF) -> AirDataResult:
         """One sample. ``c_bn`` rotates body to NED (the attitude estimate); ``valid_mask`` bits as
         ZAGI_AIR_DATA.valid (0-2 AoA, 3-4 AoS, 5-7 TAS)."""
-        meas = {"tas": np.asarray(tas, float), "aoa": np.asarray(aoa, float), "aos": np.asarray(aos, float)}
+        # plain floats: the per-sensor arithmetic below is scalar, where numpy's indexing costs most
+        meas = {"tas": [float(v) for v in tas], "aoa": [float(v) for v in aoa], "aos": [float(v) for v in aos]}
         valid = self._valid(valid_mask)
         c_bn = np.asarray(c_bn, float)
         v_gps = np.asarray(v_gps, float)
         events = []
         self._twin_consistency(meas, valid)
         set_beta, detected, candidates = [], [], []
-        values = []
-        for s, (ka, ia, kb, ib, kt, it) in enumerate(SETS):
-            a = self._value(meas, ka, ia, valid)
-            b = self._value(meas, kb, ib, valid)
-            v = self._value(meas, kt, it, valid)
-            values.append((v, a, b))
-            v_b = air_velocity_body(v, a, b)
-            self.x[s], self.P[s], e, n_b = kernels.airdata_local_step(
-                self.x[s], self.P[s], self.phi, self.Q, self.R_body, self.att_cov, self.r_gps, c_bn, v_b, v_gps)
+        values = [(self._value(meas, kt, it, valid), self._value(meas, ka, ia, valid), self._value(meas, kb, ib, valid))
+                  for ka, ia, kb, ib, kt, it in SETS]
+        # the local filters (Eqs. 7.5-7.7) and their fusion (7.9) in one compiled call
+        self.x, self.P, n_b, x_m, p_m = kernels.airdata_sets_step(
+            self.x, self.P, self.phi, self.Q, self.R_body, self.att_cov, self.r_gps, c_bn,
+            np.array(values, float), v_gps)
+        for s, ((ka, ia, kb, ib, kt, it), n2) in enumerate(zip(SETS, (n_b * n_b).tolist())):
             win = self._norm[s]
-            win.append((n_b * n_b).tolist())
+            win.append(n2)
             stats = win.sums                                                 # v_i per body axis (7.15)
             beta = stats[0] + stats[1] + stats[2]                            # (7.10)
             set_beta.append(beta)
@@ -292,15 +293,13 @@ class AirDataFDI:
         # healing: an isolated sensor is taken back after a whole window of agreeing with its twin
         for key, twin in list(self.replaced.items()):
             kind, i = key
-            d = (meas[kind][i] - meas[kind][twin]) / (np.sqrt(2.0) * self.sigmas[kind])
+            d = (meas[kind][i] - meas[kind][twin]) / (math.sqrt(2.0) * self.sigmas[kind])
             self._heal[key].append(d * d)
             h = self._heal[key]
             if len(h) == self.window and sum(h) < self.iso_threshold:
                 del self.replaced[key]
                 del self._heal[key]
                 events.append(("restored", sensor_name(*key), sensor_name(kind, twin)))
-        # federated fusion (7.9)
-        x_m, p_m = kernels.federated(np.array(self.x), np.array(self.P))
         k = 1.0 / len(values)
         return AirDataResult(x_m, p_m, k * sum(float(v[0]) for v in values), k * sum(float(v[1]) for v in values),
                              k * sum(float(v[2]) for v in values), set_beta, self.threshold, detected,

@@ -17,6 +17,8 @@ Arguments are float64 numpy arrays (C-contiguous); results are new arrays.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from zagi_airframe.jit import njit
@@ -95,6 +97,25 @@ def airdata_local_step(x, P, phi, Q, r_body, att_cov, r_gps, c_bn, v_b, v_gps):
 
 
 @njit
+def airdata_sets_step(X, P, phi, Q, r_body, att_cov, r_gps, c_bn, vab, v_gps):
+    """Every local filter of the air-data FDI in one call, and their federated fusion: ``X``
+    (k x 3) and ``P`` (k x 3 x 3) the local estimates, ``vab`` (k x 3) each set's (TAS, AoA, AoS).
+    Returns ``(X, P, N, x_m, P_m)``: the new estimates, each set's normalised body-axis
+    innovation (rows of ``N``, :func:`airdata_local_step`) and the fused wind (Eqs. 7.8/7.9)."""
+    k = X.shape[0]
+    X2, P2, N = np.empty_like(X), np.empty_like(P), np.empty_like(X)
+    v_b = np.empty(3)
+    for s in range(k):
+        va, a, b = vab[s, 0], vab[s, 1], vab[s, 2]
+        ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+        v_b[0], v_b[1], v_b[2] = va * ca * cb, va * sb, va * sa * cb      # Eq. 3.7, body axes
+        x, p, _, n_b = airdata_local_step(X[s], P[s], phi, Q, r_body, att_cov, r_gps, c_bn, v_b, v_gps)
+        X2[s], P2[s], N[s] = x, p, n_b
+    x_m, p_m = federated(X2, P2)
+    return X2, P2, N, x_m, p_m
+
+
+@njit
 def federated(xs, Ps):
     """Federated fusion (Eqs. 7.8/7.9) of the local estimates ``xs`` (k x n) with covariances
     ``Ps`` (k x n x n): ``P_m = (sum P_i^-1)^-1``, ``x_m = P_m sum P_i^-1 x_i``."""
@@ -115,8 +136,12 @@ def warm_up(model=None) -> None:
     flight, where a second's stall would hold a ground station's command past its timeout.
     ``model``: the airframe model, whose derivative the book filter's model uses."""
     if model is not None:
-        from zagi_airframe.dynamics import derivative
+        from zagi_airframe.aerodynamics import coefficients
+        from zagi_airframe.dynamics import derivative, euler_derivative_c, euler_rk4_c
         derivative(model, (0.0, 0.0, -100.0, 10.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.5, 0.0, 0.0)
+        s = (0.0, 0.0, -100.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        euler_rk4_c(coefficients(model), s, 0.1, 0.0, 0.5, 0.0, 0.0)
+        euler_derivative_c(coefficients(model), s, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0)
     from .adaptive import fading_factors
     from .robust import multiple_scale_factors
     n = 9
@@ -129,4 +154,5 @@ def warm_up(model=None) -> None:
     multiple_scale_factors(eye, eye, eye)
     i3, z3 = np.eye(3), np.array([10.0, 0.0, 0.5])
     airdata_local_step(np.zeros(3), i3, i3, i3, i3, i3, i3, i3, z3, z3)
+    airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3, np.array([z3, z3, z3]), z3)
     federated(np.zeros((3, 3)), np.array([i3, i3, i3]))

@@ -27,7 +27,8 @@ from scipy.stats import chi2
 
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 from zagi_airframe import Airframe
-from zagi_airframe.dynamics import euler_derivative
+from zagi_airframe.aerodynamics import coefficients
+from zagi_airframe.dynamics import euler_derivative_c, euler_rk4_c
 
 from ..estimation import make_filter
 
@@ -72,7 +73,7 @@ class BookFilter:
     def __init__(self, params, kind: int, model: Airframe, hold_until: float = math.inf):
         self.params = params
         self.af = model
-        self._deriv = euler_derivative
+        self._coef = coefficients(model)      # the model's compiled form (zagi_airframe.aerodynamics)
         self.kind = KINDS[int(kind)]
         #: whether the filter is given the sensors' own frame rather than the substituted one
         self.measures_raw = self.kind == "rakf_bank"
@@ -100,19 +101,16 @@ class BookFilter:
 
     # the model: one dt step of the nonlinear equations on the nine states
     def _f(self, x, u, dt=0.1, rk4=True):
-        uu, w, q, th, h, beta, p, r, phi = x
+        uu, w, q, th, h, beta, p, r, phi = (float(v) for v in x)
         v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
-        s = [0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r]
+        s = (0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r)
+        de, dth, da, dr = (float(c) for c in u)
+        if not rk4:                                  # one Euler step: for the Jacobians (_jacobians)
+            k1 = euler_derivative_c(self._coef, s, de, dth, da, dr, 0.0, 0.0, 0.0)
+            return self._nine([a + dt * b for a, b in zip(s, k1)])
         # one RK4 step over the filter's 0.1 s: an Euler step misplaces the short-period and
         # roll modes (|lambda dt| ~ 0.75), which the chi-square test then reads as faults
-        u = tuple(u)
-        k1 = self._deriv(self.af, s, u)
-        if not rk4:                                  # one Euler step: for the Jacobians (_jacobians)
-            return self._nine([a + dt * b for a, b in zip(s, k1)])
-        k2 = self._deriv(self.af, [a + 0.5 * dt * b for a, b in zip(s, k1)], u)
-        k3 = self._deriv(self.af, [a + 0.5 * dt * b for a, b in zip(s, k2)], u)
-        k4 = self._deriv(self.af, [a + dt * b for a, b in zip(s, k3)], u)
-        s2 = [a + dt / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        s2 = list(euler_rk4_c(self._coef, s, float(dt), de, dth, da, dr))
         # the states are air-relative (Eq. 4.30) but the barometer measures the height over the
         # ground: the vertical wind moves it too. Without it, a 2-3 m/s vertical gust of moderate
         # turbulence drifted h by metres in seconds, and the RAKF read that as a barometer fault

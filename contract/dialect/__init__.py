@@ -7,7 +7,7 @@ edited by hand; ``tests/test_dialect.py`` checks it against the XML.
 import math
 import struct
 
-from . import zagi  # noqa: F401
+from . import lean, zagi  # noqa: F401
 
 #: MAV_PARAM_TYPE of the integer types: their values travel bytewise in PARAM_VALUE/PARAM_SET's
 #: float (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE, as PX4, QGroundControl and MAVSDK use it)
@@ -93,8 +93,9 @@ def parse_datagram(mav, data: bytes) -> list:
     cleared first: a truncated or garbage datagram must not swallow the next good one.
 
     A datagram of whole, well-formed packets (every HIL frame, every ground station's message)
-    is cut at the packets' lengths and each decoded with ``mav.decode`` -- what pymavlink's
-    ``parse_char`` does for it, without the byte-wise state machine (half the cost). Anything
+    is cut at the packets' lengths and each decoded by :func:`lean.decode` (or ``mav.decode``
+    where it does not apply) -- what pymavlink's ``parse_char`` does for it, without the
+    byte-wise state machine and the per-packet generality (a fifth of the cost). Anything
     else (a bad prefix, a cut packet, unknown incompat flags, a bad CRC or signature) takes
     pymavlink's robust parser over the whole datagram, as before; so does every datagram when
     signing is on (decoding checks a signature's timestamp, which must not be done twice).
@@ -114,7 +115,8 @@ def parse_datagram(mav, data: bytes) -> list:
                 break
             if i + size > n:
                 break
-            out.append(mav.decode(bytearray(data[i:i + size])))
+            m = lean.decode(data, i, size)
+            out.append(m if m is not None else mav.decode(bytearray(data[i:i + size])))
             i += size
         else:
             return out

@@ -1,0 +1,156 @@
+"""pymavlink's ``MAVLink.decode`` and ``MAVLink_message.pack`` of one unsigned MAVLink 2 packet,
+without their per-packet generality.
+
+The lockstep carries five packets a frame each way and back; pymavlink spends about 5 us
+decoding and 3 us packing each, most of it in branches for MAVLink 1, signing and the message
+layout that do not change from packet to packet. Here the layout of each message type is worked
+out once (a :class:`_Layout` from the generated class's ``unpacker``, ``orders`` and ``lengths``)
+and a packet is: header bytes, the CRC (pymavlink's own ``x25crc``, with the type's CRC_EXTRA),
+one ``struct`` call, the message object. The result is pymavlink's: the same message object
+(class, fields, ``_header``, ``_msgbuf``, ``_crc``) from :func:`decode`, the same bytes from
+:func:`pack` (``tests/test_dialect.py`` compares both over every message type of the dialect).
+
+Anything these do not cover -- a signed packet, MAVLink 1, a message with a ``char`` field (its
+strings), an unknown id -- returns ``None`` and the caller takes pymavlink's path.
+"""
+
+from __future__ import annotations
+
+import struct
+from operator import attrgetter
+
+from . import zagi
+
+__all__ = ["decode", "pack"]
+
+if zagi.mcrf4xx is not None:             # fastcrc, as the generated module uses it when installed
+    def _crc(body: bytes, extra: bytes) -> int:
+        """CRC-16/MCRF4XX of ``body`` then ``extra`` (the type's CRC_EXTRA)."""
+        return zagi.mcrf4xx(extra, zagi.mcrf4xx(body, 0xFFFF))
+else:
+    def _crc(body: bytes, extra: bytes) -> int:
+        return zagi.x25crc(body + extra).crc
+
+
+_HEADER = struct.Struct("<BBBBBBBHB")       # magic, len, incompat, compat, seq, sys, comp, msgid (24 bit)
+_CRC = struct.Struct("<H")
+
+
+class _Layout:
+    """How one message type's fields lie on the wire."""
+
+    __slots__ = ("cls", "msgid", "size", "unpack", "pack", "extra", "build", "wire", "values")
+
+    def __init__(self, cls):
+        self.cls = cls
+        self.msgid = cls.id
+        self.size = cls.unpacker.size
+        self.unpack = cls.unpacker.unpack
+        self.pack = cls.unpacker.pack
+        self.extra = bytes((cls.crc_extra,))
+        lengths, orders = cls.lengths, cls.orders
+        # decode: the wire tuple -> the constructor's arguments (fieldnames order), as pymavlink
+        # does it: a field of length L > 1 becomes a list of L values
+        spans = []
+        for order in orders:
+            start = sum(lengths[:order])
+            spans.append((start, lengths[order]))
+        if all(n == 1 for _, n in spans):
+            idx = [s for s, _ in spans]
+            if idx == list(range(len(idx))):
+                self.build = None               # the wire order is the constructor's
+            else:
+                self.build = lambda t, idx=idx: [t[i] for i in idx]
+        else:
+            self.build = lambda t, spans=spans: [t[s] if n == 1 else list(t[s:s + n]) for s, n in spans]
+        # pack: (attribute, length) in wire order (ordered_fieldnames); 0 = a scalar
+        self.wire = tuple((name, n if cls.array_lengths[i] and n > 1 else 0)
+                          for i, (name, n) in enumerate(zip(cls.ordered_fieldnames, lengths)))
+        # ... in one call where there is no array (most messages)
+        self.values = attrgetter(*cls.ordered_fieldnames) if not any(n for _, n in self.wire) else None
+
+
+def _layouts() -> dict:
+    out = {}
+    for msgid, cls in zagi.mavlink_map.items():
+        if any(t.startswith("char") for t in cls.fieldtypes):
+            continue                            # strings: pymavlink's path
+        out[msgid] = _Layout(cls)
+    return out
+
+
+_LAYOUTS = _layouts()
+_BY_CLASS = {lay.cls: lay for lay in _LAYOUTS.values()}
+
+
+def decode(data, i: int, size: int):
+    """The message of the unsigned MAVLink 2 packet ``data[i:i + size]``, as ``mav.decode``
+    makes it; ``None`` if it is not one this module decodes (the caller asks pymavlink)."""
+    if data[i + 2]:                             # incompat flags (signed): pymavlink's path
+        return None
+    msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+    lay = _LAYOUTS.get(msgid)
+    if lay is None:
+        return None
+    end = i + size - 2
+    crc = data[end] | data[end + 1] << 8
+    if _crc(data[i + 1:end], lay.extra) != crc:
+        return None                             # pymavlink raises the error, the robust parser counts it
+    mlen = data[i + 1]
+    payload = data[i + 10:end]
+    if mlen < lay.size:
+        payload += bytes(lay.size - mlen)       # MAVLink 2 cuts trailing zeros
+    elif mlen > lay.size:
+        payload = payload[:lay.size]
+    t = lay.unpack(payload)
+    m = lay.cls(*(t if lay.build is None else lay.build(t)))
+    buf = bytearray(data[i:i + size])
+    m._msgbuf = buf
+    m._payload = buf[6:-2]                      # (pymavlink's slice, kept as it is)
+    m._crc = crc
+    m._header = zagi.MAVLink_header(msgid, 0, data[i + 3], mlen, data[i + 4], data[i + 5], data[i + 6])
+    return m
+
+
+def _flat(lay: _Layout, msg):
+    """The wire values of a message with arrays (an array's first L values); None if an array
+    is shorter than its length (pymavlink raises IndexError: its path says so)."""
+    values = []
+    for name, n in lay.wire:
+        v = getattr(msg, name)
+        if n:
+            if len(v) < n:
+                return None
+            values.extend(v[:n])
+        else:
+            values.append(v)
+    return values
+
+
+def pack(mav, msg):
+    """The packet pymavlink's ``msg.pack(mav)`` makes for an unsigned link; ``None`` if this
+    module does not pack it (signing on, a string field). Raises as ``msg.pack`` does on a value
+    its wire type cannot hold (``struct.error``)."""
+    lay = _BY_CLASS.get(type(msg))
+    if lay is None or mav.signing.sign_outgoing:
+        return None
+    if lay.values is None:
+        values = _flat(lay, msg)
+        if values is None:
+            return None
+        payload = lay.pack(*values)
+    elif len(lay.wire) > 1:
+        payload = lay.pack(*lay.values(msg))
+    else:
+        payload = lay.pack(lay.values(msg))         # attrgetter of one name: the value itself
+    payload = payload.rstrip(b"\0") or b"\0"       # MAVLink 2 cuts trailing zeros (keeps one byte)
+    msgid = lay.msgid
+    body = _HEADER.pack(0xFD, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msgid & 0xFFFF,
+                        msgid >> 16) + payload
+    crc = _crc(body[1:], lay.extra)
+    out = body + _CRC.pack(crc)
+    msg._msgbuf = bytearray(out)
+    msg._payload = payload
+    msg._crc = crc
+    msg._header = zagi.MAVLink_header(msgid, 0, 0, len(payload), mav.seq, mav.srcSystem, mav.srcComponent)
+    return out
