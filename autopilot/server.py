@@ -258,6 +258,10 @@ class AutopilotServer:
             self._last_reply = reply
             self.stats["steps"] += 1
             try:
+                self.core.finish()
+            except Exception as exc:
+                self._internal_error("the control step", exc)
+            try:
                 self._after_step(usec)
             except Exception as exc:
                 self._internal_error("telemetry and logs", exc)

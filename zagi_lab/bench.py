@@ -36,6 +36,7 @@ class Bench:
         frame = self.world.sample()
         meas, _, _, _ = measurements_from_messages(sensor_messages(self._mav, frame))
         channels = self.core.step(meas)
+        self.core.finish()               # as the autopilot's server does, after its reply
         if controls is not None:
             channels = controls
         self.world.set_controls(channels, self.core.armed)

@@ -96,15 +96,16 @@ class BookFilter:
         self._failed_at = None            # the frame of the last failure (reports: once per burst)
         self._u_eff = np.asarray(self.inputs, float)
         self._wind_up = 0.0               # the vertical wind (m/s, up) the h prediction carries
+        self._pending = None              # (z, u, nav_x, count) of a filter step for finish()
         taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
         self._lag = np.array([min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus])
 
     # the model: one dt step of the nonlinear equations on the nine states
     def _f(self, x, u, dt=0.1, rk4=True):
-        uu, w, q, th, h, beta, p, r, phi = (float(v) for v in x)
+        uu, w, q, th, h, beta, p, r, phi = x.tolist() if isinstance(x, np.ndarray) else (float(v) for v in x)
         v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
         s = (0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r)
-        de, dth, da, dr = (float(c) for c in u)
+        de, dth, da, dr = u.tolist() if isinstance(u, np.ndarray) else (float(c) for c in u)
         if not rk4:                                  # one Euler step: for the Jacobians (_jacobians)
             k1 = euler_derivative_c(self._coef, s, de, dth, da, dr, 0.0, 0.0, 0.0)
             return self._nine([a + dt * b for a, b in zip(s, k1)])
@@ -131,6 +132,7 @@ class BookFilter:
         self.correction = np.zeros(9)
         self._F = self._B = None
         self._last_fault = "none"
+        self._pending = None
         self._reported, self._quiet_steps = ("none", None), 0
         self._exceeded.clear()
         self._hold_until = t + hold
@@ -286,9 +288,47 @@ class BookFilter:
         bad = self.distrusted()
         return bad is not None and bool(bad[3] or bad[8])
 
+    def _numerical_failure(self, exc, count) -> None:
+        """A numerical failure restarts this filter (on the next good frame), it does not end the
+        autopilot; the navigation filter's values fly meanwhile. Reported once per burst, not at
+        10 Hz: a spell of failures with good steps between them (a state the model cannot hold,
+        as a gyro bias of 35 rad/s) is one burst until FAILURE_QUIET frames pass without one."""
+        if not self._failed and (self._failed_at is None or count - self._failed_at > FAILURE_QUIET):
+            self.events.append((SEV_CRITICAL, f"{LABELS[self.kind]}: numerical failure ({exc}); "
+                                              "filter restarted"))
+        self._failed = True
+        self._failed_at = count
+        self.filter, self.result, self._F, self._B = None, None, None, None
+        self.correction = np.zeros(9)
+        self._last_fault = "none"
+        self._pending = None
+
+    def finish(self) -> None:
+        """The 10 Hz filter step of the last frame, which its reply need not wait for (lockstep is
+        serial: after the reply it overlaps the SITL's step)."""
+        if self._pending is None:
+            return
+        (z, u, nav_x, count), self._pending = self._pending, None
+        try:
+            if count % (DIV * JAC_EVERY) == 0 or self._F is None:
+                self._F, self._B = self._jacobians(self.filter.x, u)
+            r = self.filter.step(z, u)
+            if not np.isfinite(r.x).all():
+                raise FloatingPointError("non-finite estimate")
+        except (np.linalg.LinAlgError, FloatingPointError, ValueError, OverflowError) as exc:
+            self._numerical_failure(exc, count)
+            return
+        self._failed = False
+        self.result = r
+        self.correction = r.x - nav_x
+        self.vel_ratio = r.beta / r.threshold
+        self._last_fault = r.fault
+        self._report(r)
+
     def step(self, nav, m, inputs, nav_x):
         """One 100 Hz step after the navigation filter's: ``nav_x`` its nine states, ``inputs``
         the surfaces commanded (Eq. 4.31). Returns the correction, or None before the start."""
+        self.finish()                   # if the caller did not (a test stepping the filter alone)
         self.inputs = inputs
         ready = (m.attitude_ok and m.gyro_ok and m.baro_ok and nav.home is not None and nav.airspeed > 3.0
                  and m.t >= self._hold_until)
@@ -330,30 +370,10 @@ class BookFilter:
                     self._build(z)
                     self._F, self._B = self._jacobians(self.filter.x, u)
                     return None
-                if self._count % (DIV * JAC_EVERY) == 0 or self._F is None:
-                    self._F, self._B = self._jacobians(self.filter.x, u)
-                r = self.filter.step(z, u)
-                if not np.isfinite(r.x).all():
-                    raise FloatingPointError("non-finite estimate")
             except (np.linalg.LinAlgError, FloatingPointError, ValueError, OverflowError) as exc:
-                # a numerical failure restarts this filter (on the next good frame), it does not
-                # end the autopilot; the navigation filter's values fly meanwhile
-                # once per burst, not at 10 Hz: a spell of failures with good steps between them
-                # (a state the model cannot hold, as a gyro bias of 35 rad/s) is one burst until
-                # FAILURE_QUIET frames pass without one
-                if not self._failed and (self._failed_at is None or self._count - self._failed_at > FAILURE_QUIET):
-                    self.events.append((SEV_CRITICAL, f"{LABELS[self.kind]}: numerical failure ({exc}); "
-                                                      "filter restarted"))
-                self._failed = True
-                self._failed_at = self._count
-                self.filter, self.result, self._F, self._B = None, None, None, None
-                self.correction = np.zeros(9)
-                self._last_fault = "none"
+                self._numerical_failure(exc, self._count)
                 return None
-            self._failed = False
-            self.result = r
-            self.correction = r.x - nav_x
-            self.vel_ratio = r.beta / r.threshold
-            self._last_fault = r.fault
-            self._report(r)
+            # the filter's step runs after this frame's reply (finish): its correction applies
+            # from the next frame, 10 ms later -- a tenth of its own period
+            self._pending = (z, u, nav_x, self._count)
         return None if self.filter is None else self.correction

@@ -125,6 +125,7 @@ class FlightEstimator:
 
     def step(self, m: Measurements, inputs) -> NavState:
         """One sensor frame; ``inputs`` are the surfaces commanded last (Eq. 4.31 order)."""
+        self.finish()                   # the last frame's slow steps, if the caller did not run them
         book = self.book
         nav = self.nav
         raw = m
@@ -162,6 +163,13 @@ class FlightEstimator:
         fdi = nf.fdi
         st.airdata_isolated = tuple(fdi.replaced) if fdi is not None else ()
         return nav
+
+    def finish(self) -> None:
+        """The filters' slow steps of the last frame (the air-data FDI's, the book filter's at
+        10 Hz), run after its reply; they apply from the next frame (:meth:`FlightCore.finish`)."""
+        self.nav_filter.finish()
+        if self.book is not None:
+            self.book.finish()
 
     def take_events(self) -> list[tuple[int, str]]:
         """(severity, text) of what both filters reported since the last call, in order."""

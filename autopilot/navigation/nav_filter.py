@@ -94,6 +94,7 @@ class NavFilter:
         self._baro_init = False
         self.fdi = None                 # built at the first air-data frame (parameters may change before)
         self.fdi_result = None
+        self._fdi_pending = None        # (m, c, dt, v_ned) of a step for finish()
         self._fdi_hold = -1.0           # no FDI before this time (s): see restart_fdi
         self._fdi_count = -1
         self.tas_ratio = 0.0
@@ -106,7 +107,28 @@ class NavFilter:
             self._last_ok[name] = t
         self.nav.healthy[name] = t - self._last_ok.get(name, -1e9) < 0.5
 
+    def _fdi_step(self, m, c, dt, v_ned) -> None:
+        r = self._airdata_fdi(m, c, dt, v_ned)
+        nav = self.nav
+        nav.wind_n, nav.wind_e, nav.wind_d = (float(v) for v in r.wind)
+
+    def _fdi_failed(self, exc) -> None:
+        self.events.append((SEV_CRITICAL, f"air-data FDI: numerical failure ({exc}); restarted"))
+        self.fdi, self.fdi_result, self._fdi_pending = None, None, None
+
+    def finish(self) -> None:
+        """The work of the last frame that its reply need not wait for: the air-data FDI's step
+        at its FDI_DIV rate (lockstep is serial; after the reply it overlaps the SITL's step)."""
+        if self._fdi_pending is None:
+            return
+        pending, self._fdi_pending = self._fdi_pending, None
+        try:
+            self._fdi_step(*pending)
+        except (ArithmeticError, ValueError, LinAlgError) as exc:
+            self._fdi_failed(exc)
+
     def step(self, m: Measurements) -> NavState:
+        self.finish()                   # if the caller did not (a test stepping the filter alone)
         nav, prm = self.nav, self.params
         dt = 0.01 if self._t is None else max(1e-4, min(0.1, m.t - self._t))
         self._t = m.t
@@ -202,14 +224,16 @@ class NavFilter:
             self._fdi_count += 1
             div = int(prm["FDI_DIV"])
             try:
-                if self.fdi is None or self._fdi_count % div == 0:
-                    r = self._airdata_fdi(m, c, dt * div)
-                    nav.wind_n, nav.wind_e, nav.wind_d = (float(v) for v in r.wind)
+                if self.fdi is None:
+                    self._fdi_step(m, c, dt * div, (nav.vn, nav.ve, nav.vd))
+                elif (self._fdi_count + div // 2) % div == 0:
+                    # the FDI's own step runs after this frame's reply (finish): its isolations
+                    # and wind apply from the next frame, 10 ms later
+                    self._fdi_pending = (m, c, dt * div, (nav.vn, nav.ve, nav.vd))
                 nav.airspeed, nav.alpha, nav.beta = self.fdi.fused(m.tas, m.aoa, m.aos, m.airdata_valid)
                 fused = True
             except (ArithmeticError, ValueError, LinAlgError) as exc:   # restart the FDI, fly on the mean
-                self.events.append((SEV_CRITICAL, f"air-data FDI: numerical failure ({exc}); restarted"))
-                self.fdi, self.fdi_result = None, None
+                self._fdi_failed(exc)
         else:
             if aoa:
                 nav.alpha = sum(aoa) / len(aoa)
@@ -249,10 +273,11 @@ class NavFilter:
         airborne start) changes that difference at once, which is no sensor's fault."""
         self.fdi = None
         self.fdi_result = None
+        self._fdi_pending = None
         self._fdi_count = -1
         self._fdi_hold = t + hold
 
-    def _airdata_fdi(self, m, c, dt):
+    def _airdata_fdi(self, m, c, dt, v_ned):
         prm = self.params
         if self.fdi is None:
             self.fdi = AirDataFDI(prm["FDI_TAS_SD"], prm["FDI_AOA_SD"], prm["FDI_AOS_SD"], prm["FDI_VEL_SD"],
@@ -260,8 +285,7 @@ class NavFilter:
                                   window=int(prm["FDI_WINDOW"]), sigma_attitude=(prm["FDI_ATT_SD"],) * 3,
                                   wind_sigma=prm["FDI_WIND_SD"], correlation_time=prm["FDI_WIND_TAU"],
                                   confirm_alpha=prm["FDI_CONF_ALPHA"])
-        nav = self.nav
-        r = self.fdi.step(m.tas, m.aoa, m.aos, (nav.vn, nav.ve, nav.vd), c, m.airdata_valid)
+        r = self.fdi.step(m.tas, m.aoa, m.aos, v_ned, c, m.airdata_valid)
         for what, sensor, twin in r.events:
             if what == "isolated":
                 self.events.append((SEV_CRITICAL, f"air-data FDI: {sensor} faulty, isolated; using {twin}"))
