@@ -103,7 +103,6 @@ class AutopilotServer:
         self.sysid = vehicle_sysid(instance)
         self.wait_policy = WaitPolicy()          # spin or sleep between HIL frames
         self.hil = MavEndpoint(self.sysid, AUTOPILOT_COMPID, bind=(HOST, port(HIL_PORT, instance)))
-        self.hil_tx = self.hil.mav
         try:
             self.gcs = GcsLink(instance, tlog=tlog)
         except OSError:
@@ -252,7 +251,7 @@ class AutopilotServer:
                 self._internal_error("the control step", exc)
                 channels = list(self.core.channels)
             controls = list(channels) + [0.0] * 12
-            reply = self.hil.pack(self.hil_tx.hil_actuator_controls_encode(
+            reply = self.hil.pack_args(zagi.MAVLink_hil_actuator_controls_message, (
                 usec, controls, base_mode(self.core.armed), HIL_ACTUATOR_LOCKSTEP_FLAG))
             self.hil.send_bytes(reply, addr)
             self._last_reply = reply

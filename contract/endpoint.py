@@ -399,6 +399,20 @@ class MavEndpoint:
             self.tlog.write(data)
         return data
 
+    def pack_args(self, cls, args) -> bytes:
+        """:meth:`pack` of ``cls(*args)`` (a ``*_encode`` call's arguments) without making the
+        message object where :func:`contract.dialect.lean.pack_args` can (the HIL frames)."""
+        try:
+            data = lean.pack_args(self.mav, cls, args)
+        except (struct.error, OverflowError, ValueError, TypeError):
+            data = None
+        if data is None:
+            return self.pack(cls(*args))
+        self.mav.seq = (self.mav.seq + 1) % 256
+        if self.tlog is not None:
+            self.tlog.write(data)
+        return data
+
     def send_bytes(self, data: bytes, addr=None) -> bool:
         """Send ``data`` to ``addr``; without one to the remote, or without a remote to every
         destination (:meth:`destinations`). False if it reached nobody."""

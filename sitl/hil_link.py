@@ -41,26 +41,31 @@ class LinkStats:
         return dict(vars(self))
 
 
-def sensor_messages(mav, frame: SensorFrame) -> list:
-    """The MAVLink messages of one sensor frame (HIL_SENSOR, air data, attitude, maybe HIL_GPS)."""
-    msgs = [mav.hil_sensor_encode(
+def sensor_fields(frame: SensorFrame) -> list:
+    """The messages of one sensor frame as ``(class, arguments)`` -- HIL_SENSOR, air data,
+    attitude, maybe HIL_GPS -- written once for :func:`sensor_messages` and :meth:`HilLink.send_frame`."""
+    out = [(zagi.MAVLink_hil_sensor_message, (
         frame.time_usec, frame.acc[0], frame.acc[1], frame.acc[2],
         frame.gyro[0], frame.gyro[1], frame.gyro[2], frame.mag[0], frame.mag[1], frame.mag[2],
         frame.abs_pressure_hpa, frame.diff_pressure_hpa, frame.pressure_alt, frame.temperature_c,
-        frame.fields_updated, 0)]
-    msgs.append(mav.zagi_air_data_encode(frame.time_usec, frame.aoa, frame.aos, frame.tas,
-                                         frame.airdata_valid))
+        frame.fields_updated, 0)),
+        (zagi.MAVLink_zagi_air_data_message, (frame.time_usec, frame.aoa, frame.aos, frame.tas, frame.airdata_valid))]
     att = frame.attitude
-    msgs.append(mav.zagi_attitude_unit_encode(frame.time_usec, att[0], att[1], att[2],
-                                              frame.attitude_valid))
+    out.append((zagi.MAVLink_zagi_attitude_unit_message, (frame.time_usec, att[0], att[1], att[2],
+                                                          frame.attitude_valid)))
     g = frame.gps
     if g is not None:
-        msgs.append(mav.hil_gps_encode(
+        out.append((zagi.MAVLink_hil_gps_message, (
             frame.time_usec, g["fix_type"], int(round(g["lat"] * 1e7)), int(round(g["lon"] * 1e7)),
             int(round(g["alt"] * 1000)), g["eph"], g["epv"], _clamp_u16(g["vel"] * 100),
             _clamp_i16(g["vn"] * 100), _clamp_i16(g["ve"] * 100), _clamp_i16(g["vd"] * 100),
-            _clamp_u16(g["cog"] * 100, 35999), g["satellites"], 0, 0))
-    return msgs
+            _clamp_u16(g["cog"] * 100, 35999), g["satellites"], 0, 0)))
+    return out
+
+
+def sensor_messages(mav, frame: SensorFrame) -> list:
+    """The MAVLink messages of one sensor frame (HIL_SENSOR, air data, attitude, maybe HIL_GPS)."""
+    return [cls(*args) for cls, args in sensor_fields(frame)]
 
 
 def _clamp_u16(v, hi=65534):
@@ -90,7 +95,8 @@ class HilLink:
 
     def send_frame(self, frame: SensorFrame) -> bytes:
         """Pack and send one frame as a single datagram; returns the bytes sent."""
-        data = b"".join(self.link.pack(m) for m in sensor_messages(self.mav, frame))
+        pack = self.link.pack_args
+        data = b"".join(pack(cls, args) for cls, args in sensor_fields(frame))
         self.last_datagram = data
         self._send(data)
         return data

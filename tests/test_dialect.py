@@ -121,7 +121,8 @@ def _random_message(cls, rng, zero_tail: bool):
 
 
 def test_lean_pack_and_decode_are_pymavlinks_over_every_message_type():
-    """contract.dialect.lean packs the bytes pymavlink packs and decodes the object pymavlink
+    """contract.dialect.lean packs the bytes pymavlink packs (from the message or from its
+    constructor's arguments) and decodes the object pymavlink
     decodes, for every message type it takes (all but those with strings), random values, with
     and without trailing zeros; a bad CRC, a signed packet, a string message are left to pymavlink."""
     import numpy as np
@@ -135,12 +136,14 @@ def test_lean_pack_and_decode_are_pymavlinks_over_every_message_type():
             msg = _random_message(cls, rng, zero_tail)
             theirs = bytes(msg.pack(a))
             ours = lean.pack(b, msg)
+            from_args = lean.pack_args(b, cls, [getattr(msg, n) for n in cls.fieldnames]) if ours else None
             a.seq = b.seq = (a.seq + 1) % 256
             if any(t.startswith("char") for t in cls.fieldtypes):
                 assert ours is None
                 continue
             covered += 1
             assert ours == theirs, cls.msgname
+            assert from_args == theirs, cls.msgname
             got = lean.decode(ours, 0, len(ours))
             ref = rx.decode(bytearray(ours))
             assert type(got) is type(ref) and got.to_dict() == ref.to_dict(), cls.msgname

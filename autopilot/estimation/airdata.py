@@ -183,6 +183,8 @@ class AirDataFDI:
     def fused(self, tas, aoa, aos, valid_mask: int = 0xFF) -> tuple[float, float, float]:
         """(airspeed, alpha, beta): the mean over the sets of the sensors in use now, between
         FDI updates (the FDI can run at a lower rate than the air data)."""
+        if valid_mask == 0xFF and not self.replaced:     # the usual case: each set its own sensors
+            return ((tas[0] + tas[1] + tas[2]) / 3, (aoa[0] + aoa[1] + aoa[2]) / 3, (aos[0] + aos[1] + aos[1]) / 3)
         meas = {"tas": tas, "aoa": aoa, "aos": aos}
         valid = self._valid(valid_mask)
         vals = [(self._value(meas, kt, it, valid), self._value(meas, ka, ia, valid), self._value(meas, kb, ib, valid))

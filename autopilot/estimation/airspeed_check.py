@@ -56,7 +56,7 @@ class AirspeedCheck:
     @staticmethod
     def synthetic(v_ground, wind) -> float:
         """|v_ground - wind|: the airspeed GPS and the wind estimate imply (m/s)."""
-        return math.sqrt(sum((g - w) ** 2 for g, w in zip(v_ground, wind)))
+        return math.sqrt((v_ground[0] - wind[0]) ** 2 + (v_ground[1] - wind[1]) ** 2 + (v_ground[2] - wind[2]) ** 2)
 
     def step(self, t: float, tas: list[float], v_ground, wind, gps_ok: bool):
         """One frame at time ``t``: ``tas`` the valid TAS readings (their mean is tested: a

@@ -45,6 +45,7 @@ class MissionExecutor:
         self.jump_counts: dict[int, int] = {}
         self.speed: float | None = None       # from DO_CHANGE_SPEED
         self._start = None                    # line start for the current leg (n, e)
+        self._local_cache: dict = {}          # (lat, lon, z, frame, home) -> (n, e, h)
         self._loiter_start_t = None
         self._loiter_angle = 0.0
         self._last_bearing = None
@@ -65,12 +66,17 @@ class MissionExecutor:
         return True
 
     def _local(self, item, home):
-        n, e, _ = geodesy.geodetic_to_ned(item.lat, item.lon, home[2], home)
-        if item.frame in mi.RELATIVE_FRAMES:
-            h = item.z
-        else:
-            h = item.z - home[2]
-        return n, e, h
+        """The item's (north, east, height above home); kept per (item, home): a leg asks for
+        its two ends every frame."""
+        key = (item.lat, item.lon, item.z, item.frame, tuple(home))
+        got = self._local_cache.get(key)
+        if got is None:
+            n, e, _ = geodesy.geodetic_to_ned(item.lat, item.lon, home[2], home)
+            h = item.z if item.frame in mi.RELATIVE_FRAMES else item.z - home[2]
+            if len(self._local_cache) > 4096:
+                self._local_cache.clear()
+            got = self._local_cache[key] = (n, e, h)
+        return got
 
     def _advance(self, nav, t):
         self.reached.append(self.items[self.current].seq)

@@ -102,11 +102,6 @@ class NavFilter:
         self.events: list[tuple[int, str]] = []
         self._last_ok: dict = {}
 
-    def _health(self, name: str, ok: bool, t: float):
-        if ok:
-            self._last_ok[name] = t
-        self.nav.healthy[name] = t - self._last_ok.get(name, -1e9) < 0.5
-
     def _fdi_step(self, m, c, dt, v_ned) -> None:
         r = self._airdata_fdi(m, c, dt, v_ned)
         nav = self.nav
@@ -133,10 +128,13 @@ class NavFilter:
         dt = 0.01 if self._t is None else max(1e-4, min(0.1, m.t - self._t))
         self._t = m.t
         nav.t = m.t
+        t, last, healthy = m.t, self._last_ok, nav.healthy
         for name, ok in (("gyro", m.gyro_ok), ("accel", m.acc_ok), ("mag", m.mag_ok),
                          ("baro", m.baro_ok), ("airspeed", bool(m.airdata_valid & TAS_BITS)),
                          ("attitude", m.attitude_ok)):
-            self._health(name, ok, m.t)
+            if ok:                      # healthy: valid data within the last 0.5 s
+                last[name] = t
+            healthy[name] = t - last.get(name, -1e9) < 0.5
         if m.gps is not None and m.gps.get("fix_type", 0) >= 3:
             self._last_ok["gps_fix"] = m.t
         nav.healthy["gps"] = m.t - self._last_ok.get("gps_fix", -1e9) < 1.0

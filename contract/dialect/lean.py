@@ -21,7 +21,7 @@ from operator import attrgetter
 
 from . import zagi
 
-__all__ = ["decode", "pack"]
+__all__ = ["decode", "pack", "pack_args"]
 
 if zagi.mcrf4xx is not None:             # fastcrc, as the generated module uses it when installed
     def _crc(body: bytes, extra: bytes) -> int:
@@ -39,7 +39,7 @@ _CRC = struct.Struct("<H")
 class _Layout:
     """How one message type's fields lie on the wire."""
 
-    __slots__ = ("cls", "msgid", "size", "unpack", "pack", "extra", "build", "wire", "values")
+    __slots__ = ("cls", "msgid", "size", "unpack", "pack", "extra", "build", "wire", "values", "from_args")
 
     def __init__(self, cls):
         self.cls = cls
@@ -68,6 +68,9 @@ class _Layout:
                           for i, (name, n) in enumerate(zip(cls.ordered_fieldnames, lengths)))
         # ... in one call where there is no array (most messages)
         self.values = attrgetter(*cls.ordered_fieldnames) if not any(n for _, n in self.wire) else None
+        # the constructor's arguments (fieldnames order) -> the wire's: (argument index, length)
+        index = {name: k for k, name in enumerate(cls.fieldnames)}
+        self.from_args = tuple((index[name], n) for name, n in self.wire)
 
 
 def _layouts() -> dict:
@@ -127,6 +130,33 @@ def _flat(lay: _Layout, msg):
     return values
 
 
+def pack_args(mav, cls, args):
+    """The packet of ``cls(*args)`` (the arguments of its constructor, as the dialect's
+    ``*_encode`` takes them) without making the message object; ``None`` where :func:`pack`
+    would be None or an array is short. Raises ``struct.error`` as :func:`pack` does."""
+    lay = _BY_CLASS.get(cls)
+    if lay is None or mav.signing.sign_outgoing:
+        return None
+    values = []
+    for k, n in lay.from_args:
+        v = args[k]
+        if n:
+            if len(v) < n:
+                return None
+            values.extend(v[:n])
+        else:
+            values.append(v)
+    return _packet(mav, lay, lay.pack(*values))
+
+
+def _packet(mav, lay: _Layout, payload: bytes) -> bytes:
+    payload = payload.rstrip(b"\0") or b"\0"       # MAVLink 2 cuts trailing zeros (keeps one byte)
+    msgid = lay.msgid
+    body = _HEADER.pack(0xFD, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msgid & 0xFFFF,
+                        msgid >> 16) + payload
+    return body + _CRC.pack(_crc(body[1:], lay.extra))
+
+
 def pack(mav, msg):
     """The packet pymavlink's ``msg.pack(mav)`` makes for an unsigned link; ``None`` if this
     module does not pack it (signing on, a string field). Raises as ``msg.pack`` does on a value
@@ -143,14 +173,9 @@ def pack(mav, msg):
         payload = lay.pack(*lay.values(msg))
     else:
         payload = lay.pack(lay.values(msg))         # attrgetter of one name: the value itself
-    payload = payload.rstrip(b"\0") or b"\0"       # MAVLink 2 cuts trailing zeros (keeps one byte)
-    msgid = lay.msgid
-    body = _HEADER.pack(0xFD, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msgid & 0xFFFF,
-                        msgid >> 16) + payload
-    crc = _crc(body[1:], lay.extra)
-    out = body + _CRC.pack(crc)
-    msg._msgbuf = bytearray(out)
-    msg._payload = payload
-    msg._crc = crc
-    msg._header = zagi.MAVLink_header(msgid, 0, 0, len(payload), mav.seq, mav.srcSystem, mav.srcComponent)
+    out = _packet(mav, lay, payload)
+    msg._msgbuf = bytearray(out)                # what pymavlink's pack leaves on the message
+    msg._payload = out[10:-2]
+    msg._crc = out[-2] | out[-1] << 8
+    msg._header = zagi.MAVLink_header(lay.msgid, 0, 0, out[1], mav.seq, mav.srcSystem, mav.srcComponent)
     return out
