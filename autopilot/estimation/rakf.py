@@ -50,20 +50,29 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
         self._quiet = 0                               # steps below the threshold in an episode
         self._beta_r = 0.0
         self._q_robust = None
+        self._q_kept = None
 
     def robust_process_noise(self, u) -> np.ndarray:
-        """Q(q_r) = Q + q_r^2 B V B^T (Eq. 6.11); computed once when B and Q are constant."""
+        """Q(q_r) = Q + q_r^2 B V B^T (Eq. 6.11); computed once when B and Q are constant, and
+        kept while the B a callable model returns is the same matrix (a book filter's Jacobian,
+        taken every few steps) and Q, q_r are."""
         if self._q_robust is not None:
             return self._q_robust
         b = self.model.B(self.x_r, u)
+        kept = self._q_kept
+        if kept is not None and kept[0] is b and kept[1] is self.Q and kept[2] == self.q_r:
+            return kept[3]
         if self.V is None:
             v = np.eye(b.shape[1]) * 1e-4
             v[0, 0] = 1.0
         else:
             v = self.V
         q = self.process_noise() + self.q_r ** 2 * b @ v @ b.T
-        if not callable(self.model._B) and type(self).process_noise is KalmanFilter.process_noise:
-            self._q_robust = q
+        if type(self).process_noise is KalmanFilter.process_noise:
+            if not callable(self.model._B):
+                self._q_robust = q
+            elif isinstance(b, np.ndarray):
+                self._q_kept = (b, self.Q, self.q_r, q)     # references: the identity test stays sound
         return q
 
     def _isolation_step(self, z, u) -> float:

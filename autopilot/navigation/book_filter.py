@@ -89,16 +89,16 @@ class BookFilter:
         self._t_hi = None                 # the EST_ALPHA_HI threshold
         self._F = self._B = None
         self.vel_ratio = 0.0              # beta / threshold at the last filter step
-        self._u_sum = np.zeros(4)         # the inputs of the last filter interval, averaged:
+        self._u_sum = [0.0] * 4           # the inputs of the last filter interval, averaged:
         self._u_n = 0                     # the surfaces move at 100 Hz, the filter steps at 10 Hz
         self._hold_until = hold_until     # the filter starts at arming (restart)
         self._failed = False              # a numerical failure was reported and not yet recovered
         self._failed_at = None            # the frame of the last failure (reports: once per burst)
-        self._u_eff = np.asarray(self.inputs, float)
+        self._u_eff = [float(v) for v in self.inputs]    # (plain floats: four numbers at 100 Hz)
         self._wind_up = 0.0               # the vertical wind (m/s, up) the h prediction carries
         self._pending = None              # (z, u, nav_x, count) of a filter step for finish()
         taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
-        self._lag = np.array([min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus])
+        self._lag = [min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus]
 
     # the model: one dt step of the nonlinear equations on the nine states
     def _f(self, x, u, dt=0.1, rk4=True):
@@ -334,19 +334,19 @@ class BookFilter:
                  and m.t >= self._hold_until)
         # the surfaces as they move: the airframe's first-order actuator lags (Tables of the
         # airframe file), so a saturated aileron step is not read as a fault
-        self._u_eff += (np.asarray(self.inputs, float) - self._u_eff) * self._lag
+        self._u_eff = [e + (float(c) - e) * k for e, c, k in zip(self._u_eff, self.inputs, self._lag)]
         if not ready:
             # the average is of the interval before a filter step only: summed over a long hold
             # before arming, the idle surfaces of the hold made the first step's input wrong, and
             # its beta (14 after a 5 s hold, 33 after 55 s) an "actuator fault" 2 s after arming
-            self._u_sum[:] = 0.0
+            self._u_sum = [0.0] * 4
             self._u_n = 0
-        self._u_sum += self._u_eff
+        self._u_sum = [a + e for a, e in zip(self._u_sum, self._u_eff)]
         self._u_n += 1
         self._count += 1
         if ready and self._count % DIV == 0:
             z = self._z(nav, m)
-            u = self._u_sum / self._u_n
+            u = np.array([a / self._u_n for a in self._u_sum])
             # vertical wind = the inertial climb rate (GPS/INS) minus the air-relative one of this
             # filter's own estimate -- not of the measured attitude, which would hide a pitch bias
             # (the height channel is what shows a biased theta)
@@ -358,7 +358,7 @@ class BookFilter:
             else:
                 wind_up = 0.0
             self._wind_up = max(-10.0, min(10.0, wind_up)) if math.isfinite(wind_up) else 0.0
-            self._u_sum = np.zeros(4)
+            self._u_sum = [0.0] * 4
             self._u_n = 0
             try:
                 if not np.isfinite(z).all():
