@@ -115,12 +115,13 @@ def decode(data, i: int, size: int):
     return m
 
 
-def _flat(lay: _Layout, msg):
-    """The wire values of a message with arrays (an array's first L values); None if an array
-    is shorter than its length (pymavlink raises IndexError: its path says so)."""
+def _wire_values(fields, get):
+    """The flat wire values of ``fields`` ((key, length) pairs in wire order; length 0 a scalar,
+    else an array's first L values) read by ``get(key)``; None if an array is shorter than its
+    length (pymavlink raises IndexError there: its path says so)."""
     values = []
-    for name, n in lay.wire:
-        v = getattr(msg, name)
+    for key, n in fields:
+        v = get(key)
         if n:
             if len(v) < n:
                 return None
@@ -137,16 +138,8 @@ def pack_args(mav, cls, args):
     lay = _BY_CLASS.get(cls)
     if lay is None or mav.signing.sign_outgoing:
         return None
-    values = []
-    for k, n in lay.from_args:
-        v = args[k]
-        if n:
-            if len(v) < n:
-                return None
-            values.extend(v[:n])
-        else:
-            values.append(v)
-    return _packet(mav, lay, lay.pack(*values))
+    values = _wire_values(lay.from_args, args.__getitem__)
+    return None if values is None else _packet(mav, lay, lay.pack(*values))
 
 
 def _packet(mav, lay: _Layout, payload: bytes) -> bytes:
@@ -165,7 +158,7 @@ def pack(mav, msg):
     if lay is None or mav.signing.sign_outgoing:
         return None
     if lay.values is None:
-        values = _flat(lay, msg)
+        values = _wire_values(lay.wire, lambda name: getattr(msg, name))
         if values is None:
             return None
         payload = lay.pack(*values)
