@@ -257,9 +257,9 @@ class AutopilotServer:
             self._last_reply = reply
             self.stats["steps"] += 1
             try:
-                self.core.finish()
+                self.core.finish()                  # the filters' slow steps, after the reply
             except Exception as exc:
-                self._internal_error("the control step", exc)
+                self._internal_error("the filters' slow steps", exc)
             try:
                 self._after_step(usec)
             except Exception as exc:

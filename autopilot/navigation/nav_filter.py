@@ -226,7 +226,9 @@ class NavFilter:
                     self._fdi_step(m, c, dt * div, (nav.vn, nav.ve, nav.vd))
                 elif (self._fdi_count + div // 2) % div == 0:
                     # the FDI's own step runs after this frame's reply (finish): its isolations
-                    # and wind apply from the next frame, 10 ms later
+                    # and wind apply from the next frame, 10 ms later. Half a period after its
+                    # first step, so its steps fall between the book filter's (both at 10 Hz):
+                    # each fits in the time the SITL takes to step, together they did not
                     self._fdi_pending = (m, c, dt * div, (nav.vn, nav.ve, nav.vd))
                 nav.airspeed, nav.alpha, nav.beta = self.fdi.fused(m.tas, m.aoa, m.aos, m.airdata_valid)
                 fused = True
