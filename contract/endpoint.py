@@ -394,6 +394,10 @@ class MavEndpoint:
             saturate(msg)
             self.saturated += 1
             data = msg.pack(self.mav)
+        return self._packed(data)
+
+    def _packed(self, data: bytes) -> bytes:
+        """A packet made with the current sequence number: advance it, log the packet."""
         self.mav.seq = (self.mav.seq + 1) % 256
         if self.tlog is not None:
             self.tlog.write(data)
@@ -406,12 +410,7 @@ class MavEndpoint:
             data = lean.pack_args(self.mav, cls, args)
         except (struct.error, OverflowError, ValueError, TypeError):
             data = None
-        if data is None:
-            return self.pack(cls(*args))
-        self.mav.seq = (self.mav.seq + 1) % 256
-        if self.tlog is not None:
-            self.tlog.write(data)
-        return data
+        return self.pack(cls(*args)) if data is None else self._packed(data)
 
     def send_bytes(self, data: bytes, addr=None) -> bool:
         """Send ``data`` to ``addr``; without one to the remote, or without a remote to every
