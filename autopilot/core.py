@@ -249,10 +249,35 @@ class FlightCore:
             return True, ""
         tan_g = math.tan(math.radians(self.params["NAV_LND_ANG"]))
         run = max(n.h, 0.0) / tan_g
-        self._land = Target("land", n.pn + run * math.cos(n.chi), n.pe + run * math.sin(n.chi), max(n.h, 0.0),
+        course, clear = self._landing_course(n, run)
+        self._land = Target("land", n.pn + run * math.cos(course), n.pe + run * math.sin(course), max(n.h, 0.0),
                             start_n=n.pn, start_e=n.pe)
-        self.events.append((SEV_INFO, f"landing: glide of {run:.0f} m at {self.params['NAV_LND_ANG']:g} deg"))
+        turn = math.degrees(math.remainder(course - n.chi, 2 * math.pi))
+        how = f", turning {turn:+.0f} deg to keep out of the geofence" if abs(turn) > 0.5 else ""
+        self.events.append((SEV_INFO, f"landing: glide of {run:.0f} m at {self.params['NAV_LND_ANG']:g} deg{how}"))
+        if not clear:
+            self.events.append((SEV_WARNING, "landing: every straight-in glide from here leaves the geofence; "
+                                             "landing along the present course"))
         return True, ""
+
+    #: the course changes tried for a straight-in glide that would leave the geofence (deg), nearest first
+    LAND_TURNS_DEG = (0, 30, -30, 60, -60, 90, -90, 120, -120, 150, -150, 180)
+    #: exclusion circles are kept this far from the glide (m): the turn onto it and the tracking error
+    LAND_FENCE_MARGIN_M = 20.0
+
+    def _landing_course(self, n, run: float) -> tuple[float, bool]:
+        """The course of Land mode's glide: the present one, or the nearest change of it whose
+        glide stays inside the geofence (PX4 lands where it is; an autopilot that knows of an
+        exclusion zone on the way does not glide through it). Also whether one was found."""
+        fence = self._geofence()
+        if not fence:
+            return n.chi, True
+        for turn in self.LAND_TURNS_DEG:
+            c = n.chi + math.radians(turn)
+            if fence.path_breach(n.pn, n.pe, n.pn + run * math.cos(c), n.pe + run * math.sin(c),
+                                 margin=self.LAND_FENCE_MARGIN_M) is None:
+                return c, True
+        return n.chi, False
 
     #: in flight a new home farther than this from the aircraft needs the force flag (m): RTL would
     #: fly there (DO_SET_HOME 0, 0, 0 once sent the aircraft towards the Gulf of Guinea, into terrain)

@@ -541,6 +541,12 @@ def test_fence_plans_are_checked_and_breaches_found():
     bad_circle = mi.MissionItem(0, mi.FRAME_GLOBAL, mi.FENCE_CIRCLE_INCLUSION, 0.0, x=hole.x, y=hole.y)
     assert mi.check_fence([bad_circle])[0] == mi.INVALID_PARAM1
     assert mi.check_rally([mi.MissionItem(0, mi.FRAME_GLOBAL, mi.NAV_WAYPOINT, x=hole.x, y=hole.y)])[0] == mi.UNSUPPORTED
+    # a path: through the hole, past it, grazing it (within the margin), out of the square
+    assert "exclusion circle" in fence.path_breach(0, 0, 400, 400)
+    assert fence.path_breach(0, 0, 400, 0) is None
+    assert fence.path_breach(0, 135, 400, 135, margin=0.0) is None
+    assert "within 30 m" in fence.path_breach(0, 135, 400, 135, margin=30.0)
+    assert "outside" in fence.path_breach(0, 0, 0, 700)
 
 
 def test_a_wpl_home_line_is_kept_but_not_flown():
@@ -581,6 +587,31 @@ def test_land_mode_glides_flares_and_rests_disarmed_and_refuses_on_the_ground():
     assert "landed" in texts and texts[-1] == "disarmed" and bench.core.on_ground
     ok, why = bench.core.set_mode(Mode.LAND)
     assert not ok and "not flying" in why
+
+
+def test_land_mode_turns_its_glide_away_from_an_exclusion_zone_on_the_present_course():
+    """The glide of Land mode goes along the present course unless that crosses the geofence:
+    then along the nearest course that does not (the QGC replay once glided through an
+    exclusion circle, depending on where the aircraft was when Land came)."""
+    bench = _flying_bench(NAV_LND_ANG=6.0, GF_ACTION=1)
+    core, n = bench.core, bench.core.nav
+    run = max(n.h, 0.0) / math.tan(math.radians(6.0))
+    cn, ce = n.pn + 0.5 * run * math.cos(n.chi), n.pe + 0.5 * run * math.sin(n.chi)
+    lat, lon, _ = geodesy.ned_to_geodetic(cn, ce, 0, HOME)
+    core.set_fence([mi.MissionItem(0, mi.FRAME_GLOBAL, mi.FENCE_CIRCLE_EXCLUSION, 30.0, x=int(round(lat * 1e7)),
+                                   y=int(round(lon * 1e7)))])
+    chi0 = n.chi
+    assert core.set_mode(Mode.LAND) == (True, "")
+    glide = core._land
+    course = math.atan2(glide.e - glide.start_e, glide.n - glide.start_n)
+    assert abs(math.degrees(math.remainder(course - chi0, 2 * math.pi))) == pytest.approx(30.0, abs=0.5)
+    assert any("turning" in t and "geofence" in t for _, t in core.events)
+    for _ in range(200):
+        bench.run(1.0)
+        if not bench.core.armed:
+            break
+    texts = [t for _, t in core.events]
+    assert "landed" in texts and not any("geofence breached" in t for t in texts), texts
 
 
 def test_pause_change_altitude_orbit_and_takeoff_altitude():

@@ -124,7 +124,8 @@ def test_qgroundcontrols_connect_and_fly_sequence(instance, tmp_path):
         assert state.landed_state == zagi.MAV_LANDED_STATE_ON_GROUND
         pos = qgc.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", 5, "position")
         assert pos.relative_alt / 1000 < 2.0
-        assert "landed" in qgc.statustexts and not any("geofence breached" in t for t in qgc.statustexts)
+        assert "landed" in qgc.statustexts, "; ".join(qgc.statustexts)
+        assert not any("geofence breached" in t for t in qgc.statustexts), "; ".join(qgc.statustexts)
     finally:
         qgc.close()
         st.close()

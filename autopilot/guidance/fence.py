@@ -67,6 +67,28 @@ class Geofence:
                 return "inside the " + z.describe()
         return None
 
+    def path_breach(self, n0: float, e0: float, n1: float, e1: float, margin: float = 0.0,
+                    step: float = 5.0) -> str | None:
+        """Why the straight path (n0, e0) -> (n1, e1) leaves the fence, or None when it stays in.
+
+        Points every ``step`` m are tested with :meth:`breach`; exclusion circles are grown by
+        ``margin`` m (the aircraft's turn onto the path and its tracking error), so a path that
+        only grazes one counts as crossing it.
+        """
+        length = math.hypot(n1 - n0, e1 - e0)
+        count = max(1, int(math.ceil(length / step)))
+        for k in range(count + 1):
+            n = n0 + (n1 - n0) * k / count
+            e = e0 + (e1 - e0) * k / count
+            why = self.breach(n, e)
+            if why is not None:
+                return why
+            for z in self.zones:
+                if not z.inclusion and z.polygon is None and \
+                        math.hypot(n - z.centre[0], e - z.centre[1]) <= z.radius + margin:
+                    return f"within {margin:.0f} m of the {z.describe()}"
+        return None
+
 
 @dataclass(frozen=True)
 class RallyPoint:
