@@ -11,8 +11,25 @@ Public entry points for other packages: the parameter table (:func:`load_param_t
 kernels before a stack starts) and the ``zagi-autopilot`` command (:mod:`autopilot.cli`).
 """
 
-from .estimation.kernels import warm_up as warm_up_kernels
 from .params import ParamError, ParamStore
 from .params import load_table as load_param_table
 
-__all__ = ["ParamError", "ParamStore", "load_param_table", "warm_up_kernels"]
+__all__ = ["ParamError", "ParamStore", "kernels_cached", "load_param_table", "warm_up_kernels"]
+
+
+def warm_up_kernels(model=None) -> None:
+    """Load (or, the first time on a machine, compile) every compiled kernel of the flight code:
+    the estimation library's (:func:`autopilot.estimation.kernels.warm_up`) and, with the
+    airframe ``model``, the book filter's model Jacobians."""
+    from .estimation.kernels import warm_up
+    warm_up(model)
+    if model is not None:
+        from .navigation.book_filter import warm_up as warm_up_book_filter
+        warm_up_book_filter(model)
+
+
+def kernels_cached() -> bool:
+    """Whether numba's cache holds the estimation kernels (the first run on a machine finds none)."""
+    from zagi_airframe import jit
+    from .estimation import kernels
+    return jit.cached(kernels.warm_up)

@@ -30,7 +30,7 @@ from contract.signing import LINK_ID_HIL
 from contract.tlog import TlogWriter
 
 from .core import FlightCore
-from .estimation.kernels import warm_up as warm_up_kernels
+from . import warm_up_kernels
 from .hil_decode import measurements_from_messages
 from . import state as vstate
 from .logs import EventLog, FlightRecord

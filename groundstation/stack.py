@@ -83,10 +83,10 @@ def compile_kernels(say=None) -> float:
     if not jit.ENABLED:
         _KERNELS_READY = True
         return 0.0
-    from autopilot import warm_up_kernels
+    from autopilot import kernels_cached, warm_up_kernels
     from sitl import World
     say = say or (lambda text: print(text, file=sys.stderr, flush=True))
-    cold = not jit.cached(warm_up_kernels)       # its module's cache: the estimation kernels
+    cold = not kernels_cached()
     if cold:
         say("zagi: compiling the flight kernels (numba; the first run on this machine, about half a minute, once)")
     t0 = time.monotonic()

@@ -463,6 +463,43 @@ def test_the_telemetry_mavsdk_and_qgc_subscribe_to_is_built_and_sane():
         link.close()
 
 
+def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
+    """Each stream at its rate, phased k frames into its period: with one phase for all, every
+    stream fell due in one frame of ten (140 us of packing there, which held the lockstep)."""
+    import socket
+    from collections import Counter
+    from autopilot.services.telemetry import DEFAULT_HZ, TelemetryService
+    from contract.dialect import new_mavlink, parse_datagram, zagi
+    from contract.endpoint import MavEndpoint
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.setblocking(False)
+    link = MavEndpoint(1, 1, connect=rx.getsockname())
+    try:
+        bench = Bench(sensors="default")
+        bench.step()
+        tel = TelemetryService(link, bench.core)
+        mav = new_mavlink(255, 190)
+        per_type, per_frame = Counter(), []
+        for k in range(1, 301):                       # 3 s of frames, from 10 ms
+            tel.stream(k * 10_000)
+            names = []
+            while True:                               # a loopback datagram is queued when sendto returns
+                try:
+                    names += [m.get_type() for m in parse_datagram(mav, rx.recv(65535))]
+                except BlockingIOError:
+                    break
+            per_frame.append(len(names))
+            per_type.update(names)
+        for mid, hz in DEFAULT_HZ.items():
+            name = zagi.mavlink_map[mid].msgname
+            assert abs(per_type[name] - 3.0 * hz) <= 1, (name, per_type[name], hz)
+        assert max(per_frame) <= 5, per_frame
+    finally:
+        link.close()
+        rx.close()
+
+
 def test_a_far_home_in_flight_needs_the_force_flag():
     """DO_SET_HOME(0, 0, 0) in flight used to be taken, and RTL flew the aircraft into terrain."""
     bench, _, _ = _fly([wp(0, 400, 0)], 10)

@@ -42,6 +42,11 @@ for i in range(40):
     r = fdi.step(10 + 0.2 * rng.standard_normal(3), 0.2 + 0.0087 * rng.standard_normal(3),
                  0.0087 * rng.standard_normal(2), np.array([9.8, 0.3, 0.0]), np.eye(3))
 out["fdi"] = r.wind.tolist() + r.wind_P.ravel().tolist() + list(r.set_beta)
+from zagi_airframe.aerodynamics import coefficients
+from autopilot.navigation.book_filter import rk4_jacobians
+f, g = rk4_jacobians(coefficients(w.af), np.array([17.0, 1.0, 0.1, 0.05, 100.0, 0.02, 0.1, -0.1, 0.2]),
+                     np.array([-0.05, 0.5, 0.02, 0.0]), np.full(9, 1e-4), np.full(4, 1e-3), 0.1)
+out["jacobians"] = f.ravel().tolist() + g.ravel().tolist()
 print(json.dumps(out))
 """
 
@@ -58,5 +63,5 @@ def _run(jit_on: bool) -> dict:
 def test_compiled_and_python_kernels_give_the_same_numbers():
     compiled, python = _run(True), _run(False)
     assert compiled["jit"] and not python["jit"]
-    for key in ("x", "okf", "rkf_multiple", "rakf", "fdi"):
+    for key in ("x", "okf", "rkf_multiple", "rakf", "fdi", "jacobians"):
         np.testing.assert_allclose(compiled[key], python[key], rtol=1e-9, atol=1e-12, err_msg=key)

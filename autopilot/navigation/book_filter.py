@@ -29,10 +29,11 @@ from contract.severity import SEV_CRITICAL, SEV_NOTICE
 from zagi_airframe import Airframe
 from zagi_airframe.aerodynamics import coefficients
 from zagi_airframe.dynamics import euler_derivative_c, euler_rk4_c
+from zagi_airframe.jit import njit
 
 from ..estimation import make_filter
 
-__all__ = ["ACTUATORS", "BookFilter", "KINDS", "LABELS", "NAMES", "SENSOR_OF"]
+__all__ = ["ACTUATORS", "BookFilter", "KINDS", "LABELS", "NAMES", "SENSOR_OF", "rk4_jacobians"]
 
 KINDS = {0: "okf", 1: "rkf_single", 2: "rkf_multiple", 3: "rakf", 4: "gating", 5: "rakf_bank"}
 #: how the reports name each filter
@@ -58,6 +59,68 @@ FAILURE_QUIET = 3000    # frames (30 s) without a numerical failure end a burst 
 #: filter steps (1 s) without a fault before "fault cleared" is reported: under a lasting bias the
 #: adapted beta hovers at the threshold and the verdict flips every few steps (a STATUSTEXT storm)
 CLEAR_REPORT_STEPS = 10
+
+
+#: the input steps of the B Jacobian's finite differences (rad, throttle fraction)
+_EPS_U = np.full(4, 1e-3)
+
+
+@njit
+def euler_step9(c, x, u, dt):
+    """One Euler step of length ``dt`` of the nonlinear equations on the nine states (Eq. 4.30;
+    calm air, no vertical wind): the model the Jacobians are taken of."""
+    uu, w, q, th, h, beta, p, r, phi = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]
+    v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
+    s = (0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r)
+    k = euler_derivative_c(c, s, u[0], u[1], u[2], u[3], 0.0, 0.0, 0.0)
+    pd2, u2, v2, w2 = s[2] + dt * k[2], s[3] + dt * k[3], s[4] + dt * k[4], s[5] + dt * k[5]
+    out = np.empty(9)
+    out[0], out[1], out[2], out[3], out[4] = u2, w2, s[10] + dt * k[10], s[7] + dt * k[7], -pd2
+    out[5], out[6], out[7], out[8] = (math.atan2(v2, math.hypot(u2, w2)), s[9] + dt * k[9],
+                                      s[11] + dt * k[11], s[6] + dt * k[6])
+    return out
+
+
+@njit
+def euler_differences(c, x, u, eps_x, eps_u, dt):
+    """The forward differences of :func:`euler_step9` in the states and the inputs: the
+    matrices whose column j is (f(x + eps_j e_j) - f(x)) / eps_j, 9x9 and 9x4 (one compiled
+    call for the 14 model evaluations; in Python they were 110 us of a 10 Hz step)."""
+    fx = euler_step9(c, x, u, dt)
+    fa = np.empty((9, 9))
+    for j in range(9):
+        xp = x.copy()
+        xp[j] += eps_x[j]
+        fa[:, j] = (euler_step9(c, xp, u, dt) - fx) / eps_x[j]
+    fb = np.empty((9, 4))
+    for j in range(4):
+        up = u.copy()
+        up[j] += eps_u[j]
+        fb[:, j] = (euler_step9(c, x, up, dt) - fx) / eps_u[j]
+    return fa, fb
+
+
+@njit
+def rk4_jacobians(c, x, u, eps_x, eps_u, dt):
+    """F and B of the model's RK4 step over ``dt``: the continuous A and B by finite differences
+    of one Euler step (:func:`euler_differences`: 14 model evaluations instead of 56), then
+    RK4's own polynomial of A dt -- for a linear model exactly the RK4 map."""
+    fa, fb = euler_differences(c, x, u, eps_x, eps_u, dt)
+    eye = np.eye(9)
+    a = (fa - eye) / dt
+    b = fb / dt
+    ad = a * dt
+    ad2 = ad @ ad
+    ad3 = ad2 @ ad
+    f = eye + ad + ad2 / 2 + ad3 / 6 + ad3 @ ad / 24
+    g = (eye + ad / 2 + ad2 / 6 + ad3 / 24) @ b * dt
+    return f, g
+
+
+def warm_up(model: Airframe) -> None:
+    """Load (or compile) :func:`rk4_jacobians` with the types the flight uses."""
+    x = np.array([17.0, 1.0, 0.0, 0.05, 100.0, 0.0, 0.0, 0.0, 0.0])
+    rk4_jacobians(coefficients(model), x, np.array([0.0, 0.5, 0.0, 0.0]), np.full(9, 1e-4), _EPS_U, 0.1)
 
 
 class BookFilter:
@@ -101,14 +164,11 @@ class BookFilter:
         self._lag = [min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus]
 
     # the model: one dt step of the nonlinear equations on the nine states
-    def _f(self, x, u, dt=0.1, rk4=True):
+    def _f(self, x, u, dt=0.1):
         uu, w, q, th, h, beta, p, r, phi = x.tolist() if isinstance(x, np.ndarray) else (float(v) for v in x)
         v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
         s = (0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r)
         de, dth, da, dr = u.tolist() if isinstance(u, np.ndarray) else (float(c) for c in u)
-        if not rk4:                                  # one Euler step: for the Jacobians (_jacobians)
-            k1 = euler_derivative_c(self._coef, s, de, dth, da, dr, 0.0, 0.0, 0.0)
-            return self._nine([a + dt * b for a, b in zip(s, k1)])
         # one RK4 step over the filter's 0.1 s: an Euler step misplaces the short-period and
         # roll modes (|lambda dt| ~ 0.75), which the chi-square test then reads as faults
         s2 = list(euler_rk4_c(self._coef, s, float(dt), de, dth, da, dr))
@@ -183,27 +243,9 @@ class BookFilter:
             self._reported = (r.fault, named)
 
     def _jacobians(self, x0, u, dt=0.1):
-        """F and B of the RK4 step: the continuous A and B by finite differences of one Euler
-        step (13 derivatives instead of 52), then RK4's own polynomial of A dt -- for a linear
-        model exactly the RK4 map."""
-        eu = lambda xx, uu: self._f(xx, uu, dt, rk4=False)
-        a = (self._jac(lambda xx: eu(xx, u), x0, self._eps_x) - np.eye(9)) / dt
-        b = self._jac(lambda uu: eu(x0, uu), u, np.full(4, 1e-3)) / dt
-        ad = a * dt
-        ad2 = ad @ ad
-        ad3 = ad2 @ ad
-        f = np.eye(9) + ad + ad2 / 2 + ad3 / 6 + ad3 @ ad / 24
-        g = (np.eye(9) + ad / 2 + ad2 / 6 + ad3 / 24) @ b * dt
-        return f, g
-
-    def _jac(self, fun, x, eps):
-        fx = fun(x)
-        out = np.empty((fx.size, x.size))
-        for j in range(x.size):
-            xp = x.copy()
-            xp[j] += eps[j]
-            out[:, j] = (fun(xp) - fx) / eps[j]
-        return out
+        """F and B of the RK4 step (:func:`rk4_jacobians`) at the estimate ``x0`` and input ``u``."""
+        return rk4_jacobians(self._coef, np.asarray(x0, dtype=float), np.asarray(u, dtype=float),
+                             self._eps_x, _EPS_U, dt)
 
     def _z(self, nav, m):
         va, a, b = nav.airspeed, nav.alpha, nav.beta          # fused air data (Ch. 7 FDI)

@@ -17,6 +17,8 @@ from zagi_airframe.dynamics import euler_to_quaternion
 
 MSG = zagi
 S = zagi  # enum access
+#: the lockstep's frame (us): the streams' phases are whole frames apart
+FRAME_US = 10_000
 #: the most one telemetry datagram carries (below the 1500-byte Ethernet MTU, as MAVLink routers do)
 DATAGRAM_BYTES = 1200
 
@@ -83,7 +85,12 @@ class TelemetryService:
         self.core = core
         self.autopilot_type = autopilot_type
         self.interval_us = {mid: int(1e6 / hz) for mid, hz in DEFAULT_HZ.items()}
-        self.next_usec = {mid: 0 for mid in DEFAULT_HZ}
+        #: each stream's phase: the k-th goes out k frames (10 ms) into its period. With one
+        #: phase for all, every stream fell due in the same frame of ten (at 1 Hz all of them),
+        #: 140 us of packing in one frame, which outlasted the SITL's step and held the lockstep
+        self.phase_usec = {mid: k * FRAME_US for k, mid in enumerate(DEFAULT_HZ)}
+        self.next_usec = {}
+        self.restart_clocks()
         self.last_gps = None           # the raw HIL_GPS of the last fix (GPS_RAW_INT)
         self.epoch0 = time.time()      # SYSTEM_TIME: Unix time of simulation time 0 (the shell's start)
         self.sensors_lost = False      # SITL link lost: every sensor unhealthy
@@ -111,6 +118,10 @@ class TelemetryService:
             MSG.MAVLINK_MSG_ID_PROTOCOL_VERSION: self.protocol_version,
             MSG.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
         }
+
+    def restart_clocks(self) -> None:
+        """Every stream due at its phase again (a new SITL: its clock starts afresh)."""
+        self.next_usec = {mid: self.phase_usec[mid] % abs(self.interval_us[mid]) for mid in DEFAULT_HZ}
 
     # -- configuration -------------------------------------------------------------------------
     def set_interval(self, msg_id, interval):
@@ -155,10 +166,13 @@ class TelemetryService:
         step go out together, one datagram per ground station up to :data:`DATAGRAM_BYTES` -- a
         system call per step instead of one per message."""
         due = []
+        nxt = self.next_usec
         for mid, interval in self.interval_us.items():
-            if interval < 0 or time_usec < self.next_usec[mid]:
+            if interval < 0 or time_usec < nxt[mid]:
                 continue
-            self.next_usec[mid] = time_usec + interval
+            # the next time of this stream's phase (t = phase mod interval) after this one
+            phase = self.phase_usec[mid] % interval
+            nxt[mid] = time_usec + interval - (time_usec - phase) % interval
             msg = self.builders[mid]()
             if msg is not None:
                 due.append(msg)
