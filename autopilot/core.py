@@ -341,13 +341,14 @@ class FlightCore:
         self.battery.step(self.surfaces.throttle, dt)
         return self.channels
 
-    def finish(self) -> None:
+    def finish(self) -> bool:
         """The rest of the last step, which its HIL reply need not wait for: the estimator's slow
         steps (:meth:`FlightEstimator.finish`), whose results apply from the next frame. The
         server calls it after sending the reply, so in lockstep it overlaps the SITL's step; a
-        caller that does not is caught up at the next :meth:`step`."""
-        self.estimator.finish()
+        caller that does not is caught up at the next :meth:`step`. True if a slow step ran."""
+        slow = self.estimator.finish()
         self.events.extend(self.estimator.take_events())
+        return slow
 
     #: at rest on the ground: below this height (m), ground speed (m/s) and sink rate (m/s) ...
     LANDED = (2.0, 1.0, 0.5)

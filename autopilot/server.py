@@ -256,12 +256,13 @@ class AutopilotServer:
             self.hil.send_bytes(reply, addr)
             self._last_reply = reply
             self.stats["steps"] += 1
+            slow = False
             try:
-                self.core.finish()                  # the filters' slow steps, after the reply
+                slow = self.core.finish()           # the filters' slow steps, after the reply
             except Exception as exc:
                 self._internal_error("the filters' slow steps", exc)
             try:
-                self._after_step(usec)
+                self._after_step(usec, stream=not slow)
             except Exception as exc:
                 self._internal_error("telemetry and logs", exc)
         self.stats["hil_bad"] += self.hil.bad - bad
@@ -295,7 +296,10 @@ class AutopilotServer:
         except OSError as exc:
             self.gcs.statustext(SEV_ERROR, f"state not saved to {self.state_dir}: {exc.strerror}")
 
-    def _after_step(self, usec):
+    def _after_step(self, usec, stream: bool = True):
+        """Reports, telemetry and the record of a frame. ``stream`` False: the telemetry due now
+        goes out with the next frame's (10 ms later) -- this frame's time went to the filters'
+        slow steps, and both together outlasted the SITL's step (the lockstep waited)."""
         core = self.core
         if self.stats["steps"] % 10 == 0:        # what the state folder holds changes on commands
             self._persist(usec)
@@ -310,7 +314,8 @@ class AutopilotServer:
             if self.record:
                 self.record.event(usec, severity, text)
             self.gcs.statustext(severity, text)
-        self.telemetry.stream(usec)
+        if stream:
+            self.telemetry.stream(usec)
         if self.record:
             self.record.write(core, usec)
 

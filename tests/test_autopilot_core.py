@@ -463,9 +463,23 @@ def test_the_telemetry_mavsdk_and_qgc_subscribe_to_is_built_and_sane():
         link.close()
 
 
+def test_finish_says_which_frames_had_a_slow_step():
+    """The server defers a frame's telemetry when its slow steps ran (both together outlasted
+    the SITL's step): in flight the book filter's and the air-data FDI's 10 Hz steps are two
+    frames of ten, apart, and finish says so on those and only those."""
+    bench = _flying_bench()
+    marks = []
+    for _ in range(100):
+        bench.step()
+        marks.append(bench.slow)
+    assert sum(marks) == 20, marks
+    assert [k for k, v in enumerate(marks[:10]) if v] == [k for k, v in enumerate(marks[10:20]) if v]
+    assert not bench.core.finish()          # nothing left after the frame's own finish
+
+
 def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
-    """Each stream at its rate, phased k frames into its period: with one phase for all, every
-    stream fell due in one frame of ten (140 us of packing there, which held the lockstep)."""
+    """Each stream at its rate, in three groups three frames apart: with one phase for all, every
+    stream fell due in one frame of ten (100-140 us of packing there, which held the lockstep)."""
     import socket
     from collections import Counter
     from autopilot.services.telemetry import DEFAULT_HZ, TelemetryService
@@ -494,7 +508,7 @@ def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
         for mid, hz in DEFAULT_HZ.items():
             name = zagi.mavlink_map[mid].msgname
             assert abs(per_type[name] - 3.0 * hz) <= 1, (name, per_type[name], hz)
-        assert max(per_frame) <= 5, per_frame
+        assert max(per_frame) <= 8, per_frame              # of 19 streams
     finally:
         link.close()
         rx.close()

@@ -30,13 +30,14 @@ class Bench:
             self.params.set(k, v)
         self.core = FlightCore(self.params, home=self.world.home, model=model or self.world.af)
         self._mav = new_mavlink(1, 200)
+        self.slow = False                # whether the last frame had a slow step (FlightCore.finish)
 
     def step(self, controls=None):
         """One frame: sensors -> core (or the given HIL channels) -> world."""
         frame = self.world.sample()
         meas, _, _, _ = measurements_from_messages(sensor_messages(self._mav, frame))
         channels = self.core.step(meas)
-        self.core.finish()               # as the autopilot's server does, after its reply
+        self.slow = self.core.finish()   # as the autopilot's server does, after its reply
         if controls is not None:
             channels = controls
         self.world.set_controls(channels, self.core.armed)

@@ -345,11 +345,11 @@ class BookFilter:
         self._last_fault = "none"
         self._pending = None
 
-    def finish(self) -> None:
+    def finish(self) -> bool:
         """The 10 Hz filter step of the last frame, which its reply need not wait for (lockstep is
-        serial: after the reply it overlaps the SITL's step)."""
+        serial: after the reply it overlaps the SITL's step). True if there was one."""
         if self._pending is None:
-            return
+            return False
         (z, u, nav_x, count), self._pending = self._pending, None
         try:
             if count % (DIV * JAC_EVERY) == 0 or self._F is None:
@@ -359,13 +359,14 @@ class BookFilter:
                 raise FloatingPointError("non-finite estimate")
         except (np.linalg.LinAlgError, FloatingPointError, ValueError, OverflowError) as exc:
             self._numerical_failure(exc, count)
-            return
+            return True
         self._failed = False
         self.result = r
         self.correction = r.x - nav_x
         self.vel_ratio = r.beta / r.threshold
         self._last_fault = r.fault
         self._report(r)
+        return True
 
     def step(self, nav, m, inputs, nav_x):
         """One 100 Hz step after the navigation filter's: ``nav_x`` its nine states, ``inputs``

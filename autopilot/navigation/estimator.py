@@ -164,12 +164,14 @@ class FlightEstimator:
         st.airdata_isolated = tuple(fdi.replaced) if fdi is not None else ()
         return nav
 
-    def finish(self) -> None:
+    def finish(self) -> bool:
         """The filters' slow steps of the last frame (the air-data FDI's, the book filter's at
-        10 Hz), run after its reply; they apply from the next frame (:meth:`FlightCore.finish`)."""
-        self.nav_filter.finish()
+        10 Hz), run after its reply; they apply from the next frame (:meth:`FlightCore.finish`).
+        True if one ran."""
+        slow = self.nav_filter.finish()
         if self.book is not None:
-            self.book.finish()
+            slow = self.book.finish() or slow
+        return slow
 
     def take_events(self) -> list[tuple[int, str]]:
         """(severity, text) of what both filters reported since the last call, in order."""

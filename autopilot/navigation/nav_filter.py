@@ -111,16 +111,18 @@ class NavFilter:
         self.events.append((SEV_CRITICAL, f"air-data FDI: numerical failure ({exc}); restarted"))
         self.fdi, self.fdi_result, self._fdi_pending = None, None, None
 
-    def finish(self) -> None:
+    def finish(self) -> bool:
         """The work of the last frame that its reply need not wait for: the air-data FDI's step
-        at its FDI_DIV rate (lockstep is serial; after the reply it overlaps the SITL's step)."""
+        at its FDI_DIV rate (lockstep is serial; after the reply it overlaps the SITL's step).
+        True if there was one."""
         if self._fdi_pending is None:
-            return
+            return False
         pending, self._fdi_pending = self._fdi_pending, None
         try:
             self._fdi_step(*pending)
         except (ArithmeticError, ValueError, LinAlgError) as exc:
             self._fdi_failed(exc)
+        return True
 
     def step(self, m: Measurements) -> NavState:
         self.finish()                   # if the caller did not (a test stepping the filter alone)

@@ -17,8 +17,8 @@ from zagi_airframe.dynamics import euler_to_quaternion
 
 MSG = zagi
 S = zagi  # enum access
-#: the lockstep's frame (us): the streams' phases are whole frames apart
-FRAME_US = 10_000
+#: the streams' phases: this many groups, this far apart (us; three frames of the lockstep)
+STREAM_GROUPS, GROUP_US = 3, 30_000
 #: the most one telemetry datagram carries (below the 1500-byte Ethernet MTU, as MAVLink routers do)
 DATAGRAM_BYTES = 1200
 
@@ -85,10 +85,11 @@ class TelemetryService:
         self.core = core
         self.autopilot_type = autopilot_type
         self.interval_us = {mid: int(1e6 / hz) for mid, hz in DEFAULT_HZ.items()}
-        #: each stream's phase: the k-th goes out k frames (10 ms) into its period. With one
-        #: phase for all, every stream fell due in the same frame of ten (at 1 Hz all of them),
-        #: 140 us of packing in one frame, which outlasted the SITL's step and held the lockstep
-        self.phase_usec = {mid: k * FRAME_US for k, mid in enumerate(DEFAULT_HZ)}
+        #: each stream's phase: the streams go out in STREAM_GROUPS groups, GROUP_US apart. With
+        #: one phase for all, every stream fell due in the same frame of ten (at 1 Hz all of
+        #: them), 100-140 us of packing in one frame, which outlasted the SITL's step and held the
+        #: lockstep; with a phase each, a datagram went out every frame, which cost more in all
+        self.phase_usec = {mid: (k % STREAM_GROUPS) * GROUP_US for k, mid in enumerate(DEFAULT_HZ)}
         self.next_usec = {}
         self.restart_clocks()
         self.last_gps = None           # the raw HIL_GPS of the last fix (GPS_RAW_INT)
