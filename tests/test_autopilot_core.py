@@ -514,6 +514,32 @@ def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
         rx.close()
 
 
+def test_the_book_filters_step_waits_a_frame_when_it_falls_with_the_fdis():
+    """Both slow steps in one frame outlasted the SITL's step; the book filter's then runs in
+    the next frame's gap: the same step, one frame later, and never before that frame's reply."""
+    bench = _flying_bench()
+    est = bench.core.estimator
+    book, nf = est.book, est.nav_filter
+    fdi_frames, book_frames = [], []
+    for k in range(20):
+        fdi_before, book_before = nf.fdi_result, book.result
+        bench.step()
+        if nf.fdi_result is not fdi_before:
+            fdi_frames.append(k)
+        if book.result is not book_before:
+            book_frames.append(k)
+    book._count -= (book_frames[-1] - fdi_frames[-1]) % 10        # now both fall in one frame
+    marks, order = [], []
+    for k in range(100):
+        fdi_before, book_before = nf.fdi_result, book.result
+        bench.step()
+        marks.append(bench.slow)
+        order.append(("fdi" if nf.fdi_result is not fdi_before else "") + ("book" if book.result is not book_before else ""))
+    assert "fdibook" not in order and order.count("fdi") == order.count("book") == 10, order
+    assert all(order[k + 1] == "book" for k, o in enumerate(order[:-1]) if o == "fdi"), order
+    assert sum(marks) == 20
+
+
 def test_a_far_home_in_flight_needs_the_force_flag():
     """DO_SET_HOME(0, 0, 0) in flight used to be taken, and RTL flew the aircraft into terrain."""
     bench, _, _ = _fly([wp(0, 400, 0)], 10)

@@ -160,6 +160,8 @@ class BookFilter:
         self._u_eff = [float(v) for v in self.inputs]    # (plain floats: four numbers at 100 Hz)
         self._wind_up = 0.0               # the vertical wind (m/s, up) the h prediction carries
         self._pending = None              # (z, u, nav_x, count) of a filter step for finish()
+        #: the pending step waits for the next frame's finish (FlightEstimator.finish)
+        self.deferred = False
         taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
         self._lag = [min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus]
 
@@ -345,9 +347,15 @@ class BookFilter:
         self._last_fault = "none"
         self._pending = None
 
+    @property
+    def pending(self) -> bool:
+        """Whether a 10 Hz step waits for :meth:`finish`."""
+        return self._pending is not None
+
     def finish(self) -> bool:
         """The 10 Hz filter step of the last frame, which its reply need not wait for (lockstep is
         serial: after the reply it overlaps the SITL's step). True if there was one."""
+        self.deferred = False
         if self._pending is None:
             return False
         (z, u, nav_x, count), self._pending = self._pending, None
@@ -371,7 +379,9 @@ class BookFilter:
     def step(self, nav, m, inputs, nav_x):
         """One 100 Hz step after the navigation filter's: ``nav_x`` its nine states, ``inputs``
         the surfaces commanded (Eq. 4.31). Returns the correction, or None before the start."""
-        self.finish()                   # if the caller did not (a test stepping the filter alone)
+        if not self.deferred:
+            self.finish()               # if the caller did not (a test stepping the filter alone)
+        self.deferred = False           # (a deferred step: at this frame's finish)
         self.inputs = inputs
         ready = (m.attitude_ok and m.gyro_ok and m.baro_ok and nav.home is not None and nav.airspeed > 3.0
                  and m.t >= self._hold_until)

@@ -125,8 +125,12 @@ class FlightEstimator:
 
     def step(self, m: Measurements, inputs) -> NavState:
         """One sensor frame; ``inputs`` are the surfaces commanded last (Eq. 4.31 order)."""
-        self.finish()                   # the last frame's slow steps, if the caller did not run them
         book = self.book
+        # the last frame's slow steps, if the caller did not run them (a deferred one runs at
+        # this frame's finish)
+        self.nav_filter.finish()
+        if book is not None and not book.deferred:
+            book.finish()
         nav = self.nav
         raw = m
         if book is not None:
@@ -169,8 +173,15 @@ class FlightEstimator:
         10 Hz), run after its reply; they apply from the next frame (:meth:`FlightCore.finish`).
         True if one ran."""
         slow = self.nav_filter.finish()
-        if self.book is not None:
-            slow = self.book.finish() or slow
+        book = self.book
+        if book is not None:
+            if slow and book.pending:
+                # both fell in one frame (their 10 Hz phases drift with the FDI's start): together
+                # they outlasted the SITL's step, so the book filter's goes in the next frame's
+                # gap -- the same step, its correction 10 ms later
+                book.deferred = True
+            else:
+                slow = book.finish() or slow
         return slow
 
     def take_events(self) -> list[tuple[int, str]]:
