@@ -478,7 +478,7 @@ def test_finish_says_which_frames_had_a_slow_step():
 
 
 def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
-    """Each stream at its rate, in three groups three frames apart: with one phase for all, every
+    """Each stream at its rate, in five groups two frames apart: with one phase for all, every
     stream fell due in one frame of ten (100-140 us of packing there, which held the lockstep)."""
     import socket
     from collections import Counter
@@ -508,7 +508,7 @@ def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
         for mid, hz in DEFAULT_HZ.items():
             name = zagi.mavlink_map[mid].msgname
             assert abs(per_type[name] - 3.0 * hz) <= 1, (name, per_type[name], hz)
-        assert max(per_frame) <= 8, per_frame              # of 19 streams
+        assert max(per_frame) <= 6, per_frame              # of 19 streams
     finally:
         link.close()
         rx.close()

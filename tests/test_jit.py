@@ -47,6 +47,9 @@ from autopilot.navigation.book_filter import rk4_jacobians
 f, g = rk4_jacobians(coefficients(w.af), np.array([17.0, 1.0, 0.1, 0.05, 100.0, 0.02, 0.1, -0.1, 0.2]),
                      np.array([-0.05, 0.5, 0.02, 0.0]), np.full(9, 1e-4), np.full(4, 1e-3), 0.1)
 out["jacobians"] = f.ravel().tolist() + g.ravel().tolist()
+from autopilot.navigation.book_filter import rk4_step9
+out["book_model"] = rk4_step9(coefficients(w.af), np.array([17.0, 1.0, 0.1, 0.05, 100.0, 0.02, 0.1, -0.1, 0.2]),
+                              np.array([-0.05, 0.5, 0.02, 0.0]), 0.1, 0.3).tolist()
 print(json.dumps(out))
 """
 
@@ -63,5 +66,5 @@ def _run(jit_on: bool) -> dict:
 def test_compiled_and_python_kernels_give_the_same_numbers():
     compiled, python = _run(True), _run(False)
     assert compiled["jit"] and not python["jit"]
-    for key in ("x", "okf", "rkf_multiple", "rakf", "fdi", "jacobians"):
+    for key in ("x", "okf", "rkf_multiple", "rakf", "fdi", "jacobians", "book_model"):
         np.testing.assert_allclose(compiled[key], python[key], rtol=1e-9, atol=1e-12, err_msg=key)

@@ -36,9 +36,9 @@ class GatingKalmanFilter(KalmanFilter):
         self.gate = float(gate)
 
     def step(self, z, u=None) -> StepResult:
-        x_pred, F, fpf = self.predict(u)
-        p_pred = fpf + self.process_noise()
-        H, e, hph, beta = self.innovation_stats(z, x_pred, p_pred)
+        gqg = self.process_noise()
+        x_pred, F, fpf, H, e, hph, beta = self.innovate(z, u, gqg=gqg)
+        p_pred = fpf + gqg
         self._innovations.append(e)
         var = np.diag(hph) + np.diag(self.R)
         ratio = e * e / (self.gate * self.gate * var)

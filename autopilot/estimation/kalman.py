@@ -136,18 +136,18 @@ class KalmanFilter:
         """G Q G^T (G = I unless given)."""
         return self.Q if self.G is None else self.G @ self.Q @ self.G.T
 
-    def predict(self, u):
-        """x_{k/k-1} (Eq. 4.3) and F P F^T (the first term of Eq. 4.4), with F."""
-        F = self.model.F(self.x, u)
-        x_pred = self.model.predict(self.x, u)
-        return x_pred, F, F @ self.P @ F.T
-
-    def innovation_stats(self, z, x_pred, p_pred):
-        H = self.model.H(x_pred)
-        e = np.asarray(z, dtype=float) - self.model.measure(x_pred)
-        hph = H @ p_pred @ H.T
-        beta = kernels.nis(e, hph + self.R)                        # Eq. 5.6 / 6.7
-        return H, e, hph, beta
+    def innovate(self, z, u, x=None, P=None, gqg=None):
+        """The prediction and the innovation of a step from ``x``, ``P`` (the filter's own
+        unless given; ``gqg`` its process noise): x_{k/k-1} (Eq. 4.3), F, F P F^T (the first
+        term of Eq. 4.4), H, the innovation e, H P_pred H^T and beta (Eq. 5.6 / 6.7)."""
+        x = self.x if x is None else x
+        F = np.asarray(self.model.F(x, u), dtype=float)
+        x_pred = self.model.predict(x, u)
+        H = np.asarray(self.model.H(x_pred), dtype=float)
+        fpf, hph, e, beta = kernels.innovate(F, self.P if P is None else P,
+                                             self.process_noise() if gqg is None else gqg, H, self.R,
+                                             np.asarray(z, dtype=float), self.model.measure(x_pred))
+        return x_pred, F, fpf, H, e, hph, beta
 
     def update(self, x_pred, p_pred, H, e, r_eff):
         """Gain (Eq. 4.9 / 5.2 / 5.13 with the effective R) and Joseph update."""
@@ -170,9 +170,8 @@ class KalmanFilter:
     def step(self, z, u=None) -> StepResult:
         """One prediction (Eqs. 4.3-4.4, with Lambda* G Q G^T, Eq. 6.6) and update (4.7-4.11 with
         S* R, Eq. 5.13), adapted as :meth:`adapt` decides."""
-        x_pred, F, fpf = self.predict(u)
         gqg = self.process_noise()
-        H, e, hph, beta = self.innovation_stats(z, x_pred, fpf + gqg)
+        x_pred, F, fpf, H, e, hph, beta = self.innovate(z, u, gqg=gqg)
         self._innovations.append(e)
         fault, scale, fading = self.adapt(beta, e, H, hph, fpf, gqg, u)
         p_pred = fpf + (gqg if fading is self.I_n else fading @ gqg)

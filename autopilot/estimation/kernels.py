@@ -6,6 +6,7 @@ they are written once, compiled by numba where it is installed (plain numpy othe
 
 - :func:`joseph_update` -- the gain (Eq. 4.9 with the effective R), the update of the estimate
   (Eq. 4.10) and of the covariance in Joseph form (Eq. 4.11), then the covariance guard;
+- :func:`innovate` -- a step's F P F^T, H P_pred H^T, innovation and its NIS, in one call;
 - :func:`nis` -- the normalised innovation square e^T S^-1 e (Eqs. 5.6, 6.7);
 - :func:`guard` -- symmetrise and clip eigenvalues below the floor;
 - :func:`airdata_local_step` -- one local filter of the Ch. 7 air-data FDI (Eqs. 7.2-7.7 and the
@@ -23,7 +24,7 @@ import numpy as np
 
 from zagi_airframe.jit import njit
 
-__all__ = ["airdata_local_step", "federated", "guard", "joseph_update", "nis", "warm_up"]
+__all__ = ["airdata_local_step", "federated", "guard", "innovate", "joseph_update", "nis", "warm_up"]
 
 
 @njit
@@ -52,6 +53,18 @@ def guard(p, floor):
 def nis(e, s):
     """e^T S^-1 e."""
     return float(e @ np.linalg.solve(s, e))
+
+
+@njit
+def innovate(F, P, gqg, H, R, z, z_pred):
+    """The prediction's covariance and the innovation of one step, in one call: F P F^T (the
+    first term of Eq. 4.4), H P_pred H^T, e = z - z_pred and its NIS against H P_pred H^T + R
+    (Eqs. 5.6 / 6.7), where P_pred = F P F^T + G Q G^T."""
+    fpf = F @ P @ F.T
+    p_pred = fpf + gqg
+    hph = H @ p_pred @ H.T
+    e = z - z_pred
+    return fpf, hph, e, nis(e, hph + R)
 
 
 @njit
@@ -149,6 +162,7 @@ def warm_up(model=None) -> None:
     x = np.zeros(n)
     guard(eye, 1e-12)
     nis(x, eye)
+    innovate(eye, eye, eye, eye, eye, x, x)
     joseph_update(x, eye, eye, x, eye, 1e-12)
     fading_factors(eye, eye, eye, eye, eye)
     multiple_scale_factors(eye, eye, eye)

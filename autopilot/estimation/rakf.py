@@ -77,13 +77,9 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
 
     def _isolation_step(self, z, u) -> float:
         """Advance the robust filter; returns its beta."""
-        F = self.model.F(self.x_r, u)
-        x_pred = self.model.predict(self.x_r, u)
-        p_pred = F @ self.P_r @ F.T + self.robust_process_noise(u)
-        H = np.asarray(self.model.H(x_pred), dtype=float)
-        e = np.asarray(z, dtype=float) - self.model.measure(x_pred)
-        beta = kernels.nis(e, H @ p_pred @ H.T + self.R)
-        self.x_r, self.P_r, _ = kernels.joseph_update(x_pred, p_pred, H, e, self.R, 1e-12)
+        gqg = self.robust_process_noise(u)
+        x_pred, _, fpf, H, e, _, beta = self.innovate(z, u, self.x_r, self.P_r, gqg)
+        self.x_r, self.P_r, _ = kernels.joseph_update(x_pred, fpf + gqg, H, e, self.R, 1e-12)
         return beta
 
     def step(self, z, u=None) -> StepResult:

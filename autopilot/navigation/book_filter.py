@@ -33,7 +33,7 @@ from zagi_airframe.jit import njit
 
 from ..estimation import make_filter
 
-__all__ = ["ACTUATORS", "BookFilter", "KINDS", "LABELS", "NAMES", "SENSOR_OF", "rk4_jacobians"]
+__all__ = ["ACTUATORS", "BookFilter", "KINDS", "LABELS", "NAMES", "SENSOR_OF", "rk4_jacobians", "rk4_step9"]
 
 KINDS = {0: "okf", 1: "rkf_single", 2: "rkf_multiple", 3: "rakf", 4: "gating", 5: "rakf_bank"}
 #: how the reports name each filter
@@ -66,19 +66,45 @@ _EPS_U = np.full(4, 1e-3)
 
 
 @njit
+def _twelve(x):
+    """The 12-state Euler-angle form of the nine states (x, y and psi do not matter; v from beta)."""
+    uu, w, q, th, h, beta, p, r, phi = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]
+    v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
+    return (0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r)
+
+
+@njit
+def _nine(s):
+    """The nine states (Eq. 4.30) of a 12-state Euler-angle form."""
+    out = np.empty(9)
+    out[0], out[1], out[2], out[3], out[4] = s[3], s[5], s[10], s[7], -s[2]
+    out[5], out[6], out[7], out[8] = math.atan2(s[4], math.hypot(s[3], s[5])), s[9], s[11], s[6]
+    return out
+
+
+@njit
+def rk4_step9(c, x, u, dt, wind_up):
+    """The book filters' model prediction: one RK4 step of length ``dt`` of the nonlinear
+    equations on the nine states (Eq. 4.30), the height carried by the vertical wind
+    ``wind_up`` (m/s). RK4, not Euler: an Euler step misplaces the short-period and roll modes
+    (|lambda dt| ~ 0.75), which the chi-square test then reads as faults. The states are
+    air-relative but the barometer measures the height over the ground: without the vertical
+    wind, a 2-3 m/s gust of moderate turbulence drifted h by metres in seconds, and the RAKF
+    read that as a barometer fault."""
+    s2 = euler_rk4_c(c, _twelve(x), dt, u[0], u[1], u[2], u[3])
+    return _nine((s2[0], s2[1], s2[2] - wind_up * dt, s2[3], s2[4], s2[5], s2[6], s2[7], s2[8], s2[9],
+                  s2[10], s2[11]))
+
+
+@njit
 def euler_step9(c, x, u, dt):
     """One Euler step of length ``dt`` of the nonlinear equations on the nine states (Eq. 4.30;
     calm air, no vertical wind): the model the Jacobians are taken of."""
-    uu, w, q, th, h, beta, p, r, phi = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]
-    v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
-    s = (0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r)
+    s = _twelve(x)
     k = euler_derivative_c(c, s, u[0], u[1], u[2], u[3], 0.0, 0.0, 0.0)
-    pd2, u2, v2, w2 = s[2] + dt * k[2], s[3] + dt * k[3], s[4] + dt * k[4], s[5] + dt * k[5]
-    out = np.empty(9)
-    out[0], out[1], out[2], out[3], out[4] = u2, w2, s[10] + dt * k[10], s[7] + dt * k[7], -pd2
-    out[5], out[6], out[7], out[8] = (math.atan2(v2, math.hypot(u2, w2)), s[9] + dt * k[9],
-                                      s[11] + dt * k[11], s[6] + dt * k[6])
-    return out
+    return _nine((s[0] + dt * k[0], s[1] + dt * k[1], s[2] + dt * k[2], s[3] + dt * k[3], s[4] + dt * k[4],
+                  s[5] + dt * k[5], s[6] + dt * k[6], s[7] + dt * k[7], s[8] + dt * k[8], s[9] + dt * k[9],
+                  s[10] + dt * k[10], s[11] + dt * k[11]))
 
 
 @njit
@@ -120,7 +146,9 @@ def rk4_jacobians(c, x, u, eps_x, eps_u, dt):
 def warm_up(model: Airframe) -> None:
     """Load (or compile) :func:`rk4_jacobians` with the types the flight uses."""
     x = np.array([17.0, 1.0, 0.0, 0.05, 100.0, 0.0, 0.0, 0.0, 0.0])
-    rk4_jacobians(coefficients(model), x, np.array([0.0, 0.5, 0.0, 0.0]), np.full(9, 1e-4), _EPS_U, 0.1)
+    u = np.array([0.0, 0.5, 0.0, 0.0])
+    rk4_jacobians(coefficients(model), x, u, np.full(9, 1e-4), _EPS_U, 0.1)
+    rk4_step9(coefficients(model), x, u, 0.1, 0.0)
 
 
 class BookFilter:
@@ -165,26 +193,10 @@ class BookFilter:
         taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
         self._lag = [min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus]
 
-    # the model: one dt step of the nonlinear equations on the nine states
+    # the model: one dt step of the nonlinear equations on the nine states (rk4_step9)
     def _f(self, x, u, dt=0.1):
-        uu, w, q, th, h, beta, p, r, phi = x.tolist() if isinstance(x, np.ndarray) else (float(v) for v in x)
-        v = math.hypot(uu, w) * math.tan(max(-1.2, min(1.2, beta)))
-        s = (0.0, 0.0, -h, uu, v, w, phi, th, 0.0, p, q, r)
-        de, dth, da, dr = u.tolist() if isinstance(u, np.ndarray) else (float(c) for c in u)
-        # one RK4 step over the filter's 0.1 s: an Euler step misplaces the short-period and
-        # roll modes (|lambda dt| ~ 0.75), which the chi-square test then reads as faults
-        s2 = list(euler_rk4_c(self._coef, s, float(dt), de, dth, da, dr))
-        # the states are air-relative (Eq. 4.30) but the barometer measures the height over the
-        # ground: the vertical wind moves it too. Without it, a 2-3 m/s vertical gust of moderate
-        # turbulence drifted h by metres in seconds, and the RAKF read that as a barometer fault
-        s2[2] -= self._wind_up * dt
-        return self._nine(s2)
-
-    @staticmethod
-    def _nine(s2):
-        u2, v2, w2 = s2[3], s2[4], s2[5]
-        beta2 = math.atan2(v2, math.hypot(u2, w2))
-        return np.array([u2, w2, s2[10], s2[7], -s2[2], beta2, s2[9], s2[11], s2[6]])
+        return rk4_step9(self._coef, np.asarray(x, dtype=float), np.asarray(u, dtype=float), float(dt),
+                         self._wind_up)
 
     def restart(self, t: float, hold: float = 2.0) -> None:
         """At arming: the filter starts afresh ``hold`` s later. Before release the surfaces are

@@ -17,8 +17,8 @@ from zagi_airframe.dynamics import euler_to_quaternion
 
 MSG = zagi
 S = zagi  # enum access
-#: the streams' phases: this many groups, this far apart (us; three frames of the lockstep)
-STREAM_GROUPS, GROUP_US = 3, 30_000
+#: the streams' phases: this many groups, this far apart (us; two frames of the lockstep)
+STREAM_GROUPS, GROUP_US = 5, 20_000
 #: the most one telemetry datagram carries (below the 1500-byte Ethernet MTU, as MAVLink routers do)
 DATAGRAM_BYTES = 1200
 
