@@ -465,16 +465,15 @@ def test_the_telemetry_mavsdk_and_qgc_subscribe_to_is_built_and_sane():
 
 def test_finish_says_which_frames_had_a_slow_step():
     """The server defers a frame's telemetry when its slow steps ran (both together outlasted
-    the SITL's step): in flight the book filter's and the air-data FDI's 10 Hz steps are two
-    frames of ten, apart, and finish says so on those and only those."""
+    the SITL's step): in flight the RAKF's 10 Hz step (in two halves) and the air-data FDI's are
+    three frames of ten, apart, and finish says so on those and only those."""
     bench = _flying_bench()
     marks = []
     for _ in range(100):
         bench.step()
         marks.append(bench.slow)
-    assert sum(marks) == 20, marks
+    assert sum(marks) == 30, marks
     assert [k for k, v in enumerate(marks[:10]) if v] == [k for k, v in enumerate(marks[10:20]) if v]
-    assert not bench.core.finish()          # nothing left after the frame's own finish
 
 
 def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
@@ -515,29 +514,31 @@ def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
 
 
 def test_the_book_filters_step_waits_a_frame_when_it_falls_with_the_fdis():
-    """Both slow steps in one frame outlasted the SITL's step; the book filter's then runs in
-    the next frame's gap: the same step, one frame later, and never before that frame's reply."""
+    """Two slow steps in one frame outlasted the SITL's step: when the RAKF's step (its first
+    half, :meth:`BookFilter.finish`) falls in the air-data FDI's frame it waits for the next
+    frame's gap, and its second half for the one after -- never before a frame's reply."""
     bench = _flying_bench()
     est = bench.core.estimator
     book, nf = est.book, est.nav_filter
-    fdi_frames, book_frames = [], []
-    for k in range(20):
-        fdi_before, book_before = nf.fdi_result, book.result
-        bench.step()
-        if nf.fdi_result is not fdi_before:
-            fdi_frames.append(k)
-        if book.result is not book_before:
-            book_frames.append(k)
-    book._count -= (book_frames[-1] - fdi_frames[-1]) % 10        # now both fall in one frame
-    marks, order = [], []
-    for k in range(100):
-        fdi_before, book_before = nf.fdi_result, book.result
-        bench.step()
-        marks.append(bench.slow)
-        order.append(("fdi" if nf.fdi_result is not fdi_before else "") + ("book" if book.result is not book_before else ""))
-    assert "fdibook" not in order and order.count("fdi") == order.count("book") == 10, order
-    assert all(order[k + 1] == "book" for k, o in enumerate(order[:-1]) if o == "fdi"), order
-    assert sum(marks) == 20
+
+    def fly(frames):
+        order = []
+        for _ in range(frames):
+            fdi_before, book_before = nf.fdi_result, book.result
+            bench.step()
+            order.append(("F" if nf.fdi_result is not fdi_before else "")
+                         + ("B" if book.result is not book_before else "") + ("s" if bench.slow else ""))
+        return order
+
+    order = fly(20)                                       # F: the FDI's step, B: the RAKF's result
+    first_half = [k for k, o in enumerate(order) if o == "s"]
+    fdi = [k for k, o in enumerate(order) if "F" in o]
+    assert all(order[k + 1] == "Bs" for k in first_half if k + 1 < len(order)), order
+    book._count -= (first_half[-1] - fdi[-1]) % 10        # now its step falls in the FDI's frame
+    fly(20)
+    order = fly(100)
+    assert order.count("Fs") == order.count("Bs") == order.count("s") == 10, order
+    assert all(order[k + 1:k + 3] == ["s", "Bs"] for k, o in enumerate(order[:-2]) if o == "Fs"), order
 
 
 def test_a_far_home_in_flight_needs_the_force_flag():

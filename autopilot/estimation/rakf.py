@@ -51,6 +51,7 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
         self._beta_r = 0.0
         self._q_robust = None
         self._q_kept = None
+        self._isolated = None                         # (z, u) the robust filter has already stepped on
 
     def robust_process_noise(self, u) -> np.ndarray:
         """Q(q_r) = Q + q_r^2 B V B^T (Eq. 6.11); computed once when B and Q are constant, and
@@ -82,8 +83,17 @@ class RobustAdaptiveKalmanFilter(KalmanFilter):
         self.x_r, self.P_r, _ = kernels.joseph_update(x_pred, fpf + gqg, H, e, self.R, 1e-12)
         return beta
 
+    def isolate(self, z, u=None) -> None:
+        """The robust filter's half of the next :meth:`step` on ``(z, u)``, ahead of it: a caller
+        short of time in one place (the autopilot, between two lockstep frames) splits the
+        step in two; the result is the same."""
+        self._beta_r = self._isolation_step(z, u)
+        self._isolated = (z, u)
+
     def step(self, z, u=None) -> StepResult:
-        self._beta_r = self._isolation_step(z, u)              # the robust filter runs alongside
+        done, self._isolated = self._isolated, None
+        if done is None or done[0] is not z or done[1] is not u:
+            self._beta_r = self._isolation_step(z, u)          # the robust filter runs alongside
         result = super().step(z, u)
         result.beta_robust = self._beta_r
         return result

@@ -190,6 +190,7 @@ class BookFilter:
         self._pending = None              # (z, u, nav_x, count) of a filter step for finish()
         #: the pending step waits for the next frame's finish (FlightEstimator.finish)
         self.deferred = False
+        self._staged = False              # the pending step's first half is done (finish)
         taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
         self._lag = [min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus]
 
@@ -206,7 +207,7 @@ class BookFilter:
         self.correction = np.zeros(9)
         self._F = self._B = None
         self._last_fault = "none"
-        self._pending = None
+        self._pending, self._staged = None, False
         self._reported, self._quiet_steps = ("none", None), 0
         self._exceeded.clear()
         self._hold_until = t + hold
@@ -357,27 +358,38 @@ class BookFilter:
         self.filter, self.result, self._F, self._B = None, None, None, None
         self.correction = np.zeros(9)
         self._last_fault = "none"
-        self._pending = None
+        self._pending, self._staged = None, False
 
     @property
     def pending(self) -> bool:
         """Whether a 10 Hz step waits for :meth:`finish`."""
         return self._pending is not None
 
-    def finish(self) -> bool:
+    def finish(self, split: bool = True) -> bool:
         """The 10 Hz filter step of the last frame, which its reply need not wait for (lockstep is
-        serial: after the reply it overlaps the SITL's step). True if there was one."""
+        serial: after the reply it overlaps the SITL's step). True if there was one.
+
+        With ``split``, a filter that can (the RAKF: :meth:`isolate`) takes two calls, in two
+        frames' gaps: the robust filter's half (and the Jacobians), then the rest -- one such
+        step outlasted the SITL's step; its correction applies 10 ms later."""
         self.deferred = False
         if self._pending is None:
             return False
-        (z, u, nav_x, count), self._pending = self._pending, None
+        z, u, nav_x, count = self._pending
+        staged, self._staged = self._staged, False
         try:
-            if count % (DIV * JAC_EVERY) == 0 or self._F is None:
+            if not staged and (count % (DIV * JAC_EVERY) == 0 or self._F is None):
                 self._F, self._B = self._jacobians(self.filter.x, u)
+            if split and not staged and hasattr(self.filter, "isolate"):
+                self.filter.isolate(z, u)
+                self._staged = self.deferred = True        # the rest at the next frame's finish
+                return True
+            self._pending = None
             r = self.filter.step(z, u)
             if not np.isfinite(r.x).all():
                 raise FloatingPointError("non-finite estimate")
         except (np.linalg.LinAlgError, FloatingPointError, ValueError, OverflowError) as exc:
+            self._pending, self._staged = None, False
             self._numerical_failure(exc, count)
             return True
         self._failed = False
@@ -392,7 +404,7 @@ class BookFilter:
         """One 100 Hz step after the navigation filter's: ``nav_x`` its nine states, ``inputs``
         the surfaces commanded (Eq. 4.31). Returns the correction, or None before the start."""
         if not self.deferred:
-            self.finish()               # if the caller did not (a test stepping the filter alone)
+            self.finish(split=False)    # if the caller did not (a test stepping the filter alone)
         self.deferred = False           # (a deferred step: at this frame's finish)
         self.inputs = inputs
         ready = (m.attitude_ok and m.gyro_ok and m.baro_ok and nav.home is not None and nav.airspeed > 3.0

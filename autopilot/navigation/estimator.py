@@ -130,7 +130,7 @@ class FlightEstimator:
         # this frame's finish)
         self.nav_filter.finish()
         if book is not None and not book.deferred:
-            book.finish()
+            book.finish(split=False)
         nav = self.nav
         raw = m
         if book is not None:
