@@ -465,14 +465,14 @@ def test_the_telemetry_mavsdk_and_qgc_subscribe_to_is_built_and_sane():
 
 def test_finish_says_which_frames_had_a_slow_step():
     """The server defers a frame's telemetry when its slow steps ran (both together outlasted
-    the SITL's step): in flight the RAKF's 10 Hz step (in two halves) and the air-data FDI's are
-    three frames of ten, apart, and finish says so on those and only those."""
+    the SITL's step): in flight the RAKF's and the air-data FDI's 10 Hz steps, each in two
+    halves, are four frames of ten, apart, and finish says so on those and only those."""
     bench = _flying_bench()
     marks = []
     for _ in range(100):
         bench.step()
         marks.append(bench.slow)
-    assert sum(marks) == 30, marks
+    assert sum(marks) == 40, marks
     assert [k for k, v in enumerate(marks[:10]) if v] == [k for k, v in enumerate(marks[10:20]) if v]
 
 
@@ -514,9 +514,9 @@ def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
 
 
 def test_the_book_filters_step_waits_a_frame_when_it_falls_with_the_fdis():
-    """Two slow steps in one frame outlasted the SITL's step: when the RAKF's step (its first
-    half, :meth:`BookFilter.finish`) falls in the air-data FDI's frame it waits for the next
-    frame's gap, and its second half for the one after -- never before a frame's reply."""
+    """Two slow halves in one frame outlasted the SITL's step: when the RAKF's step (its first
+    half, :meth:`BookFilter.finish`) falls in a frame of the air-data FDI's, it waits for the next
+    frame's gap -- never before a frame's reply, never two halves in one frame."""
     bench = _flying_bench()
     est = bench.core.estimator
     book, nf = est.book, est.nav_filter
@@ -530,15 +530,15 @@ def test_the_book_filters_step_waits_a_frame_when_it_falls_with_the_fdis():
                          + ("B" if book.result is not book_before else "") + ("s" if bench.slow else ""))
         return order
 
-    order = fly(20)                                       # F: the FDI's step, B: the RAKF's result
-    first_half = [k for k, o in enumerate(order) if o == "s"]
+    order = fly(20)                 # F: the FDI's result, B: the RAKF's, s: a frame with a slow half
     fdi = [k for k, o in enumerate(order) if "F" in o]
-    assert all(order[k + 1] == "Bs" for k in first_half if k + 1 < len(order)), order
-    book._count -= (first_half[-1] - fdi[-1]) % 10        # now its step falls in the FDI's frame
+    rakf = [k for k, o in enumerate(order) if "B" in o]
+    assert all(order[k - 1] == "s" for k in fdi + rakf if k > 0), order      # each in two halves
+    book._count -= (rakf[-1] - fdi[-1]) % 10             # now their first halves fall in one frame
     fly(20)
     order = fly(100)
-    assert order.count("Fs") == order.count("Bs") == order.count("s") == 10, order
-    assert all(order[k + 1:k + 3] == ["s", "Bs"] for k, o in enumerate(order[:-2]) if o == "Fs"), order
+    assert order.count("Fs") == order.count("Bs") == 10 and order.count("s") == 20, order
+    assert all(order[k - 1:k + 3] == ["s", "Fs", "s", "Bs"] for k, o in enumerate(order[1:-2], 1) if o == "Fs"), order
 
 
 def test_a_far_home_in_flight_needs_the_force_flag():

@@ -254,21 +254,31 @@ class AirDataFDI:
 
     def step(self, tas, aoa, aos, v_gps, c_bn, valid_mask: int = 0xFF) -> AirDataResult:
         """One sample. ``c_bn`` rotates body to NED (the attitude estimate); ``valid_mask`` bits as
-        ZAGI_AIR_DATA.valid (0-2 AoA, 3-4 AoS, 5-7 TAS)."""
+        ZAGI_AIR_DATA.valid (0-2 AoA, 3-4 AoS, 5-7 TAS). The same as :meth:`decide` of
+        :meth:`filter_step` (two halves, for a caller that runs them at two times)."""
+        return self.decide(self.filter_step(tas, aoa, aos, v_gps, c_bn, valid_mask))
+
+    def filter_step(self, tas, aoa, aos, v_gps, c_bn, valid_mask: int = 0xFF) -> tuple:
+        """The first half of :meth:`step`: the three local filters (Eqs. 7.5-7.7) and their
+        fusion (7.9) on the sample; returns what :meth:`decide` needs."""
         # plain floats: the per-sensor arithmetic below is scalar, where numpy's indexing costs most
         meas = {"tas": [float(v) for v in tas], "aoa": [float(v) for v in aoa], "aos": [float(v) for v in aos]}
         valid = self._valid(valid_mask)
-        c_bn = np.asarray(c_bn, float)
-        v_gps = np.asarray(v_gps, float)
-        events = []
-        self._twin_consistency(meas, valid)
-        set_beta, detected, candidates = [], [], []
         values = [(self._value(meas, kt, it, valid), self._value(meas, ka, ia, valid), self._value(meas, kb, ib, valid))
                   for ka, ia, kb, ib, kt, it in SETS]
-        # the local filters (Eqs. 7.5-7.7) and their fusion (7.9) in one compiled call
+        # the local filters and their fusion in one compiled call
         self.x, self.P, n_b, x_m, p_m = kernels.airdata_sets_step(
-            self.x, self.P, self.phi, self.Q, self.R_body, self.att_cov, self.r_gps, c_bn,
-            np.array(values, float), v_gps)
+            self.x, self.P, self.phi, self.Q, self.R_body, self.att_cov, self.r_gps, np.asarray(c_bn, float),
+            np.array(values, float), np.asarray(v_gps, float))
+        return meas, valid, values, n_b, x_m, p_m
+
+    def decide(self, half: tuple) -> AirDataResult:
+        """The second half of :meth:`step`: detection (Eqs. 7.10-7.15), isolation, healing."""
+        meas, valid, values, n_b, x_m, p_m = half
+        events = []
+        # the twins' agreement (it reads the sample, not the filters: after them is the same)
+        self._twin_consistency(meas, valid)
+        set_beta, detected, candidates = [], [], []
         for s, ((ka, ia, kb, ib, kt, it), n2) in enumerate(zip(SETS, (n_b * n_b).tolist())):
             win = self._norm[s]
             win.append(n2)

@@ -128,7 +128,8 @@ class FlightEstimator:
         book = self.book
         # the last frame's slow steps, if the caller did not run them (a deferred one runs at
         # this frame's finish)
-        self.nav_filter.finish()
+        if not self.nav_filter.deferred:
+            self.nav_filter.finish(split=False)
         if book is not None and not book.deferred:
             book.finish(split=False)
         nav = self.nav

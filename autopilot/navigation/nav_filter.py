@@ -95,6 +95,9 @@ class NavFilter:
         self.fdi = None                 # built at the first air-data frame (parameters may change before)
         self.fdi_result = None
         self._fdi_pending = None        # (m, c, dt, v_ned) of a step for finish()
+        self._fdi_half = None           # its first half's result (AirDataFDI.filter_step)
+        #: the pending step's second half waits for the next frame's finish
+        self.deferred = False
         self._fdi_hold = -1.0           # no FDI before this time (s): see restart_fdi
         self._fdi_count = -1
         self.tas_ratio = 0.0
@@ -102,30 +105,42 @@ class NavFilter:
         self.events: list[tuple[int, str]] = []
         self._last_ok: dict = {}
 
-    def _fdi_step(self, m, c, dt, v_ned) -> None:
-        r = self._airdata_fdi(m, c, dt, v_ned)
+    def _fdi_step(self, m, c, dt, v_ned, half=None) -> None:
+        r = self._airdata_fdi(m, c, dt, v_ned, half)
         nav = self.nav
         nav.wind_n, nav.wind_e, nav.wind_d = (float(v) for v in r.wind)
 
     def _fdi_failed(self, exc) -> None:
         self.events.append((SEV_CRITICAL, f"air-data FDI: numerical failure ({exc}); restarted"))
-        self.fdi, self.fdi_result, self._fdi_pending = None, None, None
+        self.fdi, self.fdi_result, self._fdi_pending, self._fdi_half = None, None, None, None
 
-    def finish(self) -> bool:
+    def finish(self, split: bool = True) -> bool:
         """The work of the last frame that its reply need not wait for: the air-data FDI's step
         at its FDI_DIV rate (lockstep is serial; after the reply it overlaps the SITL's step).
-        True if there was one."""
+        True if there was one. With ``split``, in two frames' gaps: its filters, then its
+        decisions (:meth:`AirDataFDI.decide`) -- the whole step outlasted the SITL's step; its
+        isolations and wind apply 10 ms later."""
+        self.deferred = False
         if self._fdi_pending is None:
             return False
-        pending, self._fdi_pending = self._fdi_pending, None
+        pending = self._fdi_pending
         try:
-            self._fdi_step(*pending)
+            if self._fdi_half is None:
+                m, c, dt, v_ned = pending
+                self._fdi_half = self.fdi.filter_step(m.tas, m.aoa, m.aos, v_ned, c, m.airdata_valid)
+                if split:
+                    self.deferred = True              # the decisions at the next frame's finish
+                    return True
+            half, self._fdi_pending, self._fdi_half = self._fdi_half, None, None
+            self._fdi_step(*pending, half=half)
         except (ArithmeticError, ValueError, LinAlgError) as exc:
             self._fdi_failed(exc)
         return True
 
     def step(self, m: Measurements) -> NavState:
-        self.finish()                   # if the caller did not (a test stepping the filter alone)
+        if not self.deferred:
+            self.finish(split=False)    # if the caller did not (a test stepping the filter alone)
+        self.deferred = False           # (a deferred half: at this frame's finish)
         nav, prm = self.nav, self.params
         dt = 0.01 if self._t is None else max(1e-4, min(0.1, m.t - self._t))
         self._t = m.t
@@ -275,11 +290,11 @@ class NavFilter:
         airborne start) changes that difference at once, which is no sensor's fault."""
         self.fdi = None
         self.fdi_result = None
-        self._fdi_pending = None
+        self._fdi_pending = self._fdi_half = None
         self._fdi_count = -1
         self._fdi_hold = t + hold
 
-    def _airdata_fdi(self, m, c, dt, v_ned):
+    def _airdata_fdi(self, m, c, dt, v_ned, half=None):
         prm = self.params
         if self.fdi is None:
             self.fdi = AirDataFDI(prm["FDI_TAS_SD"], prm["FDI_AOA_SD"], prm["FDI_AOS_SD"], prm["FDI_VEL_SD"],
@@ -287,7 +302,8 @@ class NavFilter:
                                   window=int(prm["FDI_WINDOW"]), sigma_attitude=(prm["FDI_ATT_SD"],) * 3,
                                   wind_sigma=prm["FDI_WIND_SD"], correlation_time=prm["FDI_WIND_TAU"],
                                   confirm_alpha=prm["FDI_CONF_ALPHA"])
-        r = self.fdi.step(m.tas, m.aoa, m.aos, v_ned, c, m.airdata_valid)
+        r = (self.fdi.step(m.tas, m.aoa, m.aos, v_ned, c, m.airdata_valid) if half is None
+             else self.fdi.decide(half))
         for what, sensor, twin in r.events:
             if what == "isolated":
                 self.events.append((SEV_CRITICAL, f"air-data FDI: {sensor} faulty, isolated; using {twin}"))
