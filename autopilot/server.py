@@ -102,7 +102,7 @@ class AutopilotServer:
                 self.record = FlightRecord(self.run_dir / "flight.ulg")
         self.sysid = vehicle_sysid(instance)
         self.wait_policy = WaitPolicy()          # spin or sleep between HIL frames
-        self.hil = MavEndpoint(self.sysid, AUTOPILOT_COMPID, bind=(HOST, port(HIL_PORT, instance)))
+        self.hil = MavEndpoint(self.sysid, AUTOPILOT_COMPID, bind=(HOST, port(HIL_PORT, instance)), records=True)
         try:
             self.gcs = GcsLink(instance, tlog=tlog)
         except OSError:

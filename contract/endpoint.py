@@ -183,7 +183,7 @@ class MavEndpoint:
                  connect: tuple[str, int] | None = None, targets=(), peer_timeout: float | None = None,
                  max_peers: int | None = None, stream_after: int = 1, accept: tuple[int, int] | None = None,
                  remote_only: bool = False, tlog=None,
-                 reuse: bool = False, rcvbuf: int | None = None):
+                 reuse: bool = False, rcvbuf: int | None = None, records: bool = False):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             if reuse:
@@ -206,6 +206,9 @@ class MavEndpoint:
         self.accept = accept
         self.remote_only = remote_only
         self.tlog = tlog
+        #: yield lean records (:func:`contract.dialect.lean.records`) for datagrams of plain
+        #: packets while signing is off: the lockstep's HIL links, whose readers use the fields
+        self.records = records
         self.peers: dict[tuple, float] = {}
         self.bad = 0              # datagrams with no MAVLink in them, and BAD_DATA (CRC, truncation)
         self.foreign = 0          # good messages from a source not accepted
@@ -304,7 +307,7 @@ class MavEndpoint:
             if self.remote_only and self.remote is not None and addr != self.remote:
                 self.foreign += 1
                 continue
-            msgs = parse_datagram(rx, data)
+            msgs = (lean.records(data) if self.records and self.key is None else None) or parse_datagram(rx, data)
             good = []
             for m in msgs:
                 if m.get_msgId() == _BAD_DATA:

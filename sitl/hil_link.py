@@ -83,7 +83,8 @@ class HilLink:
                  system: int = SITL_SYSID):
         self.addr = autopilot_addr
         self.policy = WaitPolicy()
-        self.link = MavEndpoint(system, SITL_COMPID, bind=(autopilot_addr[0], 0), connect=autopilot_addr)
+        self.link = MavEndpoint(system, SITL_COMPID, bind=(autopilot_addr[0], 0), connect=autopilot_addr,
+                                records=True)
         self.link.set_signing(signing_key, link_id=LINK_ID_HIL)   # frames signed, unsigned replies not flown
         self.mav = self.link.mav
         self.stats = LinkStats()

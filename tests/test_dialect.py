@@ -149,9 +149,15 @@ def test_lean_pack_and_decode_are_pymavlinks_over_every_message_type():
             assert type(got) is type(ref) and got.to_dict() == ref.to_dict(), cls.msgname
             assert (got.get_msgbuf(), got.get_crc(), got.get_seq(), got.get_srcSystem(), got.get_srcComponent()) == (
                 ref.get_msgbuf(), ref.get_crc(), ref.get_seq(), ref.get_srcSystem(), ref.get_srcComponent())
+            (rec,) = lean.records(ours) or [None]                         # the record: the same fields
+            assert rec is not None and {n: getattr(rec, n) for n in cls.fieldnames} == {
+                n: getattr(ref, n) for n in cls.fieldnames}, cls.msgname
+            assert (rec.get_msgId(), rec.get_type(), rec.get_srcSystem(), rec.get_srcComponent(), rec.get_msgbuf()) == (
+                ref.get_msgId(), ref.get_type(), ref.get_srcSystem(), ref.get_srcComponent(), bytes(ref.get_msgbuf()))
             bad = bytearray(ours)
             bad[-1] ^= 0xFF
             assert lean.decode(bytes(bad), 0, len(bad)) is None
+            assert lean.records(bytes(bad)) is None and lean.records(ours[:-1]) is None
             assert [m.get_type() for m in parse_datagram(rx, bytes(bad))] == ["BAD_DATA"]
     assert covered > 200
     signer = new_mavlink(7, 9)
@@ -159,3 +165,7 @@ def test_lean_pack_and_decode_are_pymavlinks_over_every_message_type():
     assert lean.pack(signer, zagi.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)) is None
     signed = zagi.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(signer)
     assert lean.decode(signed, 0, len(signed)) is None
+    assert lean.records(bytes(signed)) is None
+    plain = lean.pack(new_mavlink(7, 9), zagi.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+    assert len(lean.records(plain + plain)) == 2
+    assert lean.records(plain + bytes(signed)) is None          # one packet it does not take: none

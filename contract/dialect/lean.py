@@ -12,16 +12,22 @@ one ``struct`` call, the message object. The result is pymavlink's: the same mes
 
 Anything these do not cover -- a signed packet, MAVLink 1, a message with a ``char`` field (its
 strings), an unknown id -- returns ``None`` and the caller takes pymavlink's path.
+
+:func:`records` reads a datagram of such packets into *records*: named tuples with the
+message's fields (the values pymavlink's object holds) and its ``get_msgId``, ``get_type``,
+``get_srcSystem``, ``get_srcComponent``, ``get_msgbuf`` -- what the lockstep's readers use, at
+half the cost of the objects (the HIL links, :class:`contract.endpoint.MavEndpoint` ``records=True``).
 """
 
 from __future__ import annotations
 
 import struct
-from operator import attrgetter
+from collections import namedtuple
+from operator import attrgetter, itemgetter
 
 from . import zagi
 
-__all__ = ["decode", "pack", "pack_args"]
+__all__ = ["decode", "pack", "pack_args", "records"]
 
 if zagi.mcrf4xx is not None:             # fastcrc, as the generated module uses it when installed
     def _crc(body: bytes, extra: bytes) -> int:
@@ -39,7 +45,8 @@ _CRC = struct.Struct("<H")
 class _Layout:
     """How one message type's fields lie on the wire."""
 
-    __slots__ = ("cls", "msgid", "size", "unpack", "pack", "extra", "build", "wire", "values", "from_args")
+    __slots__ = ("cls", "msgid", "size", "unpack", "pack", "extra", "build", "wire", "values", "from_args",
+                 "pick", "record")
 
     def __init__(self, cls):
         self.cls = cls
@@ -71,6 +78,26 @@ class _Layout:
         # the constructor's arguments (fieldnames order) -> the wire's: (argument index, length)
         index = {name: k for k, name in enumerate(cls.fieldnames)}
         self.from_args = tuple((index[name], n) for name, n in self.wire)
+        # ... in one call where there is no array
+        self.pick = (itemgetter(*(k for k, _ in self.from_args))
+                     if len(self.from_args) > 1 and not any(n for _, n in self.from_args) else None)
+        self.record = _record_class(cls)
+
+
+def _record_class(cls):
+    """The record type of a message class: its fields, then the packet's source and bytes."""
+    base = namedtuple(cls.__name__ + "_record", list(cls.fieldnames) + ["src_system__", "src_component__",
+                                                                        "msgbuf__"])
+    msgid, name = cls.id, cls.msgname
+    return type(base.__name__, (base,), {
+        "__slots__": (),
+        "get_msgId": lambda self: msgid,
+        "get_type": lambda self: name,
+        "get_srcSystem": lambda self: self.src_system__,
+        "get_srcComponent": lambda self: self.src_component__,
+        "get_msgbuf": lambda self: self.msgbuf__,
+        "get_signed": lambda self: False,
+    })
 
 
 def _layouts() -> dict:
@@ -86,9 +113,9 @@ _LAYOUTS = _layouts()
 _BY_CLASS = {lay.cls: lay for lay in _LAYOUTS.values()}
 
 
-def decode(data, i: int, size: int):
-    """The message of the unsigned MAVLink 2 packet ``data[i:i + size]``, as ``mav.decode``
-    makes it; ``None`` if it is not one this module decodes (the caller asks pymavlink)."""
+def _fields(data, i: int, size: int):
+    """``(layout, constructor arguments, crc)`` of the unsigned MAVLink 2 packet
+    ``data[i:i + size]``, or None where :func:`decode` is None."""
     if data[i + 2]:                             # incompat flags (signed): pymavlink's path
         return None
     msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
@@ -106,13 +133,45 @@ def decode(data, i: int, size: int):
     elif mlen > lay.size:
         payload = payload[:lay.size]
     t = lay.unpack(payload)
-    m = lay.cls(*(t if lay.build is None else lay.build(t)))
+    return lay, (t if lay.build is None else lay.build(t)), crc
+
+
+def decode(data, i: int, size: int):
+    """The message of the unsigned MAVLink 2 packet ``data[i:i + size]``, as ``mav.decode``
+    makes it; ``None`` if it is not one this module decodes (the caller asks pymavlink)."""
+    got = _fields(data, i, size)
+    if got is None:
+        return None
+    lay, args, crc = got
+    mlen = data[i + 1]
+    msgid = lay.msgid
+    m = lay.cls(*args)
     buf = bytearray(data[i:i + size])
     m._msgbuf = buf
     m._payload = buf[6:-2]                      # (pymavlink's slice, kept as it is)
     m._crc = crc
     m._header = zagi.MAVLink_header(msgid, 0, data[i + 3], mlen, data[i + 4], data[i + 5], data[i + 6])
     return m
+
+
+def records(data) -> list | None:
+    """The records (see the module's docstring) of a datagram of whole unsigned MAVLink 2
+    packets this module decodes; None if it is anything else (the caller takes pymavlink's path)."""
+    out = []
+    i, n = 0, len(data)
+    while i < n:
+        if data[i] != 0xFD or i + 12 > n:
+            return None
+        size = 12 + data[i + 1]
+        if i + size > n:
+            return None
+        got = _fields(data, i, size)
+        if got is None:
+            return None
+        lay, args, _ = got
+        out.append(lay.record._make((*args, data[i + 5], data[i + 6], data[i:i + size])))
+        i += size
+    return out
 
 
 def _wire_values(fields, get):
@@ -138,6 +197,8 @@ def pack_args(mav, cls, args):
     lay = _BY_CLASS.get(cls)
     if lay is None or mav.signing.sign_outgoing:
         return None
+    if lay.pick is not None:
+        return _packet(mav, lay, lay.pack(*lay.pick(args)))
     values = _wire_values(lay.from_args, args.__getitem__)
     return None if values is None else _packet(mav, lay, lay.pack(*values))
 
