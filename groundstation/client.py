@@ -41,7 +41,8 @@ class GcsClient:
         self.system = system
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, reuse=True, connect=connect,
                                 bind=None if connect else (listen or (HOST, port(GCS_API_PORT, instance))),
-                                accept=None if system is None else (system, AUTOPILOT_COMPID), remote_only=True)
+                                accept=None if system is None else (system, AUTOPILOT_COMPID), remote_only=True,
+                                records=True)      # the fields (lean records): the telemetry is read beside the lockstep
         self.link.set_signing(signing_key, link_id=LINK_ID_GCS_CLIENT, require=False)
         self.mav = self.link.mav
         self.last: dict[str, object] = {}

@@ -36,8 +36,10 @@ class WorldClient:
         # a large receive buffer: truth must not be lost under load
         # the SITL's component of whichever vehicle (system 1 + N) answers at this address
         self.system = None
+        # records (the fields, half the cost of pymavlink's objects): at 50x real time the truth
+        # is a thousand datagrams a wall second, read on the cores the lockstep pair runs on
         self.link = MavEndpoint(GCS_SYSID, GCS_COMPID, connect=self.addr, accept=(None, SITL_COMPID),
-                                remote_only=True, rcvbuf=4 << 20)
+                                remote_only=True, rcvbuf=4 << 20, records=True)
         self.link.set_signing(signing_key, link_id=LINK_ID_WORLD_CLIENT, require=False)
         self.mav = self.link.mav
         self._next_hb = 0.0
