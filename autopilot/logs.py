@@ -12,13 +12,24 @@ from contract.flightlog import FAULT_CODES, MODE_CODES, FlightLogWriter
 
 
 class FlightRecord:
-    """One ULog row per control step (:mod:`contract.flightlog`): estimates, commands, outputs."""
+    """One ULog row per control step (:mod:`contract.flightlog`): estimates, commands, outputs --
+    every step while armed, every :data:`DISARMED_US` while not (PX4 logs from arming by
+    default; here the wait on the ground is kept, thinned: at 50x real time a ground station's
+    few wall seconds of connecting are a minute and a half of frames, a megabyte of record)."""
+
+    #: the rows' interval while disarmed (us)
+    DISARMED_US = 100_000
 
     def __init__(self, path: Path, version: str = ""):
         self.path = Path(path)
         self.log = FlightLogWriter(self.path, version=version)
+        self._next_disarmed = 0
 
     def write(self, core, time_usec: int) -> None:
+        if not core.armed:
+            if time_usec < self._next_disarmed:
+                return
+            self._next_disarmed = time_usec + self.DISARMED_US
         n, c, s = core.nav, core.command, core.surfaces
         ctrl = core.controller
         st = core.estimator.status                           # the book filter's last step

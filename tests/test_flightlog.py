@@ -62,3 +62,24 @@ def test_an_empty_record_loads_as_empty_columns_and_a_cut_one_keeps_its_whole_ro
     cut.write_bytes(data[:-40])                 # a process killed in the middle of a write
     d = load_flight(cut)
     assert len(d["t"]) == 99 and np.all(np.diff(d["t"]) > 0)
+
+
+def test_the_autopilots_record_has_every_step_armed_and_ten_a_second_disarmed(tmp_path):
+    """PX4 logs from arming; the wait on the ground is kept, thinned to 10 Hz: at 50x real time a
+    ground station's few wall seconds of connecting were a minute and a half of 100 Hz rows."""
+    from autopilot.logs import FlightRecord
+    from zagi_lab import Bench
+    bench = Bench(sensors="default")
+    rec = FlightRecord(tmp_path / "flight.ulg")
+    for _ in range(200):                                  # 2 s on the ground, disarmed
+        bench.step()
+        rec.write(bench.core, bench.world.time_usec)
+    assert bench.core.arm(True)[0]
+    for _ in range(100):                                  # 1 s armed
+        bench.step()
+        rec.write(bench.core, bench.world.time_usec)
+    rec.close()
+    d = load_flight(tmp_path / "flight.ulg")
+    armed = d["armed"] == 1
+    assert armed.sum() == 100 and (~armed).sum() == 20
+    assert np.allclose(np.diff(d["t"][~armed]), 0.1) and np.allclose(np.diff(d["t"][armed]), 0.01)
