@@ -90,7 +90,7 @@ def compile_kernels(say=None) -> float:
     if cold:
         say("zagi: compiling the flight kernels (numba; the first run on this machine, about half a minute, once)")
     t0 = time.monotonic()
-    world = World()
+    world = World(turbulence="light")                 # (the gust filters are a kernel too)
     warm_up_kernels(world.af)
     world.sample()                                      # frozen: the truth's Python path
     world.set_controls([0.0, 0.0, 0.0, 0.5], True)

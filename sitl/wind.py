@@ -19,12 +19,39 @@ import math
 
 import numpy as np
 
+from zagi_airframe.jit import njit
+
 #: Turbulence presets (Beard & McLain, low altitude): sigma_u, sigma_v, sigma_w (m/s), L_u, L_v, L_w (m)
 TURBULENCE = {
     "none": (0.0, 0.0, 0.0, 200.0, 200.0, 50.0),
     "light": (1.06, 1.06, 0.7, 200.0, 200.0, 50.0),
     "moderate": (2.12, 2.12, 1.4, 200.0, 200.0, 50.0),
 }
+
+
+@njit
+def _second_order(x1, x2, a, gain, n, ts):
+    """One step of gain (s + a/sqrt3) / (s + a)^2 in controllable form, input n: the new
+    states and the output (of the states before the step)."""
+    dx2 = -a * a * x1 - 2.0 * a * x2 + n
+    return x1 + ts * x2, x2 + ts * dx2, gain * (x2 + a / math.sqrt(3.0) * x1)
+
+
+@njit
+def dryden_step(x, noise, ts, va, sigmas, scales):
+    """One step of the three gust filters: ``x`` = (x_u, x_v1, x_v2, x_w1, x_w2), ``noise`` three
+    unit normals, ``sigmas`` and ``scales`` the preset's sigma_u,v,w and L_u,v,w. Returns the new
+    states and the body gust (u, v, w)."""
+    su, sv, sw = sigmas
+    lu, lv, lw = scales
+    nu, nv, nw = noise
+    k = math.sqrt(math.pi / ts)
+    # u: first-order Gauss-Markov, exact discretisation with stationary std sigma_u
+    phi_u = math.exp(-(va / lu) * ts)
+    xu = phi_u * x[0] + su * math.sqrt(1.0 - phi_u * phi_u) * nu
+    v1, v2, gv = _second_order(x[1], x[2], va / lv, sv * math.sqrt(3.0 * va / (math.pi * lv)), k * nv, ts)
+    w1, w2, gw = _second_order(x[3], x[4], va / lw, sw * math.sqrt(3.0 * va / (math.pi * lw)), k * nw, ts)
+    return (xu, v1, v2, w1, w2), (xu, gv, gw)
 
 
 class Wind:
@@ -43,9 +70,7 @@ class Wind:
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self._buf = np.empty(0)
         self._i = 0
-        self._xu = 0.0
-        self._xv = [0.0, 0.0]
-        self._xw = [0.0, 0.0]
+        self._x = (0.0, 0.0, 0.0, 0.0, 0.0)        # the filters' states: x_u, x_v (2), x_w (2)
         self.gust_body = (0.0, 0.0, 0.0)
 
     @property
@@ -59,37 +84,17 @@ class Wind:
         self.steady_ned = steady
 
     def _normals(self):
-        if self._i + 3 > self._buf.size:
-            self._buf = self._rng.standard_normal(3000)
+        if self._i + 3 > len(self._buf):
+            self._buf = self._rng.standard_normal(3000).tolist()       # plain floats for the kernel
             self._i = 0
         i = self._i
         self._i += 3
         return self._buf[i], self._buf[i + 1], self._buf[i + 2]
 
-    @staticmethod
-    def _second_order(x, a, gain, n, ts):
-        """One step of gain (s + a/sqrt3) / (s + a)^2 in controllable form, input n."""
-        x1, x2 = x
-        dx1 = x2
-        dx2 = -a * a * x1 - 2.0 * a * x2 + n
-        x[0] = x1 + ts * dx1
-        x[1] = x2 + ts * dx2
-        return gain * (x2 + a / math.sqrt(3.0) * x1)
-
     def step(self, ts: float, va: float) -> tuple[float, float, float]:
         """Advance the gust filters by ``ts`` seconds at airspeed ``va``; returns the body gust."""
         if not self.active:
             return self.gust_body
-        va = max(va, 1.0)
-        nu, nv, nw = self._normals()
-        k = math.sqrt(math.pi / ts)
-        # u: first-order Gauss-Markov, exact discretisation with stationary std sigma_u
-        a_u = va / self.lu
-        phi_u = math.exp(-a_u * ts)
-        self._xu = phi_u * self._xu + self.su * math.sqrt(1.0 - phi_u * phi_u) * nu
-        gv = self._second_order(self._xv, va / self.lv,
-                                self.sv * math.sqrt(3.0 * va / (math.pi * self.lv)), k * nv, ts)
-        gw = self._second_order(self._xw, va / self.lw,
-                                self.sw * math.sqrt(3.0 * va / (math.pi * self.lw)), k * nw, ts)
-        self.gust_body = (self._xu, gv, gw)
+        self._x, self.gust_body = dryden_step(self._x, self._normals(), float(ts), max(float(va), 1.0),
+                                              (self.su, self.sv, self.sw), (self.lu, self.lv, self.lw))
         return self.gust_body
