@@ -126,10 +126,9 @@ class FlightEstimator:
     def step(self, m: Measurements, inputs) -> NavState:
         """One sensor frame; ``inputs`` are the surfaces commanded last (Eq. 4.31 order)."""
         book = self.book
-        # the last frame's slow steps, if the caller did not run them (a deferred one runs at
-        # this frame's finish)
-        if not self.nav_filter.deferred:
-            self.nav_filter.finish(split=False)
+        # the book filter's slow step of the last frame, if the caller did not run it (a
+        # deferred one runs at this frame's finish), before its verdict substitutes the frame;
+        # the navigation filter catches its own up
         if book is not None and not book.deferred:
             book.finish(split=False)
         nav = self.nav

@@ -102,26 +102,16 @@ def parse_datagram(mav, data: bytes) -> list:
     """
     if mav.signing.secret_key is not None:
         return _parse_robust(mav, data)
-    out = []
-    i, n = 0, len(data)
-    try:
-        while i < n:
-            magic = data[i]
-            if magic == 0xFD and i + 3 <= n and not data[i + 2] & ~1:
-                size = 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
-            elif magic == 0xFE and i + 2 <= n:
-                size = 8 + data[i + 1]
-            else:
-                break
-            if i + size > n:
-                break
-            m = lean.decode(data, i, size)
-            out.append(m if m is not None else mav.decode(bytearray(data[i:i + size])))
-            i += size
-        else:
+    spans = lean.cut(data)
+    if spans is not None:
+        out = []
+        try:
+            for i, size in spans:
+                m = lean.decode(data, i, size)
+                out.append(m if m is not None else mav.decode(bytearray(data[i:i + size])))
             return out
-    except Exception:                       # pymavlink's MAVError and the like: the robust path
-        pass
+        except Exception:                   # pymavlink's MAVError and the like: the robust path
+            pass
     return _parse_robust(mav, data)
 
 

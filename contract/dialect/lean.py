@@ -27,7 +27,7 @@ from operator import attrgetter, itemgetter
 
 from . import zagi
 
-__all__ = ["decode", "pack", "pack_args", "records"]
+__all__ = ["cut", "decode", "pack", "pack_args", "records"]
 
 if zagi.mcrf4xx is not None:             # fastcrc, as the generated module uses it when installed
     def _crc(body: bytes, extra: bytes) -> int:
@@ -154,23 +154,40 @@ def decode(data, i: int, size: int):
     return m
 
 
-def records(data) -> list | None:
-    """The records (see the module's docstring) of a datagram of whole unsigned MAVLink 2
-    packets this module decodes; None if it is anything else (the caller takes pymavlink's path)."""
+def cut(data) -> list | None:
+    """``(start, size)`` of each packet of a datagram of whole MAVLink 1 and 2 packets, by their
+    headers' lengths; None if it is anything else (a bad prefix, a cut packet, unknown
+    incompat flags)."""
     out = []
     i, n = 0, len(data)
     while i < n:
-        if data[i] != 0xFD or i + 12 > n:
+        magic = data[i]
+        if magic == 0xFD and i + 3 <= n and not data[i + 2] & ~1:
+            size = 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+        elif magic == 0xFE and i + 2 <= n:
+            size = 8 + data[i + 1]
+        else:
             return None
-        size = 12 + data[i + 1]
         if i + size > n:
             return None
-        got = _fields(data, i, size)
+        out.append((i, size))
+        i += size
+    return out
+
+
+def records(data) -> list | None:
+    """The records (see the module's docstring) of a datagram of whole unsigned MAVLink 2
+    packets this module decodes; None if it is anything else (the caller takes pymavlink's path)."""
+    spans = cut(data)
+    if spans is None:
+        return None
+    out = []
+    for i, size in spans:
+        got = _fields(data, i, size) if data[i] == 0xFD else None
         if got is None:
             return None
         lay, args, _ = got
         out.append(lay.record._make((*args, data[i + 5], data[i + 6], data[i:i + size])))
-        i += size
     return out
 
 
