@@ -88,8 +88,11 @@ def input_signal(t: float, profile: str) -> np.ndarray:
     return u
 
 
-def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict | None = None) -> dict:
-    """One run (see the module docstring): the figures of ``filt`` on ``row`` with ``seed``."""
+def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict | None = None,
+        detail: bool = False) -> dict:
+    """One run (see the module docstring): the figures of ``filt`` on ``row`` with ``seed``;
+    ``detail`` adds the per-step absolute errors (``errors``, steps x states) and the verdicts
+    (``faults``, ``channels``) -- what to look at when a row fails."""
     rng = np.random.default_rng([seed, zlib.crc32(row.name.encode())])   # the same noise for every filter
     F, Bd = bm.discrete(DT)
     R = np.diag(SIGMA ** 2)
@@ -99,6 +102,7 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
     c = STATES.index(row.channel) if not row.actuator else INPUTS.index(row.channel)
     held = None                       # freeze: the reading at the onset; stuck: the input at the onset
     err, alarm, verdict_ok, channel_ok, in_fault, clean = [], [], [], [], [], []
+    faults, channels = [], []
     for i in range(1, STEPS + 1):
         t = i * DT
         u_cmd = input_signal(t - DT, profile)
@@ -139,6 +143,9 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
         in_fault.append(active)
         clean.append(not active and t >= SETTLE and not (FAULT[1] <= t < FAULT[1] + 10.0))
         want = "actuator" if row.actuator else "sensor"
+        if detail:
+            faults.append(r.fault)
+            channels.append(named_channel(r, r.fault) if a else None)
         verdict_ok.append(a and r.fault == want)
         channel_ok.append(a and r.fault == want and named_channel(r, want) == row.channel)
     t = np.arange(1, STEPS + 1) * DT
@@ -152,7 +159,7 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
     fault_alarms = alarm & in_fault
     first = np.flatnonzero(fault_alarms)
     n_alarm = int(fault_alarms.sum())
-    return {"row": row.name, "filter": filt, "seed": seed, "error_ratio": float(ratio.max()),
+    out = {"row": row.name, "filter": filt, "seed": seed, "error_ratio": float(ratio.max()),
             "worst_state": STATES[int(ratio.argmax())],
             "delay": float(t[first[0]] - FAULT[0]) if first.size else math.nan,
             "alarm_steps": n_alarm,
@@ -160,6 +167,9 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
             "channel_pct": 100.0 * float(np.array(channel_ok)[in_fault].sum()) / n_alarm if n_alarm else math.nan,
             "false_alarm_rate": float(alarm[clean].mean()),
             "observable_book_u": observable_under_book_u(row)}
+    if detail:
+        out.update(errors=err, faults=faults, channels=channels)
+    return out
 
 
 def named_channel(r, verdict: str) -> str | None:

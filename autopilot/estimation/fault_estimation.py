@@ -10,6 +10,10 @@ the states augmented with the fault's parameters takes over:
   scale factor (Eqs. 5.10-5.12 on that channel, from this filter's innovations, so a bias it has
   estimated does not inflate it), a noise increment; a zeroed, frozen or scaled reading shows as
   a large factor, and the filter then does without the channel;
+  When sensor i is the only observation of a state (the barometer of h: nothing else the filter
+  measures depends on h), a change of its bias and a change of that state are one unknown; the
+  bias then walks freely (``free=True``) and the state is dead-reckoned from the model -- what
+  the hypothesis "sensor i faulty" does -- rather than following a faulty sensor;
 - **actuator j**: the actuator moves ``eta a_j + d`` instead of its command ``a_j``: ``eta`` the
   effectiveness (1 healthy, 0.5 half lost, 0 stuck) and ``d`` an offset (where it is stuck),
   random walks. They separate only while ``a_j`` moves: with a constant command one equation
@@ -34,6 +38,10 @@ __all__ = ["FaultEstimator"]
 
 #: sensor fault: prior and random walk (per step) of the bias and of its rate, in the channel's sigmas
 BIAS_PRIOR, BIAS_WALK = 1e3, 0.02
+#: the bias's walk when the sensor is the only observation of a state (h by the barometer): the
+#: filter cannot tell a change of that bias from a change of the state, so it believes the model,
+#: which predicts the state from the others, and gives the sensor's changes to the sensor
+FREE_BIAS_WALK = 10.0
 RATE_PRIOR, RATE_WALK = 1.0, 0.005
 #: actuator fault: prior and random walk (per step) of the effectiveness and the offset
 ETA_PRIOR, ETA_WALK = 1.0, 0.02
@@ -48,12 +56,14 @@ class FaultEstimator:
     the nominal measurement noise; ``window`` the innovations kept for the scale factor and the
     detection tests."""
 
-    def __init__(self, kind: str, index: int, x, P, R, *, window: int = 10, alpha: float = 0.01):
+    def __init__(self, kind: str, index: int, x, P, R, *, window: int = 10, alpha: float = 0.01,
+                 free: bool = False):
         self.n = len(x)
         self.R = np.asarray(R, float)
         self.x = np.asarray(x, float).copy()
         self.P = np.asarray(P, float).copy()
         self.faults: list[tuple[str, int]] = []
+        self.free: set[int] = set()            # sensors whose bias walks freely (see FREE_BIAS_WALK)
         self.threshold = float(chi2.isf(alpha, 2))
         self.age = 0                           # steps taken
         self.quiet: list[int] = []             # per fault: steps in a row its parameters were healthy
@@ -62,11 +72,12 @@ class FaultEstimator:
         self.S = None                          # and that innovation's covariance
         self.innovations: deque = deque(maxlen=int(window))
         self.betas_unscaled: deque = deque(maxlen=int(window))
-        self.add(kind, index)
+        self.add(kind, index, free=free)
 
     # -- the faults ---------------------------------------------------------------------------
-    def add(self, kind: str, index: int) -> None:
-        """One more fault (its parameters at the healthy values, with a broad prior)."""
+    def add(self, kind: str, index: int, free: bool = False) -> None:
+        """One more fault (its parameters at the healthy values, with a broad prior); ``free``: a
+        sensor that is the only observation of a state (its bias walks freely)."""
         if kind not in ("sensor", "actuator"):
             raise ValueError(f"kind must be 'sensor' or 'actuator', got {kind!r}")
         if kind == "sensor":
@@ -82,13 +93,18 @@ class FaultEstimator:
         self.P = P
         self.faults.append((kind, int(index)))
         self.quiet.append(0)
+        if kind == "sensor" and free:
+            self.free.add(int(index))
 
     def remove(self, pos: int) -> None:
         """Drop fault number ``pos`` (its parameters and their covariance)."""
         keep = np.r_[np.arange(self.n), [i for f in range(len(self.faults)) if f != pos
                                          for i in (self.n + 2 * f, self.n + 2 * f + 1)]].astype(int)
         self.x, self.P = self.x[keep], self.P[np.ix_(keep, keep)]
+        kind, idx = self.faults[pos]
         del self.faults[pos], self.quiet[pos]
+        if kind == "sensor" and ("sensor", idx) not in self.faults:
+            self.free.discard(idx)
 
     @property
     def kind(self) -> str:
@@ -131,7 +147,8 @@ class FaultEstimator:
                 Fa[c, c + 1] = 1.0             # b_k = b_{k-1} + b_dot
                 par[2 * f] += par[2 * f + 1]
                 sd = float(np.sqrt(self.R[idx, idx]))
-                Qa[c, c], Qa[c + 1, c + 1] = (BIAS_WALK * sd) ** 2, (RATE_WALK * sd) ** 2
+                walk = FREE_BIAS_WALK if idx in self.free else BIAS_WALK
+                Qa[c, c], Qa[c + 1, c + 1] = (walk * sd) ** 2, (RATE_WALK * sd) ** 2
                 Ha[idx, c] = 1.0
         xa = np.concatenate([x_pred, par])
         Pa = Fa @ self.P @ Fa.T + Qa

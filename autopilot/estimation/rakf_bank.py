@@ -46,10 +46,27 @@ from .fault_estimation import FaultEstimator
 from .kalman import KalmanFilter, StepResult, guard_covariance
 from .robust import multiple_scale_factors
 
-__all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT"]
+__all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT", "sole_observation"]
 
 #: the factor on R_ii of the hypothesis "sensor i faulty" (the filter then does without z_i)
 SENSOR_OUT = 1e8
+
+
+def sole_observation(F, H, i: int) -> bool:
+    """Whether measurement ``i`` is the only observation of some state: without it, (F, H minus
+    row i) leaves that state unobservable -- the observability matrix [H'; H'F; ...; H'F^(n-1)]
+    has a null space with a component along it (h without the barometer: nothing else the
+    filter measures depends on h)."""
+    F, H = np.asarray(F, float), np.asarray(H, float)
+    h = np.delete(H, i, axis=0)
+    blocks, m = [], h
+    for _ in range(F.shape[0]):
+        norm = np.linalg.norm(m)
+        blocks.append(m / norm if norm > 0 else m)
+        m = m @ F
+    s, vt = np.linalg.svd(np.vstack(blocks))[1:]
+    null = vt[np.sum(s > 1e-9 * s[0]):]
+    return bool(null.size and np.linalg.norm(null, axis=0).max() > 0.5)
 
 
 class BankRobustAdaptiveKalmanFilter(KalmanFilter):
@@ -95,9 +112,14 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._lin = None                              # this step's linearisation (shared)
         self._t_half = float(chi2.isf(self.alpha / 2, self.m))
         self._healthy_betas: deque = deque(maxlen=self.window)   # the healthy model's betas while faults are known
+        self._steps = 0                               # steps taken
+        self._episode_start = 0                       # the step the present fault episode began
         # the test a single-fault hypothesis fails in one step (chi^2 with m - 1 dof, at alpha^2:
         # it is the last resort, not a detection)
         self._t_single = float(chi2.isf(self.alpha ** 2, self.m - 1))
+        # a faulty sensor's scale factor (Eq. 5.11 on its channel) beyond which its readings are
+        # not a bias and a drift: the mean of ``window`` chi^2(1) terms at alpha
+        self._scale_out = float(chi2.isf(self.alpha, self.window) / self.window)
 
     # -- the bank -------------------------------------------------------------------------------
     def _bank_init(self, p: int) -> None:
@@ -193,19 +215,20 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     # -- adaptation -----------------------------------------------------------------------------
     def _start_estimator(self, kind: str, idx: int, p_pred) -> None:
         """The estimator starts at the hypothesis filter's estimate, untouched by the fault --
-        except, for a sensor, the faulty channel's own state: the hypothesis filter has done
-        without that sensor all along, and a state only it measures (h) has drifted there; the
-        nominal prediction is the better start, and the jump is the bias's to explain."""
+        except, for a sensor that is the only observation of its state (h), that state: the
+        hypothesis filter has done without the sensor all along and dead-reckoned it; the nominal
+        prediction is the better start, and the jump is the bias's to explain."""
         k = self._hypothesis(kind, idx)
         x0, p0 = self._hx[k].copy(), self._hp[k].copy()
-        if kind == "sensor":
+        free = kind == "sensor" and sole_observation(self._lin[1], self._lin[3], idx)
+        if free:
             H, xn = self._lin[3], self._lin[4]
             c = int(np.argmax(np.abs(H[idx])))                  # the state measurement idx reads
             x0[c] = xn[c]
             p0[c, :] = 0.0
             p0[:, c] = 0.0
             p0[c, c] = p_pred[c, c]
-        self.estimator = FaultEstimator(kind, idx, x0, p0, self.R, window=self.window, alpha=self.alpha)
+        self.estimator = FaultEstimator(kind, idx, x0, p0, self.R, window=self.window, alpha=self.alpha, free=free)
         self.channel = idx
         self._healthy_betas.clear()
 
@@ -233,26 +256,31 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             # answer to a sensor fault, the multiple MNSF on every channel (Eqs. 5.9-5.13)
             self.estimator = self.channel = None
             return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), self.I_n
-        if alarm:
+        age = self._steps - self._episode_start
+        if alarm or (est is not None and age < self.evidence and self.max_faults == 1):
             # a new fault, or the known ones no longer explain the data: the bank, conditioned on
             # what is known, names one more (a second fault while the first lasts, or -- if the
             # first verdict was wrong -- the right one, while the wrong one's parameters stay
-            # healthy and it is dropped after ``linger`` steps)
+            # healthy and it is dropped after ``linger`` steps). A young verdict is reviewed every
+            # step, alarm or not: a wrong first guess can explain the data well enough to be quiet
             kind, idx = self.bank_verdict()
             if est is None:
+                self._episode_start = self._steps
                 self._start_estimator(kind, idx, fpf + gqg)
             elif (kind, idx) not in est.faults:
                 if self.max_faults == 1:
                     # one fault at a time: the named one changes when another explains the last
                     # ``evidence`` steps better by more than the one-step threshold (a first verdict
                     # that was wrong), not whenever two are close (a lasting bias is not re-named
-                    # while the evidence wavers)
-                    if self._margin(est) > self._t_half:
+                    # while the evidence wavers). A young verdict rests on a few steps (an abrupt
+                    # fault is named at its first): until the episode is ``evidence`` steps old the
+                    # margin asked for grows from nothing, so the verdict follows the evidence
+                    if self._margin(est) > self._t_half * min(1.0, age / self.evidence):
                         self._start_estimator(kind, idx, fpf + gqg)
                 else:
                     if len(est.faults) >= self.max_faults:
                         est.remove(int(np.argmax(est.quiet)))
-                    est.add(kind, idx)
+                    est.add(kind, idx, free=kind == "sensor" and sole_observation(self._lin[1], self._lin[3], idx))
         est = self.estimator
         named = None
         if est is not None:
@@ -275,6 +303,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         return "actuator", self.I_m, fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
 
     def step(self, z, u=None) -> StepResult:
+        self._steps += 1
         stats = self._bank_step(z, u)
         if not (np.isfinite(self._hx).all() and np.isfinite(self._hp).all()):
             # a measurement far outside anything modelled (a gyro at its full range) blew a
@@ -295,8 +324,15 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         if self.estimator is not None and self.estimator.faults:
             # while a fault is known the estimate is the fault estimator's: estimated with the
             # fault's own parameters, not by discounting what the fault has corrupted
-            n = self.n
-            self.x = self.estimator.x[:n].copy()
-            self.P = guard_covariance(self.estimator.P[:n, :n].copy())
+            n, est = self.n, self.estimator
+            x, P = est.x[:n], est.P[:n, :n]
+            if est.kind == "sensor" and est.index not in est.free and est.scale[est.index] > self._scale_out:
+                # the sensor's readings are not what a bias and a drift leave (zero, frozen,
+                # scaled, a noise increment): the hypothesis filter that never used it is the
+                # better estimate (Table 5.7's "do without the sensor")
+                k = est.index
+                x, P = self._hx[k], self._hp[k]
+            self.x = x.copy()
+            self.P = guard_covariance(P.copy())
             result.x, result.P = self.x.copy(), self.P.copy()
         return result
