@@ -41,7 +41,7 @@ BIAS_PRIOR, BIAS_WALK = 1e3, 0.02
 #: the bias's walk when the sensor is the only observation of a state (h by the barometer): the
 #: filter cannot tell a change of that bias from a change of the state, so it believes the model,
 #: which predicts the state from the others, and gives the sensor's changes to the sensor
-FREE_BIAS_WALK = 10.0
+FREE_BIAS_WALK = 1e3
 RATE_PRIOR, RATE_WALK = 1.0, 0.005
 #: actuator fault: prior and random walk (per step) of the effectiveness and the offset
 ETA_PRIOR, ETA_WALK = 1.0, 0.02

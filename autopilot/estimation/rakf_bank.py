@@ -50,6 +50,8 @@ __all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT", "sole_observation"]
 
 #: the factor on R_ii of the hypothesis "sensor i faulty" (the filter then does without z_i)
 SENSOR_OUT = 1e8
+#: steps over which a fault episode's evidence is remembered (forgetting factor 1 - 1/this)
+EVIDENCE_MEMORY = 200
 
 
 def sole_observation(F, H, i: int) -> bool:
@@ -114,16 +116,20 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._healthy_betas: deque = deque(maxlen=self.window)   # the healthy model's betas while faults are known
         self._steps = 0                               # steps taken
         self._episode_start = 0                       # the step the present fault episode began
+        self._episode_evidence = None                 # the episode's summed statistics (_evidence)
         # the test a single-fault hypothesis fails in one step (chi^2 with m - 1 dof, at alpha^2:
         # it is the last resort, not a detection)
         self._t_single = float(chi2.isf(self.alpha ** 2, self.m - 1))
+        self._t_window = float(chi2.isf(self.alpha, self.m * self.window))
         # a faulty sensor's scale factor (Eq. 5.11 on its channel) beyond which its readings are
         # not a bias and a drift: the mean of ``window`` chi^2(1) terms at alpha
         self._scale_out = float(chi2.isf(self.alpha, self.window) / self.window)
 
     # -- the bank -------------------------------------------------------------------------------
-    def _bank_init(self, p: int) -> None:
+    def _bank_init(self, p: int, F, H) -> None:
         k = self.m + p
+        # which sensors are the only observation of a state (structure, not operating point)
+        self._sole = [sole_observation(F, H, i) for i in range(self.m)]
         self._hx = np.repeat(self.x[None, :], k, axis=0)
         self._hp = np.repeat(self.P[None, :, :], k, axis=0)
         r = np.repeat(self.R[None, :, :], k, axis=0)
@@ -138,9 +144,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         b = self.model.B(self.x, u)
         if self.T is not None:
             b = b @ self.T                                # one column per physical actuator
-        if self._hx is None:
-            self._bank_init(b.shape[1])
         F = self.model.F(self.x, u)
+        if self._hx is None:
+            self._bank_init(b.shape[1], F, self.model.H(self.x))
         xn = self.model.predict(self.x, u)
         x_pred = xn + (self._hx - self.x) @ F.T
         q = self.process_noise()
@@ -181,15 +187,24 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     def _hypothesis(self, kind: str, idx: int) -> int:
         return idx if kind == "sensor" else self.m + idx
 
+    def _evidence(self) -> np.ndarray:
+        """Per hypothesis, the statistics summed: over the last ``evidence`` steps, or, during a
+        fault episode, from ``evidence`` steps before it began, forgetting at ``EVIDENCE_MEMORY``
+        steps (a slow fault -- a barometer drifting 0.2 m/s -- separates from the others over tens
+        of seconds, not over the ``evidence`` steps of an abrupt one)."""
+        if self.estimator is not None and self._episode_evidence is not None:
+            return self._episode_evidence
+        return np.sum(self._stats, axis=0)
+
     def _margin(self, est: FaultEstimator) -> float:
         """How much better the bank's best hypothesis explains the evidence than the named one."""
-        tot = np.sum(self._stats, axis=0)
+        tot = self._evidence()
         return float(tot[self._hypothesis(est.kind, est.index)] - tot.min())
 
     def bank_verdict(self) -> tuple[str, int]:
-        """("sensor", i) or ("actuator", j): the hypothesis with the smallest statistic summed
-        over the last ``evidence`` steps."""
-        k = int(np.argmin(np.sum(self._stats, axis=0)))
+        """("sensor", i) or ("actuator", j): the hypothesis with the smallest summed statistic
+        (:meth:`_evidence`)."""
+        k = int(np.argmin(self._evidence()))
         return ("sensor", k) if k < self.m else ("actuator", k - self.m)
 
     def evidence_of_named(self) -> float:
@@ -214,21 +229,11 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
 
     # -- adaptation -----------------------------------------------------------------------------
     def _start_estimator(self, kind: str, idx: int, p_pred) -> None:
-        """The estimator starts at the hypothesis filter's estimate, untouched by the fault --
-        except, for a sensor that is the only observation of its state (h), that state: the
-        hypothesis filter has done without the sensor all along and dead-reckoned it; the nominal
-        prediction is the better start, and the jump is the bias's to explain."""
+        """The estimator starts at the hypothesis filter's estimate, untouched by the fault."""
         k = self._hypothesis(kind, idx)
-        x0, p0 = self._hx[k].copy(), self._hp[k].copy()
-        free = kind == "sensor" and sole_observation(self._lin[1], self._lin[3], idx)
-        if free:
-            H, xn = self._lin[3], self._lin[4]
-            c = int(np.argmax(np.abs(H[idx])))                  # the state measurement idx reads
-            x0[c] = xn[c]
-            p0[c, :] = 0.0
-            p0[:, c] = 0.0
-            p0[c, c] = p_pred[c, c]
-        self.estimator = FaultEstimator(kind, idx, x0, p0, self.R, window=self.window, alpha=self.alpha, free=free)
+        sole = kind == "sensor" and self._sole[idx]
+        self.estimator = FaultEstimator(kind, idx, self._hx[k].copy(), self._hp[k].copy(), self.R,
+                                        window=self.window, alpha=self.alpha, free=sole)
         self.channel = idx
         self._healthy_betas.clear()
 
@@ -241,9 +246,12 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             alarm = self._alarm(est.beta, est.innovations, est.S)
             self._healthy_betas.append(beta)
             full = len(est.betas_unscaled) == self.window and len(self._healthy_betas) == self.window
-            if full and sum(self._healthy_betas) + self._t_half < sum(est.betas_unscaled):
+            healthy = sum(self._healthy_betas)
+            if full and healthy < self._t_window and healthy + self._t_half < sum(est.betas_unscaled):
                 # the healthy model, predicting from the fault estimator's own estimate, has
-                # explained the last window better than the fault model: the faults have gone.
+                # explained the last window -- as well as a healthy window is explained (chi^2
+                # with m * window dof at alpha: not a new fault that both fail), and better than
+                # the fault model: the faults have gone.
                 # The healthy window starts afresh (it still holds the faults' innovations,
                 # which its mean test would read as a new fault)
                 self.estimator = self.channel = est = None
@@ -266,6 +274,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             kind, idx = self.bank_verdict()
             if est is None:
                 self._episode_start = self._steps
+                self._episode_evidence = np.sum(self._stats, axis=0)
                 self._start_estimator(kind, idx, fpf + gqg)
             elif (kind, idx) not in est.faults:
                 if self.max_faults == 1:
@@ -280,7 +289,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 else:
                     if len(est.faults) >= self.max_faults:
                         est.remove(int(np.argmax(est.quiet)))
-                    est.add(kind, idx, free=kind == "sensor" and sole_observation(self._lin[1], self._lin[3], idx))
+                    est.add(kind, idx, free=kind == "sensor" and self._sole[idx])
         est = self.estimator
         named = None
         if est is not None:
@@ -312,6 +321,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             self._stats.clear()
             stats = np.zeros_like(stats)
         self._stats.append(np.nan_to_num(stats, nan=np.inf))
+        if self.estimator is not None and self._episode_evidence is not None:
+            self._episode_evidence = (1.0 - 1.0 / EVIDENCE_MEMORY) * self._episode_evidence + self._stats[-1]
         if self.estimator is not None:
             x0, F, b, H, xn, zn, q = self._lin
             a = u if self.C is None else self.C @ np.asarray(u, dtype=float)
@@ -321,6 +332,13 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         result = super().step(z, u)
         result.beta_robust = float(stats[self.m:].min())
         result.channel_index = self.channel if result.fault != "none" else None
+        if self.estimator is None and result.fault == "none":
+            # a hypothesis "sensor i faulty" whose sensor is the only observation of a state
+            # (h) would dead-reckon that state from the start: on every healthy step it takes
+            # the nominal estimate, so at a fault it has done without the sensor since the last
+            # healthy step
+            for i in np.flatnonzero(self._sole):
+                self._hx[i], self._hp[i] = self.x, self.P
         if self.estimator is not None and self.estimator.faults:
             # while a fault is known the estimate is the fault estimator's: estimated with the
             # fault's own parameters, not by discounting what the fault has corrupted
