@@ -63,6 +63,7 @@ class FaultEstimator:
         self.x = np.asarray(x, float).copy()
         self.P = np.asarray(P, float).copy()
         self.faults: list[tuple[str, int]] = []
+        self.priors: list[np.ndarray] = []       # per fault: its parameters' prior sigmas
         self.free: set[int] = set()            # sensors whose bias walks freely (see FREE_BIAS_WALK)
         self.threshold = float(chi2.isf(alpha, 2))
         self.age = 0                           # steps taken
@@ -93,6 +94,7 @@ class FaultEstimator:
         self.P = P
         self.faults.append((kind, int(index)))
         self.quiet.append(0)
+        self.priors.append(prior)
         if kind == "sensor" and free:
             self.free.add(int(index))
 
@@ -102,7 +104,7 @@ class FaultEstimator:
                                          for i in (self.n + 2 * f, self.n + 2 * f + 1)]].astype(int)
         self.x, self.P = self.x[keep], self.P[np.ix_(keep, keep)]
         kind, idx = self.faults[pos]
-        del self.faults[pos], self.quiet[pos]
+        del self.faults[pos], self.quiet[pos], self.priors[pos]
         if kind == "sensor" and ("sensor", idx) not in self.faults:
             self.free.discard(idx)
 
@@ -187,6 +189,16 @@ class FaultEstimator:
         P = ikh @ Pa @ ikh.T + K @ R @ K.T
         self.P = 0.5 * (P + P.T)
         return self.x[:n].copy(), self.P[:n, :n].copy()
+
+    def reopen(self, pos: int = -1) -> None:
+        """Fault ``pos``'s parameters learnt again from their prior (the estimate kept, its
+        covariance with the states dropped): the fault has changed -- an actuator that works
+        again, a surface stuck elsewhere."""
+        pos = pos % len(self.faults)
+        c = self.n + 2 * pos
+        self.P[c:c + 2, :] = 0.0
+        self.P[:, c:c + 2] = 0.0
+        self.P[c:c + 2, c:c + 2] = np.diag(self.priors[pos] ** 2)
 
     def deviation(self, pos: int = -1) -> float:
         """The chi^2 statistic (2 dof) of fault ``pos``'s parameters against the healthy ones."""

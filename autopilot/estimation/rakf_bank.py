@@ -276,6 +276,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 self._episode_start = self._steps
                 self._episode_evidence = np.sum(self._stats, axis=0)
                 self._start_estimator(kind, idx, fpf + gqg)
+            elif alarm and self.max_faults == 1 and (kind, idx) in est.faults and kind == "actuator":
+                est.reopen()                              # as below: the same actuator, changed
             elif (kind, idx) not in est.faults:
                 if self.max_faults == 1:
                     # one fault at a time: the named one changes when another explains the last
@@ -286,6 +288,10 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                     # margin asked for grows from nothing, so the verdict follows the evidence
                     if self._margin(est) > self._t_half * min(1.0, age / self.evidence):
                         self._start_estimator(kind, idx, fpf + gqg)
+                    elif alarm and est.kind == "actuator":
+                        # the named actuator still explains the evidence best, but its estimated
+                        # effectiveness and offset no longer do: they are learnt again
+                        est.reopen()
                 else:
                     if len(est.faults) >= self.max_faults:
                         est.remove(int(np.argmax(est.quiet)))
