@@ -43,7 +43,8 @@ def main(argv=None) -> int:
     if args.seeds < 1:
         ap.error("--seeds must be >= 1")
     filters = tuple(f for f in args.filters.split(",") if f)
-    unknown = [f for f in filters if f not in ("okf", "rkf_single", "rkf_multiple", "rakf", "rakf_bank", "gating", "q_adaptive")]
+    unknown = [f for f in filters if f not in ("okf", "rkf_single", "rkf_multiple", "rakf", "rakf_bank", "gating",
+                                               "q_adaptive", fm.ORACLE)]
     if unknown:
         ap.error(f"unknown filter {unknown[0]!r}")
     rows = [r for r in fm.rows() if fnmatch.fnmatch(r.name, args.rows)]

@@ -201,6 +201,59 @@ def test_rakf_bank_names_the_sensor_or_actuator_the_book_filter_cannot():
     assert zero_bank["channel_pct"] > 90 and zero_bank["error_ratio"] < zero_book["error_ratio"] / 3
 
 
+def test_sole_observation_finds_the_state_only_one_sensor_sees():
+    """h is measured by the barometer alone and moves nothing else the filter measures: without
+    it h is unobservable; without any other sensor every state is still seen (theta through the
+    speeds, q through theta, ...). A state two sensors see is no sensor's sole observation."""
+    from autopilot.estimation.rakf_bank import sole_observation
+    F, _ = bm.discrete(0.1)
+    assert [sole_observation(F, np.eye(9), i) for i in range(9)] == [i == 4 for i in range(9)]
+    H2 = np.vstack([np.eye(9), np.eye(9)[4]])                  # a second height sensor
+    assert not sole_observation(F, H2, 4)
+
+
+def test_rakf_bank_on_the_barometer_dead_reckons_the_height_and_does_not_cry_wolf_after():
+    """The barometer is the height's only sensor: a spike train or a scaled reading on it used to
+    leave the fault estimator's bias and the height walking together (error 49x and 30x of the
+    fault-free window, alarms on a third of the fault-free steps after it); now the height is
+    dead-reckoned from the model while the fault lasts -- the oracle that is told the fault and
+    does without the sensor gets 2.4x and 3.6x -- and the fault is let go when it ends."""
+    from zagi_lab import fault_matrix as fm
+    for kind in ("spike", "scale", "noise"):
+        bank = fm.run(fm.Row(kind, "h"), "rakf_bank", 0)
+        assert bank["error_ratio"] < 6 and bank["false_alarm_rate"] < 0.02, (kind, bank)
+        assert bank["channel_pct"] > 90
+    blown = fm.run(fm.Row("scale", "h"), "rakf_bank", 16)      # a new fault both models fail was "gone"
+    assert blown["error_ratio"] < 6 and blown["false_alarm_rate"] < 0.02, blown
+
+
+def test_rakf_bank_reviews_a_young_verdict_and_does_without_a_sensor_that_is_no_bias():
+    """An abrupt q bias explains its first step as well as an elevator deflection does (seed 3:
+    the first verdict is the elevator); until the episode is ``evidence`` steps old the verdict
+    follows the evidence, so q is named within a few steps and the error stays near the
+    fault-free one (it was 6.5x). A frozen or zeroed q is no bias: the estimate is the hypothesis
+    filter's that never used the gyro (Table 5.7's view, judged on the other states)."""
+    from zagi_lab import fault_matrix as fm
+    o = fm.run(fm.Row("bias", "q"), "rakf_bank", 3, detail=True)
+    first = [(f, c) for f, c in zip(o["faults"][400:], o["channels"][400:]) if f != "none"]
+    assert o["error_ratio"] < 3.5 and first[5:].count(("sensor", "q")) > 0.97 * len(first[5:])
+    for kind in ("zero", "freeze"):
+        r = fm.run(fm.Row(kind, "q"), "rakf_bank", 0)
+        assert r["error_ratio"] < 2.5 and r["channel_pct"] > 90, (kind, r)
+
+
+def test_the_oracle_is_the_bound_the_fault_matrix_reads_rows_against():
+    """The oracle is the optimal filter told the fault: without the barometer the height can only
+    be dead-reckoned, so even it is above 2x on the h rows -- the fault matrix's target there is
+    not reachable by any filter that has to do without the sensor; elsewhere it is near 1."""
+    from zagi_lab import fault_matrix as fm
+    h = np.mean([fm.run(fm.Row("bias", "h"), fm.ORACLE, s)["error_ratio"] for s in range(3)])
+    u = np.mean([fm.run(fm.Row("bias", "u"), fm.ORACLE, s)["error_ratio"] for s in range(3)])
+    throttle = np.mean([fm.run(fm.Row("loe50", "throttle"), fm.ORACLE, s)["error_ratio"] for s in range(3)])
+    assert h > 2.0 and u < 1.5 and throttle < 1.5
+    assert fm.run(fm.Row("bias", "u"), fm.ORACLE, 0)["false_alarm_rate"] == 0.0    # it raises no alarms
+
+
 def _linear_run(kind, faults, steps=1000, seed=0, **options):
     """The fault matrix's linear model with the given faults: ``faults(t, z, b)`` edits the
     measurement z or the true input matrix b in place (one of them is None). Returns per step

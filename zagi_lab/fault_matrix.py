@@ -30,17 +30,21 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from autopilot.estimation import make_filter
+from autopilot.estimation import KalmanFilter, make_filter
 
 from . import book_model as bm
 from .bookcases import Q_BOOK, WINDOW
 
-__all__ = ["ACTUATOR_KINDS", "FILTERS", "INPUTS", "Row", "SENSOR_KINDS", "rows", "run", "scorecard", "summarise", "sweep", "table"]
+__all__ = ["ACTUATOR_KINDS", "FILTERS", "INPUTS", "ORACLE", "Row", "SENSOR_KINDS", "rows", "run", "scorecard", "summarise", "sweep", "table"]
 
 STATES = bm.STATES
 SIGMA = bm.SIGMA
 INPUTS = ("elevator", "throttle", "aileron", "rudder")
 FILTERS = ("okf", "rkf_multiple", "rakf", "rakf_bank", "gating")
+#: the bound, not a filter one can build: the optimal filter told the fault -- during the fault
+#: window it does without the faulty sensor (Table 5.7's view) or uses the true input column and
+#: the input the surface really made
+ORACLE = "oracle"
 #: sensor fault kinds (§3.12) and the size used, in units of the channel's sigma (Eq. 4.36)
 SENSOR_KINDS = {"bias": 10.0, "drift": 1.0, "noise": 10.0, "zero": None, "freeze": None, "scale": 3.0,
                 "spike": 30.0}
@@ -96,8 +100,12 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
     rng = np.random.default_rng([seed, zlib.crc32(row.name.encode())])   # the same noise for every filter
     F, Bd = bm.discrete(DT)
     R = np.diag(SIGMA ** 2)
-    f = make_filter(filt, F, Bd, np.eye(9), Q_BOOK, R, np.zeros(9), np.eye(9), alpha=0.01, window=WINDOW,
-                    **(options or {}))
+    told = {"B": Bd, "H": np.eye(9)}          # what the oracle is told, step by step
+    if filt == ORACLE:
+        f = KalmanFilter(F, lambda x, u: told["B"], lambda x: told["H"], Q_BOOK, R, np.zeros(9), np.eye(9))
+    else:
+        f = make_filter(filt, F, Bd, np.eye(9), Q_BOOK, R, np.zeros(9), np.eye(9), alpha=0.01, window=WINDOW,
+                        **(options or {}))
     x = np.zeros(9)
     c = STATES.index(row.channel) if not row.actuator else INPUTS.index(row.channel)
     held = None                       # freeze: the reading at the onset; stuck: the input at the onset
@@ -136,7 +144,15 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
                 z[c] = x[c] * SENSOR_KINDS["scale"] + noise[c]
             elif row.kind == "spike" and round((t - FAULT[0]) / DT) % round(SPIKE_PERIOD / DT) == 0:
                 z[c] += SENSOR_KINDS["spike"] * s
-        r = f.step(z, u_cmd)
+        u_in = u_cmd
+        if filt == ORACLE:
+            told["B"], told["H"] = b_true, np.eye(9)
+            if active and row.actuator:
+                u_in = u_true
+            elif active:
+                told["H"] = np.eye(9)
+                told["H"][c, c] = 0.0         # does without sensor c (its gain column is zero)
+        r = f.step(z, u_in)
         err.append(np.abs(r.x - x))
         a = r.fault != "none"
         alarm.append(a)
