@@ -1,5 +1,5 @@
 """The RAKF with an isolation that does not assume the failed sensor or actuator (ours, not the
-book's; kind ``rakf_bank``, EST_TYPE 3 in flight).
+book's; kind ``rakf_bank``, EST_TYPE 5 in flight).
 
 The book's RAKF (:mod:`.rakf`, Fig. 6.1) tells a sensor fault from an actuator fault with one
 filter made blind to the elevator column (Eq. 6.11): it can only be right about that actuator,
@@ -29,6 +29,14 @@ isolate, adapt -- and generalises the two later steps:
    from the healthy ones; the estimator is dropped when the healthy model, predicting from the
    same estimate, explains a step the fault model cannot (the fault has gone), or after
    ``linger`` steps with healthy parameters.
+
+What the fault matrix taught it (``docs/estimation.md``): a sensor that is the only observation of
+its state (:func:`sole_observation`: h and the barometer) gets a freely walking bias, the state
+dead-reckoned, and its hypothesis filter takes the nominal estimate on healthy steps; a young
+verdict (the first ``evidence`` steps of an episode) is reviewed every step; an episode's evidence
+is summed from before it began, forgetting over ``EVIDENCE_MEMORY`` steps; a sensor whose
+readings are no bias (its scale factor above the mean of ``window`` chi^2(1) terms at alpha) is
+done without.
 
 ``StepResult.scale`` and ``fading`` still carry the book's MNSF S* (sensor faults) and fading
 factors Lambda* (actuator faults) of the nominal innovation, for display.
@@ -328,7 +336,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             stats = np.zeros_like(stats)
         self._stats.append(np.nan_to_num(stats, nan=np.inf))
         if self.estimator is not None and self._episode_evidence is not None:
-            self._episode_evidence = (1.0 - 1.0 / EVIDENCE_MEMORY) * self._episode_evidence + self._stats[-1]
+            # (capped: a statistic of a blown-up step must not overflow the sum)
+            self._episode_evidence = ((1.0 - 1.0 / EVIDENCE_MEMORY) * self._episode_evidence
+                                      + np.minimum(self._stats[-1], 1e12))
         if self.estimator is not None:
             x0, F, b, H, xn, zn, q = self._lin
             a = u if self.C is None else self.C @ np.asarray(u, dtype=float)
