@@ -125,10 +125,11 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._steps = 0                               # steps taken
         self._episode_start = 0                       # the step the present fault episode began
         self._episode_evidence = None                 # the episode's summed statistics (_evidence)
+        self._healthy_alarm = False                   # the nominal innovation's test, this step
         # the test a single-fault hypothesis fails in one step (chi^2 with m - 1 dof, at alpha^2:
         # it is the last resort, not a detection)
         self._t_single = float(chi2.isf(self.alpha ** 2, self.m - 1))
-        self._t_window = float(chi2.isf(self.alpha, self.m * self.window))
+        self._t_one = float(chi2.isf(self.alpha, 1))     # a difference one degree of freedom explains
         # a faulty sensor's scale factor (Eq. 5.11 on its channel) beyond which its readings are
         # not a bias and a drift: the mean of ``window`` chi^2(1) terms at alpha
         self._scale_out = float(chi2.isf(self.alpha, self.window) / self.window)
@@ -247,19 +248,18 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
 
     def adapt(self, beta, e, H, hph, fpf, gqg, u):
         est = self.estimator
-        healthy_alarm = self._alarm(beta, self._innovations, hph + self.R)
+        healthy_alarm = self._healthy_alarm = self._alarm(beta, self._innovations, hph + self.R)
         if est is None:
             alarm = healthy_alarm
         else:
             alarm = self._alarm(est.beta, est.innovations, est.S)
             self._healthy_betas.append(beta)
             full = len(est.betas_unscaled) == self.window and len(self._healthy_betas) == self.window
-            healthy = sum(self._healthy_betas)
-            if full and healthy < self._t_window and healthy + self._t_half < sum(est.betas_unscaled):
+            if full and sum(self._healthy_betas) + self._t_half < sum(est.betas_unscaled):
                 # the healthy model, predicting from the fault estimator's own estimate, has
-                # explained the last window -- as well as a healthy window is explained (chi^2
-                # with m * window dof at alpha: not a new fault that both fail), and better than
-                # the fault model: the faults have gone.
+                # explained the last window better than the fault model: the faults have gone
+                # (or a new one has come that the healthy model explains no worse: the bank
+                # decides afresh).
                 # The healthy window starts afresh (it still holds the faults' innovations,
                 # which its mean test would read as a new fault)
                 self.estimator = self.channel = est = None
@@ -293,8 +293,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                     # that was wrong), not whenever two are close (a lasting bias is not re-named
                     # while the evidence wavers). A young verdict rests on a few steps (an abrupt
                     # fault is named at its first): until the episode is ``evidence`` steps old the
-                    # margin asked for grows from nothing, so the verdict follows the evidence
-                    if self._margin(est) > self._t_half * min(1.0, age / self.evidence):
+                    # margin asked for grows from a one-dof chi^2 at alpha (a tie is no reason to
+                    # change), so the verdict follows the evidence
+                    if self._margin(est) > max(self._t_one, self._t_half * min(1.0, age / self.evidence)):
                         self._start_estimator(kind, idx, fpf + gqg)
                     elif alarm and est.kind == "actuator":
                         # the named actuator still explains the evidence best, but its estimated
@@ -348,11 +349,12 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         result = super().step(z, u)
         result.beta_robust = float(stats[self.m:].min())
         result.channel_index = self.channel if result.fault != "none" else None
-        if self.estimator is None and result.fault == "none":
+        if self.estimator is None and result.fault == "none" and not self._healthy_alarm:
             # a hypothesis "sensor i faulty" whose sensor is the only observation of a state
-            # (h) would dead-reckon that state from the start: on every healthy step it takes
-            # the nominal estimate, so at a fault it has done without the sensor since the last
-            # healthy step
+            # (h) would dead-reckon that state from the start: on every healthy step (no fault
+            # known, the nominal innovation passing its test -- not the step a new fault ended
+            # an old one) it takes the nominal estimate, so at a fault it has done without the
+            # sensor since the last healthy step
             for i in np.flatnonzero(self._sole):
                 self._hx[i], self._hp[i] = self.x, self.P
         if self.estimator is not None and self.estimator.faults:
