@@ -237,7 +237,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         return float(self.window * e_bar @ np.linalg.solve(s, e_bar)) > self._t_half
 
     # -- adaptation -----------------------------------------------------------------------------
-    def _start_estimator(self, kind: str, idx: int, p_pred) -> None:
+    def _start_estimator(self, kind: str, idx: int) -> None:
         """The estimator starts at the hypothesis filter's estimate, untouched by the fault."""
         k = self._hypothesis(kind, idx)
         sole = kind == "sensor" and self._sole[idx]
@@ -283,9 +283,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             if est is None:
                 self._episode_start = self._steps
                 self._episode_evidence = np.sum(self._stats, axis=0)
-                self._start_estimator(kind, idx, fpf + gqg)
-            elif alarm and self.max_faults == 1 and (kind, idx) in est.faults and kind == "actuator":
-                est.reopen()                              # as below: the same actuator, changed
+                self._start_estimator(kind, idx)
             elif (kind, idx) not in est.faults:
                 if self.max_faults == 1:
                     # one fault at a time: the named one changes when another explains the last
@@ -296,15 +294,16 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                     # margin asked for grows from a one-dof chi^2 at alpha (a tie is no reason to
                     # change), so the verdict follows the evidence
                     if self._margin(est) > max(self._t_one, self._t_half * min(1.0, age / self.evidence)):
-                        self._start_estimator(kind, idx, fpf + gqg)
-                    elif alarm and est.kind == "actuator":
-                        # the named actuator still explains the evidence best, but its estimated
-                        # effectiveness and offset no longer do: they are learnt again
-                        est.reopen()
+                        self._start_estimator(kind, idx)
                 else:
                     if len(est.faults) >= self.max_faults:
                         est.remove(int(np.argmax(est.quiet)))
                     est.add(kind, idx, free=kind == "sensor" and self._sole[idx])
+            if alarm and self.max_faults == 1 and self.estimator is est and est.kind == "actuator":
+                # the named actuator is kept, but its estimated effectiveness and offset no
+                # longer explain the data (the alarm is on the estimator's own innovation):
+                # they are learnt again
+                est.reopen()
         est = self.estimator
         named = None
         if est is not None:
