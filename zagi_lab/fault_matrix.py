@@ -101,6 +101,9 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
     F, Bd = bm.discrete(DT)
     R = np.diag(SIGMA ** 2)
     told = {"B": Bd, "H": np.eye(9)}          # what the oracle is told, step by step
+    h_without = np.eye(9)                     # the oracle doing without the faulty sensor
+    if not row.actuator:
+        h_without[STATES.index(row.channel), STATES.index(row.channel)] = 0.0   # its gain column is zero
     if filt == ORACLE:
         f = KalmanFilter(F, lambda x, u: told["B"], lambda x: told["H"], Q_BOOK, R, np.zeros(9), np.eye(9))
     else:
@@ -146,12 +149,9 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
                 z[c] += SENSOR_KINDS["spike"] * s
         u_in = u_cmd
         if filt == ORACLE:
-            told["B"], told["H"] = b_true, np.eye(9)
+            told["B"], told["H"] = b_true, (h_without if active else np.eye(9))
             if active and row.actuator:
                 u_in = u_true
-            elif active:
-                told["H"] = np.eye(9)
-                told["H"][c, c] = 0.0         # does without sensor c (its gain column is zero)
         r = f.step(z, u_in)
         err.append(np.abs(r.x - x))
         a = r.fault != "none"
