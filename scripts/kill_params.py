@@ -4,7 +4,8 @@ parameter, its old or its new value -- never an empty, torn or default-reset fil
 
 Each trial starts ``zagi-autopilot --params FILE``, sends PARAM_SETs of random in-range values to
 four parameters for a random 0.05-0.6 s, kills the process with SIGKILL (no clean-up of any kind),
-and loads FILE the way the next start does. Prints one line per trial and the verdict.
+and loads FILE the way the next start does. The first trial waits for its coalesced save before the
+kill, so every restart after it must find a file. Prints one line per trial and the verdict.
 
 Usage: ``python scripts/kill_params.py [--trials 25] [--seed 4] [--instance 32] [--json]``.
 Exit status 0 when every restart found a complete file with an old or new value of each parameter.
@@ -66,6 +67,12 @@ def main(argv=None) -> int:
                     c.send(c.mav.param_set_encode(c.target, 1, name.encode(), value, 9))
                     c.recv(0.002)
                     n_set += 1
+                if trial == 0:
+                    # the first burst is not killed until its coalesced save has landed, so every later
+                    # restart must find a file -- a check that does not depend on how fast this machine is
+                    wait = time.monotonic() + 10.0
+                    while not params.exists() and time.monotonic() < wait:
+                        c.recv(0.05)
             finally:
                 ap_proc.send_signal(signal.SIGKILL)
                 ap_proc.wait(10)
@@ -79,8 +86,9 @@ def main(argv=None) -> int:
                         problem = f"only {loaded} of {len(store.values)} parameters in the file"
                 except ParamError as exc:
                     problem = str(exc)
-            elif trial > 2:
-                problem = "no parameter file after several bursts"
+            else:
+                problem = ("no parameter file 10 s after the first burst" if trial == 0
+                           else "the parameter file is gone")
             for name in NAMES:
                 if not problem and not any(abs(store[name] - v) < 1e-6 * max(1.0, abs(v)) for v in sent[name]):
                     problem = f"{name} = {store[name]} was never sent"
