@@ -60,7 +60,9 @@ class EventLog:
         self.f.flush()
 
     def write(self, t: float, severity: int, text: str) -> None:
-        self.w.writerow([repr(float(t)), int(severity), text])
+        # to the microsecond: the simulation time is a sum of steps, and 640.9599999999999 is
+        # 640.96 to anyone reading the file
+        self.w.writerow([repr(round(float(t), 6)), int(severity), text])
         self.f.flush()
 
     def close(self):

@@ -60,6 +60,8 @@ __all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT", "sole_observation"]
 SENSOR_OUT = 1e8
 #: steps over which a fault episode's evidence is remembered (forgetting factor 1 - 1/this)
 EVIDENCE_MEMORY = 200
+#: the largest statistic the bank keeps (see :meth:`BankRobustAdaptiveKalmanFilter.step`)
+STAT_CAP = 1e12
 
 
 def sole_observation(F, H, i: int) -> bool:
@@ -334,11 +336,11 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             self._hx = None
             self._stats.clear()
             stats = np.zeros_like(stats)
-        self._stats.append(np.nan_to_num(stats, nan=np.inf))
+        # capped (a statistic of a blown-up step reaches 1e300, and twenty of them overflow the
+        # evidence sum); 1e12 is still no candidate beside any statistic of a real step
+        self._stats.append(np.minimum(np.nan_to_num(stats, nan=np.inf), STAT_CAP))
         if self.estimator is not None and self._episode_evidence is not None:
-            # (capped: a statistic of a blown-up step must not overflow the sum)
-            self._episode_evidence = ((1.0 - 1.0 / EVIDENCE_MEMORY) * self._episode_evidence
-                                      + np.minimum(self._stats[-1], 1e12))
+            self._episode_evidence = (1.0 - 1.0 / EVIDENCE_MEMORY) * self._episode_evidence + self._stats[-1]
         if self.estimator is not None:
             x0, F, b, H, xn, zn, q = self._lin
             a = u if self.C is None else self.C @ np.asarray(u, dtype=float)
