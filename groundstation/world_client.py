@@ -21,6 +21,8 @@ TRUTH_FIELDS = ["t", "pn", "pe", "pd", "vn", "ve", "vd", "airspeed", "alpha", "b
                 "wind_d", "elevator", "throttle", "aileron", "rudder", "state", "faults", "roll", "pitch", "yaw"]
 
 
+#: how long a command that answered IN_PROGRESS may be silent before it is asked again
+IN_PROGRESS_RESEND_S = 10.0
 RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_RESULT"].items()}
 
 
@@ -53,6 +55,7 @@ class WorldClient:
         self.acks: list = []
         self.recorder = None           # a TruthRecorder fed with everything polled
         self.idle = None               # called while a command waits (the runner drains the GCS link)
+        self._backlog: list = []       # polled after the last wait's match, not yet seen by a wait
 
     def close(self):
         self.link.close()
@@ -108,8 +111,13 @@ class WorldClient:
     def _wait(self, predicate, timeout: float, what: str):
         t_end = time.monotonic() + timeout
         while True:
-            for m in self.poll():
+            # what came after the match in the same poll is kept for the next wait: a command's
+            # IN_PROGRESS and its final ACK can arrive together, and the final one was then lost
+            # (a campaign run held for good at t = 0.04 s, waiting 3600 s for it)
+            batch, self._backlog = self._backlog + self.poll(), []
+            for i, m in enumerate(batch):
                 if predicate(m):
+                    self._backlog = batch[i + 1:]
                     return m
             if time.monotonic() >= t_end:
                 raise LinkError(f"timed out after {timeout:g} s waiting for {what}")
@@ -136,9 +144,19 @@ class WorldClient:
             except LinkError:
                 continue
             if ack.result == zagi.MAV_RESULT_IN_PROGRESS and final:
+                t_end = time.monotonic() + 3600.0
                 while True:
-                    ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK
-                                     and m.command == cmd, 3600.0, "")
+                    try:
+                        ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK
+                                         and m.command == cmd, IN_PROGRESS_RESEND_S, "")
+                    except LinkError:
+                        # no word for a while: asked again (the SITL's commands that answer
+                        # IN_PROGRESS are idempotent), so a final ACK lost on the way is sent again
+                        if time.monotonic() >= t_end:
+                            raise LinkError(f"SITL world endpoint: command {cmd}: no final COMMAND_ACK "
+                                            f"within an hour") from None
+                        self.send(self.mav.command_long_encode(self.system or 0, SITL_COMPID, cmd, attempt, *p))
+                        continue
                     if ack.result != zagi.MAV_RESULT_IN_PROGRESS:
                         break
             return ack.result

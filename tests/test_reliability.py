@@ -172,3 +172,49 @@ def test_fuzz_links_short_run_harms_nothing(instance, tmp_path, signing):
     assert counted["errors"] == 0 and counted["hil_stranger"] > 0
     if signing:
         assert counted["gcs_unsigned"] > 0 and result["skipped_writes"] == 0
+
+
+def test_a_final_ack_in_the_same_datagram_as_in_progress_is_not_missed():
+    """MAV_CMD_ZAGI_SIM_RUN_UNTIL answers IN_PROGRESS, then ACCEPTED when the simulation holds. A
+    ground station that read both in one poll used to return on the first and wait an hour for the
+    second (a fault-free campaign run held for good at t = 0.04 s). A peer on a real UDP socket
+    answers both in one datagram; and, the second time, drops the final ACK: the resend brings it."""
+    import socket
+    import threading
+    from contract.dialect import zagi
+    from contract.endpoint import MavEndpoint
+    from contract.ports import HOST, SITL_COMPID
+    from groundstation import world_client
+    from groundstation.world_client import WorldClient
+    peer = MavEndpoint(vehicle_sysid(0), SITL_COMPID, bind=(HOST, 0))
+    asked = []
+
+    def serve():
+        while len(asked) < 3:
+            for m, addr in peer.receive(timeout=5.0):
+                if m.get_msgId() != zagi.MAVLINK_MSG_ID_COMMAND_LONG:
+                    continue
+                asked.append(m.param1)
+                ack = lambda r: peer.mav.command_ack_encode(m.command, r, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+                if len(asked) == 1:       # both answers in one datagram
+                    peer.send_many([ack(zagi.MAV_RESULT_IN_PROGRESS), ack(zagi.MAV_RESULT_ACCEPTED)], addr)
+                elif len(asked) == 2:     # the final ACK lost on the way
+                    peer.send(ack(zagi.MAV_RESULT_IN_PROGRESS), addr)
+                else:                     # asked again: held already, so the final answer at once
+                    peer.send_many([ack(zagi.MAV_RESULT_IN_PROGRESS), ack(zagi.MAV_RESULT_ACCEPTED)], addr)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    client = WorldClient(addr=peer.address)
+    old, world_client.IN_PROGRESS_RESEND_S = world_client.IN_PROGRESS_RESEND_S, 0.5
+    try:
+        t0 = time.monotonic()
+        client.run_until(1.0)
+        assert time.monotonic() - t0 < 2.0
+        client.run_until(2.0)
+        assert asked == [1.0, 2.0, 2.0] and time.monotonic() - t0 < 10.0
+    finally:
+        world_client.IN_PROGRESS_RESEND_S = old
+        client.close()
+        thread.join(5)
+        peer.close()
