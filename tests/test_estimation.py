@@ -242,6 +242,29 @@ def test_rakf_bank_reviews_a_young_verdict_and_does_without_a_sensor_that_is_no_
         assert r["error_ratio"] < limit and r["channel_pct"] > 90, (kind, r)
 
 
+def test_rakf_bank_names_a_frozen_sensor_by_its_repeated_reading():
+    """A frozen reading agrees with the state at first and departs as the state moves, so other
+    channels explained it nearly as well (w frozen: the channel named on 60 % of the alarms, q
+    frozen: 2.5x); but no sensor with noise repeats itself bit for bit: after ``freeze_steps``
+    identical readings the sensor is named and done without."""
+    from zagi_lab import fault_matrix as fm
+    for ch, limit in (("w", 2.0), ("r", 2.0), ("q", 2.0), ("beta", 2.0)):
+        r = fm.run(fm.Row("freeze", ch), "rakf_bank", 0, detail=True)
+        assert r["channel_pct"] > 95 and r["error_ratio"] < limit, (ch, r["channel_pct"], r["error_ratio"])
+        assert 0.0 < r["delay"] <= 1.0 and r["false_alarm_rate"] < 0.01
+    # a reading that moves is never frozen, however little it moves
+    from autopilot.estimation import make_filter
+    from zagi_lab.bookcases import Q_BOOK, WINDOW
+    F, Bd = bm.discrete(fm.DT)
+    f = make_filter("rakf_bank", F, Bd, np.eye(9), Q_BOOK, np.diag(bm.SIGMA ** 2), np.zeros(9), np.eye(9),
+                    alpha=0.01, window=WINDOW)
+    z = np.zeros(9)
+    for i in range(30):
+        z[2] = 1e-12 * (i % 2)                    # q flickers by 1e-12; the others are frozen at 0
+        f.step(z, fm.input_signal(i * fm.DT, "book"))
+    assert 2 not in f.frozen() and set(f.frozen()) == set(range(9)) - {2}
+
+
 def test_the_oracle_is_the_bound_the_fault_matrix_reads_rows_against():
     """The oracle is the optimal filter told the fault: without the barometer the height can only
     be dead-reckoned, so even it is above 2x on the h rows -- the fault matrix's target there is

@@ -36,7 +36,9 @@ dead-reckoned, and its hypothesis filter takes the nominal estimate on healthy s
 verdict (the first ``evidence`` steps of an episode) is reviewed every step; an episode's evidence
 is summed from before it began, forgetting over ``EVIDENCE_MEMORY`` steps; a sensor whose
 readings are no bias (its scale factor above the mean of ``window`` chi^2(1) terms at alpha) is
-done without.
+done without; and a sensor whose reading has not changed by a bit for ``freeze_steps`` steps is
+frozen (no sensor with noise repeats itself): it is named at once, reported while it stays frozen,
+and done without.
 
 ``StepResult.scale`` and ``fading`` still carry the book's MNSF S* (sensor faults) and fading
 factors Lambda* (actuator faults) of the nominal innovation, for display.
@@ -93,13 +95,15 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     elevator and aileron; default one per input column, T = C = I), ``max_faults`` (how many
     faults are estimated at once: with 2, a second fault while the first lasts is added -- the
     bank then tests "the known faults and one more" -- rather than replacing the first; default 1,
-    which the fault matrix measures better on single faults)."""
+    which the fault matrix measures better on single faults), ``freeze_steps`` (readings in a row,
+    bit for bit the same, that make a sensor frozen; default 5, 0.5 s at the book's 10 Hz -- no
+    sensor with noise repeats itself, but a noise-free one in steady flight does; 0: no such test)."""
 
     kind = "rakf_bank"
 
     def __init__(self, F, B, H, Q, R, x0, P0, alpha: float = 0.01, window: int = 10, q_r: float = 10.0,
                  f=None, h=None, G=None, evidence: int = 20, linger: int = 200, actuators=None,
-                 max_faults: int = 1, mean_test: bool = True):
+                 max_faults: int = 1, mean_test: bool = True, freeze_steps: int = 5):
         super().__init__(F, B, H, Q, R, x0, P0, alpha=alpha, window=window, f=f, h=h, G=G)
         if B is None:
             raise ValueError("the RAKF needs the control matrix B (its actuator hypotheses are built on it)")
@@ -116,6 +120,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             raise ValueError(f"max_faults must be >= 1, got {max_faults}")
         self.max_faults = int(max_faults)
         self.mean_test = bool(mean_test)
+        self.freeze_steps = int(freeze_steps)
+        self._last_z = None                           # the previous reading, and per channel how many
+        self._same = None                             # readings in a row have repeated it exactly
         self.linger = int(linger)
         self.channel: int | None = None               # the sensor or input column named
         self.estimator: FaultEstimator | None = None  # the named fault's estimator
@@ -195,6 +202,12 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._hp = 0.5 * (p_new + np.swapaxes(p_new, 1, 2))
         return stats
 
+    def frozen(self) -> np.ndarray:
+        """Indices of the sensors whose last ``freeze_steps`` readings are bit for bit the same."""
+        if self.freeze_steps < 1 or self._same is None:
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(self._same >= self.freeze_steps - 1)
+
     def _hypothesis(self, kind: str, idx: int) -> int:
         return idx if kind == "sensor" else self.m + idx
 
@@ -251,6 +264,20 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     def adapt(self, beta, e, H, hph, fpf, gqg, u):
         est = self.estimator
         healthy_alarm = self._healthy_alarm = self._alarm(beta, self._innovations, hph + self.R)
+        frozen = self.frozen()
+        if frozen.size and (est is None or est.kind != "sensor" or est.index not in frozen):
+            # a frozen sensor is a fault whatever the innovations say, and no hypothesis need
+            # explain it: it is named (the frozen one the bank's evidence points to most)
+            i = int(frozen[np.argmin(self._evidence()[frozen])])
+            if est is None:
+                self._episode_start = self._steps
+                self._episode_evidence = np.sum(self._stats, axis=0)
+            self._start_estimator("sensor", i)
+            est = self.estimator
+        if est is not None and est.kind == "sensor" and est.index in frozen:
+            self._healthy_betas.append(beta)
+            self.channel = est.index
+            return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), self.I_n
         if est is None:
             alarm = healthy_alarm
         else:
@@ -329,6 +356,12 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
 
     def step(self, z, u=None) -> StepResult:
         self._steps += 1
+        zf = np.array(z, dtype=float)
+        if self._last_z is None:
+            self._same = np.zeros(zf.size, dtype=int)
+        else:
+            self._same = np.where(zf == self._last_z, self._same + 1, 0)
+        self._last_z = zf
         stats = self._bank_step(z, u)
         if not (np.isfinite(self._hx).all() and np.isfinite(self._hp).all()):
             # a measurement far outside anything modelled (a gyro at its full range) blew a
@@ -363,7 +396,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             # fault's own parameters, not by discounting what the fault has corrupted
             n, est = self.n, self.estimator
             x, P = est.x[:n], est.P[:n, :n]
-            if est.kind == "sensor" and est.index not in est.free and est.scale[est.index] > self._scale_out:
+            if est.kind == "sensor" and est.index not in est.free and (est.scale[est.index] > self._scale_out
+                                                                       or est.index in self.frozen()):
                 # the sensor's readings are not what a bias and a drift leave (zero, frozen,
                 # scaled, a noise increment): the hypothesis filter that never used it is the
                 # better estimate (Table 5.7's "do without the sensor")

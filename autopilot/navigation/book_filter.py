@@ -291,6 +291,7 @@ class BookFilter:
             # the mean test sees the seconds-long gusts of moderate turbulence as a shifted mean:
             # with it, 10 reports in five 10-minute flights, without it 3 (docs/estimation.md)
             opts["mean_test"] = False
+            opts["freeze_steps"] = int(p["EST_FREEZE_N"])
         self.filter = make_filter(self.kind, F, B, np.eye(9), Q, R, x0, np.diag(sig ** 2), f=f, **opts)
 
     def distrusted(self) -> np.ndarray | None:
