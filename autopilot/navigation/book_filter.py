@@ -226,7 +226,8 @@ class BookFilter:
         the fault it estimates looks present, and scattered gusty steps over a long episode are
         no confirmation. The RAKF's report also waits until the named fault's estimated
         parameters are clear of the healthy ones at EST_ALPHA_HI (chi^2, 2 dof): a gust moves
-        them for a moment, a real bias or a lost surface for good."""
+        them for a moment, a real bias or a lost surface for good. A sensor the RAKF-bank holds
+        frozen is reported at once."""
         label = LABELS[self.kind]
         n_confirm = int(self.params["EST_CONFIRM"])
         if self._exceeded.maxlen != 2 * n_confirm + 1:
@@ -242,10 +243,14 @@ class BookFilter:
         if self._t_hi is None:
             self._t_hi = float(chi2.isf(self.params["EST_ALPHA_HI"], len(r.innovation)))
             self._t_named = float(chi2.isf(self.params["EST_ALPHA_HI"], 2))
-        if sum(self._exceeded) < n_confirm and r.beta < self._t_hi and self._reported[0] == "none":
+        # a sensor the RAKF-bank holds frozen (its reading repeated bit for bit) needs neither: a
+        # gust does not freeze a sensor
+        frozen = getattr(self.filter, "frozen", None)
+        decisive = frozen is not None and r.fault == "sensor" and r.channel_index in frozen()
+        if not decisive and sum(self._exceeded) < n_confirm and r.beta < self._t_hi and self._reported[0] == "none":
             return                                   # not confirmed yet
         evidence = getattr(self.filter, "evidence_of_named", None)
-        if evidence is not None and r.channel_index is not None and evidence() < self._t_named:
+        if not decisive and evidence is not None and r.channel_index is not None and evidence() < self._t_named:
             return                                   # the named fault not (yet) clear enough
         named = self.channel()
         if (r.fault, named) != self._reported and (named is not None or r.fault != self._reported[0]):
