@@ -56,6 +56,7 @@ class WorldClient:
         self.recorder = None           # a TruthRecorder fed with everything polled
         self.idle = None               # called while a command waits (the runner drains the GCS link)
         self._backlog: list = []       # polled after the last wait's match, not yet seen by a wait
+        self.in_progress_resend_s = IN_PROGRESS_RESEND_S
 
     def close(self):
         self.link.close()
@@ -136,8 +137,10 @@ class WorldClient:
         """COMMAND_LONG to the SITL with retries; returns the final MAV_RESULT (IN_PROGRESS is
         followed to the end when ``final``). LinkError on no answer."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        ask = lambda confirmation: self.send(self.mav.command_long_encode(self.system or 0, SITL_COMPID, cmd,
+                                                                          confirmation, *p))
         for attempt in range(retries + 1):
-            self.send(self.mav.command_long_encode(self.system or 0, SITL_COMPID, cmd, attempt, *p))
+            ask(attempt)
             try:
                 ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK and m.command == cmd,
                                  timeout, "")
@@ -148,14 +151,14 @@ class WorldClient:
                 while True:
                     try:
                         ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK
-                                         and m.command == cmd, IN_PROGRESS_RESEND_S, "")
+                                         and m.command == cmd, self.in_progress_resend_s, "")
                     except LinkError:
                         # no word for a while: asked again (the SITL's commands that answer
                         # IN_PROGRESS are idempotent), so a final ACK lost on the way is sent again
                         if time.monotonic() >= t_end:
                             raise LinkError(f"SITL world endpoint: command {cmd}: no final COMMAND_ACK "
                                             f"within an hour") from None
-                        self.send(self.mav.command_long_encode(self.system or 0, SITL_COMPID, cmd, attempt, *p))
+                        ask(attempt)
                         continue
                     if ack.result != zagi.MAV_RESULT_IN_PROGRESS:
                         break

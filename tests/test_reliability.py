@@ -184,7 +184,6 @@ def test_a_final_ack_in_the_same_datagram_as_in_progress_is_not_missed():
     from contract.dialect import zagi
     from contract.endpoint import MavEndpoint
     from contract.ports import HOST, SITL_COMPID
-    from groundstation import world_client
     from groundstation.world_client import WorldClient
     peer = MavEndpoint(vehicle_sysid(0), SITL_COMPID, bind=(HOST, 0))
     asked = []
@@ -206,7 +205,7 @@ def test_a_final_ack_in_the_same_datagram_as_in_progress_is_not_missed():
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
     client = WorldClient(addr=peer.address)
-    old, world_client.IN_PROGRESS_RESEND_S = world_client.IN_PROGRESS_RESEND_S, 0.5
+    client.in_progress_resend_s = 0.5
     try:
         t0 = time.monotonic()
         client.run_until(1.0)
@@ -214,7 +213,6 @@ def test_a_final_ack_in_the_same_datagram_as_in_progress_is_not_missed():
         client.run_until(2.0)
         assert asked == [1.0, 2.0, 2.0] and time.monotonic() - t0 < 10.0
     finally:
-        world_client.IN_PROGRESS_RESEND_S = old
         client.close()
         thread.join(5)
         peer.close()

@@ -123,6 +123,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self.freeze_steps = int(freeze_steps)
         self._last_z = None                           # the previous reading, and per channel how many
         self._same = None                             # readings in a row have repeated it exactly
+        self._frozen = np.zeros(0, dtype=int)         # this step's frozen sensors (:meth:`frozen`)
         self.linger = int(linger)
         self.channel: int | None = None               # the sensor or input column named
         self.estimator: FaultEstimator | None = None  # the named fault's estimator
@@ -204,9 +205,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
 
     def frozen(self) -> np.ndarray:
         """Indices of the sensors whose last ``freeze_steps`` readings are bit for bit the same."""
-        if self.freeze_steps < 1 or self._same is None:
-            return np.zeros(0, dtype=int)
-        return np.flatnonzero(self._same >= self.freeze_steps - 1)
+        return self._frozen
 
     def _hypothesis(self, kind: str, idx: int) -> int:
         return idx if kind == "sensor" else self.m + idx
@@ -252,6 +251,10 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         return float(self.window * e_bar @ np.linalg.solve(s, e_bar)) > self._t_half
 
     # -- adaptation -----------------------------------------------------------------------------
+    def _begin_episode(self) -> None:
+        self._episode_start = self._steps
+        self._episode_evidence = np.sum(self._stats, axis=0)
+
     def _start_estimator(self, kind: str, idx: int) -> None:
         """The estimator starts at the hypothesis filter's estimate, untouched by the fault."""
         k = self._hypothesis(kind, idx)
@@ -270,8 +273,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             # explain it: it is named (the frozen one the bank's evidence points to most)
             i = int(frozen[np.argmin(self._evidence()[frozen])])
             if est is None:
-                self._episode_start = self._steps
-                self._episode_evidence = np.sum(self._stats, axis=0)
+                self._begin_episode()
             self._start_estimator("sensor", i)
             est = self.estimator
         if est is not None and est.kind == "sensor" and est.index in frozen:
@@ -310,8 +312,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             # step, alarm or not: a wrong first guess can explain the data well enough to be quiet
             kind, idx = self.bank_verdict()
             if est is None:
-                self._episode_start = self._steps
-                self._episode_evidence = np.sum(self._stats, axis=0)
+                self._begin_episode()
                 self._start_estimator(kind, idx)
             elif (kind, idx) not in est.faults:
                 if self.max_faults == 1:
@@ -362,6 +363,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         else:
             self._same = np.where(zf == self._last_z, self._same + 1, 0)
         self._last_z = zf
+        if self.freeze_steps >= 1:
+            self._frozen = np.flatnonzero(self._same >= self.freeze_steps - 1)
         stats = self._bank_step(z, u)
         if not (np.isfinite(self._hx).all() and np.isfinite(self._hp).all()):
             # a measurement far outside anything modelled (a gyro at its full range) blew a
