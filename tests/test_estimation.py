@@ -227,6 +227,24 @@ def test_rakf_bank_on_the_barometer_dead_reckons_the_height_and_does_not_cry_wol
     assert blown["error_ratio"] < 6 and blown["false_alarm_rate"] < 0.02, blown
 
 
+def test_rakf_bank_lets_a_weak_actuator_fault_go_when_a_healthy_filter_explains_the_data_better():
+    """A rudder at half, moving +-0.05, differs from a healthy one by little in one step: its
+    effectiveness is learnt over several reversals (a slow parameter walk), and when the fault
+    ends the one-step test cannot see it -- without the healthy-filter test (``shadow``) the
+    estimated half-lost rudder was reported for 10-20 s of the fault-free steps after it (seeds
+    2 and 7: 15 % and 19 % of them). The healthy filters started from the estimate every 6 s
+    explain those steps better, and the fault is let go; the fault itself is still held."""
+    from zagi_lab import fault_matrix as fm
+    row = fm.Row("loe50", "rudder")
+    for seed in (2, 7):
+        okf = fm.run(row, "okf", seed)["error_ratio"]
+        bank = fm.run(row, "rakf_bank", seed)
+        assert bank["false_alarm_rate"] <= 0.01, (seed, bank)
+        assert bank["error_ratio"] < okf / 3 and bank["channel_pct"] > 90, (seed, bank, okf)
+    without = fm.run(row, "rakf_bank", 7, options={"shadow": 0})
+    assert without["false_alarm_rate"] > 0.1, without
+
+
 def test_rakf_bank_reviews_a_young_verdict_and_does_without_a_sensor_that_is_no_bias():
     """An abrupt q bias explains its first step as well as an elevator deflection does (seed 3:
     the first verdict is the elevator); until the episode is ``evidence`` steps old the verdict

@@ -43,9 +43,14 @@ BIAS_PRIOR, BIAS_WALK = 1e3, 0.02
 #: which predicts the state from the others, and gives the sensor's changes to the sensor
 FREE_BIAS_WALK = 1e3
 RATE_PRIOR, RATE_WALK = 1.0, 0.005
-#: actuator fault: prior and random walk (per step) of the effectiveness and the offset
-ETA_PRIOR, ETA_WALK = 1.0, 0.02
-OFFSET_PRIOR, OFFSET_WALK = 1.0, 0.02
+#: actuator fault: prior and random walk (per step) of the effectiveness and the offset. The walk
+#: is slow: a weak actuator's parameters (a rudder at half, moving +-0.05) are learnt over several
+#: reversals of its input, and a walk of 0.02 a step (0.2 in 10 s) let them wander with the noise
+#: -- the states' error twice the oracle's on every actuator row. A fault that changes is met by
+#: :meth:`FaultEstimator.reopen` on an alarm, one that ends by the bank's healthy-filter test
+#: (``rakf_bank``'s ``shadow``), not by the walk (fault matrix, docs/estimation.md)
+ETA_PRIOR, ETA_WALK = 1.0, 0.001
+OFFSET_PRIOR, OFFSET_WALK = 1.0, 0.001
 #: what an actuator fault can be: effectiveness between these, offset within +- this (input units)
 ETA_RANGE, OFFSET_RANGE = (-0.2, 1.5), 1.0
 
@@ -174,6 +179,9 @@ class FaultEstimator:
         # prediction is worth beside the healthy model's (a noise factor grown to cover a bias
         # that has gone would otherwise make any prediction look right)
         self.betas_unscaled.append(float(e @ np.linalg.solve(hph + self.R, e)))
+        #: -2 log-likelihood of this step's innovation (constant dropped), what the bank's test
+        #: that the faults have gone compares with a healthy filter's
+        self.loglik = float(e @ np.linalg.solve(S, e)) + float(np.linalg.slogdet(S)[1])
         K = np.linalg.solve(S, Ha @ Pa).T
         self.x = xa + K @ e
         for f, (kind, _) in enumerate(self.faults):

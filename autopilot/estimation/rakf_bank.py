@@ -28,7 +28,9 @@ isolate, adapt -- and generalises the two later steps:
    does not flip. The fault is reported while the alarm sounds or its estimated parameters differ
    from the healthy ones; the estimator is dropped when the healthy model, predicting from the
    same estimate, explains a step the fault model cannot (the fault has gone), or after
-   ``linger`` steps with healthy parameters.
+   ``linger`` steps with healthy parameters, or when a healthy filter started from the
+   estimate explains the steps since its start better by the likelihood (``shadow``: a weak
+   fault's end, or a fault a chance alarm made up, is not seen in one step).
 
 What the fault matrix taught it (``docs/estimation.md``): a sensor that is the only observation of
 its state (:func:`sole_observation`: h and the barometer) gets a freely walking bias, the state
@@ -62,6 +64,8 @@ __all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT", "sole_observation"]
 SENSOR_OUT = 1e8
 #: steps over which a fault episode's evidence is remembered (forgetting factor 1 - 1/this)
 EVIDENCE_MEMORY = 200
+#: how many of its periods a healthy filter of the fault-gone test is kept (``shadow``)
+SHADOW_SPAN = 2
 #: the largest statistic the bank keeps (see :meth:`BankRobustAdaptiveKalmanFilter.step`)
 STAT_CAP = 1e12
 
@@ -97,13 +101,16 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     bank then tests "the known faults and one more" -- rather than replacing the first; default 1,
     which the fault matrix measures better on single faults), ``freeze_steps`` (readings in a row,
     bit for bit the same, that make a sensor frozen; default 5, 0.5 s at the book's 10 Hz -- no
-    sensor with noise repeats itself, but a noise-free one in steady flight does; 0: no such test)."""
+    sensor with noise repeats itself, but a noise-free one in steady flight does; 0: no such test),
+    ``shadow`` (the period, in steps, of the healthy filters that test whether the known faults
+    have gone, :meth:`_shadow_step`; default 60, 6 s at 10 Hz; 0: no such test)."""
 
     kind = "rakf_bank"
 
     def __init__(self, F, B, H, Q, R, x0, P0, alpha: float = 0.01, window: int = 10, q_r: float = 10.0,
                  f=None, h=None, G=None, evidence: int = 20, linger: int = 200, actuators=None,
-                 max_faults: int = 1, mean_test: bool = True, freeze_steps: int = 5):
+                 max_faults: int = 1, mean_test: bool = True, freeze_steps: int = 5,
+                 shadow: int = 60):
         super().__init__(F, B, H, Q, R, x0, P0, alpha=alpha, window=window, f=f, h=h, G=G)
         if B is None:
             raise ValueError("the RAKF needs the control matrix B (its actuator hypotheses are built on it)")
@@ -125,6 +132,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._same = None                             # readings in a row have repeated it exactly
         self._frozen = np.zeros(0, dtype=int)         # this step's frozen sensors (:meth:`frozen`)
         self.linger = int(linger)
+        self.shadow = int(shadow)
+        self._shadows: list = []                      # healthy filters started from the estimate (_shadow_step)
+        self._gone = False
         self.channel: int | None = None               # the sensor or input column named
         self.estimator: FaultEstimator | None = None  # the named fault's estimator
         self._hx = self._hp = self._hr = None         # the hypothesis filters: states, P, R
@@ -203,6 +213,40 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._hp = 0.5 * (p_new + np.swapaxes(p_new, 1, 2))
         return stats
 
+    def _shadow_step(self, z) -> None:
+        """The test that the known faults have gone, or never were: healthy filters started from
+        the fault estimator's estimate (a new one every ``shadow`` steps, each kept for two
+        periods) against the estimator, by the sum of -2 log-likelihoods of their innovations
+        since the start. A weak fault (a rudder at half, moving +-0.05) differs from the healthy
+        model by little in one step -- the one-step test cannot see it end -- but by much over
+        tens of steps; and a fault estimator started by a chance alarm explains the data no better
+        than the healthy model while its parameters' uncertainty widens its innovation covariance:
+        the log-determinant term is the penalty for the parameters it does not need."""
+        est = self.estimator
+        x0, F, b, H, xn, zn, q = self._lin
+        keep = []
+        for sh in self._shadows:
+            x_pred = xn + F @ (sh["x"] - x0)
+            p_pred = F @ sh["P"] @ F.T + q
+            e = np.asarray(z, float) - (zn + H @ (x_pred - xn))
+            s = H @ p_pred @ H.T + self.R
+            sol = np.linalg.solve(s, np.column_stack([e, H @ p_pred]))
+            sh["h"] += float(e @ sol[:, 0]) + float(np.linalg.slogdet(s)[1])
+            sh["f"] += est.loglik
+            k = sol[:, 1:].T
+            sh["x"] = x_pred + k @ e
+            ikh = np.eye(self.n) - k @ H
+            sh["P"] = ikh @ p_pred @ ikh.T + k @ self.R @ k.T
+            sh["n"] += 1
+            if sh["n"] >= self.shadow // 2 and sh["f"] - sh["h"] > self._t_one:
+                self._gone = True
+            if sh["n"] < SHADOW_SPAN * self.shadow:
+                keep.append(sh)
+        self._shadows = keep
+        if (est.age - 1) % self.shadow == 0:
+            n = self.n
+            self._shadows.append({"x": est.x[:n].copy(), "P": est.P[:n, :n].copy(), "h": 0.0, "f": 0.0, "n": 0})
+
     def frozen(self) -> np.ndarray:
         """Indices of the sensors whose last ``freeze_steps`` readings are bit for bit the same."""
         return self._frozen
@@ -251,6 +295,15 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         return float(self.window * e_bar @ np.linalg.solve(s, e_bar)) > self._t_half
 
     # -- adaptation -----------------------------------------------------------------------------
+    def _linger(self, est: FaultEstimator, pos: int) -> int:
+        """Steps in a row with healthy parameters after which fault ``pos`` is dropped: ``linger``;
+        ``evidence`` for a sensor that is the only observation of its state -- its bias is read
+        afresh every step (the reading less the dead-reckoned state), so ``evidence`` quiet steps
+        say it has none, and a chance alarm on it would otherwise leave the state dead-reckoned
+        for ``linger`` steps (20 s at 10 Hz) of healthy flight."""
+        kind, idx = est.faults[pos]
+        return self.evidence if kind == "sensor" and idx in est.free else self.linger
+
     def _begin_episode(self) -> None:
         self._episode_start = self._steps
         self._episode_evidence = np.sum(self._stats, axis=0)
@@ -263,6 +316,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                                         window=self.window, alpha=self.alpha, free=sole)
         self.channel = idx
         self._healthy_betas.clear()
+        self._shadows = []
 
     def adapt(self, beta, e, H, hph, fpf, gqg, u):
         est = self.estimator
@@ -286,7 +340,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             alarm = self._alarm(est.beta, est.innovations, est.S)
             self._healthy_betas.append(beta)
             full = len(est.betas_unscaled) == self.window and len(self._healthy_betas) == self.window
-            if full and sum(self._healthy_betas) + self._t_half < sum(est.betas_unscaled):
+            if (full and sum(self._healthy_betas) + self._t_half < sum(est.betas_unscaled)) or self._gone:
                 # the healthy model, predicting from the fault estimator's own estimate, has
                 # explained the last window better than the fault model: the faults have gone
                 # (or a new one has come that the healthy model explains no worse: the bank
@@ -340,10 +394,10 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             sig = est.significant()
             if not alarm:
                 for pos in reversed(range(len(est.faults))):
-                    if est.quiet[pos] >= self.linger and len(est.faults) > 1:
+                    if est.quiet[pos] >= self._linger(est, pos) and len(est.faults) > 1:
                         est.remove(pos)
                         del sig[pos]
-                if est.quiet[-1] >= self.linger:
+                if est.quiet[-1] >= self._linger(est, -1):
                     self.estimator = self.channel = est = None
             if est is not None and (alarm or any(sig)):
                 # a report names the latest fault whose parameters are not healthy (else the latest)
@@ -381,6 +435,11 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             x0, F, b, H, xn, zn, q = self._lin
             a = u if self.C is None else self.C @ np.asarray(u, dtype=float)
             self.estimator.step(z, a, x0, F, b, H, xn, zn, q)
+            self._gone = False
+            if self.shadow and not self.estimator.free:
+                # (not a sensor that is the only observation of its state: a healthy filter
+                # explains the barometer's bias as well as the fault model -- the height takes it)
+                self._shadow_step(z)
             if not (np.isfinite(self.estimator.x).all() and np.isfinite(self.estimator.P).all()):
                 self.estimator = self.channel = None
         result = super().step(z, u)
