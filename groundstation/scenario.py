@@ -546,9 +546,14 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: dict, events: list, a
                 m = first[0] - tf if first else math.inf
                 ok = first is not None and m <= e.limit
                 if first and e.as_:
+                    # detected *as* that channel: the delay is to the first report that names it
+                    # (not to the first report, which may name another)
                     good = [(t, text) for t, text in hits if _matches(text, e.as_)]
-                    ok = ok and bool(good) and good[0][0] - tf <= e.limit
-                    note = first[1] if not good else good[0][1]
+                    m = good[0][0] - tf if good else math.inf
+                    ok = m <= e.limit
+                    note = good[0][1] if good else f"never named so; first: {first[1]}"
+                    if good and good[0] != first:
+                        note += f" (first report {first[0] - tf:.1f} s: {first[1]})"
                 elif first:
                     note = first[1]
                 else:

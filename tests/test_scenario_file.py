@@ -112,3 +112,12 @@ def test_detected_as_a_named_channel_matches_what_the_rakf_names():
     assert check("actuator:left elevon", "RAKF: actuator fault detected: left elevon")
     assert not check("actuator:left elevon", "RAKF: actuator fault detected: right elevon")
     assert check("actuator", "RAKF: actuator fault detected: throttle")
+    # the delay measured is to the first report naming the channel, not to the first report
+    doc = {**BASE, "timeline": [{"action": "fault", "at": 10, "id": "f", "unit": "attitude", "kind": "bias"}],
+           "expect": [{"check": "detected", "fault": "f", "within": 3.0, "as": "sensor:theta"}]}
+    sc = parse_scenario(doc, "t", ROOT)
+    reports = [(11.5, 2, "RAKF: sensor fault detected: w"), (20.0, 2, "RAKF: sensor fault detected: theta")]
+    late = evaluate(sc, 1.0, [], [], reports, {"f": 11.0}, None, None, {})[0]
+    assert not late.passed and math.isclose(late.measured, 9.0) and "first report 0.5 s" in late.note
+    never = evaluate(sc, 1.0, [], [], reports[:1], {"f": 11.0}, None, None, {})[0]
+    assert not never.passed and never.measured == math.inf and "never named so" in never.note
