@@ -123,7 +123,15 @@ def run_label(variant: dict, seed: int) -> str:
     return re.sub(r"[^A-Za-z0-9._+=,-]", "_", raw).lstrip(".")[:120] or f"seed{seed}"
 
 
-def run_one(sc, run_dir: str, base: int = 0, shared_cores: bool = True) -> dict:
+def wall_limit_for(sc, factor: float = 4.0) -> float:
+    """The default wall-clock limit of one campaign run: the scenario's simulated span (its
+    duration, else its timeout) at a quarter of real time, plus two minutes to start and stop. A
+    lockstep run that slow is stuck, not slow (two stacks on two cores run at 10x each)."""
+    span = sc.duration if sc.duration is not None else sc.timeout
+    return 120.0 + factor * float(span)
+
+
+def run_one(sc, run_dir: str, base: int = 0, shared_cores: bool = True, wall_limit: float | None = None) -> dict:
     """One campaign run (also the Dask task): claim an instance, fly, release, return the result.
 
     ``shared_cores``: other stacks run beside this one, so its processes sleep instead of
@@ -134,7 +142,7 @@ def run_one(sc, run_dir: str, base: int = 0, shared_cores: bool = True) -> dict:
         os.environ["ZAGI_SPIN_S"] = "0"
     n, lock = claim_instance(base)
     try:
-        return run_scenario(sc, Path(run_dir), n, progress=False, report=False)
+        return run_scenario(sc, Path(run_dir), n, progress=False, report=False, wall_limit=wall_limit)
     finally:
         lock.unlink(missing_ok=True)
 
@@ -211,8 +219,10 @@ def format_table(summary: dict) -> str:
 
 def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out: Path | None = None,
                  cluster: str | None = None, instance_base: int = 0, progress: bool = True,
-                 first_seed: int = 0) -> dict:
-    """Run every (variant, seed); write runs.csv and table.md into ``out``; return the summary."""
+                 first_seed: int = 0, run_limit: float | None = None) -> dict:
+    """Run every (variant, seed); write runs.csv and table.md into ``out``; return the summary.
+    ``run_limit``: wall-clock seconds one run may take before it fails (a row with an error, not
+    a campaign held up); default :func:`wall_limit_for` the scenario."""
     vary = vary or []
     if seeds < 1 or jobs < 1:
         raise CampaignError("--seeds and --jobs must be at least 1")
@@ -224,6 +234,9 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
             except ScenarioError as exc:
                 raise CampaignError(str(exc)) from None
             plan.append((variant, seed, sc))
+    if run_limit is not None and not run_limit > 0:
+        raise CampaignError(f"--run-limit must be a positive number of seconds, got {run_limit}")
+    limits = [run_limit if run_limit is not None else wall_limit_for(sc) for _, _, sc in plan]
     name = plan[0][2].name
     out = Path(out) if out else Path("runs") / f"campaign-{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-{name}"
     out.mkdir(parents=True, exist_ok=True)
@@ -249,7 +262,7 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
             except (OSError, TimeoutError) as exc:
                 raise CampaignError(f"--cluster {cluster}: cannot reach the scheduler: {exc}") from None
         try:
-            futures = {client.submit(run_one, sc, d, instance_base, True, pure=False): i
+            futures = {client.submit(run_one, sc, d, instance_base, True, limits[i], pure=False): i
                        for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
             from dask.distributed import as_completed as dask_completed
             for done, fut in enumerate(dask_completed(list(futures)), 1):
@@ -262,7 +275,8 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
     else:
         mode = f"{jobs} local jobs"
         with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(run_one, sc, d, instance_base, jobs > 1): i for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
+            futures = {pool.submit(run_one, sc, d, instance_base, jobs > 1, limits[i]): i
+                       for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
             for done, fut in enumerate(as_completed(futures), 1):
                 results[futures[fut]] = fut.result()
                 bar.update(done)

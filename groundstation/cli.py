@@ -494,7 +494,7 @@ def cmd_campaign(args, s):
         vary = parse_vary(args.vary)
         summary = run_campaign(args.scenario, seeds=args.seeds, jobs=args.jobs, vary=vary, out=args.out,
                                cluster=args.cluster, instance_base=args.instance, progress=not args.json,
-                               first_seed=args.first_seed)
+                               first_seed=args.first_seed, run_limit=args.run_limit)
     except CampaignError as exc:
         raise UsageError(str(exc)) from None
     if args.json:
@@ -626,6 +626,9 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--cluster", metavar="ADDRESS", help="Dask scheduler address (tcp://host:8786), or 'local' "
                                                          "for a LocalCluster of --jobs workers")
     ca.add_argument("--out", type=Path, help="campaign folder (default runs/campaign-<UTC time>-<name>)")
+    ca.add_argument("--run-limit", type=float, metavar="S",
+                    help="wall-clock seconds one run may take before it fails as a row with an error "
+                         "(default: 120 s + 4x the scenario's simulated span)")
     ca.set_defaults(func=cmd_campaign)
     return ap
 

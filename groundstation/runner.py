@@ -68,8 +68,10 @@ def read_events(path: Path) -> list[tuple[float, int, str]]:
 class ScenarioRun:
     """One flight of a scenario on instance ``instance``, recorded into ``run_dir``."""
 
-    def __init__(self, sc: Scenario, run_dir: Path, instance: int = 0, progress: bool = True, say=print):
+    def __init__(self, sc: Scenario, run_dir: Path, instance: int = 0, progress: bool = True, say=print,
+                 wall_limit: float | None = None):
         self.sc = sc
+        self.wall_limit = wall_limit               # wall-clock seconds the flight may take (None: no limit)
         self.run_dir = Path(run_dir)
         self.instance = instance
         self.say = say
@@ -136,6 +138,8 @@ class ScenarioRun:
             self.stack.start_sitl()
             self.gcs.wait_heartbeat(20)
             self.world = WorldClient(addr=(HOST, port(WORLD_PORT, self.instance)))
+            if self.wall_limit is not None:
+                self.world.deadline = wall0 + self.wall_limit
             self.world.wait_heartbeat(20)
             recorder = self.world.recorder = TruthRecorder(self.run_dir / "truth.csv")
             self.world.idle = self._drain
@@ -251,9 +255,11 @@ def _jsonable(x):
 
 
 def run_scenario(sc: Scenario, run_dir: Path, instance: int = 0, progress: bool = True, report: bool = True,
-                 say=print) -> dict:
-    """Fly ``sc`` and return its result dict; with ``report`` also write report.md and the plots."""
-    run = ScenarioRun(sc, run_dir, instance, progress, say)
+                 say=print, wall_limit: float | None = None) -> dict:
+    """Fly ``sc`` and return its result dict; with ``report`` also write report.md and the plots.
+    ``wall_limit``: wall-clock seconds after which the flight fails (its ``error`` says so) instead
+    of waiting on."""
+    run = ScenarioRun(sc, run_dir, instance, progress, say, wall_limit)
     result = run.fly()
     if report:
         from .report import write_report

@@ -26,6 +26,11 @@ IN_PROGRESS_RESEND_S = 10.0
 RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_RESULT"].items()}
 
 
+class DeadlineReached(LinkError):
+    """The wall-clock limit of the run (:attr:`WorldClient.deadline`) passed while waiting: a
+    failed run, not a retry."""
+
+
 class WorldClient:
     """``instance`` picks the port of DESIGN.md; ``addr`` overrides it (host, port).
 
@@ -57,6 +62,7 @@ class WorldClient:
         self.idle = None               # called while a command waits (the runner drains the GCS link)
         self._backlog: list = []       # polled after the last wait's match, not yet seen by a wait
         self.in_progress_resend_s = IN_PROGRESS_RESEND_S
+        self.deadline: float | None = None   # time.monotonic() after which every wait fails
 
     def close(self):
         self.link.close()
@@ -120,7 +126,10 @@ class WorldClient:
                 if predicate(m):
                     self._backlog = batch[i + 1:]
                     return m
-            if time.monotonic() >= t_end:
+            now = time.monotonic()
+            if self.deadline is not None and now >= self.deadline:
+                raise DeadlineReached(f"the run's wall-clock limit passed (at simulation time {self.t:.1f} s)")
+            if now >= t_end:
                 raise LinkError(f"timed out after {timeout:g} s waiting for {what}")
             if self.idle is not None:
                 self.idle()
@@ -144,6 +153,8 @@ class WorldClient:
             try:
                 ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK and m.command == cmd,
                                  timeout, "")
+            except DeadlineReached:
+                raise
             except LinkError:
                 continue
             if ack.result == zagi.MAV_RESULT_IN_PROGRESS and final:
@@ -152,6 +163,8 @@ class WorldClient:
                     try:
                         ack = self._wait(lambda m: m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_ACK
                                          and m.command == cmd, self.in_progress_resend_s, "")
+                    except DeadlineReached:
+                        raise
                     except LinkError:
                         # no word for a while: asked again (the SITL's commands that answer
                         # IN_PROGRESS are idempotent), so a final ACK lost on the way is sent again

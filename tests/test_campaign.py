@@ -3,6 +3,7 @@ LocalCluster give the same table."""
 
 import csv
 import json
+import time
 from pathlib import Path
 
 import pytest
@@ -70,3 +71,17 @@ def test_a_run_folder_name_cannot_lead_outside_the_campaign_folder():
     for hostile in ("../../etc", "/abs/path", "a\0b", "x" * 500):
         name = run_label({"sim.sensors": hostile}, 0)
         assert "/" not in name and "\0" not in name and not name.startswith(".") and len(name) <= 120
+
+
+def test_a_campaign_run_past_its_limit_is_a_row_with_an_error(tmp_path):
+    """The real stack on a free instance: a 10-minute flight given 15 wall-clock seconds ends
+    as a failed run whose error names the limit, and the stack is stopped."""
+    from groundstation.campaign import run_one, wall_limit_for
+    from groundstation.scenario import load_scenario
+    sc = load_scenario(ROOT / "scenarios" / "fault_free_ten_minutes.toml", {"sim.seed": 0})
+    assert wall_limit_for(sc) > 600                  # the default leaves a real flight alone
+    t0 = time.monotonic()
+    result = run_one(sc, str(tmp_path / "run"), base=60, shared_cores=True, wall_limit=15.0)
+    assert time.monotonic() - t0 < 60
+    assert not result["passed"] and "wall-clock limit" in (result["error"] or ""), result["error"]
+    assert result["sim_time"] < 600

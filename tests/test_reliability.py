@@ -216,3 +216,42 @@ def test_a_final_ack_in_the_same_datagram_as_in_progress_is_not_missed():
         client.close()
         thread.join(5)
         peer.close()
+
+
+def test_a_run_past_its_wall_clock_limit_fails_instead_of_waiting_on():
+    """A campaign run the SITL never answers (IN_PROGRESS, then silence) used to be asked again
+    every 10 s for an hour, holding the campaign. With a deadline the wait fails with
+    DeadlineReached -- not retried -- as soon as it passes; a real UDP peer that never finishes."""
+    import threading
+    from contract.dialect import zagi
+    from contract.endpoint import MavEndpoint
+    from contract.ports import HOST, SITL_COMPID
+    from groundstation.world_client import DeadlineReached, WorldClient
+    peer = MavEndpoint(vehicle_sysid(0), SITL_COMPID, bind=(HOST, 0))
+    asked, stop = [], threading.Event()
+
+    def serve():
+        while not stop.is_set():
+            for m, addr in peer.receive(timeout=0.2):
+                if m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_LONG:
+                    asked.append(m.param1)
+                    peer.send(peer.mav.command_ack_encode(m.command, zagi.MAV_RESULT_IN_PROGRESS, 0, 0,
+                                                          m.get_srcSystem(), m.get_srcComponent()), addr)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    client = WorldClient(addr=peer.address)
+    client.in_progress_resend_s = 0.3
+    try:
+        t0 = time.monotonic()
+        client.deadline = t0 + 1.5
+        with pytest.raises(DeadlineReached, match="wall-clock limit"):
+            client.run_until(1.0)
+        assert 1.5 <= time.monotonic() - t0 < 4.0
+        assert len(asked) >= 2                       # resent while the deadline had not passed
+    finally:
+        stop.set()
+        client.close()
+        thread.join(5)
+        peer.close()
+
