@@ -244,8 +244,12 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 keep.append(sh)
         self._shadows = keep
         if (est.age - 1) % self.shadow == 0:
-            n = self.n
-            self._shadows.append({"x": est.x[:n].copy(), "P": est.P[:n, :n].copy(), "h": 0.0, "f": 0.0, "n": 0})
+            self._start_shadow()
+
+    def _start_shadow(self) -> None:
+        """A healthy filter of the fault-gone test, started from the fault estimator's estimate."""
+        est, n = self.estimator, self.n
+        self._shadows.append({"x": est.x[:n].copy(), "P": est.P[:n, :n].copy(), "h": 0.0, "f": 0.0, "n": 0})
 
     def frozen(self) -> np.ndarray:
         """Indices of the sensors whose last ``freeze_steps`` readings are bit for bit the same."""
@@ -295,15 +299,6 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         return float(self.window * e_bar @ np.linalg.solve(s, e_bar)) > self._t_half
 
     # -- adaptation -----------------------------------------------------------------------------
-    def _linger(self, est: FaultEstimator, pos: int) -> int:
-        """Steps in a row with healthy parameters after which fault ``pos`` is dropped: ``linger``;
-        ``evidence`` for a sensor that is the only observation of its state -- its bias is read
-        afresh every step (the reading less the dead-reckoned state), so ``evidence`` quiet steps
-        say it has none, and a chance alarm on it would otherwise leave the state dead-reckoned
-        for ``linger`` steps (20 s at 10 Hz) of healthy flight."""
-        kind, idx = est.faults[pos]
-        return self.evidence if kind == "sensor" and idx in est.free else self.linger
-
     def _begin_episode(self) -> None:
         self._episode_start = self._steps
         self._episode_evidence = np.sum(self._stats, axis=0)
@@ -394,10 +389,10 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             sig = est.significant()
             if not alarm:
                 for pos in reversed(range(len(est.faults))):
-                    if est.quiet[pos] >= self._linger(est, pos) and len(est.faults) > 1:
+                    if est.quiet[pos] >= self.linger and len(est.faults) > 1:
                         est.remove(pos)
                         del sig[pos]
-                if est.quiet[-1] >= self._linger(est, -1):
+                if est.quiet[-1] >= self.linger:
                     self.estimator = self.channel = est = None
             if est is not None and (alarm or any(sig)):
                 # a report names the latest fault whose parameters are not healthy (else the latest)
