@@ -12,7 +12,8 @@ detected, the delay, verdict % and channel % of the alarms, the false-alarm rate
 steps. See :mod:`zagi_lab.fault_matrix`.
 
 Usage: ``python scripts/fault_matrix.py [--seeds 20] [--jobs 2] [--rows PATTERN] [--profile varying|book]
-[--json] [--out FILE]``. 20 seeds take about 4 minutes on two cores.
+[--size 1] [--json] [--out FILE]``; ``--size 0.5`` halves every fault (5-sigma biases, effectiveness
+to 75 %), ``--size 1.5`` makes them half as large again. 20 seeds take about 4 minutes on two cores.
 """
 
 from __future__ import annotations
@@ -37,11 +38,16 @@ def main(argv=None) -> int:
     ap.add_argument("--rows", default="*", help="fnmatch pattern on row names, e.g. 'sensor:theta:*' (default all)")
     ap.add_argument("--filters", default=",".join(fm.FILTERS), help=f"comma-separated (default {','.join(fm.FILTERS)})")
     ap.add_argument("--profile", choices=("varying", "book"), default="varying", help="input signal (default varying)")
+    ap.add_argument("--size", type=float, default=1.0,
+                    help="scale every fault's size: sigmas x SIZE, a scale factor 1 + 2 SIZE, an effectiveness "
+                         "loss of 50 %% x SIZE (default 1)")
     ap.add_argument("--json", action="store_true", help="print the per-row summary as JSON")
     ap.add_argument("--out", type=Path, help="also write the Markdown table to this file")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         ap.error("--seeds must be >= 1")
+    if not 0 < args.size <= 10:
+        ap.error(f"--size must be in (0, 10], got {args.size}")
     filters = tuple(f for f in args.filters.split(",") if f)
     unknown = [f for f in filters if f not in ("okf", "rkf_single", "rkf_multiple", "rakf", "rakf_bank", "gating",
                                                "q_adaptive", fm.ORACLE)]
@@ -51,7 +57,8 @@ def main(argv=None) -> int:
     if not rows:
         ap.error(f"--rows {args.rows!r} matches no row (names look like sensor:theta:bias, actuator:aileron:loe90)")
     bar = ProgressBar(len(rows) * len(filters) * args.seeds, label="fault matrix", unit="runs", stream=sys.stderr)
-    results = fm.sweep(rows, filters, range(args.seeds), args.profile, args.jobs, progress=lambda i, n: bar.update(i))
+    results = fm.sweep(rows, filters, range(args.seeds), args.profile, args.jobs, progress=lambda i, n: bar.update(i),
+                       size=args.size)
     bar.close()
     summary = fm.summarise(results)
     text = fm.table(summary, filters) + "\n\n" + fm.scorecard(summary, filters)

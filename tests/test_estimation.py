@@ -1,5 +1,8 @@
 """The estimation library (Chs. 4-6) on the pure math and on the book's own cases."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -181,6 +184,28 @@ def test_fault_matrix_rows_cover_every_channel_kind_and_actuator():
     assert by[("sensor:theta:bias", "okf")]["detected"] == 0
     assert by[("actuator:elevator:loe90", "rkf_multiple")]["verdict_pct"] == 0     # the RKF knows no actuators
     assert "sensor:theta:bias" in fm.table(res, ("okf", "rkf_multiple"))
+
+
+def test_fault_matrix_size_scales_every_fault_and_size_one_is_the_table():
+    """``--size`` sweeps faults of other sizes (the acceptance uses cases the table does not
+    print): sigmas scale, a scale factor's error scales, an effectiveness loss scales down to none;
+    size 1 is bit for bit the table's run. The OKF's error in a bias grows with the bias."""
+    import subprocess
+    import sys
+    from zagi_lab import fault_matrix as fm
+    assert [fm.magnitude(k, 0.5) for k in ("bias", "drift", "scale", "zero", "loe50", "loe90", "stuck")] == \
+        [5.0, 0.5, 2.0, None, 0.75, 0.55, None]
+    assert fm.magnitude("loe90", 1.5) == 0.0 and fm.magnitude("loe90", 1.0) == fm.ACTUATOR_KINDS["loe90"]
+    row = fm.Row("bias", "theta")
+    assert fm.run(row, "okf", 0, size=1.0) == fm.run(row, "okf", 0)
+    small, big = (fm.run(row, "okf", 0, size=k)["error_ratio"] for k in (0.5, 1.5))
+    assert small < fm.run(row, "okf", 0)["error_ratio"] < big
+    script = Path(__file__).resolve().parents[1] / "scripts" / "fault_matrix.py"
+    bad = subprocess.run([sys.executable, str(script), "--size", "0"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--size must be in (0, 10]" in bad.stderr
+    out = subprocess.run([sys.executable, str(script), "--size", "0.5", "--seeds", "1", "--rows", "sensor:theta:bias",
+                          "--filters", "okf", "--json"], capture_output=True, text=True, check=True)
+    assert abs(json.loads(out.stdout)[0]["error_ratio"] - small) < 1e-9
 
 
 def test_rakf_bank_names_the_sensor_or_actuator_the_book_filter_cannot():

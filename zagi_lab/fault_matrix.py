@@ -35,7 +35,7 @@ from autopilot.estimation import KalmanFilter, make_filter
 from . import book_model as bm
 from .bookcases import Q_BOOK, WINDOW
 
-__all__ = ["ACTUATOR_KINDS", "FILTERS", "INPUTS", "ORACLE", "Row", "SENSOR_KINDS", "rows", "run", "scorecard", "summarise", "sweep", "table"]
+__all__ = ["ACTUATOR_KINDS", "FILTERS", "INPUTS", "ORACLE", "Row", "SENSOR_KINDS", "magnitude", "rows", "run", "scorecard", "summarise", "sweep", "table"]
 
 STATES = bm.STATES
 SIGMA = bm.SIGMA
@@ -79,6 +79,21 @@ def rows(sensor_kinds=None, actuator_kinds=None, channels=None, inputs=None) -> 
     return out
 
 
+def magnitude(kind: str, size: float = 1.0):
+    """The fault's size (:data:`SENSOR_KINDS`, :data:`ACTUATOR_KINDS`) scaled by ``size``: sigmas
+    times ``size``; a scale factor's error (3 -> 1 + 2 size); an effectiveness's loss (to 50 % ->
+    to 1 - 0.5 size, at least none). ``None`` for the kinds without one (zero, freeze, stuck)."""
+    if kind in SENSOR_KINDS:
+        v = SENSOR_KINDS[kind]
+        if v is None:
+            return None
+        return 1.0 + (v - 1.0) * size if kind == "scale" else v * size
+    v = ACTUATOR_KINDS[kind]
+    if v is None or size == 1.0:                 # (1 - (1 - 0.1) is not 0.1 in floating point)
+        return v
+    return max(0.0, 1.0 - (1.0 - v) * size)
+
+
 def input_signal(t: float, profile: str) -> np.ndarray:
     """The inputs at ``t``: ``book`` holds Sec. 4.5's u; ``varying`` adds doublets on every column
     (period 8, 10, 6, 12 s, so no two columns move alike)."""
@@ -93,10 +108,12 @@ def input_signal(t: float, profile: str) -> np.ndarray:
 
 
 def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict | None = None,
-        detail: bool = False) -> dict:
+        detail: bool = False, size: float = 1.0) -> dict:
     """One run (see the module docstring): the figures of ``filt`` on ``row`` with ``seed``;
     ``detail`` adds the per-step absolute errors (``errors``, steps x states) and the verdicts
-    (``faults``, ``channels``) -- what to look at when a row fails."""
+    (``faults``, ``channels``) -- what to look at when a row fails; ``size`` scales the fault
+    (:func:`magnitude`)."""
+    mag = magnitude(row.kind, size)
     rng = np.random.default_rng([seed, zlib.crc32(row.name.encode())])   # the same noise for every filter
     F, Bd = bm.discrete(DT)
     R = np.diag(SIGMA ** 2)
@@ -126,27 +143,27 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
                 u_true[c] = held
             else:
                 b_true = Bd.copy()
-                b_true[:, c] *= ACTUATOR_KINDS[row.kind]
+                b_true[:, c] *= mag
         x = F @ x + b_true @ u_true
         noise = rng.standard_normal(9) * SIGMA
         if active and not row.actuator and row.kind == "noise":
-            noise[c] *= SENSOR_KINDS["noise"]
+            noise[c] *= mag
         z = x + noise
         if active and not row.actuator:
             s = SIGMA[c]
             if row.kind == "bias":
-                z[c] += SENSOR_KINDS["bias"] * s
+                z[c] += mag * s
             elif row.kind == "drift":
-                z[c] += SENSOR_KINDS["drift"] * s * (t - FAULT[0])
+                z[c] += mag * s * (t - FAULT[0])
             elif row.kind == "zero":
                 z[c] = 0.0
             elif row.kind == "freeze":
                 held = z[c] if held is None else held
                 z[c] = held
             elif row.kind == "scale":
-                z[c] = x[c] * SENSOR_KINDS["scale"] + noise[c]
+                z[c] = x[c] * mag + noise[c]
             elif row.kind == "spike" and round((t - FAULT[0]) / DT) % round(SPIKE_PERIOD / DT) == 0:
-                z[c] += SENSOR_KINDS["spike"] * s
+                z[c] += mag * s
         u_in = u_cmd
         if filt == ORACLE:
             told["B"], told["H"] = b_true, (h_without if active else np.eye(9))
@@ -216,9 +233,11 @@ def _run_task(args):
     return run(*args)
 
 
-def sweep(row_list, filters=FILTERS, seeds=range(20), profile="varying", jobs: int = 2, progress=None) -> list[dict]:
-    """Every run of ``row_list`` × ``filters`` × ``seeds``; ``progress(done, total)`` as they end."""
-    tasks = [(r, f, s, profile) for r in row_list for f in filters for s in seeds]
+def sweep(row_list, filters=FILTERS, seeds=range(20), profile="varying", jobs: int = 2, progress=None,
+          size: float = 1.0) -> list[dict]:
+    """Every run of ``row_list`` × ``filters`` × ``seeds``; ``progress(done, total)`` as they end;
+    ``size`` scales every fault (:func:`magnitude`)."""
+    tasks = [(r, f, s, profile, None, False, size) for r in row_list for f in filters for s in seeds]
     out = []
     if jobs <= 1:
         for i, task in enumerate(tasks, 1):
