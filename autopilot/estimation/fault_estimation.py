@@ -181,7 +181,7 @@ class FaultEstimator:
         self.betas_unscaled.append(float(e @ np.linalg.solve(hph + self.R, e)))
         #: -2 log-likelihood of this step's innovation (constant dropped), what the bank's test
         #: that the faults have gone compares with a healthy filter's
-        self.loglik = float(e @ np.linalg.solve(S, e)) + float(np.linalg.slogdet(S)[1])
+        self.loglik = self.beta + float(np.linalg.slogdet(S)[1])
         K = np.linalg.solve(S, Ha @ Pa).T
         self.x = xa + K @ e
         for f, (kind, _) in enumerate(self.faults):
