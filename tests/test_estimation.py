@@ -270,6 +270,19 @@ def test_rakf_bank_lets_a_weak_actuator_fault_go_when_a_healthy_filter_explains_
     assert without["false_alarm_rate"] > 0.1, without
 
 
+def test_rakf_bank_judges_a_new_fault_on_its_own_evidence_not_a_stale_episodes():
+    """Seed 9 of the q-bias row: a chance alarm at 37 s left an aileron estimator in place whose
+    parameters had looked healthy for 28 steps when the q gyro's bias came at 40 s. Judged against
+    that stale episode's evidence the bias was first "the elevator" (error 2.98x); an alarm in an
+    episode quiet for ``evidence`` steps is a new fault, judged on its own steps: q at once."""
+    from zagi_lab import fault_matrix as fm
+    r = fm.run(fm.Row("bias", "q"), "rakf_bank", 9, detail=True)
+    first = next(i for i in range(400, 700) if r["faults"][i] != "none")
+    assert first <= 401                          # the step of the onset (40.0 s) or the next
+    assert (r["faults"][first], r["channels"][first]) == ("sensor", "q")
+    assert r["error_ratio"] < 1.5 and r["channel_pct"] > 95, r
+
+
 def test_rakf_bank_reviews_a_young_verdict_and_does_without_a_sensor_that_is_no_bias():
     """An abrupt q bias explains its first step as well as an elevator deflection does (seed 3:
     the first verdict is the elevator); until the episode is ``evidence`` steps old the verdict

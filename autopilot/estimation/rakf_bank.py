@@ -352,6 +352,11 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             # answer to a sensor fault, the multiple MNSF on every channel (Eqs. 5.9-5.13)
             self.estimator = self.channel = None
             return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), self.I_n
+        if alarm and est is not None and self.max_faults == 1 and min(est.quiet) >= self.evidence:
+            # an alarm in an episode whose faults have looked healthy for ``evidence`` steps (a
+            # chance alarm's estimator, lingering) is a new fault: judged on its own evidence,
+            # not on the stale episode's
+            self.estimator = self.channel = est = None
         age = self._steps - self._episode_start
         if alarm or (est is not None and age < self.evidence and self.max_faults == 1):
             # a new fault, or the known ones no longer explain the data: the bank, conditioned on
