@@ -38,9 +38,10 @@ dead-reckoned, and its hypothesis filter takes the nominal estimate on healthy s
 verdict (the first ``evidence`` steps of an episode) is reviewed every step; an episode's evidence
 is summed from before it began, forgetting over ``EVIDENCE_MEMORY`` steps; a sensor whose
 readings are no bias (its scale factor above the mean of ``window`` chi^2(1) terms at alpha) is
-done without; and a sensor whose reading has not changed by a bit for ``freeze_steps`` steps is
+done without; a sensor whose reading has not changed by a bit for ``freeze_steps`` steps is
 frozen (no sensor with noise repeats itself): it is named at once, reported while it stays frozen,
-and done without.
+and done without; and an alarm in an episode whose faults have looked healthy for ``evidence``
+steps (a chance alarm's estimator, lingering) is a new fault, judged on its own evidence.
 
 ``StepResult.scale`` and ``fading`` still carry the book's MNSF S* (sensor faults) and fading
 factors Lambda* (actuator faults) of the nominal innovation, for display.
