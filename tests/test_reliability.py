@@ -1,5 +1,6 @@
 """State that survives: parameters written atomically, whatever moment the process is killed."""
 
+import contextlib
 import subprocess
 import sys
 import time
@@ -174,59 +175,16 @@ def test_fuzz_links_short_run_harms_nothing(instance, tmp_path, signing):
         assert counted["gcs_unsigned"] > 0 and result["skipped_writes"] == 0
 
 
-def test_a_final_ack_in_the_same_datagram_as_in_progress_is_not_missed():
-    """MAV_CMD_ZAGI_SIM_RUN_UNTIL answers IN_PROGRESS, then ACCEPTED when the simulation holds. A
-    ground station that read both in one poll used to return on the first and wait an hour for the
-    second (a fault-free campaign run held for good at t = 0.04 s). A peer on a real UDP socket
-    answers both in one datagram; and, the second time, drops the final ACK: the resend brings it."""
-    import socket
+@contextlib.contextmanager
+def _world_peer(answer):
+    """A stand-in for the SITL's world endpoint on a real UDP socket: ``answer(peer, ack, addr,
+    n)`` for the n-th COMMAND_LONG (``ack(result)`` encodes its COMMAND_ACK), in a thread; yields
+    the list of the commands' param1 and a WorldClient connected to it."""
     import threading
     from contract.dialect import zagi
     from contract.endpoint import MavEndpoint
     from contract.ports import HOST, SITL_COMPID
     from groundstation.world_client import WorldClient
-    peer = MavEndpoint(vehicle_sysid(0), SITL_COMPID, bind=(HOST, 0))
-    asked = []
-
-    def serve():
-        while len(asked) < 3:
-            for m, addr in peer.receive(timeout=5.0):
-                if m.get_msgId() != zagi.MAVLINK_MSG_ID_COMMAND_LONG:
-                    continue
-                asked.append(m.param1)
-                ack = lambda r: peer.mav.command_ack_encode(m.command, r, 0, 0, m.get_srcSystem(), m.get_srcComponent())
-                if len(asked) == 1:       # both answers in one datagram
-                    peer.send_many([ack(zagi.MAV_RESULT_IN_PROGRESS), ack(zagi.MAV_RESULT_ACCEPTED)], addr)
-                elif len(asked) == 2:     # the final ACK lost on the way
-                    peer.send(ack(zagi.MAV_RESULT_IN_PROGRESS), addr)
-                else:                     # asked again: held already, so the final answer at once
-                    peer.send_many([ack(zagi.MAV_RESULT_IN_PROGRESS), ack(zagi.MAV_RESULT_ACCEPTED)], addr)
-
-    thread = threading.Thread(target=serve, daemon=True)
-    thread.start()
-    client = WorldClient(addr=peer.address)
-    client.in_progress_resend_s = 0.5
-    try:
-        t0 = time.monotonic()
-        client.run_until(1.0)
-        assert time.monotonic() - t0 < 2.0
-        client.run_until(2.0)
-        assert asked == [1.0, 2.0, 2.0] and time.monotonic() - t0 < 10.0
-    finally:
-        client.close()
-        thread.join(5)
-        peer.close()
-
-
-def test_a_run_past_its_wall_clock_limit_fails_instead_of_waiting_on():
-    """A campaign run the SITL never answers (IN_PROGRESS, then silence) used to be asked again
-    every 10 s for an hour, holding the campaign. With a deadline the wait fails with
-    DeadlineReached -- not retried -- as soon as it passes; a real UDP peer that never finishes."""
-    import threading
-    from contract.dialect import zagi
-    from contract.endpoint import MavEndpoint
-    from contract.ports import HOST, SITL_COMPID
-    from groundstation.world_client import DeadlineReached, WorldClient
     peer = MavEndpoint(vehicle_sysid(0), SITL_COMPID, bind=(HOST, 0))
     asked, stop = [], threading.Event()
 
@@ -235,23 +193,56 @@ def test_a_run_past_its_wall_clock_limit_fails_instead_of_waiting_on():
             for m, addr in peer.receive(timeout=0.2):
                 if m.get_msgId() == zagi.MAVLINK_MSG_ID_COMMAND_LONG:
                     asked.append(m.param1)
-                    peer.send(peer.mav.command_ack_encode(m.command, zagi.MAV_RESULT_IN_PROGRESS, 0, 0,
-                                                          m.get_srcSystem(), m.get_srcComponent()), addr)
+                    ack = lambda r, m=m: peer.mav.command_ack_encode(m.command, r, 0, 0, m.get_srcSystem(),
+                                                                     m.get_srcComponent())
+                    answer(peer, ack, addr, len(asked))
 
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
     client = WorldClient(addr=peer.address)
-    client.in_progress_resend_s = 0.3
     try:
-        t0 = time.monotonic()
-        client.deadline = t0 + 1.5
-        with pytest.raises(DeadlineReached, match="wall-clock limit"):
-            client.run_until(1.0)
-        assert 1.5 <= time.monotonic() - t0 < 4.0
-        assert len(asked) >= 2                       # resent while the deadline had not passed
+        yield asked, client
     finally:
         stop.set()
         client.close()
         thread.join(5)
         peer.close()
 
+
+def test_a_final_ack_in_the_same_datagram_as_in_progress_is_not_missed():
+    """MAV_CMD_ZAGI_SIM_RUN_UNTIL answers IN_PROGRESS, then ACCEPTED when the simulation holds. A
+    ground station that read both in one poll used to return on the first and wait an hour for the
+    second (a fault-free campaign run held for good at t = 0.04 s). A peer on a real UDP socket
+    answers both in one datagram; and, the second time, drops the final ACK: the resend brings it."""
+    from contract.dialect import zagi
+
+    def answer(peer, ack, addr, n):
+        if n == 2:                            # the final ACK lost on the way
+            peer.send(ack(zagi.MAV_RESULT_IN_PROGRESS), addr)
+        else:                                 # both answers in one datagram (asked again: held already)
+            peer.send_many([ack(zagi.MAV_RESULT_IN_PROGRESS), ack(zagi.MAV_RESULT_ACCEPTED)], addr)
+
+    with _world_peer(answer) as (asked, client):
+        client.in_progress_resend_s = 0.5
+        t0 = time.monotonic()
+        client.run_until(1.0)
+        assert time.monotonic() - t0 < 2.0
+        client.run_until(2.0)
+        assert asked == [1.0, 2.0, 2.0] and time.monotonic() - t0 < 10.0
+
+
+def test_a_run_past_its_wall_clock_limit_fails_instead_of_waiting_on():
+    """A campaign run the SITL never answers (IN_PROGRESS, then silence) used to be asked again
+    every 10 s for an hour, holding the campaign. With a deadline the wait fails with
+    DeadlineReached -- not retried -- as soon as it passes; a real UDP peer that never finishes."""
+    from contract.dialect import zagi
+    from groundstation.world_client import DeadlineReached
+
+    with _world_peer(lambda peer, ack, addr, n: peer.send(ack(zagi.MAV_RESULT_IN_PROGRESS), addr)) as (asked, client):
+        client.in_progress_resend_s = 0.3
+        t0 = time.monotonic()
+        client.deadline = t0 + 1.5
+        with pytest.raises(DeadlineReached, match="wall-clock limit"):
+            client.run_until(1.0)
+        assert 1.5 <= time.monotonic() - t0 < 4.0
+        assert len(asked) >= 2                       # resent while the deadline had not passed
