@@ -54,6 +54,7 @@ from collections import deque
 import numpy as np
 from scipy.stats import chi2
 
+from . import kernels
 from .adaptive import fading_factors
 from .fault_estimation import FaultEstimator
 from .kalman import KalmanFilter, StepResult, guard_covariance
@@ -226,18 +227,14 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         est = self.estimator
         x0, F, b, H, xn, zn, q = self._lin
         keep = []
+        z = np.asarray(z, dtype=float)
         for sh in self._shadows:
+            # the optimal filter's step (the library's kernels), linearised as the bank's filters are
             x_pred = xn + F @ (sh["x"] - x0)
-            p_pred = F @ sh["P"] @ F.T + q
-            e = np.asarray(z, float) - (zn + H @ (x_pred - xn))
-            hp = H @ p_pred
-            s = hp @ H.T + self.R
-            sol = np.linalg.solve(s, np.column_stack([e, hp]))
-            sh["h"] += float(e @ sol[:, 0]) + float(np.linalg.slogdet(s)[1])
+            fpf, hph, e, nis = kernels.innovate(F, sh["P"], q, H, self.R, z, zn + H @ (x_pred - xn))
+            sh["h"] += nis + float(np.linalg.slogdet(hph + self.R)[1])
             sh["f"] += est.loglik
-            sh["x"] = x_pred + sol[:, 1:].T @ e
-            p = p_pred - hp.T @ sol[:, 1:]            # (I - K H) P: a test statistic, not the estimate
-            sh["P"] = 0.5 * (p + p.T)
+            sh["x"], sh["P"], _ = kernels.joseph_update(x_pred, fpf + q, H, e, self.R, 1e-12)
             sh["n"] += 1
             if sh["n"] >= self.shadow // 2 and sh["f"] - sh["h"] > self._t_one:
                 self._gone = True
