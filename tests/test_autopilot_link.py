@@ -288,6 +288,9 @@ def test_tlog_and_flight_record_are_written(instance, tmp_path):
     try:
         s.wait_position()
         s.client.param_list()
+        # 2 s of the SITL's time, not of the wall clock: the record then has 20 control steps
+        # however loaded the machine is
+        s.client.wait(lambda m: m.get_type() == "ATTITUDE" and m.time_boot_ms >= 2000, 30, "2 s of flight")
     finally:
         s.close()
     msgs = [m.get_type() for _, m in read_tlog(tmp_path / "gcs.tlog")]
