@@ -17,13 +17,14 @@ from .params import load_table as load_param_table
 __all__ = ["ParamError", "ParamStore", "kernels_cached", "load_param_table", "warm_up_kernels"]
 
 
-def warm_up_kernels(model=None) -> None:
+def warm_up_kernels(model=None, part: int | None = None) -> None:
     """Load (or, the first time on a machine, compile) every compiled kernel of the flight code:
     the estimation library's (:func:`autopilot.estimation.kernels.warm_up`) and, with the
-    airframe ``model``, the book filter's model Jacobians."""
+    airframe ``model``, the book filter's model Jacobians. ``part`` 0 or 1: only that half, for
+    two processes compiling at once (the book filter's kernels are in half 1)."""
     from .estimation.kernels import warm_up
-    warm_up(model)
-    if model is not None:
+    warm_up(model, part)
+    if model is not None and part != 0:
         from .navigation.book_filter import warm_up as warm_up_book_filter
         warm_up_book_filter(model)
 

@@ -182,7 +182,7 @@ def main(argv=None) -> int:
                   f"MAVSDK: udpin://0.0.0.0:{port(GCS_API_PORT, n)}; "
                   f"MAVProxy: --master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, n)}")
         for v in vehicles:
-            v.client.wait_heartbeat(15)
+            v.stack.wait_started(v.client)
             v.world = WorldClient(v.instance, signing_key=key)
             v.world.keepalive()
             v.recorder = TruthRecorder(v.folder / "truth.csv")

@@ -30,7 +30,7 @@ from contract.states import WORLD_LANDED
 from .client import GcsClient, LinkError
 from .progress import ProgressBar
 from .scenario import Scenario, evaluate
-from .stack import Stack, StackOptions
+from .stack import STARTUP_TIMEOUT, Stack, StackOptions
 from .track import flight_figures, mission_polyline, read_truth
 from .world_client import TruthRecorder, WorldClient
 
@@ -136,11 +136,11 @@ class ScenarioRun:
             self.stack.start_autopilot()
             self.gcs = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, self.instance)))
             self.stack.start_sitl()
-            self.gcs.wait_heartbeat(20)
+            self.stack.wait_started(self.gcs)
             self.world = WorldClient(addr=(HOST, port(WORLD_PORT, self.instance)))
             if self.wall_limit is not None:
                 self.world.deadline = wall0 + self.wall_limit
-            self.world.wait_heartbeat(20)
+            self.world.wait_heartbeat(STARTUP_TIMEOUT)
             recorder = self.world.recorder = TruthRecorder(self.run_dir / "truth.csv")
             self.world.idle = self._drain
             self.gcs.upload_mission(sc.items)

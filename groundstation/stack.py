@@ -69,6 +69,12 @@ class StackOptions:
 
 
 _KERNELS_READY = False
+#: how long a stack's processes may take to come up (Python's imports, numba's cache) before its
+#: first HEARTBEAT is given up on: a second on an idle machine, but a loaded two-core machine
+#: starting three stacks at once took more than 15 s (``zagi-run --count 3`` in the test suite)
+STARTUP_TIMEOUT = 60.0
+#: the second half of the kernels, compiled by a helper process (:func:`compile_kernels`)
+_HALF_ONE = "from sitl import World; from autopilot import warm_up_kernels; warm_up_kernels(World().af, part=1)"
 
 
 def compile_kernels(say=None) -> float:
@@ -90,12 +96,18 @@ def compile_kernels(say=None) -> float:
     if cold:
         say("zagi: compiling the flight kernels (numba; the first run on this machine, about half a minute, once)")
     t0 = time.monotonic()
+    # cold, the kernels compile in two processes at once (numba takes 2-11 s a kernel, about a
+    # minute in all on a slow two-core machine); numba writes each cache file whole
+    helper = subprocess.Popen([sys.executable, "-c", _HALF_ONE]) if cold else None
     world = World(turbulence="light")                 # (the gust filters are a kernel too)
-    warm_up_kernels(world.af)
+    warm_up_kernels(world.af, part=0 if cold else None)
     world.sample()                                      # frozen: the truth's Python path
     world.set_controls([0.0, 0.0, 0.0, 0.5], True)
     world.step()
     world.sample()                                      # in flight: the truth's kernel
+    if helper is not None:
+        helper.wait()
+        warm_up_kernels(world.af)                     # loads what the helper compiled (or compiles it)
     _KERNELS_READY = True
     took = time.monotonic() - t0
     if cold:
@@ -132,6 +144,25 @@ class Stack:
     def dead(self) -> list[str]:
         """Names of the processes that have exited."""
         return [name for p, _, name in self.procs if p.poll() is not None]
+
+    def wait_started(self, client, timeout: float = STARTUP_TIMEOUT):
+        """Wait for the autopilot's first HEARTBEAT on ``client`` (a :class:`GcsClient`) while the
+        processes live: :class:`LinkError` as soon as one has exited, or after ``timeout`` s."""
+        from .client import LinkError
+        t_end = time.monotonic() + timeout
+        while True:
+            dead = self.dead()
+            if dead:
+                raise LinkError(f"{' and '.join(dead)} exited before the autopilot's first HEARTBEAT; "
+                                f"see the logs in {self.run_dir}")
+            left = t_end - time.monotonic()
+            if left <= 0:
+                raise LinkError(f"timed out after {timeout:g} s waiting for the autopilot's HEARTBEAT; "
+                                f"see the logs in {self.run_dir}")
+            try:
+                return client.wait_heartbeat(min(1.0, left))
+            except LinkError:
+                continue
 
     def stop(self) -> None:
         for p, _, _ in self.procs:

@@ -2,8 +2,10 @@
 
 import subprocess
 import sys
+import time
 
-from groundstation.client import GcsClient
+from groundstation.client import GcsClient, LinkError
+from groundstation.stack import STARTUP_TIMEOUT
 
 HOME = "47.397742,8.545594,488"
 
@@ -20,7 +22,18 @@ class Stack:
         self.sitl = None
         if sitl:
             self.start_sitl(*sitl_args)
-        self.client.wait_heartbeat(20)
+        self.wait_started()
+
+    def wait_started(self):
+        """The autopilot's first HEARTBEAT, waited for while its process lives (a loaded machine
+        starting several stacks takes many times the idle second)."""
+        t_end = time.monotonic() + STARTUP_TIMEOUT
+        while True:
+            try:
+                return self.client.wait_heartbeat(1.0)
+            except LinkError:
+                if self.ap.poll() is not None or time.monotonic() >= t_end:
+                    raise
 
     def start_sitl(self, *args):
         self.sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", "--instance", str(self.instance),

@@ -44,13 +44,14 @@ def _rows(path):
 
 
 def test_local_jobs_and_a_dask_local_cluster_give_the_same_runs(tmp_path, capsys):
-    args = ["--json", "campaign", str(SHORT), "--seeds", "2", "--jobs", "2", "--vary", "params.EST_TYPE=0,3"]
+    # one seed: two runs, one round of the two jobs, each way
+    args = ["--json", "campaign", str(SHORT), "--seeds", "1", "--jobs", "2", "--vary", "params.EST_TYPE=0,3"]
     rc = cli.main(args + ["--out", str(tmp_path / "local")])
     local = json.loads(capsys.readouterr().out)
-    assert rc == 0 and local["runs"] == 4 and local["mode"] == "2 local jobs"
+    assert rc == 0 and local["runs"] == 2 and local["mode"] == "2 local jobs"
     by_type = {g["EST_TYPE"]: g for g in local["table_rows"]}
-    assert by_type[3]["detected"] == 2 and by_type[3]["isolation_accuracy"] == 1.0
-    assert by_type[3]["completed"] == 2
+    assert by_type[3]["detected"] == 1 and by_type[3]["isolation_accuracy"] == 1.0
+    assert by_type[3]["completed"] == 1
     rc = cli.main(args + ["--out", str(tmp_path / "dask"), "--cluster", "local"])
     dask = json.loads(capsys.readouterr().out)
     assert rc == 0 and dask["mode"].startswith("Dask LocalCluster")

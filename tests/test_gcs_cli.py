@@ -161,9 +161,35 @@ def test_unreachable_endpoints_fail_in_one_line(capsys):
     assert rc == 2 and "udpin:HOST:PORT" in capsys.readouterr().err
 
 
-def test_help_of_every_subcommand():
-    for args in (["--help"], ["mission", "--help"], ["mission", "upload", "--help"], ["fault", "inject", "--help"],
+def test_help_of_every_subcommand(capsys):
+    # the program itself once; its subcommands' parsers in this process (a process each cost
+    # two seconds of a loaded CI machine's start-up, for the same parser)
+    p = subprocess.run([sys.executable, "-m", "groundstation.cli", "--help"], capture_output=True, text=True)
+    assert p.returncode == 0 and "usage:" in p.stdout
+    for args in (["mission", "--help"], ["mission", "upload", "--help"], ["fault", "inject", "--help"],
                  ["param", "--help"], ["watch", "--help"], ["log", "summary", "--help"], ["run", "--help"],
                  ["campaign", "--help"], ["goto", "--help"], ["mode", "--help"]):
-        p = subprocess.run([sys.executable, "-m", "groundstation.cli", *args], capture_output=True, text=True)
-        assert p.returncode == 0 and "usage:" in p.stdout, args
+        with pytest.raises(SystemExit) as stop:
+            cli.main(args)
+        assert stop.value.code == 0 and "usage:" in capsys.readouterr().out, args
+
+
+def test_a_stack_whose_autopilot_exits_at_start_is_reported_at_once_not_after_the_startup_wait(tmp_path, instance):
+    """The start-up wait is long (a loaded machine starting several stacks), but it ends as soon
+    as a process has exited, and says which and where its log is."""
+    from groundstation.client import GcsClient, LinkError
+    from groundstation.stack import STARTUP_TIMEOUT
+    stack = Stack(StackOptions(instance=instance, model="no-such-airframe"), tmp_path)
+    client = None
+    try:
+        stack.start_autopilot()
+        client = GcsClient(instance)
+        t0 = time.monotonic()
+        with pytest.raises(LinkError, match="autopilot exited") as err:
+            stack.wait_started(client)
+        assert time.monotonic() - t0 < STARTUP_TIMEOUT / 2 and str(tmp_path) in str(err.value)
+        assert "no-such-airframe" in (tmp_path / "autopilot.log").read_text()
+    finally:
+        stack.stop()
+        if client is not None:
+            client.close()

@@ -143,12 +143,14 @@ def federated(xs, Ps):
     return p_m @ vec, p_m
 
 
-def warm_up(model=None) -> None:
+def warm_up(model=None, part: int | None = None) -> None:
     """Call every kernel once with the argument types the flight uses, so numba loads (or, the
     first time on a machine, compiles) them now -- at start-up, not in the middle of the first
     flight, where a second's stall would hold a ground station's command past its timeout.
-    ``model``: the airframe model, whose derivative the book filter's model uses."""
-    if model is not None:
+    ``model``: the airframe model, whose derivative the book filter's model uses. ``part`` 0 or 1:
+    only that half (the model's kernels are in half 0), so that two processes compile them at
+    once on a fresh machine -- each kernel takes numba 2-11 s (``groundstation.stack.compile_kernels``)."""
+    if model is not None and part != 1:
         from zagi_airframe.aerodynamics import coefficients
         from zagi_airframe.dynamics import derivative, euler_derivative_c, euler_rk4_c
         derivative(model, (0.0, 0.0, -100.0, 10.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.5, 0.0, 0.0)
@@ -160,13 +162,16 @@ def warm_up(model=None) -> None:
     n = 9
     eye = np.eye(n)
     x = np.zeros(n)
-    guard(eye, 1e-12)
-    nis(x, eye)
-    innovate(eye, eye, eye, eye, eye, x, x)
-    joseph_update(x, eye, eye, x, eye, 1e-12)
-    fading_factors(eye, eye, eye, eye, eye)
-    multiple_scale_factors(eye, eye, eye)
     i3, z3 = np.eye(3), np.array([10.0, 0.0, 0.5])
-    airdata_local_step(np.zeros(3), i3, i3, i3, i3, i3, i3, i3, z3, z3)
-    airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3, np.array([z3, z3, z3]), z3)
-    federated(np.zeros((3, 3)), np.array([i3, i3, i3]))
+    if part != 1:
+        guard(eye, 1e-12)
+        nis(x, eye)
+        innovate(eye, eye, eye, eye, eye, x, x)
+        fading_factors(eye, eye, eye, eye, eye)
+        airdata_local_step(np.zeros(3), i3, i3, i3, i3, i3, i3, i3, z3, z3)
+    if part != 0:
+        joseph_update(x, eye, eye, x, eye, 1e-12)
+        multiple_scale_factors(eye, eye, eye)
+        airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3, np.array([z3, z3, z3]),
+                          z3)
+        federated(np.zeros((3, 3)), np.array([i3, i3, i3]))
