@@ -77,6 +77,27 @@ STARTUP_TIMEOUT = 60.0
 _HALF_ONE = "from sitl import World; from autopilot import warm_up_kernels; warm_up_kernels(World().af, part=1)"
 
 
+def wait_started(client, dead, logs, timeout: float = STARTUP_TIMEOUT):
+    """Wait for the autopilot's first HEARTBEAT on ``client`` while ``dead()`` (the names of the
+    stack's processes that have exited) is empty: :class:`LinkError` as soon as one has exited,
+    or after ``timeout`` s; ``logs`` is where their logs are, for the message."""
+    from .client import LinkError
+    t_end = time.monotonic() + timeout
+    while True:
+        gone = dead()
+        if gone:
+            raise LinkError(f"{' and '.join(gone)} exited before the autopilot's first HEARTBEAT; "
+                            f"see the logs in {logs}")
+        left = t_end - time.monotonic()
+        if left <= 0:
+            raise LinkError(f"timed out after {timeout:g} s waiting for the autopilot's HEARTBEAT; "
+                            f"see the logs in {logs}")
+        try:
+            return client.wait_heartbeat(min(1.0, left))
+        except LinkError:
+            continue
+
+
 def compile_kernels(say=None) -> float:
     """Load numba's compiled kernels of both processes here first, once per process (the first
     time on a machine this compiles them, about half a minute, and caches them next to the
@@ -147,22 +168,8 @@ class Stack:
 
     def wait_started(self, client, timeout: float = STARTUP_TIMEOUT):
         """Wait for the autopilot's first HEARTBEAT on ``client`` (a :class:`GcsClient`) while the
-        processes live: :class:`LinkError` as soon as one has exited, or after ``timeout`` s."""
-        from .client import LinkError
-        t_end = time.monotonic() + timeout
-        while True:
-            dead = self.dead()
-            if dead:
-                raise LinkError(f"{' and '.join(dead)} exited before the autopilot's first HEARTBEAT; "
-                                f"see the logs in {self.run_dir}")
-            left = t_end - time.monotonic()
-            if left <= 0:
-                raise LinkError(f"timed out after {timeout:g} s waiting for the autopilot's HEARTBEAT; "
-                                f"see the logs in {self.run_dir}")
-            try:
-                return client.wait_heartbeat(min(1.0, left))
-            except LinkError:
-                continue
+        processes live (:func:`wait_started`)."""
+        return wait_started(client, self.dead, self.run_dir, timeout)
 
     def stop(self) -> None:
         for p, _, _ in self.procs:

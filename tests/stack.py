@@ -2,10 +2,9 @@
 
 import subprocess
 import sys
-import time
 
-from groundstation.client import GcsClient, LinkError
-from groundstation.stack import STARTUP_TIMEOUT
+from groundstation.client import GcsClient
+from groundstation.stack import wait_started
 
 HOME = "47.397742,8.545594,488"
 
@@ -25,15 +24,9 @@ class Stack:
         self.wait_started()
 
     def wait_started(self):
-        """The autopilot's first HEARTBEAT, waited for while its process lives (a loaded machine
-        starting several stacks takes many times the idle second)."""
-        t_end = time.monotonic() + STARTUP_TIMEOUT
-        while True:
-            try:
-                return self.client.wait_heartbeat(1.0)
-            except LinkError:
-                if self.ap.poll() is not None or time.monotonic() >= t_end:
-                    raise
+        """The autopilot's first HEARTBEAT, waited for while its process lives."""
+        return wait_started(self.client, lambda: [] if self.ap.poll() is None else ["autopilot"],
+                            self.log_path.parent)
 
     def start_sitl(self, *args):
         self.sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", "--instance", str(self.instance),
