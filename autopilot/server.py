@@ -301,9 +301,12 @@ class AutopilotServer:
         goes out with the next frame's (10 ms later) -- this frame's time went to the filters'
         slow steps, and both together outlasted the SITL's step (the lockstep waited)."""
         core = self.core
-        if self.stats["steps"] % 10 == 0:        # what the state folder holds changes on commands
+        reached = core.take_reached()
+        # what the state folder holds changes on commands and mission progress; a reached item is
+        # saved before it is reported, so a ground station never sees progress a restart would lose
+        if reached or self.stats["steps"] % 10 == 0:
             self._persist(usec)
-        for seq in core.take_reached():
+        for seq in reached:
             self.gcs.send(self.gcs.mav.mission_item_reached_encode(seq))
             self.gcs.send_mission_current()
         while core.events:

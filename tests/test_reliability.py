@@ -112,6 +112,9 @@ def test_sigkill_of_the_autopilot_mid_mission_and_restart_resumes_and_completes_
         c.arm(True)
         c.command_ok(zagi.MAV_CMD_MISSION_START, 0, 0, what="mission start")
         c.wait(lambda m: m.get_type() == "MISSION_ITEM_REACHED" and m.seq == 1, 120, "item 1 reached")
+        # a reached item is saved before it is reported: a kill now loses no progress
+        import json
+        assert json.loads((tmp_path / "state" / "vehicle.json").read_text())["current"] == 2
         st.kill_autopilot()
         c.wait(lambda m: m.get_type() == "STATUSTEXT" and "resumed the saved flight" in m.text, 30, "the resume")
         assert any("mode mission, mission item 2" in t for t in c.statustexts), c.statustexts[-5:]
