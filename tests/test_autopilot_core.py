@@ -328,10 +328,12 @@ def test_rakf_in_flight_rejects_an_attitude_pitch_bias_the_okf_follows():
 
 def test_the_rakf_names_a_failed_elevon_and_clears_the_health_bit_of_a_failed_sensor():
     """In flight the RAKF-bank (EST_TYPE 5) tells the two elevons apart (through the elevon mixer)
-    and says which one failed; a named sensor's family loses its health bit while it is held faulty."""
+    and says which one failed; a named sensor's family loses its health bit while it is held
+    faulty, but its data is not "lost": no "gyro: no valid data" for a gyro it holds faulty (the
+    health watcher said so of every verdict on a gyro, before its own report confirmed it)."""
     from sitl.faults import make_fault
 
-    def flight(fault, seconds):
+    def flight(fault, seconds, family="attitude"):
         bench = Bench(sensors="default", params={"NAV_CRUISE_SPD": 12.0, "CTRL_ELEV_LIM": 0.45, "EST_TYPE": 5})
         bench.world.faults.add(fault)
         bench.core.set_mission([wp(0, 400, 0), wp(1, 400, 400), wp(2, 0, 400)])
@@ -341,7 +343,8 @@ def test_the_rakf_names_a_failed_elevon_and_clears_the_health_bit_of_a_failed_se
         while bench.world.t < seconds:
             bench.step()
             if bench.world.t > 22.0 and int(round(bench.world.t * 100)) % 10 == 0:
-                unhealthy.append(not bench.core.nav.healthy.get("attitude", True))
+                unhealthy.append(not bench.core.nav.sensor_ok(family))
+                assert bench.core.nav.healthy[family]       # valid data all along
         return [t for _, t in bench.core.events if "fault" in t], unhealthy
 
     texts, _ = flight(make_fault("servo", 2, "loe", 0.3, start=20.0), 40.0)
@@ -349,6 +352,9 @@ def test_the_rakf_names_a_failed_elevon_and_clears_the_health_bit_of_a_failed_se
     texts, unhealthy = flight(make_fault("attitude", 1, "bias", 0.15, axis=1, start=20.0), 40.0)
     assert texts and texts[0] == "RAKF-bank: sensor fault detected: phi", texts
     assert sum(unhealthy) > 0.9 * len(unhealthy)
+    texts, unhealthy = flight(make_fault("gyro", 1, "freeze", axis="z", start=20.0), 30.0, family="gyro")
+    assert texts == ["RAKF-bank: sensor fault detected: r"], texts
+    assert sum(unhealthy) > 0.5 * len(unhealthy)
 
 def test_est_type_switches_live():
     bench, f = _bias_flight(3, switch_at=20.0)

@@ -65,7 +65,7 @@ __all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT", "sole_observation"]
 #: the factor on R_ii of the hypothesis "sensor i faulty" (the filter then does without z_i)
 SENSOR_OUT = 1e8
 #: steps over which a fault episode's evidence is remembered (forgetting factor 1 - 1/this)
-EVIDENCE_MEMORY = 200
+EVIDENCE_MEMORY = 400
 #: how many of its periods a healthy filter of the fault-gone test is kept (``shadow``)
 SHADOW_SPAN = 2
 #: the largest statistic the bank keeps (see :meth:`BankRobustAdaptiveKalmanFilter.step`)

@@ -226,13 +226,24 @@ class BookFilter:
         the fault it estimates looks present, and scattered gusty steps over a long episode are
         no confirmation. The RAKF's report also waits until the named fault's estimated
         parameters are clear of the healthy ones at EST_ALPHA_HI (chi^2, 2 dof): a gust moves
-        them for a moment, a real bias or a lost surface for good. A sensor the RAKF-bank holds
-        frozen is reported at once."""
+        them for a moment, a real bias or a lost surface for good; and for the RAKF-bank a step
+        where they are clear counts as an exceedance (its estimated fault no longer exceeds). A
+        sensor the RAKF-bank holds frozen is reported at once."""
         label = LABELS[self.kind]
         n_confirm = int(self.params["EST_CONFIRM"])
         if self._exceeded.maxlen != 2 * n_confirm + 1:
             self._exceeded = deque(self._exceeded, maxlen=2 * n_confirm + 1)
-        self._exceeded.append(r.beta > r.threshold)
+        if self._t_hi is None:
+            self._t_hi = float(chi2.isf(self.params["EST_ALPHA_HI"], len(r.innovation)))
+            self._t_named = float(chi2.isf(self.params["EST_ALPHA_HI"], 2))
+        # the RAKF-bank takes a fault into its model at the first alarm, and its innovations pass
+        # the test again (that is what estimating the fault is for): what still shows the fault
+        # is its estimated parameters, so a step where they are clear of the healthy ones counts
+        # towards the confirmation as an exceedance does (else a bias it estimated well was never
+        # reported: scenarios/rakf_gyro_q_bias)
+        evidence = getattr(self.filter, "evidence_of_named", None)
+        clear = evidence is not None and r.channel_index is not None and evidence() >= self._t_named
+        self._exceeded.append(r.beta > r.threshold or clear)
         if r.fault == "none":
             self._quiet_steps += 1
             if self._reported != ("none", None) and self._quiet_steps >= CLEAR_REPORT_STEPS:
@@ -240,17 +251,13 @@ class BookFilter:
                 self._reported = ("none", None)
             return
         self._quiet_steps = 0
-        if self._t_hi is None:
-            self._t_hi = float(chi2.isf(self.params["EST_ALPHA_HI"], len(r.innovation)))
-            self._t_named = float(chi2.isf(self.params["EST_ALPHA_HI"], 2))
         # a sensor the RAKF-bank holds frozen (its reading repeated bit for bit) needs neither: a
         # gust does not freeze a sensor
         frozen = getattr(self.filter, "frozen", None)
         decisive = frozen is not None and r.fault == "sensor" and r.channel_index in frozen()
         if not decisive and sum(self._exceeded) < n_confirm and r.beta < self._t_hi and self._reported[0] == "none":
             return                                   # not confirmed yet
-        evidence = getattr(self.filter, "evidence_of_named", None)
-        if not decisive and evidence is not None and r.channel_index is not None and evidence() < self._t_named:
+        if not decisive and evidence is not None and r.channel_index is not None and not clear:
             return                                   # the named fault not (yet) clear enough
         named = self.channel()
         if (r.fault, named) != self._reported and (named is not None or r.fault != self._reported[0]):

@@ -145,6 +145,7 @@ class FlightEstimator:
             # worse, altitude RMS 0.59 m instead of below half the OKF's 0.63 m.)
             m = raw
         st = self.status
+        nav.distrusted = frozenset()
         if book is not None:
             nav_x = np.array([nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi])
             self._raw = nav_x
@@ -152,8 +153,10 @@ class FlightEstimator:
             if corr is not None:
                 nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi = (nav_x + corr).tolist()
                 st.attitude_isolated = book.attitude_isolated()
-                for family in book.unhealthy_sensors():
-                    nav.healthy[family] = False
+                # held faulty, not lost: the book filter's own (confirmed) report names it; the
+                # health watcher's "no valid data" is for data that stopped (it said so of every
+                # unconfirmed verdict on a gyro: 3 of 8 reports in five fault-free gusty flights)
+                nav.distrusted = frozenset(book.unhealthy_sensors())
             r = book.result
             if r is not None and r is not self._seen:     # a new 10 Hz filter step
                 self._seen = r

@@ -63,6 +63,13 @@ class NavState:
     chi: float = 0.0
     home: tuple | None = None         # (lat, lon, alt MSL) once the first GPS fix set it
     healthy: dict = field(default_factory=dict)   # sensor name -> bool (valid recently)
+    # sensor families whose valid data the estimator holds faulty now (the book filter's sensor
+    # verdict): their SYS_STATUS health bit is cleared, but their data is not "lost"
+    distrusted: frozenset = frozenset()
+
+    def sensor_ok(self, name: str) -> bool:
+        """What SYS_STATUS says of a sensor family: valid recently and not held faulty."""
+        return bool(self.healthy.get(name, False)) and name not in self.distrusted
 
     def book_states(self) -> list[float]:
         """The book's 9 states (Eq. 4.30), absolute values: u w q theta h beta p r phi."""

@@ -204,7 +204,7 @@ class TelemetryService:
         health = 0
         for name, bit in SENSOR_BITS.items():
             present |= bit
-            if n.healthy.get(name, False) and not self.sensors_lost:
+            if n.sensor_ok(name) and not self.sensors_lost:
                 health |= bit
         present |= CONTROL_BITS
         if self.core.armed:
