@@ -415,3 +415,38 @@ def test_fault_estimator_learns_a_bias_and_an_effectiveness():
     assert est_b.params()[0] == pytest.approx(10 * bm.SIGMA[3], rel=0.1)
     assert est_a.params()[0] == pytest.approx(0.5, abs=0.1)
     assert est_a.significant() == [True] and est_b.significant() == [True]
+
+
+def test_rakf_bank_compares_its_hypotheses_less_their_fault_free_baselines():
+    """Where the model is not the aircraft, doing without one sensor fits fault-free data better
+    than doing without another: here theta reads with 1.3 times the noise its R says (in flight
+    the theta hypothesis was that sensor: a q-gyro bias was first named theta on 9 of 10 seeds).
+    Summed as they are, the bank's statistics then favour "theta faulty" on every fault-free
+    step, by 10-20 (the one-step threshold is 6.6), and any alarm would name it; less each
+    hypothesis's fault-free mean (its baseline, learnt on healthy steps) the bias is gone."""
+    from zagi_lab import fault_matrix as fm
+    from zagi_lab.bookcases import Q_BOOK, WINDOW
+    from autopilot.estimation import make_filter
+    F, Bd = bm.discrete(fm.DT)
+    raw, centred = [], []
+    for seed in range(4):
+        f = make_filter("rakf_bank", F, Bd, np.eye(9), Q_BOOK, np.diag(bm.SIGMA ** 2), np.zeros(9), np.eye(9),
+                        alpha=0.01, window=WINDOW)
+        rng = np.random.default_rng(seed)
+        sig = bm.SIGMA.copy()
+        sig[3] *= 1.3
+        x = np.zeros(9)
+        r_gap, c_gap = [], []
+        for k in range(800):
+            u = fm.input_signal(k * fm.DT, "varying")
+            x = F @ x + Bd @ u
+            f.step(x + rng.standard_normal(9) * sig, u)
+            if k >= 300 and f.estimator is None:
+                ev = f._evidence()
+                as_is = ev + f.evidence * f.baseline()
+                c_gap.append(ev[3] - np.median(np.delete(ev[:9], 3)))
+                r_gap.append(as_is[3] - np.median(np.delete(as_is[:9], 3)))
+        assert len(c_gap) > 200 and f.baseline()[3] < np.median(np.delete(f.baseline()[:9], 3)) - 0.3
+        raw.append(np.mean(r_gap))
+        centred.append(np.mean(c_gap))
+    assert np.mean(raw) < -10 and np.mean(centred) > -6, (raw, centred)

@@ -70,6 +70,9 @@ EVIDENCE_MEMORY = 400
 SHADOW_SPAN = 2
 #: the largest statistic the bank keeps (see :meth:`BankRobustAdaptiveKalmanFilter.step`)
 STAT_CAP = 1e12
+#: each hypothesis's fault-free mean statistic (:meth:`BankRobustAdaptiveKalmanFilter.baseline`):
+#: the theoretical m - 1 counts for this many healthy steps, and the mean forgets over this many
+BASELINE_PRIOR, BASELINE_MEMORY = 100, 2000
 
 
 def sole_observation(F, H, i: int) -> bool:
@@ -140,7 +143,10 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self.channel: int | None = None               # the sensor or input column named
         self.estimator: FaultEstimator | None = None  # the named fault's estimator
         self._hx = self._hp = self._hr = None         # the hypothesis filters: states, P, R
-        self._stats: deque = deque(maxlen=self.evidence)
+        self._stats: deque = deque(maxlen=self.evidence)   # per step: statistics less their baseline
+        self._raw = None                              # this step's statistics as they are
+        self._mu = None                               # per hypothesis: its fault-free mean (baseline)
+        self._mu_n = 0                                # healthy steps the baseline has learnt from
         self._lin = None                              # this step's linearisation (shared)
         self._t_half = float(chi2.isf(self.alpha / 2, self.m))
         self._healthy_betas: deque = deque(maxlen=self.window)   # the healthy model's betas while faults are known
@@ -249,6 +255,20 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         est, n = self.estimator, self.n
         self._shadows.append({"x": est.x[:n].copy(), "P": est.P[:n, :n].copy(), "h": 0.0, "f": 0.0, "n": 0})
 
+    def _learn_baseline(self) -> None:
+        """A healthy step (no fault known, the nominal innovation passing its test) moves each
+        hypothesis's baseline towards its statistic: the mean of the last ``BASELINE_MEMORY``
+        healthy steps, starting at chi^2(m - 1)'s mean m - 1 weighted as ``BASELINE_PRIOR``
+        steps (the linear model's hypotheses, right in the mean, keep it)."""
+        ok = np.isfinite(self._raw) & (self._raw < STAT_CAP)
+        w = 1.0 / min(BASELINE_PRIOR + self._mu_n + 1, BASELINE_MEMORY)
+        self._mu[ok] += w * (self._raw[ok] - self._mu[ok])
+        self._mu_n += 1
+
+    def baseline(self) -> np.ndarray:
+        """Per hypothesis (sensors, then actuators), its mean statistic on fault-free steps."""
+        return np.array(self._mu if self._mu is not None else [], dtype=float)
+
     def frozen(self) -> np.ndarray:
         """Indices of the sensors whose last ``freeze_steps`` readings are bit for bit the same."""
         return self._frozen
@@ -344,7 +364,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 self._innovations.clear()
                 self._innovations.append(e)
                 alarm = False
-        if alarm and self._stats[-1].min() > self._t_single:
+        if alarm and self._raw.min() > self._t_single:
             # no sensor or actuator (beyond those known) explains this step -- every gyro at once,
             # say: the bank has no hypothesis for it, and the filter falls back on the book's
             # answer to a sensor fault, the multiple MNSF on every channel (Eqs. 5.9-5.13)
@@ -426,7 +446,15 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             stats = np.zeros_like(stats)
         # capped (a statistic of a blown-up step reaches 1e300, and twenty of them overflow the
         # evidence sum); 1e12 is still no candidate beside any statistic of a real step
-        self._stats.append(np.minimum(np.nan_to_num(stats, nan=np.inf), STAT_CAP))
+        self._raw = np.minimum(np.nan_to_num(stats, nan=np.inf), STAT_CAP)
+        if self._mu is None or self._mu.shape != self._raw.shape:
+            self._mu, self._mu_n = np.full(self._raw.shape, float(self.m - 1)), 0
+        # the bank compares its hypotheses by their statistics less each one's fault-free mean:
+        # where the model is not the aircraft (in flight), doing without some sensor fits the
+        # fault-free data better than doing without another, and a sum of raw statistics then
+        # names that sensor at any alarm (the first report of a q-gyro bias in flight was theta
+        # on 9 of 10 seeds, as were three of five false reports in moderate turbulence)
+        self._stats.append(self._raw - self._mu)
         if self.estimator is not None and self._episode_evidence is not None:
             self._episode_evidence = (1.0 - 1.0 / EVIDENCE_MEMORY) * self._episode_evidence + self._stats[-1]
         if self.estimator is not None:
@@ -442,6 +470,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 self.estimator = self.channel = None
         result = super().step(z, u)
         result.beta_robust = float(stats[self.m:].min())
+        if self.estimator is None and result.fault == "none" and not self._healthy_alarm:
+            self._learn_baseline()
         result.channel_index = self.channel if result.fault != "none" else None
         if self.estimator is None and result.fault == "none" and not self._healthy_alarm:
             # a hypothesis "sensor i faulty" whose sensor is the only observation of a state
