@@ -470,10 +470,10 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 self.estimator = self.channel = None
         result = super().step(z, u)
         result.beta_robust = float(stats[self.m:].min())
-        if self.estimator is None and result.fault == "none" and not self._healthy_alarm:
-            self._learn_baseline()
         result.channel_index = self.channel if result.fault != "none" else None
-        if self.estimator is None and result.fault == "none" and not self._healthy_alarm:
+        if (self.estimator is None and result.fault == "none" and not self._healthy_alarm
+                and self._hx is not None):            # (not a step the bank started again at)
+            self._learn_baseline()
             # a hypothesis "sensor i faulty" whose sensor is the only observation of a state
             # (h) would dead-reckon that state from the start: on every healthy step (no fault
             # known, the nominal innovation passing its test -- not the step a new fault ended
