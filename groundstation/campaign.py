@@ -199,6 +199,46 @@ def aggregate(rows: list[dict], keys: list[str]) -> list[dict]:
     return out
 
 
+#: a fault scenario's family, by the unit its first fault breaks (the campaign table over every
+#: fault scenario, docs/estimation.md)
+FAMILIES = {"attitude": "attitude unit", "gyro": "rate gyros", "baro": "barometer", "airspeed": "air data",
+            "aoa": "air data", "aos": "air data", "gps": "GPS", "servo": "elevons", "motor": "motor"}
+
+
+def fault_family(sc) -> str | None:
+    """The family of a scenario's first fault (:data:`FAMILIES`), None without a fault."""
+    first = next((a for a in sc.timeline if a.kind == "fault"), None)
+    if first is None:
+        return None
+    name = first.unit.name.lower()
+    return FAMILIES.get(name, name)
+
+
+def family_table(groups: list[dict], key: str = "EST_TYPE") -> list[dict]:
+    """Per (family, ``key`` value): the campaign groups of many scenarios taken together -- each
+    ``groups`` item one scenario's group (:func:`aggregate`) with its ``family`` -- the cross-track
+    RMS as the mean of the scenarios' means (every scenario weighs the same), the counts summed."""
+    out: dict[tuple, dict] = {}
+    for g in groups:
+        o = out.setdefault((g["family"], g[key]), {"family": g["family"], key: g[key], "scenarios": 0, "runs": 0,
+                                                    "completed": 0, "detected": 0, "false_alarms": 0,
+                                                    "_xt": [], "_iso": []})
+        o["scenarios"] += 1
+        for k in ("runs", "completed", "detected", "false_alarms"):
+            o[k] += g[k]
+        if g["crosstrack_rms_mean"] is not None:
+            o["_xt"].append(g["crosstrack_rms_mean"])
+        if g["isolation_accuracy"] is not None:
+            o["_iso"].append(g["isolation_accuracy"])
+    rows = []
+    for o in out.values():
+        xt, iso = o.pop("_xt"), o.pop("_iso")
+        o["crosstrack_rms_mean"] = statistics.fmean(xt) if xt else None
+        o["isolation_accuracy"] = statistics.fmean(iso) if iso else None
+        rows.append(o)
+    return sorted(rows, key=lambda r: (r["family"], str(r[key])))
+
+
 def format_table(summary: dict) -> str:
     keys = summary["keys"]
     head = keys + ["runs", "completed", "passed", "xt RMS mean (m)", "xt RMS max (m)", "alt RMS (m)",

@@ -86,3 +86,24 @@ def test_a_campaign_run_past_its_limit_is_a_row_with_an_error(tmp_path):
     assert time.monotonic() - t0 < 60
     assert not result["passed"] and "wall-clock limit" in (result["error"] or ""), result["error"]
     assert result["sim_time"] < 600
+
+
+def test_the_campaign_table_over_every_fault_scenario_groups_them_by_fault_family():
+    """scripts/estimator_campaign.py: a scenario's family is the unit its first fault breaks, and
+    a family's cross-track RMS is the mean of its scenarios' means (each weighs the same,
+    whatever its number of runs); counts are summed."""
+    from groundstation.campaign import fault_family, family_table
+    from groundstation.scenario import load_scenario
+    root = ROOT / "scenarios"
+    assert fault_family(load_scenario(root / "rakf_gyro_q_bias.toml")) == "rate gyros"
+    assert fault_family(load_scenario(root / "ch7_aoa3_bias.toml")) == "air data"
+    assert fault_family(load_scenario(root / "open" / "rakf_compound.toml")) == "attitude unit"
+    assert fault_family(load_scenario(root / "fault_free_ten_minutes.toml")) is None
+    g = lambda fam, t, xt, runs, iso: {"family": fam, "EST_TYPE": t, "runs": runs, "completed": runs, "detected": 1,
+                                       "false_alarms": 0, "crosstrack_rms_mean": xt, "isolation_accuracy": iso}
+    rows = family_table([g("elevons", 3, 2.0, 3, 1.0), g("elevons", 3, 4.0, 1, 0.0), g("elevons", 4, 5.0, 3, None),
+                         g("GPS", 3, None, 2, None)])
+    by = {(r["family"], r["EST_TYPE"]): r for r in rows}
+    assert by["elevons", 3]["crosstrack_rms_mean"] == 3.0 and by["elevons", 3]["runs"] == 4
+    assert by["elevons", 3]["scenarios"] == 2 and by["elevons", 3]["isolation_accuracy"] == 0.5
+    assert by["elevons", 4]["isolation_accuracy"] is None and by["GPS", 3]["crosstrack_rms_mean"] is None
