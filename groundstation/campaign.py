@@ -200,9 +200,11 @@ def aggregate(rows: list[dict], keys: list[str]) -> list[dict]:
 
 
 #: a fault scenario's family, by the unit its first fault breaks (the campaign table over every
-#: fault scenario, docs/estimation.md)
+#: fault scenario, docs/estimation.md); a servo by its instance (contract/faults.py: 1 left
+#: elevon, 2 right elevon, 3 rudder)
 FAMILIES = {"attitude": "attitude unit", "gyro": "rate gyros", "baro": "barometer", "airspeed": "air data",
-            "aoa": "air data", "aos": "air data", "gps": "GPS", "servo": "elevons", "motor": "motor"}
+            "aoa": "air data", "aos": "air data", "gps": "GPS", "motor": "motor"}
+SERVO_FAMILIES = {1: "elevons", 2: "elevons", 3: "rudder"}
 
 
 def fault_family(sc) -> str | None:
@@ -211,6 +213,8 @@ def fault_family(sc) -> str | None:
     if first is None:
         return None
     name = first.unit.name.lower()
+    if name == "servo":
+        return SERVO_FAMILIES.get(first.instance, f"servo {first.instance}")
     return FAMILIES.get(name, name)
 
 

@@ -99,6 +99,12 @@ def test_the_campaign_table_over_every_fault_scenario_groups_them_by_fault_famil
     assert fault_family(load_scenario(root / "ch7_aoa3_bias.toml")) == "air data"
     assert fault_family(load_scenario(root / "open" / "rakf_compound.toml")) == "attitude unit"
     assert fault_family(load_scenario(root / "fault_free_ten_minutes.toml")) is None
+    assert fault_family(load_scenario(root / "open" / "rakf_right_elevon_stuck.toml")) == "elevons"
+    from groundstation.scenario import parse_scenario
+    rudder = parse_scenario({"name": "r", "mission": {"local": [[100, 0, 100]]},
+                             "timeline": [{"at": 5, "action": "fault", "id": "f", "unit": "servo", "instance": 3,
+                                           "kind": "stuck"}]}, "r", ROOT)
+    assert fault_family(rudder) == "rudder"
     g = lambda fam, t, xt, runs, iso: {"family": fam, "EST_TYPE": t, "runs": runs, "completed": runs, "detected": 1,
                                        "false_alarms": 0, "crosstrack_rms_mean": xt, "isolation_accuracy": iso}
     rows = family_table([g("elevons", 3, 2.0, 3, 1.0), g("elevons", 3, 4.0, 1, 0.0), g("elevons", 4, 5.0, 3, None),
