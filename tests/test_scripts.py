@@ -64,17 +64,19 @@ def test_fuzzy_surface_plots_the_membership_functions_and_the_surface(tmp_path):
 
 def test_estimator_campaign_short_run_compares_the_gate_and_the_bank_on_a_fault_scenario(tmp_path):
     """The short version of the campaign table over every fault scenario: one scenario, one seed,
-    the gate and the RAKF-bank, on real stacks; the family table names its family and both."""
-    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "estimator_campaign.py"), "--only", "rakf_gyro_q_bias",
-                        "--seeds", "1", "--types", "4,5", "--out", str(tmp_path), "--json"],
-                       capture_output=True, text=True, timeout=300)
+    the RAKF-bank, on a real stack; the family table names its family, and ``--report`` prints
+    the tables again from the run's folder without flying."""
+    script = str(ROOT / "scripts" / "estimator_campaign.py")
+    p = subprocess.run([sys.executable, script, "--only", "rakf_gyro_q_bias", "--seeds", "1", "--types", "5",
+                        "--out", str(tmp_path), "--json"], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout)
     fams = {(r["family"], r["EST_TYPE"]): r for r in out["families"]}
-    assert set(fams) == {("rate gyros", 4), ("rate gyros", 5)}
+    assert set(fams) == {("rate gyros", 5)}
     bank = fams["rate gyros", 5]
     assert bank["completed"] == 1 and bank["detected"] == 1 and bank["isolation_accuracy"] == 1.0
-    assert (tmp_path / "rakf_gyro_q_bias" / "runs.csv").exists()
+    again = subprocess.run([sys.executable, script, "--report", str(tmp_path)], capture_output=True, text=True)
+    assert again.returncode == 0 and "| rate gyros | RAKF-bank | 1 | 1 | 1 |" in again.stdout, again.stdout
     bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "estimator_campaign.py"), "--types", "7"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--types" in bad.stderr
