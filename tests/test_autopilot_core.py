@@ -356,6 +356,48 @@ def test_the_rakf_names_a_failed_elevon_and_clears_the_health_bit_of_a_failed_se
     assert texts == ["RAKF-bank: sensor fault detected: r"], texts
     assert sum(unhealthy) > 0.5 * len(unhealthy)
 
+def test_the_climb_rate_the_book_filter_predicts_its_height_with_is_not_the_barometers():
+    """The barometer drifts 0.8 m/s upwards while the accelerometers and the GPS say the
+    aircraft holds its height: the navigation filter's fused climb rate takes three quarters of
+    the drift (its height is the barometer's), the barometer-free one takes none. The RAKF-bank
+    predicts h with the barometer-free one, so a drifting barometer shows in its innovation
+    (scenarios/rakf_baro_drift) instead of being predicted."""
+    from autopilot.navigation.nav_filter import NavFilter
+    from autopilot.navigation.state import Measurements
+    from contract import atmosphere
+    nf = NavFilter(ParamStore())
+    for k in range(3000):
+        t = k * 0.01
+        gps = ({"lat": 47.0, "lon": 8.0, "alt": 500.0, "vn": 0.0, "ve": 0.0, "vd": 0.0, "fix_type": 3}
+               if k % 20 == 0 else None)
+        drift = 0.8 * max(0.0, t - 10.0)
+        nav = nf.step(Measurements(t=t, acc=(0.0, 0.0, -9.81), acc_ok=True, gyro_ok=True, attitude_ok=True,
+                                   pressure=atmosphere.pressure_at(500.0 + drift), baro_ok=True, gps=gps))
+    assert nav.h > 10.0 and nav.vd < -0.4                  # the fused height and climb follow the drift
+    assert abs(nav.vd_inertial) < 0.01
+
+
+def test_only_the_rakf_bank_predicts_its_height_without_the_barometer():
+    """EST_TYPE 5's height row is its prediction's (h carries itself: no other state and no input
+    moves it) and its Q for h is the barometer-free climb rate's; the book's RAKF keeps the
+    calm-air row (dh/dtheta = u dt) and its Q, as it flew before (docs/estimation.md, session 17)."""
+    import numpy as np
+    from autopilot.navigation.book_filter import BookFilter
+    from zagi_airframe import DEFAULT_AIRFRAME, load_airframe
+    model = load_airframe(DEFAULT_AIRFRAME)
+    x0 = np.array([12.0, 1.0, 0.0, 0.08, 100.0, 0.0, 0.0, 0.0, 0.0])
+    u = np.array([0.1, 0.7, 0.0, 0.0])
+    rows = {}
+    for kind in (3, 5):
+        bf = BookFilter(ParamStore(), kind, model)
+        bf._build(x0)
+        F, B = bf._jacobians(x0, u)
+        rows[kind] = (F[4], B[4], bf.filter.Q[4, 4], bf.inertial_height)
+    assert np.array_equal(rows[5][0], np.eye(9)[4]) and not rows[5][1].any() and rows[5][3]
+    assert rows[3][0][3] == pytest.approx(12.0 * 0.1, rel=0.05) and not rows[3][3]
+    assert rows[5][2] == pytest.approx(rows[3][2] / 25)
+
+
 def test_est_type_switches_live():
     bench, f = _bias_flight(3, switch_at=20.0)
     assert bench.core.estimator.name == "rakf" and bench.core.executor.complete

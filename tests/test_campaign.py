@@ -97,7 +97,7 @@ def test_the_campaign_table_over_every_fault_scenario_groups_them_by_fault_famil
     root = ROOT / "scenarios"
     assert fault_family(load_scenario(root / "rakf_gyro_q_bias.toml")) == "rate gyros"
     assert fault_family(load_scenario(root / "ch7_aoa3_bias.toml")) == "air data"
-    assert fault_family(load_scenario(root / "open" / "rakf_compound.toml")) == "attitude unit"
+    assert fault_family(load_scenario(root / "rakf_compound.toml")) == "attitude unit"
     assert fault_family(load_scenario(root / "fault_free_ten_minutes.toml")) is None
     assert fault_family(load_scenario(root / "open" / "rakf_right_elevon_stuck.toml")) == "elevons"
     from groundstation.scenario import parse_scenario

@@ -11,7 +11,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 from closed_loop_faults import FAULTS, fly  # noqa: E402
 
-pytestmark = pytest.mark.xdist_group("stack")
+# a group of their own (the module flies its fault-free reference once), not the "stack" group:
+# that one worker flew every scenario, and the suite waited for it while the other was idle
+pytestmark = pytest.mark.xdist_group("fault_flights")
 #: the estimate each fault corrupts
 WATCH = {"pitch bias 0.2 rad": "pitch_estimate_rms", "TAS1 frozen": "airspeed_estimate_rms",
          "AoA1 +5 deg": "pitch_estimate_rms", "elevator at 30 %": "pitch_estimate_rms"}

@@ -9,7 +9,12 @@ airframe model (:mod:`zagi_airframe`, ``zagi-autopilot --model``: by default the
 flies, but it need not be); the covariance uses Jacobians by finite differences, refreshed at
 2 Hz (every 5th step), so turns and climbs are inside the model. The measurements are the sensors' own readings of the nine states:
 u, w from the air data by Eq. 3.7, p, q, r from the gyros, theta, phi from the attitude unit, h
-from the barometer, beta from the sideslip vanes.
+from the barometer, beta from the sideslip vanes. The RAKF-bank (EST_TYPE 5) predicts the height
+with the climb rate of the accelerometers and the GPS alone (:attr:`NavState.vd_inertial`), not
+the navigation filter's, which the barometer pulls (its hypothesis "barometer faulty" must be told
+from "healthy"), with the height row of its Jacobian as that prediction has it; the book's
+filters (EST_TYPE 0-4) keep the fused climb rate (docs/estimation.md, session 17: measured, the
+book's RAKF lost a q-gyro-bias flight and sank in the compound fault without it).
 
 Between filter steps the controllers get the 100 Hz navigation values plus the filter's last
 correction (x_filter - x_nav at the filter step): a sensor the filter has isolated (a biased
@@ -168,6 +173,8 @@ class BookFilter:
         self.kind = KINDS[int(kind)]
         #: whether the filter is given the sensors' own frame rather than the substituted one
         self.measures_raw = self.kind == "rakf_bank"
+        #: whether the height is predicted with the barometer-free climb rate (the module docstring)
+        self.inertial_height = self.kind == "rakf_bank"
         self.events: list[tuple[int, str]] = []
         self.inputs = (params["CTRL_TRIM_DE"], params["CTRL_TRIM_DT"], 0.0, 0.0)
         self.filter = None
@@ -271,8 +278,17 @@ class BookFilter:
 
     def _jacobians(self, x0, u, dt=0.1):
         """F and B of the RK4 step (:func:`rk4_jacobians`) at the estimate ``x0`` and input ``u``."""
-        return rk4_jacobians(self._coef, np.asarray(x0, dtype=float), np.asarray(u, dtype=float),
+        F, B = rk4_jacobians(self._coef, np.asarray(x0, dtype=float), np.asarray(u, dtype=float),
                              self._eps_x, _EPS_U, dt)
+        if self.inertial_height:
+            # the height row as the prediction has it: h carried by the GPS/INS climb rate (the
+            # vertical wind of each step is that rate less the estimate's own air-relative climb),
+            # so no other state moves it. The calm-air Jacobian's dh/dtheta = u dt said otherwise,
+            # and the bank explained a barometer drift as a pitch fault (scenarios/rakf_baro_drift)
+            F[4, :] = 0.0
+            F[4, 4] = 1.0
+            B[4, :] = 0.0
+        return F, B
 
     def _z(self, nav, m):
         va, a, b = nav.airspeed, nav.alpha, nav.beta          # fused air data (Ch. 7 FDI)
@@ -286,8 +302,12 @@ class BookFilter:
         R = np.diag(sig ** 2)
         # model error per 0.1 s: gusts in u, w, beta and the rates; theta, phi and h are kinematic.
         # The side gust is the same 0.3 m/s as the others: 0.03 rad of beta at 10 m/s (it was
-        # 0.01, a third of it, and moderate turbulence's side gusts read as sideslip-vane faults)
-        Q = np.diag(np.array([0.3, 0.3, 0.05, 3e-4, 0.05, 0.03, 0.05, 0.05, 3e-4]) ** 2) * p["EST_Q_SCALE"]
+        # 0.01, a third of it, and moderate turbulence's side gusts read as sideslip-vane faults).
+        # h: with the GPS/INS climb rate (inertial_height) the error of a step's prediction is
+        # centimetres, 0.01 m; with the barometer-pulled climb rate 0.05 (with 0.05 and the
+        # barometer-free rate a barometer drifting 0.8 m/s lagged its prediction by under a sigma)
+        q_h = 0.01 if self.inertial_height else 0.05
+        Q = np.diag(np.array([0.3, 0.3, 0.05, 3e-4, q_h, 0.03, 0.05, 0.05, 3e-4]) ** 2) * p["EST_Q_SCALE"]
         eps_x = np.array([1e-3, 1e-3, 1e-4, 1e-4, 1e-3, 1e-4, 1e-4, 1e-4, 1e-4])
         self._eps_x = eps_x
         # the Jacobians are taken once per step, at the filter's estimate, and shared by the
@@ -444,7 +464,8 @@ class BookFilter:
                 uu, ww, th, ph, bb = (float(self.filter.x[i]) for i in (0, 1, 3, 8, 5))
                 vv = math.hypot(uu, ww) * math.tan(max(-1.2, min(1.2, bb)))
                 sth, cth, sph, cph = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
-                wind_up = -nav.vd - (uu * sth - vv * sph * cth - ww * cph * cth)
+                vd = nav.vd_inertial if self.inertial_height else nav.vd
+                wind_up = -vd - (uu * sth - vv * sph * cth - ww * cph * cth)
             else:
                 wind_up = 0.0
             self._wind_up = max(-10.0, min(10.0, wind_up)) if math.isfinite(wind_up) else 0.0

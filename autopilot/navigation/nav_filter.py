@@ -7,7 +7,9 @@ correct its output, they do not replace it (:class:`autopilot.navigation.FlightE
   with time constant ``EST_ATT_TAU`` (a complementary filter); gyro-only while the unit is out;
 - position and velocity: a Kalman filter per NED axis on [position, velocity], driven by the
   accelerometers' specific force rotated to NED plus gravity, updated by GPS position and
-  velocity (north, east) and by barometric height and GPS vertical velocity (down);
+  velocity (north, east) and by barometric height and GPS vertical velocity (down); the down
+  axis once more without the barometer (``vd_inertial``: the climb rate the RAKF-bank predicts
+  its barometric height with, which must not already follow the barometer);
 - height above home from the barometer: pressure altitude (Eq. 3.15, standard setting) minus
   the home altitude (given, or the first GPS fix's);
 - air data: the Ch. 7 air-data FDI with federated fusion (:class:`autopilot.estimation.AirDataFDI`,
@@ -90,6 +92,9 @@ class NavFilter:
         self._t = None
         self._att_init = False
         self._kf = [AxisKF(params["EST_ACC_SD"]) for _ in range(3)]
+        # the down axis once more without the barometer: the climb rate the RAKF-bank predicts
+        # its height with must not carry the barometer it then tests (NavState.vd_inertial)
+        self._kd_inertial = AxisKF(params["EST_ACC_SD"])
         self._gps_init = False
         self._baro_init = False
         self.fdi = None                 # built at the first air-data frame (parameters may change before)
@@ -194,6 +199,8 @@ class NavFilter:
         kn, ke, kd = self._kf
         for kf, a in zip(self._kf, a_ned):
             kf.predict(a, dt)
+        kdi = self._kd_inertial
+        kdi.predict(a_ned[2], dt)
         if m.gps is not None and m.gps.get("fix_type", 0) >= 3:
             g = m.gps
             if nav.home is None:
@@ -210,6 +217,7 @@ class NavFilter:
             kn.update_vel(g["vn"], rv)
             ke.update_vel(g["ve"], rv)
             kd.update_vel(g["vd"], rv)
+            kdi.update_vel(g["vd"], rv)
         if m.baro_ok and nav.home is not None:
             # height above home: pressure altitude (Eq. 3.15, standard sea-level setting) - home MSL
             alt_p = atmosphere.altitude_from_pressure(m.pressure)
@@ -221,6 +229,8 @@ class NavFilter:
         nav.pn, nav.pe, nav.h = kn.x, ke.x, -kd.x
         nav.h_baro = nav.h
         nav.vn, nav.ve, nav.vd = kn.v, ke.v, kd.v
+        # without a GPS fix there is no climb rate independent of the barometer: then the fused one
+        nav.vd_inertial = kdi.v if nav.healthy["gps"] else kd.v
         if nav.home is not None:
             nav.lat, nav.lon, nav.alt = geodesy.ned_to_geodetic(nav.pn, nav.pe, kd.x, nav.home)
         nav.groundspeed = math.hypot(nav.vn, nav.ve)

@@ -47,6 +47,7 @@ class NavState:
     vn: float = 0.0
     ve: float = 0.0
     vd: float = 0.0
+    vd_inertial: float = 0.0          # the climb rate of accelerometers and GPS, without the barometer
     lat: float = 0.0
     lon: float = 0.0
     alt: float = 0.0                  # m MSL
