@@ -356,7 +356,8 @@ def test_the_rakf_names_a_failed_elevon_and_clears_the_health_bit_of_a_failed_se
     assert texts == ["RAKF-bank: sensor fault detected: r"], texts
     assert sum(unhealthy) > 0.5 * len(unhealthy)
 
-def test_the_climb_rate_the_book_filter_predicts_its_height_with_is_not_the_barometers():
+
+def test_the_climb_rate_the_rakf_bank_predicts_its_height_with_is_not_the_barometers():
     """The barometer drifts 0.8 m/s upwards while the accelerometers and the GPS say the
     aircraft holds its height: the navigation filter's fused climb rate takes three quarters of
     the drift (its height is the barometer's), the barometer-free one takes none. The RAKF-bank
