@@ -32,11 +32,12 @@ from scipy.stats import chi2
 
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 from zagi_airframe import Airframe
-from zagi_airframe.aerodynamics import coefficients
+from zagi_airframe.aerodynamics import coefficients, forces_moments_c, thrust_c
 from zagi_airframe.dynamics import euler_derivative_c, euler_rk4_c
 from zagi_airframe.jit import njit
 
 from ..estimation import make_filter
+from ..estimation.propulsion_check import PropulsionCheck
 
 __all__ = ["ACTUATORS", "BookFilter", "KINDS", "LABELS", "NAMES", "SENSOR_OF", "rk4_jacobians", "rk4_step9"]
 
@@ -156,6 +157,16 @@ def warm_up(model: Airframe) -> None:
     rk4_step9(coefficients(model), x, u, 0.1, 0.0)
 
 
+def effective_throttle(c, va: float, throttle: float, effectiveness: float) -> float:
+    """The throttle at which the model's propeller (:func:`thrust_c`: k (c40 dt)^2 - Va^2) gives
+    ``effectiveness`` of the thrust it gives at ``throttle``."""
+    kd2, va2 = (c[40] * throttle) ** 2, va * va
+    if kd2 <= va2:                            # no thrust at this throttle: nothing to scale
+        return float(throttle)
+    eta = max(0.0, min(1.0, effectiveness))
+    return math.sqrt(eta * (kd2 - va2) + va2) / c[40]
+
+
 class BookFilter:
     """One of the book's filters on the nine states, composed with the navigation filter.
 
@@ -200,6 +211,11 @@ class BookFilter:
         self._staged = False              # the pending step's first half is done (finish)
         taus = (self.af.tau_elevator, self.af.tau_throttle, self.af.tau_aileron, self.af.tau_rudder)
         self._lag = [min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus]
+        #: the RAKF-bank's propulsion check (:mod:`autopilot.estimation.propulsion_check`): the
+        #: throttle, whose lost thrust the nine states cannot see, named from the accelerometers
+        loss = float(params["EST_THR_LOSS"])
+        self.propulsion = PropulsionCheck(loss=loss) if self.kind == "rakf_bank" and loss > 0 else None
+        self._acc_sum = [0.0, 0.0, 0]     # the check's residual and model thrust over the filter interval
 
     # the model: one dt step of the nonlinear equations on the nine states (rk4_step9)
     def _f(self, x, u, dt=0.1):
@@ -218,6 +234,8 @@ class BookFilter:
         self._reported, self._quiet_steps = ("none", None), 0
         self._exceeded.clear()
         self._hold_until = t + hold
+        if self.propulsion is not None:
+            self.propulsion = PropulsionCheck(loss=self.propulsion.loss)
 
     def _report(self, r) -> None:
         """Events for the ground station: a fault when its kind first appears in a confirmed
@@ -253,7 +271,8 @@ class BookFilter:
         self._exceeded.append(r.beta > r.threshold or clear)
         if r.fault == "none":
             self._quiet_steps += 1
-            if self._reported != ("none", None) and self._quiet_steps >= CLEAR_REPORT_STEPS:
+            if (self._reported != ("none", None) and self._quiet_steps >= CLEAR_REPORT_STEPS
+                    and not self.motor_failed):
                 self.events.append((SEV_NOTICE, f"{label}: fault cleared"))
                 self._reported = ("none", None)
             return
@@ -364,7 +383,7 @@ class BookFilter:
         Eq. 5.11), or the largest test ratio of the gating filter. None without a verdict."""
         r = self.result
         if r is None or r.fault == "none":
-            return None
+            return "throttle" if self.motor_failed else None
         if r.channel_index is not None:
             return (NAMES if r.fault == "sensor" else ACTUATORS)[r.channel_index]
         if r.fault != "sensor":
@@ -372,6 +391,36 @@ class BookFilter:
         if r.test_ratio is not None:
             return NAMES[int(np.argmax(r.test_ratio))]
         return NAMES[int(np.argmax(np.diag(r.scale)))]
+
+    @property
+    def motor_failed(self) -> bool:
+        """Whether the propulsion check holds the motor's thrust short of the model's."""
+        return self.propulsion is not None and self.propulsion.status.failed
+
+    def verdict(self) -> str:
+        """The last verdict: the filter's ("none", "sensor", "actuator"), or "actuator" while
+        the propulsion check holds the motor failed and the filter sees no fault."""
+        fault = self.result.fault if self.result is not None else "none"
+        return "actuator" if fault == "none" and self.motor_failed else fault
+
+    def _propulsion_step(self, r, acc) -> None:
+        """The propulsion check's step after the filter's: ``acc`` the interval's mean residual
+        and model thrust (or None without accelerometers)."""
+        if self.propulsion is None or acc is None:
+            return
+        st, event = self.propulsion.step(acc[0], acc[1], float(r.innovation[0]))
+        if event is None:
+            return
+        label = LABELS[self.kind]
+        if event[0]:
+            self.events.append((SEV_CRITICAL, f"{label}: actuator fault detected: throttle "
+                                              f"(thrust {event[1]:.0%} of the model's, from the accelerometers)"))
+            self._reported = ("actuator", "throttle")
+        else:
+            self.events.append((SEV_NOTICE, f"{label}: throttle thrust as modelled again "
+                                            f"({event[1]:.0%}); fault cleared"))
+            if self._reported == ("actuator", "throttle"):
+                self._reported = ("none", None)
 
     def attitude_isolated(self) -> bool:
         """True while the filter holds the attitude unit's theta or phi faulty."""
@@ -408,7 +457,7 @@ class BookFilter:
         self.deferred = False
         if self._pending is None:
             return False
-        z, u, nav_x, count = self._pending
+        z, u, nav_x, count, acc = self._pending
         staged, self._staged = self._staged, False
         try:
             if not staged and (count % (DIV * JAC_EVERY) == 0 or self._F is None):
@@ -431,6 +480,7 @@ class BookFilter:
         self.vel_ratio = r.beta / r.threshold
         self._last_fault = r.fault
         self._report(r)
+        self._propulsion_step(r, acc)
         return True
 
     def step(self, nav, m, inputs, nav_x):
@@ -451,12 +501,32 @@ class BookFilter:
             # its beta (14 after a 5 s hold, 33 after 55 s) an "actuator fault" 2 s after arming
             self._u_sum = [0.0] * 4
             self._u_n = 0
+            self._acc_sum = [0.0, 0.0, 0]
         self._u_sum = [a + e for a, e in zip(self._u_sum, self._u_eff)]
         self._u_n += 1
+        if self.propulsion is not None and ready and m.acc_ok:
+            # the propulsion check's residual: the accelerometer's specific force along body x
+            # less the model's (T + X_aero) / m at the measured air data, rates and surfaces
+            va, al, be = nav.airspeed, nav.alpha, nav.beta
+            ca, cb = math.cos(al), math.cos(be)
+            de, dth, da, dr = self._u_eff
+            fx = forces_moments_c(self._coef, va * ca * cb, va * math.sin(be), va * math.sin(al) * cb,
+                                  m.gyro[0], m.gyro[1], m.gyro[2], de, dth, da, dr, 1.0)[0]
+            a = self._acc_sum
+            a[0] += m.acc[0] - fx / self.af.mass
+            a[1] += thrust_c(self._coef, va, dth) / self.af.mass
+            a[2] += 1
         self._count += 1
         if ready and self._count % DIV == 0:
             z = self._z(nav, m)
             u = np.array([a / self._u_n for a in self._u_sum])
+            a = self._acc_sum
+            acc = (a[0] / a[2], a[1] / a[2]) if a[2] else None
+            self._acc_sum = [0.0, 0.0, 0]
+            if self.motor_failed:
+                # the filter predicts with the thrust the motor gives (the check's effectiveness),
+                # not the model's: the throttle that makes the model's propeller give it
+                u[1] = effective_throttle(self._coef, nav.airspeed, u[1], self.propulsion.status.effectiveness)
             # vertical wind = the inertial climb rate (GPS/INS) minus the air-relative one of this
             # filter's own estimate -- not of the measured attitude, which would hide a pitch bias
             # (the height channel is what shows a biased theta)
@@ -486,5 +556,5 @@ class BookFilter:
                 return None
             # the filter's step runs after this frame's reply (finish): its correction applies
             # from the next frame, 10 ms later -- a tenth of its own period
-            self._pending = (z, u, nav_x, self._count)
+            self._pending = (z, u, nav_x, self._count, acc)
         return None if self.filter is None else self.correction

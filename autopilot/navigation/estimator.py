@@ -160,7 +160,7 @@ class FlightEstimator:
             r = book.result
             if r is not None and r is not self._seen:     # a new 10 Hz filter step
                 self._seen = r
-                st.beta, st.threshold, st.verdict, st.channel = r.beta, r.threshold, r.fault, book.channel()
+                st.beta, st.threshold, st.verdict, st.channel = r.beta, r.threshold, book.verdict(), book.channel()
                 st.innovation, st.innovation_var, st.scale = r.innovation, r.innovation_var, np.diag(r.scale)
                 st.variance, st.rejected = np.diag(r.P), r.rejected
                 st.vel_ratio = book.vel_ratio
