@@ -19,7 +19,7 @@ from zagi_airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 
 from .control import Command, Surfaces, make_controller
 from .battery import Battery
-from .control.mixer import to_channels
+from .control.mixer import ETA_AMPLIFY, allocate, to_channels
 from .guidance.fence import fence_from_items, rally_from_items
 from .guidance.mission import MissionExecutor, Target
 from .guidance.path import follow_line, follow_orbit
@@ -335,8 +335,13 @@ class FlightCore:
             self.channels = [0.0, 0.0, 0.0, 0.0]
             return self.channels
         cmd = self.setpoint if self.setpoint is not None else self._guidance(nav, m.t)
+        elevon = self.estimator.status.elevon
+        if elevon is not None and elevon[1] < ETA_AMPLIFY and not cmd.elevator_lost:
+            cmd = replace(cmd, elevator_lost=True)
         self.command = cmd
         self.surfaces = self.controller.step(nav, cmd, dt, m)     # LQR/LQG feed back the sensors (Ch. 10)
+        # an elevon the RAKF-bank has named failed: the other gives the roll (control.mixer.allocate)
+        self.surfaces = allocate(self.surfaces, elevon, p["CTRL_MAX_DEFL"])
         self.channels = to_channels(self.surfaces, p["CTRL_MAX_DEFL"])
         self.battery.step(self.surfaces.throttle, dt)
         return self.channels

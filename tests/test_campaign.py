@@ -99,7 +99,7 @@ def test_the_campaign_table_over_every_fault_scenario_groups_them_by_fault_famil
     assert fault_family(load_scenario(root / "ch7_aoa3_bias.toml")) == "air data"
     assert fault_family(load_scenario(root / "rakf_compound.toml")) == "attitude unit"
     assert fault_family(load_scenario(root / "fault_free_ten_minutes.toml")) is None
-    assert fault_family(load_scenario(root / "open" / "rakf_right_elevon_stuck.toml")) == "elevons"
+    assert fault_family(load_scenario(root / "rakf_right_elevon_stuck.toml")) == "elevons"
     from groundstation.scenario import parse_scenario
     rudder = parse_scenario({"name": "r", "mission": {"local": [[100, 0, 100]]},
                              "timeline": [{"at": 5, "action": "fault", "id": "f", "unit": "servo", "instance": 3,

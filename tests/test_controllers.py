@@ -45,6 +45,43 @@ def _closed_loop_eigs(g, lon=True):
     return np.linalg.eigvals(aa - bb @ (g["K_lon"] if lon else g["K_lat"]))
 
 
+def test_the_elevons_are_allocated_around_a_failed_one_roll_first():
+    """control.mixer.allocate: a healthy estimate is the normal mix; around a stuck elevon the
+    other gives the commanded roll exactly and the pitch what is left; a half-effective one is
+    asked for twice its share, both then exact; every command within the limit."""
+    from autopilot.control import Surfaces
+    from autopilot.control.mixer import allocate
+    from contract.channels import unmix
+    s = Surfaces(elevator=0.15, throttle=0.7, aileron=-0.04, rudder=0.01)
+    assert allocate(s, None, 0.52) is s
+    same = allocate(s, ("right elevon", 1.0, 0.0), 0.52)
+    assert (same.elevator, same.aileron) == pytest.approx((0.15, -0.04)) and same.throttle == 0.7
+    for name, stuck in (("right elevon", 0.09), ("left elevon", -0.2)):
+        a = allocate(s, (name, 0.0, stuck), 0.52)
+        left, right = a.elevator + a.aileron, a.elevator - a.aileron
+        actual = (left, stuck) if name == "right elevon" else (stuck, right)
+        de, da = unmix(*actual)
+        assert da == pytest.approx(-0.04) and de == pytest.approx(stuck - 0.04 * (1 if name == "right elevon" else -1))
+    half = allocate(s, ("left elevon", 0.5, 0.0), 0.52)
+    left, right = half.elevator + half.aileron, half.elevator - half.aileron
+    assert left == pytest.approx(2 * (0.15 - 0.04)) and unmix(0.5 * left, right) == pytest.approx((0.15, -0.04))
+    big = allocate(Surfaces(elevator=0.4, aileron=0.3), ("right elevon", 0.25, 0.0), 0.52)
+    assert max(abs(big.elevator + big.aileron), abs(big.elevator - big.aileron)) <= 0.52 + 1e-12
+
+
+def test_with_the_elevator_lost_the_pid_throttle_flies_the_height():
+    """Command.elevator_lost: the speed loop's error takes the total energy's height part, so a
+    height error moves the throttle (with the elevator fixed the speed trims itself)."""
+    from autopilot.navigation import NavState
+    p = ParamStore()
+    out = {}
+    for lost in (False, True):
+        pid = make_controller(0, p, None)
+        nav = NavState(h=90.0, airspeed=12.0, theta=0.1, u=12.0)
+        out[lost] = pid.step(nav, Command(h=100.0, airspeed=12.0, elevator_lost=lost), 0.01).throttle
+    assert out[True] > out[False] + 0.1
+
+
 def test_lqr_gains_come_from_the_linearisation_and_stabilise_it():
     p = ParamStore()
     af = load_airframe("book")

@@ -1,4 +1,5 @@
-"""From the book's inputs to the HIL_ACTUATOR_CONTROLS channels (contract/channels.py)."""
+"""From the book's inputs to the HIL_ACTUATOR_CONTROLS channels (contract/channels.py), and the
+elevons' allocation around a failed one."""
 
 from __future__ import annotations
 
@@ -6,6 +7,36 @@ from contract.channels import mix
 
 from .types import Surfaces
 from .blocks import clamp
+
+__all__ = ["ETA_AMPLIFY", "allocate", "to_channels"]
+
+#: below this estimated effectiveness a failed elevon's command is not amplified (1 / eta): it is
+#: as good as stuck, and a gain past 1 / ETA_AMPLIFY amplifies the estimate's error more than it helps
+ETA_AMPLIFY = 0.2
+
+
+def allocate(s: Surfaces, failed: tuple | None, limit: float) -> Surfaces:
+    """The elevator and aileron to command when one elevon has failed (ours; the book's
+    controllers assume both): ``failed`` is ``(name, eta, offset)`` -- "left elevon" or "right
+    elevon", the RAKF-bank's estimate that it moves ``eta * command + offset`` (rad) -- or None.
+
+    The failed elevon is asked for what the normal mix (left = delta_e + delta_a, right =
+    delta_e - delta_a) wants of it, divided by its effectiveness while that is at least
+    :data:`ETA_AMPLIFY`, within +-``limit`` (rad); the healthy one then gives the *roll* exactly
+    from where the failed one will be, and the pitch gets what is left. Roll first: a flying wing
+    is statically stable in pitch, and with the normal mix a stuck elevon let the pitch loop's
+    demand roll the aircraft into a spiral it could not leave (``scenarios/open/
+    rakf_right_elevon_stuck``). A healthy estimate (eta 1, offset 0) gives the normal mix back."""
+    if failed is None:
+        return s
+    name, eta, offset = failed
+    sign = 1.0 if name == "left elevon" else -1.0          # left = de + da, right = de - da
+    de, da = s.elevator, s.aileron
+    wanted = de + sign * da
+    cmd = clamp((wanted - offset) / eta if eta >= ETA_AMPLIFY else wanted, -limit, limit)
+    other = clamp(eta * cmd + offset - 2.0 * sign * da, -limit, limit)
+    left, right = (cmd, other) if sign > 0 else (other, cmd)
+    return Surfaces(0.5 * (left + right), s.throttle, 0.5 * (left - right), s.rudder)
 
 
 def to_channels(s: Surfaces, max_deflection: float) -> list[float]:

@@ -12,6 +12,11 @@ Lateral (Sec. 9.3)::
     delta_a = K_phi (phi_ref - phi) - K_p p + K_phii int(...)                    (roll angle, roll rate)
     delta_r = K_r washout(r),  washout = s / (s + 5)                              (yaw damper)
 
+With the elevator lost (``Command.elevator_lost``: an elevon failed and the other flies the roll,
+:func:`autopilot.control.mixer.allocate`; ours, not the book's) the pitch trims itself and so
+does the speed, and the speed loop's error takes the total energy's height part,
+``e_V + ENERGY_H g e_h / V``: the throttle flies the height.
+
 Gains are the PID_* parameters (docs/control.md has the book's values, the checks on the SITL's
 linearisation and what was retuned). Every output is saturated and every integrator stops
 integrating while its output is saturated.
@@ -23,6 +28,12 @@ import math
 
 from .types import Command, Surfaces
 from .blocks import Integrator, Washout, clamp
+
+
+G = 9.81
+#: the weight of the height error in the throttle's total-energy error while the elevator is lost
+#: (Command.elevator_lost): 10 m low asks for the throttle of 2.4 m/s too slow at 12 m/s
+ENERGY_H = 0.3
 
 
 def _wrap(a: float) -> float:
@@ -77,6 +88,11 @@ class PidFamily:
         # -- airspeed -> throttle --
         if cmd.throttle is None:
             e_v = cmd.airspeed - nav.airspeed
+            if cmd.elevator_lost:
+                # the elevator is fixed, so is the angle of attack and with it the speed: the
+                # throttle climbs or sinks. Its error is the total energy's, per unit of speed
+                # (g e_h / V, weighted by ENERGY_H)
+                e_v += ENERGY_H * G * (cmd.h - nav.h) / max(nav.airspeed, 5.0)
             dt_raw = p["CTRL_TRIM_DT"] + p["PID_V_P"] * e_v + self.i_v.value
             if take is not None:
                 self.i_v.value = clamp(self.i_v.value + take.throttle - dt_raw, -0.3, 0.3)

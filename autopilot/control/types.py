@@ -18,6 +18,10 @@ class Command:
     phi: float | None = None  # direct roll command (rad), overrides the course loop when set
     theta: float | None = None  # direct pitch command (rad), overrides the altitude loop
     throttle: float | None = None  # direct throttle (0..1), overrides the speed loop
+    #: no elevator authority of its own (an elevon failed and the other flies the roll:
+    #: control.mixer.allocate): the PID family's throttle then flies the total energy -- the
+    #: height as well as the speed -- since with the elevator fixed the pitch trims itself
+    elevator_lost: bool = False
 
 
 @dataclass

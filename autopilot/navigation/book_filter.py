@@ -392,6 +392,22 @@ class BookFilter:
             return NAMES[int(np.argmax(r.test_ratio))]
         return NAMES[int(np.argmax(np.diag(r.scale)))]
 
+    def failed_elevon(self) -> tuple | None:
+        """``(name, eta, offset)`` of the left or right elevon while the RAKF-bank names it and
+        has reported it (confirmed): its estimated effectiveness and offset (rad, the command
+        ``delta_e +- delta_a`` of :data:`ACTUATOR_COMMAND`); else None."""
+        r, est = self.result, getattr(self.filter, "estimator", None)
+        if r is None or est is None or r.fault != "actuator" or r.channel_index not in (0, 1):
+            return None
+        name = ACTUATORS[r.channel_index]
+        if self._reported != ("actuator", name):
+            return None
+        pos = next((i for i, f in enumerate(est.faults) if f == ("actuator", r.channel_index)), None)
+        if pos is None:
+            return None
+        eta, offset = est.params(pos)
+        return name, float(eta), float(offset)
+
     @property
     def motor_failed(self) -> bool:
         """Whether the propulsion check holds the motor's thrust short of the model's."""

@@ -57,6 +57,9 @@ class EstimatorStatus:
     variance: np.ndarray | None = None
     scale: np.ndarray | None = None
     rejected: int = 0                 # EST_TYPE 4: bit i, measurement i rejected (EKF2's innovation_check_flags)
+    #: (name, eta, offset rad) of an elevon the RAKF-bank has reported failed, as it estimates it
+    #: (control.mixer.allocate flies around it); None otherwise
+    elevon: tuple | None = None
     vel_ratio: float = 0.0
     tas_ratio: float = 0.0
     pos_horiz_accuracy: float = 0.0
@@ -117,6 +120,7 @@ class FlightEstimator:
             st.beta = st.threshold = math.nan
             st.verdict = st.channel = st.innovation = st.innovation_var = st.variance = st.scale = None
             st.attitude_isolated = False
+            st.elevon = None
 
     def _restore_raw(self) -> None:
         if self._raw is not None:
@@ -163,6 +167,7 @@ class FlightEstimator:
                 st.beta, st.threshold, st.verdict, st.channel = r.beta, r.threshold, book.verdict(), book.channel()
                 st.innovation, st.innovation_var, st.scale = r.innovation, r.innovation_var, np.diag(r.scale)
                 st.variance, st.rejected = np.diag(r.P), r.rejected
+                st.elevon = book.failed_elevon()
                 st.vel_ratio = book.vel_ratio
         nf = self.nav_filter
         st.tas_ratio = nf.tas_ratio
