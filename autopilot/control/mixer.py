@@ -25,8 +25,9 @@ def allocate(s: Surfaces, failed: tuple | None, limit: float) -> Surfaces:
     :data:`ETA_AMPLIFY`, within +-``limit`` (rad); the healthy one then gives the *roll* exactly
     from where the failed one will be, and the pitch gets what is left. Roll first: a flying wing
     is statically stable in pitch, and with the normal mix a stuck elevon let the pitch loop's
-    demand roll the aircraft into a spiral it could not leave (``scenarios/open/
-    rakf_right_elevon_stuck``). A healthy estimate (eta 1, offset 0) gives the normal mix back."""
+    demand roll the aircraft into a spiral it could not leave (``scenarios/
+    rakf_right_elevon_stuck``, before session 18). A healthy estimate (eta 1, offset 0) gives the
+    normal mix back."""
     if failed is None:
         return s
     name, eta, offset = failed

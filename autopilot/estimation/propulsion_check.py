@@ -27,7 +27,7 @@ fault; and a gust's airspeed change is bounded (about 1 m/s over two seconds of 
 turbulence) while a missing thrust's grows. Restored when ``eta > 1 - loss / 2`` for ``recover``
 steps. No information while the model's thrust is under ``min_thrust`` (a glide: the
 propeller's thrust is floored at zero). Half the thrust in cruise (a residual of about 1 m/s^2)
-is reported about 2.5 s after it goes.
+is reported 2.8 s after it goes (``scenarios/rakf_motor_loss``).
 """
 
 from __future__ import annotations
