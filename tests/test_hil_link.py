@@ -141,7 +141,16 @@ def test_world_endpoint_faults_and_truth(instance, peer):
     try:
         fly(peer, 5)
         world.heartbeat()
-        before = [m.pitch for _, ms in fly(peer, 20) for m in ms if m.get_msgId() == ATT][-1]
+        fly(peer, 20)
+        # ZAGI_FAULT_STATUS comes at 1 Hz of simulation time: the first after the subscription
+        # within a simulated second of it (on a loaded machine the heartbeats may land after
+        # the first tick: fly on until it has come, not a fixed 0.2 s)
+        for _ in range(150):
+            world.poll()
+            if world.of_type("ZAGI_FAULT_STATUS"):
+                break
+            fly(peer, 1)
+        before = [m.pitch for _, ms in fly(peer, 5) for m in ms if m.get_msgId() == ATT][-1]
         world.poll()
         assert world.of_type("HIL_STATE_QUATERNION") and world.of_type("ZAGI_WORLD_STATE")
         assert world.of_type("HEARTBEAT")[0].get_srcComponent() == 200
