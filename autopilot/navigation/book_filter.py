@@ -429,8 +429,9 @@ class BookFilter:
             return
         label = LABELS[self.kind]
         if event[0]:
+            # (a motor that stopped reads a few per cent either side of 0: no "-1 %" thrust)
             self.events.append((SEV_CRITICAL, f"{label}: actuator fault detected: throttle "
-                                              f"(thrust {event[1]:.0%} of the model's, from the accelerometers)"))
+                                              f"(thrust {max(0.0, event[1]):.0%} of the model's, from the accelerometers)"))
             self._reported = ("actuator", "throttle")
         else:
             self.events.append((SEV_NOTICE, f"{label}: throttle thrust as modelled again "
