@@ -80,7 +80,6 @@ def test_the_effective_throttle_gives_that_fraction_of_the_models_thrust():
 def _bank_flight(fault):
     """A rectangle with the RAKF-bank (EST_TYPE 5) and ``fault`` from 20 s; the autopilot's
     events, timed."""
-    from autopilot.core import FlightCore  # noqa: F401  (the Bench builds it)
     from contract.modes import Mode
     from sitl.faults import make_fault
     from zagi_lab import Bench

@@ -61,7 +61,6 @@ class PropulsionCheck:
         self.status = PropulsionStatus()
         self._res: deque = deque(maxlen=self.window)
         self._thr: deque = deque(maxlen=self.window)
-        self._air: deque = deque(maxlen=self.window)
         self._learnt = 0              # healthy windows the baseline has learnt from
         self._run = 0                 # failed: steps in a row that say "restored"
         self._lost = self._missing = 0.0   # since eta fell: the speed the residual and the airspeed lost, m/s
@@ -73,7 +72,6 @@ class PropulsionCheck:
         st = self.status
         self._res.append(float(residual))
         self._thr.append(float(thrust))
-        self._air.append(float(airspeed_error))
         if len(self._res) < self.window:
             return st, None
         n = self.window
@@ -87,7 +85,7 @@ class PropulsionCheck:
         if not st.failed:
             if st.effectiveness < 1.0 - self.loss:
                 self._lost += (self._res[-1] - st.baseline) * self.dt
-                self._missing += self._air[-1]
+                self._missing += float(airspeed_error)
             else:
                 self._lost = self._missing = 0.0
             if self._lost <= -self.deficit and self._missing <= self.agree * self._lost:
