@@ -252,6 +252,54 @@ def test_rakf_bank_on_the_barometer_dead_reckons_the_height_and_does_not_cry_wol
     assert blown["error_ratio"] < 6 and blown["false_alarm_rate"] < 0.02, blown
 
 
+def _barometer_estimator(fault, steps=80, seed=0):
+    """A FaultEstimator for the barometer (h, index 4: the only observation of its state) run on
+    the book's linear model from the truth, the sensor's reading faulted by ``fault(k)``; returns
+    the estimator and the last step's true state."""
+    from autopilot.estimation.fault_estimation import FaultEstimator
+    from zagi_lab import fault_matrix as fm
+    rng = np.random.default_rng(seed)
+    F, B = bm.discrete(fm.DT)
+    R, Q = np.diag(bm.SIGMA ** 2), bc.Q_BOOK
+    x = np.zeros(9)
+    est = FaultEstimator("sensor", 4, x, 0.01 * np.eye(9), R, window=bc.WINDOW, free=True)
+    for k in range(steps):
+        u = fm.input_signal(k * fm.DT, "varying")
+        x_nom = est.x[:9].copy()
+        x = F @ x + B @ u
+        z = x + rng.standard_normal(9) * bm.SIGMA
+        z[4] += fault(k)
+        xn_pred = F @ x_nom + B @ u
+        est.step(z, u, x_nom, F, B, np.eye(9), xn_pred, xn_pred, Q)
+    return est, x
+
+
+def test_the_barometers_constant_bias_twin_measures_the_height_the_free_walk_dead_reckons():
+    """The barometer is the height's only sensor, so its fault estimator lets the bias walk freely
+    and dead-reckons the height (docs/estimation.md: 3x the fault-free error on h bias and spike
+    rows, what the oracle that does without it gets). Its twin reads the same sensor with a
+    constant bias and drops a reading beyond the gate: a bias or a spike train leaves it
+    consistent, and its height -- which still follows the barometer's changes -- is the better
+    estimate; a drift (followed step by step by a constant bias's height, but leaving the dead
+    reckoning) and a tenfold noise make it inconsistent, and the free walk stays the estimate."""
+    bias, x = _barometer_estimator(lambda k: 2.0)
+    tw = bias.consistent_form()
+    assert tw is not None and abs(tw.params()[0] - 2.0) < 0.3
+    assert abs(tw.x[4] - x[4]) < 0.3
+    spikes, _ = _barometer_estimator(lambda k: 6.0 if k % 20 == 10 else 0.0)   # (the first is the onset)
+    assert spikes.consistent_form() is not None
+    drift, _ = _barometer_estimator(lambda k: 0.02 * k, steps=150)
+    assert drift.consistent_form() is None
+    noisy, _ = _barometer_estimator(lambda k: 9 * 0.2 * np.random.default_rng(k).standard_normal())
+    assert noisy.consistent_form() is None
+    # on the fault matrix (4 seeds): the h bias and spike rows below 2x and below the oracle's
+    from zagi_lab import fault_matrix as fm
+    for kind in ("bias", "spike"):
+        bank = np.mean([fm.run(fm.Row(kind, "h"), "rakf_bank", s)["error_ratio"] for s in range(4)])
+        oracle = np.mean([fm.run(fm.Row(kind, "h"), fm.ORACLE, s)["error_ratio"] for s in range(4)])
+        assert bank < 2.0 and bank < 0.8 * oracle, (kind, bank, oracle)
+
+
 def test_rakf_bank_lets_a_weak_actuator_fault_go_when_a_healthy_filter_explains_the_data_better():
     """A rudder at half, moving +-0.05, differs from a healthy one by little in one step: its
     effectiveness is learnt over several reversals (a slow parameter walk), and when the fault

@@ -13,7 +13,10 @@ the states augmented with the fault's parameters takes over:
   When sensor i is the only observation of a state (the barometer of h: nothing else the filter
   measures depends on h), a change of its bias and a change of that state are one unknown; the
   bias then walks freely (``free=True``) and the state is dead-reckoned from the model -- what
-  the hypothesis "sensor i faulty" does -- rather than following a faulty sensor;
+  the hypothesis "sensor i faulty" does -- rather than following a faulty sensor. Beside it runs
+  a twin with the bias constant and a reading beyond a gate dropped (``form``): while the twin
+  explains the sensor (:meth:`FaultEstimator.consistent_form`: a bias, a spike train) its
+  estimate, which still measures the state's changes, is the better one;
 - **actuator j**: the actuator moves ``eta a_j + d`` instead of its command ``a_j``: ``eta`` the
   effectiveness (1 healthy, 0.5 half lost, 0 stuck) and ``d`` an offset (where it is stuck),
   random walks. They separate only while ``a_j`` moves: with a constant command one equation
@@ -43,6 +46,14 @@ BIAS_PRIOR, BIAS_WALK = 1e3, 0.02
 #: which predicts the state from the others, and gives the sensor's changes to the sensor
 FREE_BIAS_WALK = 1e3
 RATE_PRIOR, RATE_WALK = 1.0, 0.005
+#: the freely walking bias's twin (:attr:`FaultEstimator.form`): the same sensor with a constant
+#: bias, so it keeps measuring the state's changes. A reading beyond chi^2 (1 dof, at alpha^2, on
+#: its scaled innovation) is dropped for that step (a spike); this many in a row mean the bias has
+#: moved, and it is learnt again (and the twin is no longer trusted: :meth:`consistent_form`).
+#: Tried and not kept: a twin with a scale error too (z = (1 + s) h + b): on the fault matrix's h
+#: scale row 3.24 -> 3.07x only (s and b nearly collinear at a height far from zero, the twin's
+#: height wandered along them), and it would be that collinear in level flight
+FORM_REOPEN = 3
 #: actuator fault: prior and random walk (per step) of the effectiveness and the offset. The walk
 #: is slow: a weak actuator's parameters (a rudder at half, moving +-0.05) are learnt over several
 #: reversals of its input, and a walk of 0.02 a step (0.2 in 10 s) let them wander with the noise
@@ -62,7 +73,7 @@ class FaultEstimator:
     detection tests."""
 
     def __init__(self, kind: str, index: int, x, P, R, *, window: int = 10, alpha: float = 0.01,
-                 free: bool = False):
+                 free: bool = False, constant: bool = False):
         self.n = len(x)
         self.R = np.asarray(R, float)
         self.x = np.asarray(x, float).copy()
@@ -70,7 +81,22 @@ class FaultEstimator:
         self.faults: list[tuple[str, int]] = []
         self.priors: list[np.ndarray] = []       # per fault: its parameters' prior sigmas
         self.free: set[int] = set()            # sensors whose bias walks freely (see FREE_BIAS_WALK)
+        self.constant: set[int] = set()        # sensors whose bias is constant and readings gated (``form``)
+        self._gate = float(chi2.isf(alpha ** 2, 1))
+        self._gated_run: dict[int, int] = {}   # per constant sensor: readings in a row beyond the gate
+        self._checks: deque = deque(maxlen=int(window))   # per step: (gated, e^2 / S unscaled) of it
+        self.reopened = 0                      # times the constant bias was learnt again
+        self._hrow = None                      # the constant sensor's row of H (last step)
+        #: a sensor with a freely walking bias (the only observation of its state) is estimated a
+        #: second way, with a constant bias (:meth:`form_consistent`): a bias, or a spike the gate
+        #: drops, leaves the sensor's changes to measure the state, where the free walk
+        #: dead-reckons it
+        self.form: FaultEstimator | None = None
+        if kind == "sensor" and free:
+            self.form = FaultEstimator(kind, index, x, P, R, window=window, alpha=alpha, constant=True)
         self.threshold = float(chi2.isf(alpha, 2))
+        self._alpha = float(alpha)
+        self._t_one = float(chi2.isf(alpha, 1))
         self.age = 0                           # steps taken
         self.quiet: list[int] = []             # per fault: steps in a row its parameters were healthy
         self.scale = np.ones(len(self.R))      # per measurement: the MNSF of a faulty sensor
@@ -78,17 +104,19 @@ class FaultEstimator:
         self.S = None                          # and that innovation's covariance
         self.innovations: deque = deque(maxlen=int(window))
         self.betas_unscaled: deque = deque(maxlen=int(window))
-        self.add(kind, index, free=free)
+        self.add(kind, index, free=free, constant=constant)
 
     # -- the faults ---------------------------------------------------------------------------
-    def add(self, kind: str, index: int, free: bool = False) -> None:
+    def add(self, kind: str, index: int, free: bool = False, constant: bool = False) -> None:
         """One more fault (its parameters at the healthy values, with a broad prior); ``free``: a
         sensor that is the only observation of a state (its bias walks freely)."""
         if kind not in ("sensor", "actuator"):
             raise ValueError(f"kind must be 'sensor' or 'actuator', got {kind!r}")
         if kind == "sensor":
             sd = float(np.sqrt(self.R[index, index]))
-            prior, healthy = np.array([BIAS_PRIOR * sd, RATE_PRIOR * sd]), np.zeros(2)
+            # (a constant bias has no rate: its prior is kept above zero so the block inverts)
+            prior = np.array([BIAS_PRIOR * sd, (1e-6 if constant else RATE_PRIOR) * sd])
+            healthy = np.zeros(2)
         else:
             prior, healthy = np.array([ETA_PRIOR, OFFSET_PRIOR]), np.array([1.0, 0.0])
         k = len(self.x)
@@ -102,6 +130,10 @@ class FaultEstimator:
         self.priors.append(prior)
         if kind == "sensor" and free:
             self.free.add(int(index))
+        if kind == "sensor" and constant:
+            self.constant.add(int(index))
+        if len(self.faults) > 1:
+            self.form = None                   # the twin is of one fault alone
 
     def remove(self, pos: int) -> None:
         """Drop fault number ``pos`` (its parameters and their covariance)."""
@@ -112,6 +144,8 @@ class FaultEstimator:
         del self.faults[pos], self.quiet[pos], self.priors[pos]
         if kind == "sensor" and ("sensor", idx) not in self.faults:
             self.free.discard(idx)
+            self.constant.discard(idx)
+        self.form = None
 
     @property
     def kind(self) -> str:
@@ -155,7 +189,10 @@ class FaultEstimator:
                 par[2 * f] += par[2 * f + 1]
                 sd = float(np.sqrt(self.R[idx, idx]))
                 walk = FREE_BIAS_WALK if idx in self.free else BIAS_WALK
-                Qa[c, c], Qa[c + 1, c + 1] = (walk * sd) ** 2, (RATE_WALK * sd) ** 2
+                rate_walk = RATE_WALK
+                if idx in self.constant:
+                    walk = rate_walk = 0.0
+                Qa[c, c], Qa[c + 1, c + 1] = (walk * sd) ** 2, (rate_walk * sd) ** 2
                 Ha[idx, c] = 1.0
         xa = np.concatenate([x_pred, par])
         Pa = Fa @ self.P @ Fa.T + Qa
@@ -165,13 +202,27 @@ class FaultEstimator:
                 zp[idx] += par[2 * f]
         e = np.asarray(z, float) - zp
         hph = Ha @ Pa @ Ha.T
-        self.innovations.append(e)
+        gated = self._gate_constant(e, hph, Pa, Ha)
+        if gated is not None:
+            hph = Ha @ Pa @ Ha.T                # (the bias was learnt again: Pa changed)
+        kept = e.copy()
+        if gated:
+            # a dropped reading counts for the scale factor at the gate, not at its size: a
+            # spike is no noise increment, a noisier sensor is gated often and its factor grows
+            idx, cap = gated
+            kept[idx] = cap
+        self.innovations.append(kept)
         R = self.R.copy()
         for kind, idx in self.faults:
             if kind == "sensor":
                 c_ii = float(np.mean([v[idx] ** 2 for v in self.innovations]))
                 self.scale[idx] = max(1.0, (c_ii - hph[idx, idx]) / self.R[idx, idx])
                 R[idx, idx] *= self.scale[idx]
+        if gated:
+            idx = gated[0]
+            e[idx] = 0.0
+            Ha[idx, :] = 0.0
+            hph = Ha @ Pa @ Ha.T
         S = hph + R
         self.beta = float(e @ np.linalg.solve(S, e))
         self.S = S
@@ -196,7 +247,61 @@ class FaultEstimator:
         ikh = np.eye(k) - K @ Ha
         P = ikh @ Pa @ ikh.T + K @ R @ K.T
         self.P = 0.5 * (P + P.T)
+        if self.form is not None:
+            self.form._hrow = np.asarray(H, float)[self.faults[0][1]].copy()
+            self.form.step(z, a, x_nom, F, B, H, xn_pred, zn, Q)
+            if not (np.isfinite(self.form.x).all() and np.isfinite(self.form.P).all()):
+                self.form = None
         return self.x[:n].copy(), self.P[:n, :n].copy()
+
+    def _gate_constant(self, e, hph, Pa, Ha):
+        """For a sensor with a constant bias (``constant``): ``None`` if its reading is within the
+        gate, else ``(index, the innovation at the gate)`` -- the reading is dropped this step --
+        or ``()`` if it is the ``FORM_REOPEN``-th in a row beyond it: the bias has moved and is
+        learnt again (``Pa`` and ``Ha`` are changed in place, the reading kept)."""
+        for f, (kind, idx) in enumerate(self.faults):
+            if kind != "sensor" or idx not in self.constant:
+                continue
+            s_ii = hph[idx, idx] + self.R[idx, idx] * self.scale[idx]
+            unscaled = float(e[idx] ** 2 / (hph[idx, idx] + self.R[idx, idx]))
+            if e[idx] ** 2 / s_ii <= self._gate:
+                self._gated_run[idx] = 0
+                self._checks.append((False, unscaled))
+                return None
+            self._gated_run[idx] = self._gated_run.get(idx, 0) + 1
+            self._checks.append((True, unscaled))
+            if self._gated_run[idx] >= FORM_REOPEN:
+                self._gated_run[idx] = 0
+                self.reopened += 1
+                c = self.n + 2 * f
+                Pa[c:c + 2, :] = 0.0
+                Pa[:, c:c + 2] = 0.0
+                Pa[c:c + 2, c:c + 2] = np.diag(self.priors[f] ** 2)
+                return ()
+            return idx, float(np.sign(e[idx]) * np.sqrt(self._gate * s_ii))
+        return None
+
+    def consistent_form(self) -> "FaultEstimator | None":
+        """The constant-bias twin (``form``) if it explains its sensor, else ``None`` (the free
+        walk's dead reckoning is then the estimate). It explains it when, over the last
+        ``window`` steps, at most one reading was dropped (a spike) and the others' innovations,
+        against the sensor's own noise (no scale factor), are within chi^2 at alpha (a noisier
+        or a scaled sensor is not); its bias has never had to be learnt again; and its state
+        agrees with the dead reckoning: a drift is followed step by step by a constant bias's
+        state (its innovations stay small) but leaves the dead reckoning at the drift's rate.
+        The dead reckoning knows less than the twin (it has not used the sensor), so their
+        difference has the covariance P_free - P_twin (nested estimates), tested at alpha."""
+        tw = self.form
+        if tw is None or tw._hrow is None or len(tw._checks) < tw._checks.maxlen or tw.reopened:
+            return None
+        dropped = sum(g for g, _ in tw._checks)
+        kept = [v for g, v in tw._checks if not g]
+        if dropped > 1 or sum(kept) > float(chi2.isf(self._alpha, len(kept))):
+            return None
+        hrow, n = tw._hrow, self.n
+        d = float(hrow @ (tw.x[:n] - self.x[:n]))
+        var = float(hrow @ (self.P[:n, :n] - tw.P[:n, :n]) @ hrow)
+        return tw if d * d <= self._t_one * max(var, 1e-12) else None
 
     def reopen(self, pos: int = -1) -> None:
         """Fault ``pos``'s parameters learnt again from their prior (the estimate kept, its

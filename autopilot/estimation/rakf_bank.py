@@ -34,7 +34,9 @@ isolate, adapt -- and generalises the two later steps:
 
 What the fault matrix taught it (``docs/estimation.md``): a sensor that is the only observation of
 its state (:func:`sole_observation`: h and the barometer) gets a freely walking bias, the state
-dead-reckoned, and its hypothesis filter takes the nominal estimate on healthy steps; a young
+dead-reckoned, and its hypothesis filter takes the nominal estimate on healthy steps -- unless its
+fault estimator's constant-bias twin explains it (a bias, spikes dropped), whose state is then the
+estimate (:meth:`.FaultEstimator.consistent_form`); a young
 verdict (the first ``evidence`` steps of an episode) is reviewed every step; an episode's evidence
 is summed from before it began, forgetting over ``EVIDENCE_MEMORY`` steps; a sensor whose
 readings are no bias (its scale factor above the mean of ``window`` chi^2(1) terms at alpha) is
@@ -486,7 +488,13 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             # fault's own parameters, not by discounting what the fault has corrupted
             n, est = self.n, self.estimator
             x, P = est.x[:n], est.P[:n, :n]
-            if est.kind == "sensor" and est.index not in est.free and (est.scale[est.index] > self._scale_out
+            twin = est.consistent_form() if est.kind == "sensor" and est.index in est.free else None
+            if twin is not None:
+                # the only observation of its state (the barometer of h), and its readings are a
+                # constant bias from the onset, spikes dropped: the constant-bias twin still
+                # measures the state's changes, where the free walk dead-reckons it
+                x, P = twin.x[:n], twin.P[:n, :n]
+            elif est.kind == "sensor" and est.index not in est.free and (est.scale[est.index] > self._scale_out
                                                                        or est.index in self.frozen()):
                 # the sensor's readings are not what a bias and a drift leave (zero, frozen,
                 # scaled, a noise increment): the hypothesis filter that never used it is the
