@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import time
@@ -435,6 +436,8 @@ def cmd_log_export(args):
     out = args.output or src.with_suffix(".csv")
     try:
         rows = export_csv(src, sys.stdout if str(out) == "-" else out)
+    except BrokenPipeError:
+        raise                                     # the reader of stdout went away: main() ends quietly
     except (OSError, ValueError, IndexError, KeyError) as exc:
         raise UsageError(f"{src}: not a readable flight record ({exc})") from None
     if str(out) != "-":
@@ -647,6 +650,11 @@ def main(argv=None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # the reader went away (``zagi-gcs log export F | head``): stop quietly, as a Unix tool
+        # does (128 + SIGPIPE); stdout goes to /dev/null so the interpreter's last flush cannot fail
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     finally:
         s.close()
 

@@ -83,3 +83,18 @@ def test_the_autopilots_record_has_every_step_armed_and_ten_a_second_disarmed(tm
     armed = d["armed"] == 1
     assert armed.sum() == 100 and (~armed).sum() == 20
     assert np.allclose(np.diff(d["t"][~armed]), 0.1) and np.allclose(np.diff(d["t"][armed]), 0.01)
+
+
+def test_zagi_gcs_stops_quietly_when_its_reader_goes_away(tmp_path):
+    """``zagi-gcs log export F -o - | head -1``: the pipe closes after the first line; the command
+    ends with 141 (128 + SIGPIPE) and no traceback, as a Unix tool does."""
+    import subprocess
+    import sys
+    path = _record(tmp_path / "flight.ulg", 20000)
+    cmd = [sys.executable, "-c", "import sys; from groundstation.cli import main; sys.exit(main())",
+           "log", "export", str(path), "-o", "-"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert p.stdout.readline().startswith(b"t,")
+    p.stdout.close()                              # the reader has gone
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 141 and "Traceback" not in err, err
