@@ -202,9 +202,9 @@ class FaultEstimator:
                 zp[idx] += par[2 * f]
         e = np.asarray(z, float) - zp
         hph = Ha @ Pa @ Ha.T
-        gated = self._gate_constant(e, hph, Pa, Ha)
-        if gated is not None:
-            hph = Ha @ Pa @ Ha.T                # (the bias was learnt again: Pa changed)
+        gated = self._gate_constant(e, hph, Pa)
+        if self.constant:
+            hph = Ha @ Pa @ Ha.T                # (the bias may have been learnt again: Pa changed)
         kept = e.copy()
         if gated:
             # a dropped reading counts for the scale factor at the gate, not at its size: a
@@ -254,11 +254,11 @@ class FaultEstimator:
                 self.form = None
         return self.x[:n].copy(), self.P[:n, :n].copy()
 
-    def _gate_constant(self, e, hph, Pa, Ha):
-        """For a sensor with a constant bias (``constant``): ``None`` if its reading is within the
-        gate, else ``(index, the innovation at the gate)`` -- the reading is dropped this step --
-        or ``()`` if it is the ``FORM_REOPEN``-th in a row beyond it: the bias has moved and is
-        learnt again (``Pa`` and ``Ha`` are changed in place, the reading kept)."""
+    def _gate_constant(self, e, hph, Pa):
+        """For a sensor with a constant bias (``constant``): ``(index, the innovation at the
+        gate)`` if its reading is beyond the gate -- the reading is dropped this step -- else
+        ``None``; the ``FORM_REOPEN``-th reading in a row beyond it is kept and the bias learnt
+        again from its prior (it has moved: ``Pa`` is changed in place)."""
         for f, (kind, idx) in enumerate(self.faults):
             if kind != "sensor" or idx not in self.constant:
                 continue
@@ -277,7 +277,7 @@ class FaultEstimator:
                 Pa[c:c + 2, :] = 0.0
                 Pa[:, c:c + 2] = 0.0
                 Pa[c:c + 2, c:c + 2] = np.diag(self.priors[f] ** 2)
-                return ()
+                return None
             return idx, float(np.sign(e[idx]) * np.sqrt(self._gate * s_ii))
         return None
 
