@@ -88,7 +88,7 @@ class FaultEstimator:
         self.reopened = 0                      # times the constant bias was learnt again
         self._hrow = None                      # the constant sensor's row of H (last step)
         #: a sensor with a freely walking bias (the only observation of its state) is estimated a
-        #: second way, with a constant bias (:meth:`form_consistent`): a bias, or a spike the gate
+        #: second way, with a constant bias (:meth:`consistent_form`): a bias, or a spike the gate
         #: drops, leaves the sensor's changes to measure the state, where the free walk
         #: dead-reckons it
         self.form: FaultEstimator | None = None
@@ -109,7 +109,8 @@ class FaultEstimator:
     # -- the faults ---------------------------------------------------------------------------
     def add(self, kind: str, index: int, free: bool = False, constant: bool = False) -> None:
         """One more fault (its parameters at the healthy values, with a broad prior); ``free``: a
-        sensor that is the only observation of a state (its bias walks freely)."""
+        sensor that is the only observation of a state (its bias walks freely); ``constant``: a
+        sensor whose bias is constant and whose readings are gated (the twin of a free one)."""
         if kind not in ("sensor", "actuator"):
             raise ValueError(f"kind must be 'sensor' or 'actuator', got {kind!r}")
         if kind == "sensor":
@@ -255,7 +256,7 @@ class FaultEstimator:
         return self.x[:n].copy(), self.P[:n, :n].copy()
 
     def _gate_constant(self, e, hph, Pa):
-        """For a sensor with a constant bias (``constant``): ``(index, the innovation at the
+        """For the twin's sensor (``constant``, one fault alone): ``(index, the innovation at the
         gate)`` if its reading is beyond the gate -- the reading is dropped this step -- else
         ``None``; the ``FORM_REOPEN``-th reading in a row beyond it is kept and the bias learnt
         again from its prior (it has moved: ``Pa`` is changed in place)."""
