@@ -300,6 +300,24 @@ def test_the_barometers_constant_bias_twin_measures_the_height_the_free_walk_dea
         assert bank < 2.0 and bank < 0.8 * oracle, (kind, bank, oracle)
 
 
+def test_rakf_bank_names_the_rival_whose_parametric_form_explains_the_episode_better():
+    """To the bank's blind filters a throttle at half and a drifting barometer are both a slow
+    climb the other sensors do not contradict: without rivals the bank named the barometer on
+    seeds 0 and 3 of the fault matrix's throttle-at-half row (verdict 1 % and 56 %) and the
+    estimate was no better than the OKF's. The named fault and the bank's runners-up, each
+    estimated in its parametric form from the same start, are compared by likelihood: the
+    throttle's effectiveness explains the climb and every throttle reversal, and is named."""
+    from zagi_lab import fault_matrix as fm
+    row = fm.Row("loe50", "throttle")
+    okf = np.mean([fm.run(row, "okf", s)["error_ratio"] for s in range(6)])
+    bank = [fm.run(row, "rakf_bank", s) for s in range(6)]
+    assert np.mean([r["error_ratio"] for r in bank]) < 0.7 * okf, (bank, okf)
+    assert min(r["verdict_pct"] for r in bank) > 90 and min(r["channel_pct"] for r in bank) > 90, bank
+    assert max(r["false_alarm_rate"] for r in bank) <= 0.01, bank
+    without = [fm.run(row, "rakf_bank", s, options={"rivals": 0}) for s in (0, 3)]
+    assert min(r["verdict_pct"] for r in without) < 60, without
+
+
 def test_rakf_bank_lets_a_weak_actuator_fault_go_when_a_healthy_filter_explains_the_data_better():
     """A rudder at half, moving +-0.05, differs from a healthy one by little in one step: its
     effectiveness is learnt over several reversals (a slow parameter walk), and when the fault

@@ -20,7 +20,7 @@ iae, rae       innovation / residual based adaptive baselines  Sec. 4.6.2-4.6.3
 Chapter 7's air-data FDI with federated fusion is :class:`AirDataFDI` (:mod:`.airdata`).
 
 Options: ``alpha`` (significance of the chi-square test, default 0.01), ``window`` (mu, default
-10), ``q_r`` and ``V`` (RAKF isolation filter, Eq. 6.11), ``evidence``, ``linger``, ``max_faults``, ``freeze_steps`` and ``shadow`` (rakf_bank), ``gate`` (sigmas of the gating
+10), ``q_r`` and ``V`` (RAKF isolation filter, Eq. 6.11), ``evidence``, ``linger``, ``max_faults``, ``freeze_steps``, ``shadow`` and ``rivals`` (rakf_bank), ``gate`` (sigmas of the gating
 filter, default 5), ``G`` (process-noise input matrix), and ``f``/``h`` for the EKF form (F, B, H
 may also be callables returning Jacobians).
 """

@@ -16,7 +16,11 @@ isolate, adapt -- and generalises the two later steps:
    the innovation unexplained, so under its own hypothesis each statistic e^T S^-1 e is chi^2
    with m - 1 dof and they compare directly: over the last ``evidence`` steps the smallest sum
    names the fault and its channel (``StepResult.channel_index``) -- the generalised likelihood
-   ratio between equal-sized hypotheses.
+   ratio between equal-sized hypotheses. Blind filters can explain two faults equally well (a
+   throttle at half and a drifting barometer are both a slow climb), so the named fault and the
+   bank's ``rivals`` runners-up are also estimated in their parametric forms from one start, and
+   a rival whose likelihood is clearly better over the episode takes the named one's place
+   (:meth:`BankRobustAdaptiveKalmanFilter._rival_step`).
 3. **Adaptation by estimating the named fault** (:class:`.FaultEstimator`): a sensor's bias and
    drift (and its noise, by its own MNSF, Eqs. 5.10-5.12 on that channel); an actuator's
    effectiveness and offset. The estimate is the estimator's while the fault is known, started
@@ -51,6 +55,7 @@ factors Lambda* (actuator faults) of the nominal innovation, for display.
 
 from __future__ import annotations
 
+import copy
 from collections import deque
 
 import numpy as np
@@ -75,6 +80,10 @@ STAT_CAP = 1e12
 #: each hypothesis's fault-free mean statistic (:meth:`BankRobustAdaptiveKalmanFilter.baseline`):
 #: the theoretical m - 1 counts for this many healthy steps, and the mean forgets over this many
 BASELINE_PRIOR, BASELINE_MEMORY = 100, 2000
+#: how many runners-up of the bank's verdict are estimated beside it (:meth:`BankRobustAdaptiveKalmanFilter._rival_step`)
+RIVALS = 2
+#: and how many rivals at most an episode estimates (a hypothesis that becomes a runner-up later joins)
+RIVAL_CAP = 5
 
 
 def sole_observation(F, H, i: int) -> bool:
@@ -110,14 +119,16 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     bit for bit the same, that make a sensor frozen; default 5, 0.5 s at the book's 10 Hz -- no
     sensor with noise repeats itself, but a noise-free one in steady flight does; 0: no such test),
     ``shadow`` (the period, in steps, of the healthy filters that test whether the known faults
-    have gone, :meth:`_shadow_step`; default 60, 6 s at 10 Hz; 0: no such test)."""
+    have gone, :meth:`_shadow_step`; default 60, 6 s at 10 Hz; 0: no such test), ``rivals`` (how
+    many of the bank's runners-up are estimated beside the named fault and may take its place,
+    :meth:`_rival_step`; default 2; 0: none -- with ``max_faults`` above 1 there are none)."""
 
     kind = "rakf_bank"
 
     def __init__(self, F, B, H, Q, R, x0, P0, alpha: float = 0.01, window: int = 10, q_r: float = 10.0,
                  f=None, h=None, G=None, evidence: int = 20, linger: int = 200, actuators=None,
                  max_faults: int = 1, mean_test: bool = True, freeze_steps: int = 5,
-                 shadow: int = 60):
+                 shadow: int = 60, rivals: int = RIVALS):
         super().__init__(F, B, H, Q, R, x0, P0, alpha=alpha, window=window, f=f, h=h, G=G)
         if B is None:
             raise ValueError("the RAKF needs the control matrix B (its actuator hypotheses are built on it)")
@@ -141,6 +152,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self.linger = int(linger)
         self.shadow = int(shadow)
         self._shadows: list = []                      # healthy filters started from the estimate (_shadow_step)
+        self.rivals = int(rivals)
+        self._rivals: dict = {}                       # (kind, idx) -> [fault estimator, -2 log-lik. sum, recent ones]
+        self._recent: deque = deque(maxlen=self.evidence)  # per step: estimate before it, z, a, linearisation
         self._gone = False
         self.channel: int | None = None               # the sensor or input column named
         self.estimator: FaultEstimator | None = None  # the named fault's estimator
@@ -323,15 +337,109 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._episode_start = self._steps
         self._episode_evidence = np.sum(self._stats, axis=0)
 
-    def _start_estimator(self, kind: str, idx: int) -> None:
-        """The estimator starts at the hypothesis filter's estimate, untouched by the fault."""
+    def _start_estimator(self, kind: str, idx: int, rival: FaultEstimator | None = None) -> None:
+        """The estimator starts at the hypothesis filter's estimate, untouched by the fault, and
+        its rivals with it (:meth:`_rival_step`); or it is a ``rival`` that has explained the
+        episode better: a copy of it, with what it has learnt of the fault (a sensor that is the
+        only observation of its state, whose bias walks freely, from its state alone)."""
         k = self._hypothesis(kind, idx)
         sole = kind == "sensor" and self._sole[idx]
-        self.estimator = FaultEstimator(kind, idx, self._hx[k].copy(), self._hp[k].copy(), self.R,
-                                        window=self.window, alpha=self.alpha, free=sole)
+        if rival is not None and not sole:
+            self.estimator = copy.deepcopy(rival)
+        else:
+            n = self.n
+            x, P = (self._hx[k], self._hp[k]) if rival is None else (rival.x[:n], rival.P[:n, :n])
+            self.estimator = FaultEstimator(kind, idx, x.copy(), P.copy(), self.R,
+                                            window=self.window, alpha=self.alpha, free=sole)
         self.channel = idx
         self._healthy_betas.clear()
         self._shadows = []
+        if rival is not None or self.max_faults > 1 or self.rivals < 1:
+            return
+        # the named fault and the bank's runners-up, each estimated in its own parametric form
+        # (a sensor's bias and drift, an actuator's effectiveness and offset), all from the same
+        # estimate before the last ``evidence`` steps and on the same readings since: their
+        # likelihoods compare directly (_rival_step)
+        ev = self._evidence()
+        order = [int(j) for j in np.argsort(ev) if int(j) != k and ev[j] < STAT_CAP / 2]
+        self._rivals = {}
+        for j in [k] + order[:self.rivals]:
+            h = ("sensor", j) if j < self.m else ("actuator", j - self.m)
+            est, lls = self._replay(h)
+            self._rivals[h] = [est, self._weighted(lls), lls]
+
+    def _replay(self, h: tuple[str, int]):
+        """A rival for hypothesis ``h``: its fault estimator started at the estimate before the
+        last ``evidence`` steps and run over them; returns it and its -2 log-likelihoods. (Not
+        from its hypothesis filter: a blind filter has already explained the fault's onset away
+        -- the filter blind to the throttle moved the height with a throttle impulse at a
+        barometer's jump -- and a likelihood counted from there would not pay for it.)"""
+        x, P = self._recent[0][:2]
+        est = FaultEstimator(*h, x, P, self.R, window=self.window, alpha=self.alpha)
+        lls: deque = deque(maxlen=self.evidence)
+        for _, _, z, a, (x0, F, b, H, xn, zn, q) in self._recent:
+            est.step(z, a, x0, F, b, H, xn, zn, q)
+            lls.append(est.loglik)
+        return est, lls
+
+    @staticmethod
+    def _weighted(lls) -> float:
+        """Recent -2 log-likelihoods summed as the rivals' sums forget (over ``EVIDENCE_MEMORY``)."""
+        forget = 1.0 - 1.0 / EVIDENCE_MEMORY
+        return float(sum(v * forget ** (len(lls) - 1 - i) for i, v in enumerate(lls)))
+
+    def _rival_step(self, z, a) -> None:
+        """The named fault against its rivals, by likelihood. The bank's hypothesis filters are
+        blind -- a sensor done without, an input of any size -- and two of them can explain a
+        fault about equally well: to the filter blind to the throttle a barometer drifting is a
+        slow climb, and to the filter without the barometer a throttle at half is one too, which
+        the other sensors, within their noise, do not contradict. Their parametric forms tell
+        them apart better: a drift is a ramp in the one reading, a thrust change a climb through
+        the phugoid's transient, with the speed and pitch it moves, and at every throttle
+        reversal a response of its own size. Each rival's -2 log-likelihood is summed
+        (forgetting over ``EVIDENCE_MEMORY`` steps, as the episode's evidence); once the named
+        estimator is ``evidence`` steps old, a rival is named instead, its estimator with what it
+        has learnt taking over, when it explains the steps better than the named fault by the
+        one-dof chi^2 at alpha (equal-sized models: the likelihood ratio), both faults'
+        parameters are significant, and the bank's evidence does not prefer the named fault by
+        more than its one-step threshold. A hypothesis the bank's evidence later ranks among its
+        runners-up joins, replayed over the last ``evidence`` steps and credited with the named
+        fault's sum before them. Not with ``max_faults`` above 1 (the bank then adds faults)."""
+        x0, F, b, H, xn, zn, q = self._lin
+        forget = 1.0 - 1.0 / EVIDENCE_MEMORY
+        for h, r in list(self._rivals.items()):
+            r[0].step(z, a, x0, F, b, H, xn, zn, q)
+            if not (np.isfinite(r[0].x).all() and np.isfinite(r[0].P).all()):
+                del self._rivals[h]
+                continue
+            r[1] = forget * r[1] + r[0].loglik
+            r[2].append(r[0].loglik)
+        est = self.estimator
+        named = self._rivals.get((est.kind, est.index))
+        if named is None:
+            return
+        ev = self._evidence()
+        for j in np.argsort(ev)[:self.rivals + 1]:
+            j = int(j)
+            h = ("sensor", j) if j < self.m else ("actuator", j - self.m)
+            if h not in self._rivals and len(self._rivals) < RIVAL_CAP and ev[j] < STAT_CAP / 2:
+                rest, lls = self._replay(h)
+                self._rivals[h] = [rest, named[1] - self._weighted(named[2]) + self._weighted(lls), lls]
+        if (est.age < self.evidence or len(est.faults) > 1
+                or (est.kind == "sensor" and est.index in self.frozen())):
+            return
+        h, best = min(self._rivals.items(), key=lambda kv: kv[1][1])
+        significant = lambda f: f.deviation() > f.threshold
+        tot = self._evidence()
+        if (best is not named and named[1] - best[1] > self._t_one and significant(best[0])
+                and significant(est)
+                and tot[self._hypothesis(*h)] - tot[self._hypothesis(est.kind, est.index)] < self._t_half):
+            # (both faults significant: in a chance alarm's episode, or once a fault has gone,
+            # the rivals explain the noise, one of them better by chance than the named one; and
+            # the bank's evidence does not tell them apart: a fault's parameters are learnt over
+            # its first seconds, and where the model is not the aircraft (in flight) a sensor's
+            # bias can explain those seconds better than the fault being learnt)
+            self._start_estimator(*h, rival=best[0])
 
     def adapt(self, beta, e, H, hph, fpf, gqg, u):
         est = self.estimator
@@ -459,11 +567,15 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._stats.append(self._raw - self._mu)
         if self.estimator is not None and self._episode_evidence is not None:
             self._episode_evidence = (1.0 - 1.0 / EVIDENCE_MEMORY) * self._episode_evidence + self._stats[-1]
+        a = None if u is None else np.array(u, dtype=float) if self.C is None else self.C @ np.asarray(u, dtype=float)
+        if self.max_faults == 1 and self.rivals > 0:     # what a rival is replayed over (_replay)
+            self._recent.append((self.x.copy(), self.P.copy(), zf, a, self._lin))
         if self.estimator is not None:
             x0, F, b, H, xn, zn, q = self._lin
-            a = u if self.C is None else self.C @ np.asarray(u, dtype=float)
             self.estimator.step(z, a, x0, F, b, H, xn, zn, q)
             self._gone = False
+            if self._rivals:
+                self._rival_step(z, a)
             if self.shadow and not self.estimator.free:
                 # (not a sensor that is the only observation of its state: a healthy filter
                 # explains the barometer's bias as well as the fault model -- the height takes it)
@@ -471,6 +583,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             if not (np.isfinite(self.estimator.x).all() and np.isfinite(self.estimator.P).all()):
                 self.estimator = self.channel = None
         result = super().step(z, u)
+        if self.estimator is None:
+            self._rivals = {}
         result.beta_robust = float(stats[self.m:].min())
         result.channel_index = self.channel if result.fault != "none" else None
         if (self.estimator is None and result.fault == "none" and not self._healthy_alarm
