@@ -13,7 +13,7 @@ steps. See :mod:`zagi_lab.fault_matrix`.
 
 Usage: ``python scripts/fault_matrix.py [--seeds 20] [--jobs 2] [--rows PATTERN] [--profile varying|book]
 [--size 1] [--json] [--out FILE]``; ``--size 0.5`` halves every fault (5-sigma biases, effectiveness
-to 75 %), ``--size 1.5`` makes them half as large again. 20 seeds take about 4 minutes on two cores.
+to 75 %), ``--size 1.5`` makes them half as large again. 20 seeds of the RAKF-bank alone take about 15 minutes on two cores.
 """
 
 from __future__ import annotations
