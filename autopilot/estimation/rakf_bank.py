@@ -71,8 +71,10 @@ __all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT", "sole_observation"]
 
 #: the factor on R_ii of the hypothesis "sensor i faulty" (the filter then does without z_i)
 SENSOR_OUT = 1e8
-#: steps over which a fault episode's evidence is remembered (forgetting factor 1 - 1/this)
+#: steps over which a fault episode's evidence is remembered, and the forgetting factor that
+#: gives (the episode's evidence and the rivals' likelihood sums forget alike)
 EVIDENCE_MEMORY = 400
+FORGET = 1.0 - 1.0 / EVIDENCE_MEMORY
 #: how many of its periods a healthy filter of the fault-gone test is kept (``shadow``)
 SHADOW_SPAN = 2
 #: the largest statistic the bank keeps (see :meth:`BankRobustAdaptiveKalmanFilter.step`)
@@ -385,8 +387,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     @staticmethod
     def _weighted(lls) -> float:
         """Recent -2 log-likelihoods summed as the rivals' sums forget (over ``EVIDENCE_MEMORY``)."""
-        forget = 1.0 - 1.0 / EVIDENCE_MEMORY
-        return float(sum(v * forget ** (len(lls) - 1 - i) for i, v in enumerate(lls)))
+        return float(sum(v * FORGET ** (len(lls) - 1 - i) for i, v in enumerate(lls)))
 
     def _rival_step(self, z, a) -> None:
         """The named fault against its rivals, by likelihood. The bank's hypothesis filters are
@@ -406,13 +407,12 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         runners-up joins, replayed over the last ``evidence`` steps and credited with the named
         fault's sum before them. Not with ``max_faults`` above 1 (the bank then adds faults)."""
         x0, F, b, H, xn, zn, q = self._lin
-        forget = 1.0 - 1.0 / EVIDENCE_MEMORY
         for h, r in list(self._rivals.items()):
             r[0].step(z, a, x0, F, b, H, xn, zn, q)
             if not (np.isfinite(r[0].x).all() and np.isfinite(r[0].P).all()):
                 del self._rivals[h]
                 continue
-            r[1] = forget * r[1] + r[0].loglik
+            r[1] = FORGET * r[1] + r[0].loglik
             r[2].append(r[0].loglik)
         est = self.estimator
         named = self._rivals.get((est.kind, est.index))
@@ -566,7 +566,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         # on 9 of 10 seeds, as were three of five false reports in moderate turbulence)
         self._stats.append(self._raw - self._mu)
         if self.estimator is not None and self._episode_evidence is not None:
-            self._episode_evidence = (1.0 - 1.0 / EVIDENCE_MEMORY) * self._episode_evidence + self._stats[-1]
+            self._episode_evidence = FORGET * self._episode_evidence + self._stats[-1]
         a = None if u is None else np.array(u, dtype=float) if self.C is None else self.C @ np.asarray(u, dtype=float)
         if self.max_faults == 1 and self.rivals > 0:     # what a rival is replayed over (_replay)
             self._recent.append((self.x.copy(), self.P.copy(), zf, a, self._lin))
