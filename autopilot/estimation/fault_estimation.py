@@ -321,13 +321,17 @@ class FaultEstimator:
         dev = self.x[c:c + 2] - (np.zeros(2) if self.faults[pos][0] == "sensor" else np.array([1.0, 0.0]))
         return float(dev @ np.linalg.solve(self.P[c:c + 2, c:c + 2], dev))
 
-    def significant(self) -> list[bool]:
-        """Per fault, whether its parameters differ from the healthy ones (b 0, b_dot 0; eta 1,
+    def is_significant(self, pos: int = -1) -> bool:
+        """Whether fault ``pos``'s parameters differ from the healthy ones (b 0, b_dot 0; eta 1,
         d 0) at the significance alpha: their deviation against their covariance, chi^2 with
-        2 dof. Updates the per-fault ``quiet`` counts."""
+        2 dof. No side effect (:meth:`significant` also counts the quiet steps)."""
+        return self.deviation(pos) > self.threshold
+
+    def significant(self) -> list[bool]:
+        """Per fault, :meth:`is_significant`; updates the per-fault ``quiet`` counts."""
         out = []
         for f in range(len(self.faults)):
-            ok = self.deviation(f) > self.threshold
+            ok = self.is_significant(f)
             self.quiet[f] = 0 if ok else self.quiet[f] + 1
             out.append(ok)
         return out
