@@ -429,10 +429,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 or (est.kind == "sensor" and est.index in self.frozen())):
             return
         h, best = min(self._rivals.items(), key=lambda kv: kv[1][1])
-        tot = self._evidence()
         if (best is not named and named[1] - best[1] > self._t_one and best[0].is_significant()
                 and est.is_significant()
-                and tot[self._hypothesis(*h)] - tot[self._hypothesis(est.kind, est.index)] < self._t_half):
+                and ev[self._hypothesis(*h)] - ev[self._hypothesis(est.kind, est.index)] < self._t_half):
             # (both faults significant: in a chance alarm's episode, or once a fault has gone,
             # the rivals explain the noise, one of them better by chance than the named one; and
             # the bank's evidence does not tell them apart: a fault's parameters are learnt over
