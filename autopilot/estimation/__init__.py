@@ -28,7 +28,7 @@ may also be callables returning Jacobians).
 from .airdata import AirDataFDI, AirDataResult
 from .gating import GatingKalmanFilter
 from .adaptive import FadingKalmanFilter, InnovationAdaptiveFilter, ResidualAdaptiveFilter, fading_factors
-from .kalman import KalmanFilter, StepResult, chi2_threshold, guard_covariance
+from .kalman import KalmanFilter, StepResult, chi2_isf, chi2_threshold, guard_covariance
 from .fault_estimation import FaultEstimator
 from .rakf import RobustAdaptiveKalmanFilter
 from .rakf_bank import BankRobustAdaptiveKalmanFilter
@@ -64,5 +64,5 @@ def make_filter(kind: str, F, B, H, Q, R, x0, P0, **options):
 __all__ = ["AirDataFDI", "AirDataResult", "KINDS", "make_filter", "StepResult", "KalmanFilter", "RobustKalmanFilter",
            "FadingKalmanFilter", "GatingKalmanFilter", "RobustAdaptiveKalmanFilter", "BankRobustAdaptiveKalmanFilter",
            "FaultEstimator", "InnovationAdaptiveFilter",
-           "ResidualAdaptiveFilter", "chi2_threshold", "guard_covariance", "single_scale_factor",
+           "ResidualAdaptiveFilter", "chi2_isf", "chi2_threshold", "guard_covariance", "single_scale_factor",
            "multiple_scale_factors", "fading_factors", "filter_poles", "is_stable"]

@@ -35,7 +35,8 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from scipy.stats import chi2
+
+from .kalman import chi2_isf
 
 __all__ = ["FaultEstimator"]
 
@@ -82,7 +83,7 @@ class FaultEstimator:
         self.priors: list[np.ndarray] = []       # per fault: its parameters' prior sigmas
         self.free: set[int] = set()            # sensors whose bias walks freely (see FREE_BIAS_WALK)
         self.constant: set[int] = set()        # sensors whose bias is constant and readings gated (``form``)
-        self._gate = float(chi2.isf(alpha ** 2, 1))
+        self._gate = chi2_isf(alpha ** 2, 1)
         self._gated_run: dict[int, int] = {}   # per constant sensor: readings in a row beyond the gate
         self._checks: deque = deque(maxlen=int(window))   # per step: (gated, e^2 / S unscaled) of it
         self.reopened = 0                      # times the constant bias was learnt again
@@ -94,9 +95,9 @@ class FaultEstimator:
         self.form: FaultEstimator | None = None
         if kind == "sensor" and free:
             self.form = FaultEstimator(kind, index, x, P, R, window=window, alpha=alpha, constant=True)
-        self.threshold = float(chi2.isf(alpha, 2))
+        self.threshold = chi2_isf(alpha, 2)
         self._alpha = float(alpha)
-        self._t_one = float(chi2.isf(alpha, 1))
+        self._t_one = chi2_isf(alpha, 1)
         self.age = 0                           # steps taken
         self.quiet: list[int] = []             # per fault: steps in a row its parameters were healthy
         self.scale = np.ones(len(self.R))      # per measurement: the MNSF of a faulty sensor
@@ -297,7 +298,7 @@ class FaultEstimator:
             return None
         dropped = sum(g for g, _ in tw._checks)
         kept = [v for g, v in tw._checks if not g]
-        if dropped > 1 or sum(kept) > float(chi2.isf(self._alpha, len(kept))):
+        if dropped > 1 or sum(kept) > chi2_isf(self._alpha, len(kept)):
             return None
         hrow, n = tw._hrow, self.n
         d = float(hrow @ (tw.x[:n] - self.x[:n]))

@@ -17,7 +17,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri, gammaincinv
 
 from . import kernels
 
@@ -28,7 +28,14 @@ def chi2_threshold(alpha: float, m: int) -> float:
     """chi^2_{alpha, M}: P{chi^2 > threshold} = alpha with M degrees of freedom (Eq. 5.7/6.8)."""
     if not 0.0 < alpha < 1.0:
         raise ValueError(f"significance alpha must be in (0, 1), got {alpha}")
-    return float(chi2.ppf(1.0 - alpha, m))
+    return float(2.0 * gammaincinv(m / 2, 1.0 - alpha))     # scipy.stats.chi2.ppf(1 - alpha, m), exactly
+
+
+def chi2_isf(q: float, dof: int) -> float:
+    """The chi^2 value exceeded with probability ``q`` at ``dof`` degrees of freedom
+    (scipy.stats.chi2.isf, exactly: both are ``scipy.special``'s functions, and importing
+    scipy.stats would add most of a second to every autopilot start)."""
+    return float(chdtri(dof, q))
 
 
 @dataclass

@@ -59,12 +59,11 @@ import copy
 from collections import deque
 
 import numpy as np
-from scipy.stats import chi2
 
 from . import kernels
 from .adaptive import fading_factors
 from .fault_estimation import FaultEstimator
-from .kalman import KalmanFilter, StepResult, guard_covariance
+from .kalman import KalmanFilter, StepResult, chi2_isf, guard_covariance
 from .robust import multiple_scale_factors
 
 __all__ = ["BankRobustAdaptiveKalmanFilter", "SENSOR_OUT", "sole_observation"]
@@ -166,7 +165,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._mu = None                               # per hypothesis: its fault-free mean (baseline)
         self._mu_n = 0                                # healthy steps the baseline has learnt from
         self._lin = None                              # this step's linearisation (shared)
-        self._t_half = float(chi2.isf(self.alpha / 2, self.m))
+        self._t_half = chi2_isf(self.alpha / 2, self.m)
         self._healthy_betas: deque = deque(maxlen=self.window)   # the healthy model's betas while faults are known
         self._steps = 0                               # steps taken
         self._episode_start = 0                       # the step the present fault episode began
@@ -174,11 +173,11 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._healthy_alarm = False                   # the nominal innovation's test, this step
         # the test a single-fault hypothesis fails in one step (chi^2 with m - 1 dof, at alpha^2:
         # it is the last resort, not a detection)
-        self._t_single = float(chi2.isf(self.alpha ** 2, self.m - 1))
-        self._t_one = float(chi2.isf(self.alpha, 1))     # a difference one degree of freedom explains
+        self._t_single = chi2_isf(self.alpha ** 2, self.m - 1)
+        self._t_one = chi2_isf(self.alpha, 1)     # a difference one degree of freedom explains
         # a faulty sensor's scale factor (Eq. 5.11 on its channel) beyond which its readings are
         # not a bias and a drift: the mean of ``window`` chi^2(1) terms at alpha
-        self._scale_out = float(chi2.isf(self.alpha, self.window) / self.window)
+        self._scale_out = float(chi2_isf(self.alpha, self.window) / self.window)
 
     # -- the bank -------------------------------------------------------------------------------
     def _bank_init(self, p: int, F, H) -> None:

@@ -28,7 +28,6 @@ from collections import deque
 import math
 
 import numpy as np
-from scipy.stats import chi2
 
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 from zagi_airframe import Airframe
@@ -36,7 +35,7 @@ from zagi_airframe.aerodynamics import coefficients, forces_moments_c, thrust_c
 from zagi_airframe.dynamics import euler_derivative_c, euler_rk4_c
 from zagi_airframe.jit import njit
 
-from ..estimation import make_filter
+from ..estimation import chi2_isf, make_filter
 from ..estimation.propulsion_check import PropulsionCheck
 
 __all__ = ["ACTUATORS", "BookFilter", "KINDS", "LABELS", "NAMES", "SENSOR_OF", "rk4_jacobians", "rk4_step9"]
@@ -259,8 +258,8 @@ class BookFilter:
         if self._exceeded.maxlen != 2 * n_confirm + 1:
             self._exceeded = deque(self._exceeded, maxlen=2 * n_confirm + 1)
         if self._t_hi is None:
-            self._t_hi = float(chi2.isf(self.params["EST_ALPHA_HI"], len(r.innovation)))
-            self._t_named = float(chi2.isf(self.params["EST_ALPHA_HI"], 2))
+            self._t_hi = chi2_isf(self.params["EST_ALPHA_HI"], len(r.innovation))
+            self._t_named = chi2_isf(self.params["EST_ALPHA_HI"], 2)
         # the RAKF-bank takes a fault into its model at the first alarm, and its innovations pass
         # the test again (that is what estimating the fault is for): what still shows the fault
         # is its estimated parameters, so a step where they are clear of the healthy ones counts
