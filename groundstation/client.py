@@ -29,6 +29,10 @@ RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_RESULT"].items()}
 MISSION_RESULT_NAMES = {v: e.name for v, e in zagi.enums["MAV_MISSION_RESULT"].items()}
 
 
+#: the HEARTBEAT interval of a client whose vehicle has not answered yet (:meth:`GcsClient._heartbeat`)
+PROBE_S = 0.1
+
+
 class GcsClient:
     def __init__(self, instance: int = 0, listen: tuple[str, int] | None = None,
                  connect: tuple[str, int] | None = None, signing_key: bytes | None = None,
@@ -77,7 +81,10 @@ class GcsClient:
     def _heartbeat(self):
         now = time.monotonic()
         if self.send_heartbeats and self.vehicle is not None and now >= self._next_hb:
-            self._next_hb = now + 1.0
+            # once a second (as QGroundControl and MAVSDK); until the vehicle has answered, every
+            # PROBE_S: a client that writes first (``connect``) to an autopilot still starting
+            # loses what arrives before the port is bound, and waited up to a second more
+            self._next_hb = now + (1.0 if self.system is not None else PROBE_S)
             self.link.send(self.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, zagi.MAV_AUTOPILOT_INVALID, 0, 0,
                                                      zagi.MAV_STATE_ACTIVE))
 
