@@ -28,9 +28,18 @@ sys.path.insert(0, str(ROOT))
 
 from autopilot.params import ParamError, ParamStore                    # noqa: E402
 from contract.ports import AUTOPILOT_GCS_PORT, HOST, port              # noqa: E402
-from groundstation.client import GcsClient                             # noqa: E402
+from groundstation.client import GcsClient, LinkError                  # noqa: E402
+from groundstation.stack import wait_started                           # noqa: E402
 
 NAMES = ("PID_H_P", "PID_THETA_P", "NAV_LOITER_RAD", "FDI_ALPHA")
+
+
+def _fail(args, message: str) -> int:
+    """Exit status 2 with ``message`` on stderr (and, with ``--json``, as the verdict on stdout)."""
+    print(message, file=sys.stderr)
+    if args.json:
+        print(json.dumps({"ok": False, "error": message, "trials": []}, indent=2))
+    return 2
 
 
 def main(argv=None) -> int:
@@ -53,11 +62,14 @@ def main(argv=None) -> int:
             c = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, args.instance)))
             n_set = 0
             try:
-                c.wait_heartbeat(20)
-                if ap_proc.poll() is not None:
-                    print(f"kill_params: the autopilot of trial {trial} did not start (instance {args.instance} "
-                          f"in use by another process? try --instance N)", file=sys.stderr)
-                    return 2
+                try:
+                    # (as a stack waits: until the first HEARTBEAT while the process lives, a minute at
+                    # most -- a loaded two-core machine took more than 20 s to start one)
+                    wait_started(c, lambda: ["the autopilot"] if ap_proc.poll() is not None else [],
+                                 Path(tmp) / f"run{trial}")
+                except LinkError as exc:
+                    return _fail(args, f"kill_params: the autopilot of trial {trial} did not start ({exc}; "
+                                       f"instance {args.instance} in use by another process? try --instance N)")
                 deadline = time.monotonic() + rng.uniform(0.05, 0.6)
                 while time.monotonic() < deadline:
                     name = NAMES[n_set % len(NAMES)]

@@ -24,9 +24,28 @@ def test_sigkill_during_parameter_bursts_never_leaves_an_unreadable_file(instanc
     root = Path(__file__).resolve().parents[1]
     p = subprocess.run([sys.executable, str(root / "scripts" / "kill_params.py"), "--trials", "8", "--instance",
                         str(instance), "--json"], capture_output=True, text=True, timeout=600)
+    assert p.stdout.strip(), p.stderr                 # a verdict, even when a start fails (then its reason)
     result = json.loads(p.stdout)
-    assert p.returncode == 0 and result["ok"], [t for t in result["trials"] if t["problem"]]
+    assert p.returncode == 0 and result["ok"], (result.get("error"), [t for t in result["trials"] if t["problem"]])
     assert sum(t["param_sets"] for t in result["trials"]) > 50
+
+
+def test_kill_params_names_an_autopilot_that_cannot_start_in_its_json_verdict(instance):
+    """The script's --json output is a verdict even when no autopilot starts (its port taken)."""
+    import json
+    import socket
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", port(AUTOPILOT_GCS_PORT, instance)))
+    try:
+        p = subprocess.run([sys.executable, str(root / "scripts" / "kill_params.py"), "--trials", "1", "--instance",
+                            str(instance), "--json"], capture_output=True, text=True, timeout=120)
+    finally:
+        taken.close()
+    result = json.loads(p.stdout)
+    assert p.returncode == 2 and result["ok"] is False and "did not start" in result["error"], (p.stdout, p.stderr)
+    assert "try --instance N" in p.stderr
 
 
 def test_an_empty_parameter_file_is_refused_loudly(tmp_path):
