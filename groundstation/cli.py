@@ -25,6 +25,7 @@ from contract.ports import GCS_API_PORT, HOST, WORLD_PORT, port
 from contract.signing import key_file_arg
 
 from .client import LinkError
+from .progress import reader_gone
 
 EXAMPLES = """examples:
   zagi-gcs mission upload examples/square.plan
@@ -651,10 +652,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
-        # the reader went away (``zagi-gcs log export F | head``): stop quietly, as a Unix tool
-        # does (128 + SIGPIPE); stdout goes to /dev/null so the interpreter's last flush cannot fail
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
+        return reader_gone()
     finally:
         s.close()
 

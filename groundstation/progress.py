@@ -1,9 +1,20 @@
-"""A text progress bar for long runs: redrawn in place on a terminal, a line per 10 % otherwise."""
+"""A text progress bar for long runs: redrawn in place on a terminal, a line per 10 % otherwise;
+and how a command ends when the reader of its output has gone (:func:`reader_gone`)."""
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+
+
+def reader_gone() -> int:
+    """The exit status of a command whose stdout was closed under it (``zagi-gcs log export F |
+    head``, ``zagi-run ... | head -2``): 141 (128 + SIGPIPE), quietly, as a Unix tool ends; stdout
+    goes to /dev/null so the interpreter's last flush cannot fail again. Call it from
+    ``except BrokenPipeError``."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 141
 
 
 class ProgressBar:

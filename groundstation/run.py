@@ -29,6 +29,7 @@ from contract.signing import key_file_arg
 
 from .client import GcsClient, LinkError
 from .missionfile import MissionFileError, read_mission
+from .progress import reader_gone
 from .stack import Stack, StackOptions
 from .track import flight_figures, mission_polyline, read_truth
 from .world_client import TruthRecorder, WorldClient
@@ -225,6 +226,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("zagi-run: stopped")
         return 130
+    except BrokenPipeError:
+        return reader_gone()                  # the stacks are stopped all the same (below)
     finally:
         for v in vehicles:
             for c in (v.client, v.world, v.recorder):
@@ -246,6 +249,7 @@ class Vehicle:
     times: dict | None = None
     figures: dict | None = None
     error: str | None = None
+    reader_gone: bool = False         # stdout was closed under its flight (``zagi-run ... | head``)
 
 
 def _fly_all(vehicles: list, items, args) -> None:
@@ -259,6 +263,8 @@ def _fly_all(vehicles: list, items, args) -> None:
                                   say=(lambda text, v=v: print(text.replace("zagi-run: ", f"zagi-run: {v.label}", 1))))
         except LinkError as exc:
             v.error = str(exc)
+        except BrokenPipeError:
+            v.reader_gone = True
 
     threads = [threading.Thread(target=fly, args=(v,), daemon=True) for v in vehicles]
     for t in threads:
@@ -266,6 +272,8 @@ def _fly_all(vehicles: list, items, args) -> None:
     for t in threads:
         while t.is_alive():
             t.join(0.2)
+    if any(v.reader_gone for v in vehicles):
+        raise BrokenPipeError("stdout closed")    # main() ends quietly and stops every stack
 
 
 if __name__ == "__main__":

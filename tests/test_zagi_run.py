@@ -30,6 +30,20 @@ def test_zagi_run_flies_the_example_mission(instance, tmp_path):
     assert any(",mission,1," in line for line in lines[-100:])
 
 
+def test_zagi_run_ends_quietly_and_stops_its_stack_when_its_reader_goes(instance, tmp_path):
+    """``zagi-run --mission F | head -2``: exit 141 (128 + SIGPIPE) without a traceback, and the
+    SITL and autopilot it started are stopped (they used to be left with a BrokenPipeError)."""
+    p = subprocess.Popen([sys.executable, "-m", "groundstation.run", "--mission", str(ROOT / "examples" / "square.plan"),
+                          "--instance", str(instance), "--run-dir", str(tmp_path)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().startswith("zagi-run: SITL and autopilot started")
+    p.stdout.close()                              # the reader goes
+    err = p.stderr.read()
+    assert p.wait(120) == 141 and "Traceback" not in err, err
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert f"--run-dir {tmp_path}" not in ps, ps
+
+
 def test_zagi_run_refuses_a_broken_mission_file(tmp_path):
     bad = tmp_path / "broken.plan"
     bad.write_text('{"fileType": "Plan", "mission": {"items": [\n  {"type": "SimpleItem", "command": 16,}\n]}}')
