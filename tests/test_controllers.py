@@ -98,6 +98,19 @@ def test_lqr_gains_come_from_the_linearisation_and_stabilise_it():
     assert abs(ctrl.tr.Va - 10.0) < 1e-9
 
 
+def test_the_lqg_estimator_is_designed_again_when_a_sensor_noise_it_assumes_changes():
+    p = ParamStore()
+    af = load_airframe("book")
+    ctrl = make_controller(2, p, af)
+    from autopilot.navigation.state import NavState
+    nav = NavState(h=100.0, u=9.8, w=2.0, theta=0.2, airspeed=10.0)
+    ctrl.step(nav, Command(), 0.01)
+    before = ctrl.kf_lon[2].copy()
+    p.set("EST_BARO_SD", 4.0 * p["EST_BARO_SD"])       # a noisier barometer: h is weighted less
+    ctrl.step(nav, Command(), 0.01)
+    assert ctrl.kf_lon[2][4, 4] < before[4, 4]
+
+
 def _bench(ctrl_type=0, **kw):
     from zagi_lab import Bench
     b = Bench(params={"CTRL_TYPE": ctrl_type}, **kw)

@@ -203,9 +203,17 @@ class LqrFamily:
         return self.last
 
 
+#: the measurement noises the LQG's Kalman estimator is designed for (:meth:`LqgFamily._redesign`)
+KF_NOISES = ("FDI_TAS_SD", "FDI_AOA_SD", "FDI_AOS_SD", "EST_GYRO_SD", "EST_ATTU_SD", "EST_BARO_SD")
+
+
 class LqgFamily(LqrFamily):
     """LQR on the states of a steady-state Kalman estimator (Sec. 10.5)."""
     name = "lqg"
+
+    def _weights_key(self):
+        # the estimator is designed again when a noise it assumes changes, as the gains are
+        return super()._weights_key() + tuple(self.params[k] for k in KF_NOISES)
 
     def _redesign(self):
         super()._redesign()
