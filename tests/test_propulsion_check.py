@@ -105,3 +105,25 @@ def test_in_flight_half_thrust_is_named_the_throttle_and_an_accelerometer_bias_i
     assert st.verdict == "actuator" and st.channel == "throttle"
     bench, events = _bank_flight(("accel", 1, "bias", 1.0, "x"))
     assert not any("throttle" in text for _, text in events), events
+
+
+def test_est_thr_loss_set_in_flight_takes_effect_at_the_next_filter_step():
+    """The bank's check follows EST_THR_LOSS (it was read once, when the filter was built):
+    changed in place, 0 turns it off, from 0 it starts afresh."""
+    from zagi_lab import Bench
+    b = Bench(params={"EST_TYPE": 5})
+    b.step()
+    b.core.arm(True)
+    b.run(3.0)
+    book = b.core.estimator.book
+    check = book.propulsion
+    assert check is not None and check.loss == 0.2
+    b.core.params.set("EST_THR_LOSS", 0.35)
+    b.run(0.2)
+    assert book.propulsion is check and check.loss == 0.35
+    b.core.params.set("EST_THR_LOSS", 0.0)
+    b.run(0.2)
+    assert book.propulsion is None
+    b.core.params.set("EST_THR_LOSS", 0.3)
+    b.run(0.2)
+    assert book.propulsion is not None and book.propulsion is not check and book.propulsion.loss == 0.3

@@ -212,8 +212,8 @@ class BookFilter:
         self._lag = [min(1.0, 0.01 / t) if t > 0 else 1.0 for t in taus]
         #: the RAKF-bank's propulsion check (:mod:`autopilot.estimation.propulsion_check`): the
         #: throttle, whose lost thrust the nine states cannot see, named from the accelerometers
-        loss = float(params["EST_THR_LOSS"])
-        self.propulsion = PropulsionCheck(loss=loss) if self.kind == "rakf_bank" and loss > 0 else None
+        self.propulsion = None
+        self._follow_thr_loss()
         self._acc_sum = [0.0, 0.0, 0]     # the check's residual and model thrust over the filter interval
 
     # the model: one dt step of the nonlinear equations on the nine states (rk4_step9)
@@ -418,9 +418,24 @@ class BookFilter:
         fault = self.result.fault if self.result is not None else "none"
         return "actuator" if fault == "none" and self.motor_failed else fault
 
+    def _follow_thr_loss(self) -> None:
+        """EST_THR_LOSS as it is now (a PARAM_SET in flight takes effect at the next filter step):
+        the check's threshold changes in place, keeping what it has learnt; 0 turns it off, and
+        from 0 a check starts afresh."""
+        if self.kind != "rakf_bank":
+            return
+        loss = float(self.params["EST_THR_LOSS"])
+        if loss <= 0.0:
+            self.propulsion = None
+        elif self.propulsion is None:
+            self.propulsion = PropulsionCheck(loss=loss)
+        else:
+            self.propulsion.loss = loss
+
     def _propulsion_step(self, r, acc) -> None:
         """The propulsion check's step after the filter's: ``acc`` the interval's mean residual
         and model thrust (or None without accelerometers)."""
+        self._follow_thr_loss()
         if self.propulsion is None or acc is None:
             return
         st, event = self.propulsion.step(acc[0], acc[1], float(r.innovation[0]))
