@@ -111,6 +111,31 @@ def test_the_lqg_estimator_is_designed_again_when_a_sensor_noise_it_assumes_chan
     assert ctrl.kf_lon[2][4, 4] < before[4, 4]
 
 
+@pytest.mark.parametrize("family", [0, 1, 2, 3], ids=["pid", "lqr", "lqg", "fuzzy"])
+def test_with_the_elevator_lost_every_family_flies_the_height_with_the_throttle(family):
+    """Command.elevator_lost (an elevon failed, the other gives the roll): the elevator is fixed
+    and with it the speed, so the throttle must answer a height error -- more thrust when low,
+    less when high, from where it was (no jump at the switch)."""
+    from autopilot.navigation.state import NavState
+    p = ParamStore()
+    af = load_airframe("book")
+    thr = {}
+    for dh in (-10.0, 10.0):
+        ctrl = make_controller(family, p, af)
+        nav = NavState(h=100.0, u=9.95, w=0.9, theta=0.09, airspeed=10.0)
+        cmd = Command(h=100.0, airspeed=10.0, chi=0.0)
+        for _ in range(200):
+            ctrl.step(nav, cmd, 0.01)
+        before = ctrl.last.throttle
+        first = ctrl.step(nav, Command(h=100.0, airspeed=10.0, chi=0.0, elevator_lost=True), 0.01).throttle
+        assert abs(first - before) < 0.02, (family, before, first)
+        lost = Command(h=100.0 + dh, airspeed=10.0, chi=0.0, elevator_lost=True)
+        for _ in range(300):                          # 3 s with the aircraft 10 m off
+            ctrl.step(nav, lost, 0.01)
+        thr[dh] = ctrl.last.throttle - before
+    assert thr[10.0] > 0.02 and thr[-10.0] < -0.02, (family, thr)
+
+
 def _bench(ctrl_type=0, **kw):
     from zagi_lab import Bench
     b = Bench(params={"CTRL_TYPE": ctrl_type}, **kw)
