@@ -81,10 +81,11 @@ class GcsClient:
     def _heartbeat(self):
         now = time.monotonic()
         if self.send_heartbeats and self.vehicle is not None and now >= self._next_hb:
-            # once a second (as QGroundControl and MAVSDK); until the vehicle has answered, every
-            # PROBE_S: a client that writes first (``connect``) to an autopilot still starting
-            # loses what arrives before the port is bound, and waited up to a second more
-            self._next_hb = now + (1.0 if self.system is not None else PROBE_S)
+            # once a second (as QGroundControl and MAVSDK); until the vehicle's own HEARTBEAT has
+            # come (``last`` holds only the vehicle's messages), every PROBE_S: a client that writes
+            # first (``connect``) to an autopilot still starting loses what arrives before the port
+            # is bound, and waited up to a second more
+            self._next_hb = now + (1.0 if "HEARTBEAT" in self.last else PROBE_S)
             self.link.send(self.mav.heartbeat_encode(zagi.MAV_TYPE_GCS, zagi.MAV_AUTOPILOT_INVALID, 0, 0,
                                                      zagi.MAV_STATE_ACTIVE))
 
