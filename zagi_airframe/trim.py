@@ -17,7 +17,6 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .airframe import Airframe, load_airframe
 from .dynamics import euler_derivative
@@ -114,6 +113,9 @@ def trim(airspeed: float = 10.0, gamma: float = 0.0, radius: float = math.inf,
     cl_req = 2.0 * af.mass * af.g / (af.rho * airspeed ** 2 * af.S * max(math.cos(phi0), 0.3))
     a_guess = max(-0.2, min(0.4, (cl_req - af.CL0) / af.CL_alpha))
     de_guess = max(-0.5, min(0.5, -(af.Cm0 + af.Cm_alpha * a_guess) / af.Cm_de))
+    # (imported here: most processes never trim -- the autopilot without LQR -- and scipy.optimize
+    # is a third of a second of every start)
+    from scipy.optimize import least_squares
     fun = lambda z: _residuals(af, airspeed, gamma, radius, z)[0]
     best = None
     for dt_guess in (0.7, 0.5, 0.9, 0.3):
