@@ -27,7 +27,7 @@ import numpy as np
 
 from .types import Command, Surfaces
 from .blocks import clamp
-from .pid import ENERGY_H, G, PidFamily
+from .pid import PidFamily, energy_speed_error
 
 IN_LABELS = ("NB", "NK", "S", "PK", "PB")
 OUT_LABELS = ("NB", "NO", "NK", "S", "PK", "PO", "PB")
@@ -143,11 +143,8 @@ class FuzzyFamily:
             self._next = self._t + STEP
             th_lim, bank = p["PID_THETA_LIM"], p["NAV_BANK_LIM"]
             self.theta_ref = p["CTRL_TRIM_THETA"] + clamp(self.h(cmd.h - nav.h), -th_lim, th_lim)
-            e_v = cmd.airspeed - nav.airspeed
-            if cmd.elevator_lost:
-                # the elevator fixed, so is the speed: the throttle flies the total energy, as the
-                # PID family's does (its speed error plus ENERGY_H g e_h / V; ours, not the book's)
-                e_v += ENERGY_H * G * (cmd.h - nav.h) / max(nav.airspeed, 5.0)
+            # with the elevator lost the throttle flies the total energy, as the PID family's does
+            e_v = energy_speed_error(cmd, nav) if cmd.elevator_lost else cmd.airspeed - nav.airspeed
             self.throttle = clamp(self.throttle + self.v(e_v), 0.0, 1.0)
             err = (cmd.chi - nav.chi + math.pi) % (2 * math.pi) - math.pi
             self.phi_ref = clamp(self.psi(err), -bank, bank)

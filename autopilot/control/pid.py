@@ -36,6 +36,13 @@ G = 9.81
 ENERGY_H = 0.3
 
 
+def energy_speed_error(cmd: Command, nav) -> float:
+    """The speed error the throttle answers while the elevator is lost (Command.elevator_lost):
+    the fixed elevator fixes the angle of attack and with it the speed, so the throttle climbs or
+    sinks -- the total energy's error per unit of speed, e_V + ENERGY_H g e_h / V (ours)."""
+    return cmd.airspeed - nav.airspeed + ENERGY_H * G * (cmd.h - nav.h) / max(nav.airspeed, 5.0)
+
+
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
@@ -87,12 +94,7 @@ class PidFamily:
         de = clamp(de_raw, -lim_e, lim_e)
         # -- airspeed -> throttle --
         if cmd.throttle is None:
-            e_v = cmd.airspeed - nav.airspeed
-            if cmd.elevator_lost:
-                # the elevator is fixed, so is the angle of attack and with it the speed: the
-                # throttle climbs or sinks. Its error is the total energy's, per unit of speed
-                # (g e_h / V, weighted by ENERGY_H)
-                e_v += ENERGY_H * G * (cmd.h - nav.h) / max(nav.airspeed, 5.0)
+            e_v = energy_speed_error(cmd, nav) if cmd.elevator_lost else cmd.airspeed - nav.airspeed
             dt_raw = p["CTRL_TRIM_DT"] + p["PID_V_P"] * e_v + self.i_v.value
             if take is not None:
                 self.i_v.value = clamp(self.i_v.value + take.throttle - dt_raw, -0.3, 0.3)
