@@ -319,11 +319,12 @@ def test_rakf_bank_names_the_rival_whose_parametric_form_explains_the_episode_be
 
 
 def test_rakf_bank_lets_a_weak_actuator_fault_go_when_a_healthy_filter_explains_the_data_better():
-    """A rudder at half, moving +-0.05, differs from a healthy one by little in one step: its
-    effectiveness is learnt over several reversals (a slow parameter walk), and when the fault
-    ends the one-step test cannot see it -- without the healthy-filter test (``shadow``) the
-    estimated half-lost rudder was reported for 10-20 s of the fault-free steps after it (seeds
-    2 and 7: 15 % and 19 % of them). The healthy filters started from the estimate every 6 s
+    """A weak actuator fault (a rudder or a throttle at half, moving +-0.05 or +-0.1) differs from
+    a healthy one by little in one step: its effectiveness is learnt over several reversals (a
+    slow parameter walk), and when the fault ends the one-step test cannot see it -- without the
+    healthy-filter test (``shadow``) the estimated half-lost throttle is reported for a third of
+    the fault-free steps after it (seed 12: 33 %; before session 22's offset prior the rudder at
+    half, seeds 2 and 7, was too). The healthy filters started from the estimate every 6 s
     explain those steps better, and the fault is let go; the fault itself is still held."""
     from zagi_lab import fault_matrix as fm
     row = fm.Row("loe50", "rudder")
@@ -332,8 +333,24 @@ def test_rakf_bank_lets_a_weak_actuator_fault_go_when_a_healthy_filter_explains_
         bank = fm.run(row, "rakf_bank", seed)
         assert bank["false_alarm_rate"] <= 0.01, (seed, bank)
         assert bank["error_ratio"] < okf / 3 and bank["channel_pct"] > 90, (seed, bank, okf)
-    without = fm.run(row, "rakf_bank", 7, options={"shadow": 0})
+    throttle = fm.Row("loe50", "throttle")
+    assert fm.run(throttle, "rakf_bank", 12)["false_alarm_rate"] <= 0.01
+    without = fm.run(throttle, "rakf_bank", 12, options={"shadow": 0})
     assert without["false_alarm_rate"] > 0.1, without
+
+
+def test_rakf_bank_lets_a_stuck_rudder_that_works_again_go_within_its_first_seconds():
+    """A rudder stuck at +0.25 from 40 to 70 s is estimated as effectiveness 0 and offset 0.25;
+    once it works again its offset must be unlearnt. With the offset's prior at 1 rad (an offset
+    the cheap explanation of any constant-command episode) seed 10 was still reported 28 times
+    after 80 s; with the prior of a surface stuck anywhere in its range (0.3 rad,
+    ``fault_estimation.OFFSET_PRIOR``) it is let go before then."""
+    from zagi_lab import fault_matrix as fm
+    r = fm.run(fm.Row("stuck", "rudder"), "rakf_bank", 10, detail=True)
+    t = np.arange(1, fm.STEPS + 1) * fm.DT
+    late = [f for f, tt in zip(r["faults"], t) if tt >= 80.0 and f != "none"]
+    assert len(late) <= 3, len(late)
+    assert r["channel_pct"] > 90 and r["false_alarm_rate"] <= 0.01, r
 
 
 def test_rakf_bank_judges_a_new_fault_on_its_own_evidence_not_a_stale_episodes():
