@@ -414,6 +414,10 @@ def test_the_oracle_is_the_bound_the_fault_matrix_reads_rows_against():
     throttle = np.mean([fm.run(fm.Row("loe50", "throttle"), fm.ORACLE, s)["error_ratio"] for s in range(3)])
     assert h > 2.0 and u < 1.5 and throttle < 1.5
     assert fm.run(fm.Row("bias", "u"), fm.ORACLE, 0)["false_alarm_rate"] == 0.0    # it raises no alarms
+    # a noisier sensor is still used, with the variance the oracle is told: on the barometer it is
+    # still above 2x (20 seeds: 2.64x; doing without it, 2.82x) -- the h noise row is out of reach
+    told = [fm.run(fm.Row("noise", "h"), fm.ORACLE, s)["error_ratio"] for s in range(3)]
+    assert np.mean(told) > 2.0, told
 
 
 def _linear_run(kind, faults, steps=1000, seed=0, **options):

@@ -42,8 +42,8 @@ SIGMA = bm.SIGMA
 INPUTS = ("elevator", "throttle", "aileron", "rudder")
 FILTERS = ("okf", "rkf_multiple", "rakf", "rakf_bank", "gating")
 #: the bound, not a filter one can build: the optimal filter told the fault -- during the fault
-#: window it does without the faulty sensor (Table 5.7's view) or uses the true input column and
-#: the input the surface really made
+#: window it does without the faulty sensor (Table 5.7's view), or, for a noise increment, uses it
+#: with its true variance; or it uses the true input column and the input the surface really made
 ORACLE = "oracle"
 #: sensor fault kinds (§3.12) and the size used, in units of the channel's sigma (Eq. 4.36)
 SENSOR_KINDS = {"bias": 10.0, "drift": 1.0, "noise": 10.0, "zero": None, "freeze": None, "scale": 3.0,
@@ -119,7 +119,12 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
     R = np.diag(SIGMA ** 2)
     told = {"B": Bd, "H": np.eye(9)}          # what the oracle is told, step by step
     h_without = np.eye(9)                     # the oracle doing without the faulty sensor
-    if not row.actuator:
+    r_fault = R                               # and the noise it is told in the fault window
+    if not row.actuator and row.kind == "noise":
+        # a noisier sensor still measures its state: told its variance, the optimal filter uses it
+        r_fault = R.copy()
+        r_fault[STATES.index(row.channel), STATES.index(row.channel)] *= mag ** 2
+    elif not row.actuator:
         h_without[STATES.index(row.channel), STATES.index(row.channel)] = 0.0   # its gain column is zero
     if filt == ORACLE:
         f = KalmanFilter(F, lambda x, u: told["B"], lambda x: told["H"], Q_BOOK, R, np.zeros(9), np.eye(9))
@@ -167,6 +172,7 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
         u_in = u_cmd
         if filt == ORACLE:
             told["B"], told["H"] = b_true, (h_without if active else np.eye(9))
+            f.R = r_fault if active else R
             if active and row.actuator:
                 u_in = u_true
         r = f.step(z, u_in)
