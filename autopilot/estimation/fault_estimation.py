@@ -62,8 +62,8 @@ FORM_REOPEN = 3
 #: :meth:`FaultEstimator.reopen` on an alarm, one that ends by the bank's healthy-filter test
 #: (``rakf_bank``'s ``shadow``), not by the walk (fault matrix, docs/estimation.md)
 ETA_PRIOR, ETA_WALK = 1.0, 0.001
-#: The offset's prior is where a stuck surface can be: anywhere in its +-30 deg range (Table 2.2's
-#: airframes: ``max_deflection`` 0.52 rad), a uniform prior of sd 0.52 / sqrt(3) = 0.30 rad (a
+#: The offset's prior is where a stuck surface can be: anywhere in its +-30 deg range (the
+#: airframes' ``max_deflection``, 0.52 rad), a uniform prior of sd 0.52 / sqrt(3) = 0.30 rad (a
 #: throttle stuck anywhere in 0..1: 0.29). With a constant command an offset and a lost
 #: effectiveness are one unknown; a prior of 1 rad made the offset the cheap explanation, and a
 #: surface that worked again was reported for seconds while its offset was unlearnt (the fault
