@@ -61,15 +61,20 @@ FORM_REOPEN = 3
 #: -- the states' error twice the oracle's on every actuator row. A fault that changes is met by
 #: :meth:`FaultEstimator.reopen` on an alarm, one that ends by the bank's healthy-filter test
 #: (``rakf_bank``'s ``shadow``), not by the walk (fault matrix, docs/estimation.md)
-ETA_PRIOR, ETA_WALK = 1.0, 0.001
-#: The offset's prior is where a stuck surface can be: anywhere in its +-30 deg range (the
-#: airframes' ``max_deflection``, 0.52 rad), a uniform prior of sd 0.52 / sqrt(3) = 0.30 rad (a
-#: throttle stuck anywhere in 0..1: 0.29). With a constant command an offset and a lost
-#: effectiveness are one unknown; a prior of 1 rad made the offset the cheap explanation, and a
-#: surface that worked again was reported for seconds while its offset was unlearnt (the fault
-#: matrix's stuck rudder: 1.08 % false alarms, 88 reported fault-free steps after 80 s over 20
-#: seeds -> 0.72 %, 49; docs/estimation.md, session 22)
-OFFSET_PRIOR, OFFSET_WALK = 0.3, 0.001
+#: The priors are the RMS of where a fault puts each parameter, from its healthy value: an
+#: effectiveness anywhere from none to full is 1/sqrt(3) = 0.58 from the healthy 1; a surface stuck
+#: anywhere in its +-30 deg range (the airframes' ``max_deflection``, 0.5236 rad) is an offset of
+#: 0.5236/sqrt(3) = 0.30 rad (a throttle stuck anywhere in 0..1: 0.29). While the command is
+#: constant the two are one unknown, (eta - 1) a + d, which the filter splits as the priors weigh
+#: them: with both at 1 (before session 22) an offset was the cheap explanation of any deficit (a
+#: throttle at half, commanded +0.1, learnt as d = -0.05: at the next reversal that mispredicts by
+#: the whole deficit), and a surface stuck and freed again kept an offset the data had to unlearn
+#: (the fault matrix's stuck rudder: 1.08 % false alarms -> 0.77 %); with the offset's prior alone
+#: made 0.3, a command far from zero (the book's rudder at 0.2) put a chance alarm's fit into the
+#: effectiveness, which ran to its range's end (h spike, seed 8: 11 -> 55 reported fault-free
+#: steps; with both, 2). docs/estimation.md, session 22
+ETA_PRIOR, ETA_WALK = 1.0 / np.sqrt(3.0), 0.001
+OFFSET_PRIOR, OFFSET_WALK = 0.5236 / np.sqrt(3.0), 0.001
 #: what an actuator fault can be: effectiveness between these, offset within +- this (input units)
 ETA_RANGE, OFFSET_RANGE = (-0.2, 1.5), 1.0
 
