@@ -58,6 +58,17 @@ SETTLE = 5.0
 SPIKE_PERIOD = 2.0
 
 
+class _Oracle(KalmanFilter):
+    """The optimal filter with what :data:`ORACLE` is told: ``told_scale`` (or None) is the
+    measurement-noise scale of the step, applied as the robust filters apply theirs (S* R,
+    Eq. 5.13); it never reports a fault."""
+
+    told_scale = None
+
+    def adapt(self, beta, e, H, hph, fpf, gqg, u):
+        return "none", (self.I_m if self.told_scale is None else self.told_scale), self.I_n
+
+
 @dataclass(frozen=True)
 class Row:
     kind: str               # a SENSOR_KINDS or ACTUATOR_KINDS key
@@ -119,15 +130,14 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
     R = np.diag(SIGMA ** 2)
     told = {"B": Bd, "H": np.eye(9)}          # what the oracle is told, step by step
     h_without = np.eye(9)                     # the oracle doing without the faulty sensor
-    r_fault = R                               # and the noise it is told in the fault window
+    noise_told = np.ones(9)                   # and the noise scale it is told in the fault window
     if not row.actuator and row.kind == "noise":
         # a noisier sensor still measures its state: told its variance, the optimal filter uses it
-        r_fault = R.copy()
-        r_fault[STATES.index(row.channel), STATES.index(row.channel)] *= mag ** 2
+        noise_told[STATES.index(row.channel)] = mag ** 2
     elif not row.actuator:
         h_without[STATES.index(row.channel), STATES.index(row.channel)] = 0.0   # its gain column is zero
     if filt == ORACLE:
-        f = KalmanFilter(F, lambda x, u: told["B"], lambda x: told["H"], Q_BOOK, R, np.zeros(9), np.eye(9))
+        f = _Oracle(F, lambda x, u: told["B"], lambda x: told["H"], Q_BOOK, R, np.zeros(9), np.eye(9))
     else:
         f = make_filter(filt, F, Bd, np.eye(9), Q_BOOK, R, np.zeros(9), np.eye(9), alpha=0.01, window=WINDOW,
                         **(options or {}))
@@ -172,7 +182,7 @@ def run(row: Row, filt: str, seed: int, profile: str = "varying", options: dict 
         u_in = u_cmd
         if filt == ORACLE:
             told["B"], told["H"] = b_true, (h_without if active else np.eye(9))
-            f.R = r_fault if active else R
+            f.told_scale = np.diag(noise_told) if active and row.kind == "noise" else None
             if active and row.actuator:
                 u_in = u_true
         r = f.step(z, u_in)
