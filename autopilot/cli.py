@@ -17,17 +17,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from contract.dialect import zagi
-from contract.geodesy import validate_home
+from contract.cmdline import home_arg, parse_args
 from contract.ports import GCS_API_PORT, GCS_QGC_PORT, HIL_PORT, port
 from contract.signing import new_key_file_arg
 from zagi_airframe import DEFAULT_AIRFRAME, load_airframe
-
-
-def _home(text):
-    try:
-        return validate_home([float(v) for v in text.split(",")])
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc))
 
 
 def _instance(text):
@@ -45,13 +38,13 @@ def build_parser():
     ap.add_argument("--params", type=Path, metavar="FILE",
                     help="parameter file (NAME VALUE lines): loaded at start if it exists, saved on every change")
     ap.add_argument("--autopilot-type", choices=("generic", "px4"), default="px4",
-                    help="HEARTBEAT autopilot type: generic (default), or px4 so QGroundControl's PX4 "
-                         "plugin offers its mode menu and mission start")
+                    help="HEARTBEAT autopilot type: px4 (default), so QGroundControl's PX4 plugin offers its "
+                         "mode menu and mission start, or generic")
     ap.add_argument("--model", default=DEFAULT_AIRFRAME, metavar="book|zagi-e1|FILE",
                     help="the airframe model the autopilot assumes: the book filters predict with it and the "
                          f"LQR designs on it (default {DEFAULT_AIRFRAME}, what zagi-sitl flies by default; "
                          "a .toml path for your own)")
-    ap.add_argument("--home", type=_home, metavar="LAT,LON,ALT",
+    ap.add_argument("--home", type=home_arg, metavar="LAT,LON,ALT",
                     help="home position (deg, deg, m MSL); default: the first GPS fix")
     ap.add_argument("--run-dir", type=Path, metavar="DIR",
                     help="folder for gcs.tlog and flight.ulg (default runs/<UTC time>-autopilot)")
@@ -73,7 +66,7 @@ def main(argv=None) -> int:
     from .core import FlightCore
     from .params import ParamError, ParamStore
     from .server import AutopilotServer
-    args = build_parser().parse_args(argv)
+    args = parse_args(build_parser(), argv)
     params = ParamStore()
     if args.params and args.params.exists():
         try:

@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from contract.cmdline import parse_args
 from contract.modes import MODE_NAMES
 from contract.ports import GCS_API_PORT, HOST, WORLD_PORT, port
 from contract.signing import key_file_arg
@@ -106,6 +107,7 @@ def out(args, text: str, data=None) -> None:
 
 # -- mission --------------------------------------------------------------------------------------
 def cmd_mission(args, s: Session) -> int:
+    from contract import mission as mi
     from .missionfile import MissionFileError, read_mission, write_plan, write_wpl
     if args.action == "upload":
         try:
@@ -118,7 +120,6 @@ def cmd_mission(args, s: Session) -> int:
         bar.close()
         extra, layers = "", {}
         if Path(args.file).suffix == ".plan":          # as QGC's Upload: the plan's fence and rally points too
-            from contract import mission as mi
             from .missionfile import read_plan_fence_rally
             fence, rally = read_plan_fence_rally(args.file)
             for mtype, layer in ((mi.TYPE_FENCE, fence), (mi.TYPE_RALLY, rally)):
@@ -132,7 +133,9 @@ def cmd_mission(args, s: Session) -> int:
         items = s.gcs().download_mission()
         if args.file:
             f = Path(args.file)
-            (write_wpl if f.suffix in (".waypoints", ".txt") else write_plan)(items, f)
+            # the file's home is the vehicle's (a WPL file's line 0, a plan's plannedHomePosition)
+            home = None if items and mi.has_home_line(items) else s.gcs().home_position()
+            (write_wpl if f.suffix in (".waypoints", ".txt") else write_plan)(items, f, home)
         if args.json:
             from dataclasses import asdict
             print(json.dumps({"items": [asdict(it) for it in items], "file": args.file}))
@@ -637,7 +640,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    args = parse_args(build_parser(), argv)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))   # stop the stack's processes too
     s = Session(args)
     try:

@@ -193,6 +193,18 @@ class GcsClient:
         self.command_ok(zagi.MAV_CMD_DO_SET_MODE, zagi.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(main), float(sub),
                         what="set mode")
 
+    def home_position(self, timeout: float = 3.0) -> tuple[float, float, float]:
+        """The vehicle's home (lat, lon deg, alt m MSL): its HOME_POSITION, asked for with
+        MAV_CMD_REQUEST_MESSAGE (as QGroundControl does at connect)."""
+        m = self.last.get("HOME_POSITION")
+        if m is None:
+            result = self.command(zagi.MAV_CMD_REQUEST_MESSAGE, float(zagi.MAVLINK_MSG_ID_HOME_POSITION))
+            if result != zagi.MAV_RESULT_ACCEPTED:
+                raise LinkError(f"home position: {RESULT_NAMES.get(result, result)} (the vehicle has no home yet)")
+            m = self.last.get("HOME_POSITION") or self.wait(lambda m: m.get_type() == "HOME_POSITION", timeout,
+                                                            "HOME_POSITION")
+        return m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3
+
     # -- missions ------------------------------------------------------------------------------------
     def _mission_reason(self, n_before: int) -> str:
         """The autopilot's own word on this transfer: a STATUSTEXT about the mission since it began."""

@@ -4,12 +4,19 @@ All three read into a list of :class:`contract.mission.MissionItem` (seq 0 = fir
 or raise :class:`MissionFileError` with ``file:line:column: reason``. ``write_plan`` and
 ``write_wpl`` write them back.
 
-- ``.plan``: ``mission.items`` of type ``SimpleItem`` (command, frame, params[7], autoContinue);
-  complex items (surveys, ...) are refused. The MAVLink ``params`` are p1..p4, latitude,
-  longitude, altitude.
+- ``.plan``: ``mission.items`` of type ``SimpleItem`` (command, frame, params[7], autoContinue,
+  doJumpId); complex items (surveys, ...) are refused. The MAVLink ``params`` are p1..p4,
+  latitude, longitude, altitude. A DO_JUMP's params[0] is the ``doJumpId`` of its target, as
+  QGroundControl writes it (home = 0, the first item 1; ``MissionController::_loadJsonMissionFileV2``
+  resolves it, and for a PX4 vehicle ``PlanManager::writeMissionItems`` sends no home item and
+  lowers every seq and jump target by one): here it becomes the target's index in the list.
 - ``QGC WPL 110``: tab-separated INDEX CURRENT_WP COORD_FRAME COMMAND P1 P2 P3 P4 LAT LON ALT
   AUTOCONTINUE. A first line with index 0 and CURRENT_WP 1 is the home position (the common
-  convention of QGC and MAVProxy exports) and is skipped.
+  convention of QGC and MAVProxy exports) and is skipped; a DO_JUMP's P1 counts the lines with the
+  home line as 0 (as MAVProxy's ``wp load`` and Mission Planner read it), so it is lowered by one
+  with it.
+
+Writing does the reverse, so a mission read, uploaded, downloaded and written gives the same file.
 - CSV: ``lat, lon, alt[, speed]`` per line (an optional header line), altitude relative to home;
   a speed column inserts DO_CHANGE_SPEED where the speed changes.
 """
@@ -18,6 +25,8 @@ from __future__ import annotations
 
 import json
 import math
+import struct
+from dataclasses import replace
 from pathlib import Path
 
 from contract import mission as mi
@@ -62,7 +71,7 @@ def read_plan(path) -> list[mi.MissionItem]:
     if not isinstance(items_json, list):
         raise MissionFileError(f"{p}:1:1: no mission.items list")
     lines = text.splitlines()
-    items = []
+    items, wheres, jump_ids = [], [], {}
     for i, it in enumerate(items_json):
         where = f"{p}:{_find_line(lines, i)}:1: item {i}"
         if not isinstance(it, dict):
@@ -72,8 +81,21 @@ def read_plan(path) -> list[mi.MissionItem]:
         for key in ("command", "frame", "params"):
             if key not in it:
                 raise MissionFileError(f"{where}: lacks {key!r}")
+        jid = it.get("doJumpId", i + 1)           # QGC numbers its items so (home = 0)
+        if isinstance(jid, bool) or not isinstance(jid, int):
+            raise MissionFileError(f"{where}: doJumpId {jid!r} is not a whole number")
+        if jid in jump_ids:
+            raise MissionFileError(f"{where}: doJumpId {jid} is also item {jump_ids[jid]}'s")
+        jump_ids[jid] = len(items)
         items.append(_item(len(items), it["frame"], it["command"], it["params"],
                            1 if it.get("autoContinue", True) else 0, where))
+        wheres.append(where)
+    for k, (it, where) in enumerate(zip(items, wheres)):
+        if it.command == mi.DO_JUMP:
+            target = it.param1
+            if target != int(target) or int(target) not in jump_ids:
+                raise MissionFileError(f"{where}: DO_JUMP to doJumpId {target:g}, which no item of the plan has")
+            items[k] = replace(it, param1=float(jump_ids[int(target)]))
     return items
 
 
@@ -157,7 +179,8 @@ def read_wpl(path) -> list[mi.MissionItem]:
         raise MissionFileError(f"{p}:1:1: first line must be 'QGC WPL 110'")
     if lines[0].split()[-1] != "110":
         raise MissionFileError(f"{p}:1:9: version {lines[0].split()[-1]!r} not supported (110)")
-    items = []
+    items, line_of = [], []
+    home = False
     for n, line in enumerate(lines[1:], 2):
         if not line.strip():
             continue
@@ -166,9 +189,19 @@ def read_wpl(path) -> list[mi.MissionItem]:
             raise MissionFileError(f"{p}:{n}:1: expected 12 fields, got {len(fields)}")
         vals = _numbers(fields, f"{p}:{n}", finite=False)
         index, current, frame, command = (int(v) for v in vals[:4])
-        if not items and index == 0 and current == 1:
-            continue                                   # home line
+        if not items and not home and index == 0 and current == 1:
+            home = True                                # home line: not an item of the mission
+            continue
         items.append(_item(len(items), frame, command, vals[4:11], int(vals[11]), f"{p}:{n}:1"))
+        line_of.append(n)
+    if home:
+        # the file's jump targets count the home line as 0: the items are one lower now
+        for k, (it, n) in enumerate(zip(items, line_of)):
+            if it.command == mi.DO_JUMP:
+                if it.param1 < 1:
+                    raise MissionFileError(f"{p}:{n}:5: DO_JUMP to line {it.param1:g}, the home line, "
+                                           "which is no mission item")
+                items[k] = replace(it, param1=it.param1 - 1.0)
     return items
 
 
@@ -264,29 +297,71 @@ def _fence_json(fence) -> dict:
     return out
 
 
+def _home_and_items(items, home):
+    """A mission's home (the given one, or a home line's) and the items after any home line,
+    with the index the first of them has in ``items`` (1 after a home line, else 0)."""
+    items = list(items)
+    if mi.has_home_line(items):
+        first = items[0]
+        return (home or (first.lat, first.lon, first.z)), items[1:], 1
+    return home, items, 0
+
+
 def write_plan(items, path, home=None, cruise_speed=10.0, fence=(), rally=()) -> None:
+    """Write ``items`` (and a fence and rally points) as a QGroundControl .plan: a home line goes
+    to ``plannedHomePosition``; DO_JUMP targets become their items' ``doJumpId`` (index + 1)."""
+    home, items, offset = _home_and_items(items, home)
     out = []
     for i, it in enumerate(items):
         lat = it.lat if it.is_nav else 0.0
         lon = it.lon if it.is_nav else 0.0
-        params = [None if isinstance(v, float) and math.isnan(v) else v
-                  for v in (it.param1, it.param2, it.param3, it.param4, lat, lon, it.z)]
+        p1 = it.param1 - offset + 1 if it.command == mi.DO_JUMP else it.param1
+        params = [None if isinstance(v, float) and math.isnan(v) else _as_sent(v)
+                  for v in (p1, it.param2, it.param3, it.param4)] + [lat, lon, _as_sent(it.z)]
         out.append({"type": "SimpleItem", "command": it.command, "frame": it.frame, "params": params,
                     "autoContinue": bool(it.autocontinue), "doJumpId": i + 1, "AMSLAltAboveTerrain": None,
-                    "Altitude": it.z, "AltitudeMode": 1})
+                    "Altitude": _as_sent(it.z), "AltitudeMode": 1})
     doc = {"fileType": "Plan", "version": 1, "groundStation": "zagi-gcs",
            "mission": {"version": 2, "firmwareType": 0, "vehicleType": 1, "cruiseSpeed": cruise_speed,
-                       "hoverSpeed": 5, "plannedHomePosition": list(home) if home else [0, 0, 0], "items": out},
+                       "hoverSpeed": 5, "items": out,
+                       # at HOME_POSITION's resolution (degE7, mm): a home read back from the vehicle is the same
+                       "plannedHomePosition": [round(home[0], 7), round(home[1], 7), round(home[2], 3)] if home
+                       else [0, 0, 0]},
            "geoFence": _fence_json(list(fence)),
            "rallyPoints": {"version": 2, "points": [[r.lat, r.lon, r.z] for r in rally]}}
     Path(path).write_text(json.dumps(doc, indent=4))
 
 
+def _as_sent(v):
+    """A parameter as MISSION_ITEM_INT carries it (float32), as the shortest decimal that gives
+    that float32: a mission written, uploaded, downloaded and written again reads the same."""
+    if v is None or not math.isfinite(v):
+        return v
+    f32 = _F32.unpack(_F32.pack(v))[0]
+    for digits in range(1, 10):
+        short = float(f"{f32:.{digits}g}")
+        if _F32.unpack(_F32.pack(short))[0] == f32:
+            return int(short) if short == int(short) else short
+    return f32
+
+
+_F32 = struct.Struct("<f")
+
+
+def _wpl_number(v: float) -> str:
+    """A parameter as the files have it: a whole number without a point, else its shortest form."""
+    return str(_as_sent(float(v)))
+
+
 def write_wpl(items, path, home=None) -> None:
+    """Write ``items`` as QGC WPL 110: line 0 the home (``home``, a home line of ``items``, or
+    zeros), then the items from 1, DO_JUMP targets counted so (one above their index here)."""
+    home, items, offset = _home_and_items(items, home)
     lines = ["QGC WPL 110"]
     h = home or (0.0, 0.0, 0.0)
     lines.append("\t".join(map(str, [0, 1, 0, 16, 0, 0, 0, 0, f"{h[0]:.7f}", f"{h[1]:.7f}", f"{h[2]:.2f}", 1])))
     for i, it in enumerate(items, 1):
-        lines.append("\t".join(map(str, [i, 0, it.frame, it.command, it.param1, it.param2, it.param3, it.param4,
+        p1 = it.param1 - offset + 1 if it.command == mi.DO_JUMP else it.param1
+        lines.append("\t".join(map(str, [i, 0, it.frame, it.command, *map(_wpl_number, (p1, it.param2, it.param3, it.param4)),
                                          f"{it.lat:.7f}", f"{it.lon:.7f}", f"{it.z:.2f}", it.autocontinue])))
     Path(path).write_text("\n".join(lines) + "\n")

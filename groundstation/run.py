@@ -21,6 +21,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from contract.dialect import zagi
+from contract.cmdline import home_arg, parse_args, triple_arg
 from contract.geodesy import DEFAULT_HOME
 from contract.modes import Mode
 from contract.ports import AUTOPILOT_GCS_PORT, GCS_API_PORT, GCS_QGC_PORT, MAX_INSTANCE, port, vehicle_sysid
@@ -31,7 +32,7 @@ from .client import GcsClient, LinkError
 from .missionfile import MissionFileError, read_mission
 from .progress import reader_gone
 from .stack import Stack, StackOptions
-from .track import flight_figures, mission_polyline, read_truth
+from .track import flight_figures, read_truth
 from .world_client import TruthRecorder, WorldClient
 
 
@@ -57,7 +58,10 @@ def build_parser():
                     help="the airframe model the autopilot assumes (its estimator and LQR): book, zagi-e1 or a "
                          ".toml (default: the --airframe flown; give another for a deliberate model mismatch)")
     ap.add_argument("--sensors", default="default", help="SITL sensor preset (default default)")
-    ap.add_argument("--wind", default="0,0,0", metavar="N,E,D", help="steady wind, m/s (default 0,0,0)")
+    ap.add_argument("--wind", type=triple_arg("--wind N,E,D"), default=(0.0, 0.0, 0.0), metavar="N,E,D",
+                    help="steady wind towards north, east, down, m/s (default 0,0,0)")
+    ap.add_argument("--home", type=home_arg, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
+                    help="home position, deg, deg, m MSL (default %s)" % ",".join(f"{v:g}" for v in DEFAULT_HOME))
     ap.add_argument("--turbulence", default="none", choices=("none", "light", "moderate"))
     ap.add_argument("--faults", type=Path, help="SITL fault file (docs/faults.md)")
     ap.add_argument("--params", type=Path, help="autopilot parameter file")
@@ -136,7 +140,7 @@ def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print,
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    args = parse_args(build_parser(), argv)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))   # stop the stack's processes too
     items = None
     if args.mission:
@@ -148,13 +152,7 @@ def main(argv=None) -> int:
     name = args.name or (args.mission.stem if args.mission else "run")
     run_dir = args.run_dir or Path("runs") / f"{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-{name}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    try:
-        wind = tuple(float(v) for v in args.wind.split(","))
-        if len(wind) != 3:
-            raise ValueError
-    except ValueError:
-        print(f"zagi-run: --wind {args.wind!r}: give three numbers N,E,D in m/s", file=sys.stderr)
-        return 2
+    wind, home = args.wind, args.home
     if not 1 <= args.count <= 16 or args.instance + args.count - 1 > MAX_INSTANCE:
         print(f"zagi-run: --count {args.count} from --instance {args.instance}: give 1..16 stacks within "
               f"instances 0..{MAX_INSTANCE}", file=sys.stderr)
@@ -168,7 +166,8 @@ def main(argv=None) -> int:
             folder.mkdir(parents=True, exist_ok=True)
             options = StackOptions(instance=n, seed=args.seed + k, airframe=args.airframe, model=args.model,
                                    sensors=args.sensors,
-                                   wind=wind, turbulence=args.turbulence, start=args.start, faults=args.faults,
+                                   wind=wind, home=home, turbulence=args.turbulence, start=args.start,
+                                   faults=args.faults,
                                    params=args.params, realtime=args.realtime, speedup=args.speedup,
                                    autopilot_type=args.autopilot_type, signing_key=key_file,
                                    state=folder / "state")
@@ -204,8 +203,7 @@ def main(argv=None) -> int:
                 continue
             v.recorder.close()
             v.recorder = None
-            v.figures = flight_figures(read_truth(v.folder / "truth.csv"), mission_polyline(items, DEFAULT_HOME))
-            f = v.figures
+            v.figures = f = run_figures(v.folder, items, home, args.params)
             print(f"zagi-run: {v.label}on ground truth: cross-track RMS {f['crosstrack_rms']:.2f} m "
                   f"(max {f['crosstrack_max']:.1f} m), altitude RMS {f['altitude_rms']:.2f} m and "
                   f"airspeed error max {f['airspeed_err_max']:.2f} m/s on level legs")
@@ -234,6 +232,24 @@ def main(argv=None) -> int:
                 if c:
                     c.close()
             v.stack.stop()
+
+
+def run_figures(folder: Path, items, home, params_file: Path | None = None) -> dict:
+    """The flight figures of a finished run (:func:`groundstation.track.flight_figures`): the
+    truth against the legs the executor flew, from the mission's start to its completion."""
+    import math
+    from autopilot import ParamStore
+    from contract.flightlog import MODE_CODES, load_flight
+    from .runner import read_events
+    params = ParamStore()
+    if params_file:
+        params.load_file(params_file)
+    flown = load_flight(folder)
+    started = [t for t, m in zip(flown["t"].tolist(), flown["mode"].tolist()) if m == MODE_CODES["mission"]]
+    done = next((t for t, _, text in read_events(folder / "events.csv") if text == "mission complete"), None)
+    return flight_figures(read_truth(folder / "truth.csv"), items, home, flown,
+                          cruise=params["NAV_CRUISE_SPD"], loiter_radius=params["NAV_LOITER_RAD"],
+                          t_from=started[0] if started else math.inf, t_to=done)
 
 
 @dataclass

@@ -29,9 +29,9 @@ from contract.states import WORLD_LANDED
 
 from .client import GcsClient, LinkError
 from .progress import ProgressBar
-from .scenario import Scenario, evaluate
+from .scenario import Scenario, evaluate, scenario_param
 from .stack import STARTUP_TIMEOUT, Stack, StackOptions
-from .track import flight_figures, mission_polyline, read_truth
+from .track import flight_figures, read_truth
 from .world_client import TruthRecorder, WorldClient
 
 T_ARM = 1.0                # s of simulation: GPS fix and home before arming
@@ -221,9 +221,10 @@ class ScenarioRun:
         touchdown = next((r["t"] for r in truth if r.get("state") == 2), None)
         t_end = complete_at if complete_at is not None else (truth[-1]["t"] if truth else t0)
         figures = {}
-        if truth:
-            figures = flight_figures(truth, mission_polyline(sc.items, sc.home), t_from=t0, t_to=t_end,
-                                     cruise=sc.params.get("NAV_CRUISE_SPD", 10.0))
+        if truth and flight and len(flight["t"]):
+            figures = flight_figures(truth, sc.items, sc.home, flight, t_from=t0, t_to=t_end,
+                                     cruise=scenario_param(sc, "NAV_CRUISE_SPD"),
+                                     loiter_radius=scenario_param(sc, "NAV_LOITER_RAD"))
         checks = evaluate(sc, t0, truth, flight, events, self.applied, complete_at, touchdown, figures)
         sim = (truth[-1]["t"] - t0) if truth else 0.0
         result = {

@@ -159,8 +159,8 @@ def _unknown(table: dict, allowed, where: str) -> None:
 
 def _param(name: str, value, where: str) -> float:
     """An autopilot parameter value checked against autopilot/parameters.toml."""
-    from autopilot import ParamError, load_param_table
-    specs = _PARAM_SPECS or _PARAM_SPECS.update(load_param_table()) or _PARAM_SPECS
+    from autopilot import ParamError
+    specs = _param_specs()
     if name not in specs:
         raise ScenarioError(f"{where}: unknown autopilot parameter {name!r} (zagi-gcs param list shows them)")
     try:
@@ -170,6 +170,19 @@ def _param(name: str, value, where: str) -> float:
 
 
 _PARAM_SPECS: dict = {}
+
+
+def _param_specs() -> dict:
+    """autopilot/parameters.toml, read once."""
+    if not _PARAM_SPECS:
+        from autopilot import load_param_table
+        _PARAM_SPECS.update(load_param_table())
+    return _PARAM_SPECS
+
+
+def scenario_param(sc: "Scenario", name: str) -> float:
+    """The value autopilot parameter ``name`` flies with in ``sc``: its own, else the default."""
+    return float(sc.params[name]) if name in sc.params else float(_param_specs()[name].default)
 
 
 def safe_name(value, where: str) -> str:

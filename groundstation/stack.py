@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from contract.cmdline import option
 from contract.geodesy import DEFAULT_HOME
 
 
@@ -40,11 +41,11 @@ class StackOptions:
     extra_autopilot: list = field(default_factory=list)
 
     def sitl_command(self) -> list[str]:
-        home = ",".join(repr(float(v)) for v in self.home)
+        # vectors as --opt=VALUE: a negative first number must not read as an option (contract.cmdline)
         cmd = [sys.executable, "-m", "sitl.cli", "run", "--instance", str(self.instance), "--seed", str(self.seed),
                "--airframe", str(self.airframe), "--sensors", str(self.sensors),
-               "--wind", ",".join(repr(float(v)) for v in self.wind), "--turbulence", self.turbulence,
-               "--start", self.start, "--home", home]
+               option("--wind", self.wind), "--turbulence", self.turbulence,
+               "--start", self.start, option("--home", self.home)]
         if self.faults:
             cmd += ["--faults", str(self.faults)]
         if self.realtime:
@@ -56,9 +57,9 @@ class StackOptions:
         return cmd + list(self.extra_sitl)
 
     def autopilot_command(self, run_dir: Path) -> list[str]:
-        home = ",".join(repr(float(v)) for v in self.home)
         cmd = [sys.executable, "-m", "autopilot.cli", "--instance", str(self.instance), "--run-dir", str(run_dir),
-               "--home", home, "--autopilot-type", self.autopilot_type, "--model", str(self.model or self.airframe)]
+               option("--home", self.home), "--autopilot-type", self.autopilot_type,
+               "--model", str(self.model or self.airframe)]
         if self.params:
             cmd += ["--params", str(self.params)]
         if self.signing_key:

@@ -1,29 +1,43 @@
-"""Flight-quality figures from a truth record and the mission flown (pure functions).
+"""Flight-quality figures from a truth record and the mission as it was flown (pure functions).
 
-Cross-track error is the distance of the true position from the planned leg the aircraft is on
-(the leg of the segment it is closest to, in order, so crossing legs do not confuse it);
-altitude error on level legs is measured against the leg's altitude; airspeed error against the
-commanded cruise speed.
+The legs are those the mission executor flew, read from the autopilot's flight record (its
+``mode`` and ``mission_seq`` at every step): a leg runs from the waypoint reached last (or from
+where the aircraft was when its item became current, if none was) to the current item, so a
+DO_JUMP's laps, a loiter and a return are judged against what the executor asked for, not the
+list of items in order. Cross-track error is the distance of the true position from that leg
+(from the loiter circle once the aircraft is on it); altitude error on level legs is measured
+against the leg's height; airspeed error against the commanded cruise speed. Steps outside
+Mission mode (a hold or a return the user commanded) are not judged.
 """
 
 from __future__ import annotations
 
+import bisect
 import csv
 import math
 
 from contract import geodesy
 from contract import mission as mi
+from contract.flightlog import MODE_CODES
+
+__all__ = ["flight_figures", "mission_polyline", "read_truth", "segment_distance"]
+
+#: items whose position the aircraft flies to (their leg ends there)
+_PLACED = (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME, mi.NAV_LOITER_TURNS, mi.NAV_LOITER_UNLIM)
+_LOITERS = (mi.NAV_LOITER_TIME, mi.NAV_LOITER_TURNS, mi.NAV_LOITER_UNLIM)
+_MISSION = MODE_CODES["mission"]
+
+
+def _local(item, home) -> tuple[float, float, float]:
+    n, e, _ = geodesy.geodetic_to_ned(item.lat, item.lon, home[2], home)
+    h = item.z if item.frame in mi.RELATIVE_FRAMES else item.z - home[2]
+    return n, e, h
 
 
 def mission_polyline(items, home):
-    """(n, e, h) of the waypoint-like items, in order (NED about home, h above home)."""
-    pts = []
-    for it in items:
-        if it.command in (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME, mi.NAV_LOITER_TURNS, mi.NAV_LOITER_UNLIM):
-            n, e, _ = geodesy.geodetic_to_ned(it.lat, it.lon, home[2], home)
-            h = it.z if it.frame in mi.RELATIVE_FRAMES else it.z - home[2]
-            pts.append((n, e, h))
-    return pts
+    """(n, e, h) of the waypoint-like items in list order (NED about home, h above home): the
+    plan as drawn (report plots), not as flown."""
+    return [_local(it, home) for it in items if it.command in _PLACED]
 
 
 def read_truth(path):
@@ -43,39 +57,77 @@ def segment_distance(pn, pe, a, b):
     return cross, s
 
 
-def flight_figures(truth, points, start=(0.0, 0.0), cruise: float = 10.0, t_from: float = 0.0,
-                   t_to: float | None = None) -> dict:
-    """Cross-track RMS and max over the mission, altitude RMS and airspeed error on level legs.
+def _to_segment(pn, pe, a, b) -> float:
+    """Distance from the point to the segment a->b (its ends included)."""
+    dn, de = b[0] - a[0], b[1] - a[1]
+    length2 = dn * dn + de * de
+    s = 0.0 if length2 < 1e-9 else max(0.0, min(1.0, ((pn - a[0]) * dn + (pe - a[1]) * de) / length2))
+    return math.hypot(pn - a[0] - s * dn, pe - a[1] - s * de)
 
-    ``truth`` rows need t, pn, pe, pd, airspeed; ``points`` from :func:`mission_polyline`;
-    ``start`` is where the first leg begins. Rows advance to the next leg when the aircraft passes
-    it or once, in its last fifth, the next leg is the nearer: a leg is judged until the aircraft
-turns onto the next.
+
+def flight_figures(truth, items, home, flown, cruise: float = 10.0, t_from: float = 0.0,
+                   t_to: float | None = None, loiter_radius: float = 40.0) -> dict:
+    """Cross-track RMS and max over the legs flown, altitude RMS and airspeed error on level legs.
+
+    ``truth`` rows need t, pn, pe, pd, airspeed (``state`` 1 while flying, if given); ``flown``
+    the flight record's columns ``t``, ``mode`` and ``mission_seq``
+    (:func:`contract.flightlog.load_flight`); ``loiter_radius`` is NAV_LOITER_RAD, the radius of
+    a loiter item without one. Only rows between ``t_from`` and ``t_to`` are judged.
     """
-    legs = [((start[0], start[1], points[0][2]), points[0])] + list(zip(points[:-1], points[1:]))
-    k = 0
+    ft, modes, seqs = (list(map(float, flown[k])) for k in ("t", "mode", "mission_seq"))
+    where = {k: _local(it, home) for k, it in enumerate(items) if it.command in _PLACED}
     xt, herr, verr = [], [], []
+    cur, last, leg, before, legs, circling = None, None, None, None, 0, False
     for r in truth:
-        if r["t"] < t_from or (t_to is not None and r["t"] > t_to):
+        if r["t"] < t_from or (t_to is not None and r["t"] > t_to) or r.get("state", 1) != 1:
             continue
-        if r.get("state", 1) != 1:
+        j = bisect.bisect_right(ft, r["t"] + 1e-9) - 1
+        if j < 0 or int(modes[j]) != _MISSION:
             continue
-        while k < len(legs) - 1:
-            cross, s = segment_distance(r["pn"], r["pe"], legs[k][0], legs[k][1])
-            nxt, _ = segment_distance(r["pn"], r["pe"], legs[k + 1][0], legs[k + 1][1])
-            if s < 1.0 and not (s > 0.8 and abs(nxt) < abs(cross)):
-                break
-            k += 1                            # past the leg, or already turning onto the next
-        a, b = legs[k]
+        seq = int(seqs[j])
+        if not 0 <= seq < len(items):
+            continue
+        if seq != cur:
+            # the item changed: the leg that ended leaves its end point as the next one's start
+            if cur is not None and cur in where:
+                last = where[cur]
+            elif cur is not None:                      # takeoff, delay, ...: from where it is now
+                last = None
+            cur, item = seq, items[seq]
+            if seq in where:
+                b = where[seq]
+                a = last if last is not None else (r["pn"], r["pe"], b[2])
+            elif item.command == mi.NAV_RETURN_TO_LAUNCH:
+                b = (0.0, 0.0, None)
+                a = last if last is not None else (r["pn"], r["pe"], None)
+            else:
+                b = a = None                           # no leg of its own (takeoff, land, delay)
+            before = leg[:2] if leg is not None else None
+            leg = (a, b, item) if b is not None else None
+            legs += leg is not None
+            circling = False
+        if leg is None:
+            continue
+        a, b, item = leg
+        if item.command in _LOITERS:
+            radius = abs(item.param3) or loiter_radius
+            dist = math.hypot(r["pn"] - b[0], r["pe"] - b[1])
+            # on the circle from where the executor starts it (within 1.5 radii) to the item's end
+            circling = circling or dist < 1.5 * radius
+            if circling:
+                xt.append(dist - radius)
+                continue
         cross, s = segment_distance(r["pn"], r["pe"], a, b)
-        if s > 1.05 and k == len(legs) - 1:
-            break                             # past the last waypoint: done
-        xt.append(cross)
-        level = abs(a[2] - b[2]) < 0.5
-        if level and 0.15 < s < 0.9:          # on a level leg, away from the turns
-            herr.append(-r["pd"] - b[2])
+        # from the leg flown, or from the one before it while that is nearer: the executor turns
+        # onto the next leg ahead of the corner (its fillet), on a path between the two
+        near = _to_segment(r["pn"], r["pe"], a, b)
+        if before is not None:
+            near = min(near, _to_segment(r["pn"], r["pe"], *before))
+        xt.append(math.copysign(near, cross))
+        if a[2] is not None and b[2] is not None and abs(a[2] - b[2]) < 0.5 and 0.15 < s < 0.9:
+            herr.append(-r["pd"] - b[2])               # on a level leg, away from the turns
             verr.append(r["airspeed"] - cruise)
     rms = lambda v: math.sqrt(sum(x * x for x in v) / len(v)) if v else float("nan")
     return {"crosstrack_rms": rms(xt), "crosstrack_max": max((abs(x) for x in xt), default=float("nan")),
             "altitude_rms": rms(herr), "airspeed_err_max": max((abs(x) for x in verr), default=float("nan")),
-            "airspeed_err_rms": rms(verr), "samples": len(xt), "legs": len(legs)}
+            "airspeed_err_rms": rms(verr), "samples": len(xt), "legs": legs}

@@ -15,30 +15,9 @@ import json
 import math
 import sys
 
-from contract.geodesy import validate_home
+from contract.cmdline import home_arg, parse_args, triple_arg
 from contract.ports import HIL_PORT, WORLD_PORT, port
 from contract.signing import key_file_arg
-
-
-def _triple(text: str, what: str):
-    try:
-        vals = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{what} must be three numbers separated by commas, got {text!r}")
-    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"{what} must be three finite numbers separated by commas, got {text!r}")
-    return tuple(vals)
-
-
-def _wind(text):
-    return _triple(text, "--wind N,E,D")
-
-
-def _home(text):
-    try:
-        return validate_home(_triple(text, "--home LAT,LON,ALT"))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc))
 
 
 def _positive(text):
@@ -84,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"airframe: {', '.join(list_airframes())} or a .toml path (default book)")
     run.add_argument("--sensors", default="default", metavar="PRESET",
                      help=f"sensor preset: {', '.join(list_presets())} or a .toml path (default default)")
-    run.add_argument("--wind", type=_wind, default=(0.0, 0.0, 0.0), metavar="N,E,D",
+    run.add_argument("--wind", type=triple_arg("--wind N,E,D"), default=(0.0, 0.0, 0.0), metavar="N,E,D",
                      help="steady wind towards north, east, down, m/s (default 0,0,0)")
     run.add_argument("--turbulence", choices=list(TURBULENCE), default="none",
                      help="Dryden turbulence (default none)")
@@ -95,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--hold", action="store_true",
                      help="start held at t = 0 until a world-endpoint client sends "
                           "MAV_CMD_ZAGI_SIM_RUN_UNTIL (scripted, repeatable runs)")
-    run.add_argument("--home", type=_home, default=None, metavar="LAT,LON,ALT",
+    run.add_argument("--home", type=home_arg, default=None, metavar="LAT,LON,ALT",
                      help="home position, deg, deg, m MSL (default 47.397742,8.545594,488)")
     run.add_argument("--airspeed", type=_positive, default=None,
                      help="start/launch airspeed, m/s (default: the airframe's cruise_airspeed, 10 for book)")
@@ -230,7 +209,7 @@ def cmd_run(args) -> int:
 def main(argv=None) -> int:
     from .faults import FaultError
     from zagi_airframe.trim import TrimError
-    args = build_parser().parse_args(argv)
+    args = parse_args(build_parser(), argv)
     handlers = {"run": cmd_run, "trim": cmd_trim, "linearize": cmd_linearize}
     try:
         return handlers[args.command](args)

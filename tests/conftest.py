@@ -44,3 +44,4 @@ def instance():
         pytest.skip("no free port instance on loopback")
     yield n
     lock.unlink(missing_ok=True)
+

@@ -1,7 +1,12 @@
 """Test helper: the real zagi-autopilot (and zagi-sitl) processes on loopback, and a client."""
 
+import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
 
 from groundstation.client import GcsClient
 from groundstation.stack import wait_started
@@ -61,3 +66,14 @@ class Stack:
 
     def wait_position(self, timeout=20):
         return self.client.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", timeout, "a position")
+
+
+def external_program(name: str, hint: str) -> str:
+    """The path of a real program a test needs: on PATH, or beside this Python (the virtual
+    environment's bin, also when it is not activated). Missing, it fails the test in CI (``CI``
+    set, as ``.ci/run`` sets it) with the install hint, and skips it only in a developer's partial
+    environment."""
+    found = shutil.which(name) or shutil.which(name, path=str(Path(sys.executable).parent))
+    if found is None:
+        (pytest.fail if os.environ.get("CI") else pytest.skip)(f"{name} not found: {hint}")
+    return found

@@ -14,10 +14,11 @@ from autopilot.navigation import NavState
 from autopilot.params import ParamError, ParamStore
 from contract import geodesy
 from contract import mission as mi
+from contract.flightlog import MODE_CODES
 from contract.modes import Mode, custom_mode, decode, from_px4
 from groundstation.missionfile import MissionFileError, read_mission, write_plan, write_wpl
+from groundstation.track import flight_figures
 from zagi_lab import Bench
-from groundstation.track import flight_figures, mission_polyline
 
 HOME = (47.397742, 8.545594, 488.0)
 
@@ -213,6 +214,16 @@ def test_core_refuses_what_it_cannot_do():
     assert core.change_speed(30.0)[0] is False and core.params["NAV_CRUISE_SPD"] == 10.0
 
 
+def _record(b, truth, flown):
+    """A truth row of the bench's world and the flight record's mode and mission item beside it
+    (what groundstation.track.flight_figures reads from a run folder)."""
+    t = b.world.truth()
+    truth.append({"t": b.world.t, "pn": t.pn, "pe": t.pe, "pd": t.pd, "airspeed": t.va})
+    flown["t"].append(b.world.t)
+    flown["mode"].append(MODE_CODES[b.core.mode.value])
+    flown["mission_seq"].append(b.core.executor.current)
+
+
 def _fly(items, seconds, **bench_kw):
     bench = Bench(sensors=bench_kw.pop("sensors", "default"), **bench_kw)
     bench.core.set_mission(items)
@@ -220,12 +231,12 @@ def _fly(items, seconds, **bench_kw):
     assert bench.core.arm(True)[0]
     assert bench.core.set_mode(Mode.MISSION)[0]
     reached, truth = [], []
+    bench.flown = {"t": [], "mode": [], "mission_seq": []}
 
     def every(b):
         reached.extend(b.core.take_reached())
         if int(round(b.world.t * 100)) % 4 == 0:
-            t = b.world.truth()
-            truth.append({"t": b.world.t, "pn": t.pn, "pe": t.pe, "pd": t.pd, "airspeed": t.va})
+            _record(b, truth, b.flown)
     end = bench.world.t + seconds
     while bench.world.t < end and not bench.core.executor.complete:
         bench.step()
@@ -237,7 +248,7 @@ def test_flies_a_square_mission_in_process():
     items = [wp(0, 350, 0), wp(1, 350, 350), wp(2, 0, 350), wp(3, 0, 0), wp(4, 350, 0)]
     bench, reached, truth = _fly(items, 400)
     assert reached == [0, 1, 2, 3, 4] and bench.core.executor.complete
-    f = flight_figures(truth, mission_polyline(items, HOME))
+    f = flight_figures(truth, items, HOME, bench.flown)
     assert f["crosstrack_rms"] < 5.0 and f["altitude_rms"] < 3.0 and f["airspeed_err_max"] < 1.0
 
 
@@ -307,15 +318,14 @@ def _bias_flight(est, switch_at=None):
     bench.step()
     bench.core.arm(True)
     bench.core.set_mode(Mode.MISSION)
-    truth = []
+    truth, flown = [], {"t": [], "mode": [], "mission_seq": []}
     while not bench.core.executor.complete and bench.world.t < 400 and bench.world.landed is None:
         if switch_at is not None and abs(bench.world.t - switch_at) < 0.005:
             bench.params.set("EST_TYPE", est)
         bench.step()
         if int(round(bench.world.t * 100)) % 4 == 0:
-            t = bench.world.truth()
-            truth.append({"t": bench.world.t, "pn": t.pn, "pe": t.pe, "pd": t.pd, "airspeed": t.va})
-    return bench, flight_figures(truth, mission_polyline(items, HOME))
+            _record(bench, truth, flown)
+    return bench, flight_figures(truth, items, HOME, flown)
 
 
 def test_rakf_in_flight_rejects_an_attitude_pitch_bias_the_okf_follows():

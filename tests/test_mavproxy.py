@@ -1,11 +1,10 @@
-"""MAVProxy (1.8.75, the real program) drives the autopilot without a terminal: ``wp load`` of a
+"""MAVProxy (1.8.74, the real program) drives the autopilot without a terminal: ``wp load`` of a
 QGC WPL 110 file (whose home line it sends as item 0), ``param``, ``arm throttle`` and ``mode
 AUTO``/``RTL``/``LOITER``. MAVProxy's ``mode NAME`` sends ArduPlane's numbers to a vehicle that
 is not PX4 and fails inside pymavlink for one that is (``set_mode_px4`` gets a tuple), so this
 runs the generic flavour; MAVProxy names the PX4 flavour's modes right (last test)."""
 
 import re
-import shutil
 import subprocess
 import threading
 import time
@@ -15,10 +14,8 @@ import pytest
 
 from contract.ports import AUTOPILOT_GCS_PORT, port
 from contract.tlog import read_tlog
-from stack import Stack
+from stack import Stack, external_program
 
-MAVPROXY = shutil.which("mavproxy.py")
-pytestmark = pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is in the test extra: pip install '.[test]'")
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -26,7 +23,8 @@ class MavProxy:
     """mavproxy.py on a pipe: commands in, its console out (kept, searchable)."""
 
     def __init__(self, instance, cwd):
-        self.p = subprocess.Popen([MAVPROXY, f"--master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, instance)}",
+        program = external_program("mavproxy.py", "MAVProxy is in the test extra: pip install '.[test]'")
+        self.p = subprocess.Popen([program, f"--master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, instance)}",
                                    "--source-system=250", "--no-state", "--default-modules=wp,mode,arm,param,fence"],
                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                   cwd=cwd)
@@ -59,13 +57,19 @@ class MavProxy:
 
 
 def test_mavproxy_flies_a_waypoints_file_as_written_and_changes_modes(instance, tmp_path):
+    """``wp load`` of a looped square (a DO_JUMP to line 1, once more): MAVProxy sends the home line
+    as item 0, which the autopilot keeps and does not fly, so the file's jump target is right as
+    it stands -- every corner on both laps."""
+    from test_missions_as_written import looped_wpl
+    mission = tmp_path / "loop.waypoints"
+    mission.write_text(looped_wpl())
     st = Stack(instance, tmp_path, ap_args=("--autopilot-type", "generic"))
     mp = MavProxy(instance, tmp_path)
     try:
         mp.expect(r"online system \d+", 20)
         mp.expect(r"Received \d+ parameters", 30)      # MAVProxy fetches them all at connect
         n = len(mp.lines)
-        mp.cmd(f"wp load {ROOT / 'examples' / 'square.waypoints'}")
+        mp.cmd(f"wp load {mission}")
         mp.expect(r"TYPE_MISSION: ACCEPTED", 20, n)
         mp.cmd("param set NAV_CRUISE_SPD 11")
         for _ in range(20):                             # the set's PARAM_VALUE echo updates MAVProxy's copy
@@ -75,7 +79,7 @@ def test_mavproxy_flies_a_waypoints_file_as_written_and_changes_modes(instance, 
                 break
         mp.expect(r"NAV_CRUISE_SPD\s+11", 1, n)
         mp.cmd("arm throttle")
-        mp.expect(r"ARMED", 10, n)
+        mp.expect(r"(?<!DIS)ARMED", 10, n)
         n = len(mp.lines)
         mp.cmd("mode AUTO")
         mp.expect(r"AP: mode mission", 10, n)
@@ -91,7 +95,8 @@ def test_mavproxy_flies_a_waypoints_file_as_written_and_changes_modes(instance, 
         st.close()
     msgs = [m for _, m in read_tlog(tmp_path / "gcs.tlog")]
     reached = [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"]
-    assert reached[:5] == [1, 2, 3, 4, 5]                # the home line (item 0) is not flown
+    # the home line (item 0) is not flown; the jump (item 5) goes back to the first corner
+    assert reached[:10] == [1, 2, 3, 4, 5, 1, 2, 3, 4, 5], reached
     heights = [m.relative_alt / 1000 for m in msgs if m.get_type() == "GLOBAL_POSITION_INT"
                and m.time_boot_ms > 2000]
     assert min(heights) > 90.0                            # it used to dive to the file's ground level

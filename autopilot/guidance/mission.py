@@ -122,8 +122,10 @@ class MissionExecutor:
                 if repeat == -1 or done < repeat:
                     self.jump_counts[item.seq] = done + 1
                     self.reached.append(item.seq)
+                    # the next leg starts where the last one ended (the waypoint reached before
+                    # the jump), not at the item before the target in the list: that one may be
+                    # far from the aircraft (PX4 and ArduPilot fly from the last waypoint too)
                     self.current = target
-                    self._start = None
                 else:
                     self._advance(nav, t)
             else:
