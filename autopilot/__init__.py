@@ -8,13 +8,33 @@ through the simulator.
 
 Public entry points for other packages: the parameter table (:func:`load_param_table`,
 :class:`ParamStore`, :class:`ParamError`), :func:`warm_up_kernels` (load or compile the compiled
-kernels before a stack starts) and the ``zagi-autopilot`` command (:mod:`autopilot.cli`).
+kernels before a stack starts) and the ``zagi-autopilot`` command (:mod:`autopilot.cli`). For a
+process that flies the core itself (the batch engine of :mod:`groundstation.batch`): the core
+(:class:`FlightCore`), the shell's pieces without their sockets -- :func:`measurements_from_messages`
+(a HIL frame read), :class:`RunLog` (events.csv and flight.ulg), the services that answer commands
+and parameters (:class:`CommandService`, :class:`ParamService`) and :func:`item_from_message`
+(a mission item as the mission protocol reads it).
 """
 
 from .params import ParamError, ParamStore
 from .params import load_table as load_param_table
 
-__all__ = ["ParamError", "ParamStore", "kernels_cached", "load_param_table", "warm_up_kernels"]
+__all__ = ["CommandService", "FlightCore", "ParamError", "ParamService", "ParamStore", "RunLog",
+           "item_from_message", "kernels_cached", "load_param_table", "measurements_from_messages",
+           "warm_up_kernels"]
+
+_LAZY = {"FlightCore": ".core", "RunLog": ".logs", "measurements_from_messages": ".hil_decode",
+         "CommandService": ".services.command", "ParamService": ".services.params",
+         "item_from_message": ".services.mission"}
+
+
+def __getattr__(name):
+    # the flight code loads on first use: a ground station that reads the parameter table does not
+    # import numpy's filters
+    if name in _LAZY:
+        import importlib
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module 'autopilot' has no attribute {name!r}")
 
 
 def warm_up_kernels(model=None, part: int | None = None) -> None:

@@ -67,3 +67,44 @@ class EventLog:
 
     def close(self):
         self.f.close()
+
+
+class RunLog:
+    """What the autopilot writes of its flight into a run folder, step by step: ``events.csv``
+    (:class:`EventLog`) and the flight record ``flight.ulg`` (:class:`FlightRecord`, unless
+    ``record`` is False). The MAVLink shell (:mod:`autopilot.server`) and the batch engine
+    (:mod:`groundstation.batch`) both write through it after each step, so their files are the
+    same for the same flight. Without a ``run_dir`` it writes nothing."""
+
+    def __init__(self, run_dir: Path | None, record: bool = True):
+        self.events_file = self.record = None
+        if run_dir is not None:
+            run_dir = Path(run_dir)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            self.events_file = EventLog(run_dir / "events.csv")
+            if record:
+                self.record = FlightRecord(run_dir / "flight.ulg")
+
+    def take_events(self, core, time_usec: int) -> list[tuple[int, str]]:
+        """The core's events since the last call, written (stamped with the estimate's time) and
+        returned for the ground stations."""
+        out, core.events = core.events, []
+        for severity, text in out:
+            self.event(core.nav.t, time_usec, severity, text)
+        return out
+
+    def event(self, t: float, time_usec: int | None, severity: int, text: str) -> None:
+        if self.events_file is not None:
+            self.events_file.write(t, severity, text)
+        if self.record is not None and time_usec is not None:
+            self.record.event(time_usec, severity, text)
+
+    def row(self, core, time_usec: int) -> None:
+        """The flight record's row of this step."""
+        if self.record is not None:
+            self.record.write(core, time_usec)
+
+    def close(self) -> None:
+        for f in (self.record, self.events_file):
+            if f is not None:
+                f.close()

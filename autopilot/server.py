@@ -33,7 +33,7 @@ from .core import FlightCore
 from . import warm_up_kernels
 from .hil_decode import measurements_from_messages
 from . import state as vstate
-from .logs import EventLog, FlightRecord
+from .logs import RunLog
 from .services.command import CommandService
 from .services.failure import FailureService
 from .services.mission import MissionService
@@ -90,16 +90,11 @@ class AutopilotServer:
         self.params_file = params_file
         self.run_dir = Path(run_dir) if run_dir else None
         tlog = None
-        self.record = None
-        self.event_log = None
+        self.run_log = RunLog(self.run_dir, record)       # events.csv, flight.ulg
         if self.run_dir:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
             # stamped on simulation time (from the Unix time of this start): replays at the flight's pace
             epoch0 = time.time()
             tlog = TlogWriter(self.run_dir / "gcs.tlog", clock=lambda: epoch0 + core.nav.t)
-            self.event_log = EventLog(self.run_dir / "events.csv")
-            if record:
-                self.record = FlightRecord(self.run_dir / "flight.ulg")
         self.sysid = vehicle_sysid(instance)
         self.wait_policy = WaitPolicy()          # spin or sleep between HIL frames
         self.hil = MavEndpoint(self.sysid, AUTOPILOT_COMPID, bind=(HOST, port(HIL_PORT, instance)), records=True)
@@ -154,9 +149,9 @@ class AutopilotServer:
         self._stop = True
 
     def close(self):
-        for c in (self.record, self.gcs.tlog, self.event_log):
-            if c:
-                c.close()
+        self.run_log.close()
+        if self.gcs.tlog:
+            self.gcs.tlog.close()
         self.hil.close()
         self.gcs.close()
         self.failure.close()
@@ -309,18 +304,12 @@ class AutopilotServer:
         for seq in reached:
             self.gcs.send(self.gcs.mav.mission_item_reached_encode(seq))
             self.gcs.send_mission_current()
-        while core.events:
-            severity, text = core.events.pop(0)
+        for severity, text in self.run_log.take_events(core, usec):
             self.log(f"zagi-autopilot: t={core.nav.t:.2f} s: {text}")
-            if self.event_log:
-                self.event_log.write(core.nav.t, severity, text)
-            if self.record:
-                self.record.event(usec, severity, text)
             self.gcs.statustext(severity, text)
         if stream:
             self.telemetry.stream(usec)
-        if self.record:
-            self.record.write(core, usec)
+        self.run_log.row(core, usec)
 
     # -- GCS ---------------------------------------------------------------------------------------
     def _service_gcs(self):
@@ -387,8 +376,7 @@ class AutopilotServer:
         self._persist(self._last_usec)
         while self.core.events and (self._sitl_lost or self._last_hil_wall is None):
             severity, text = self.core.events.pop(0)
-            if self.event_log:
-                self.event_log.write(self.core.nav.t, severity, text)
+            self.run_log.event(self.core.nav.t, None, severity, text)
             self.gcs.statustext(severity, text)
 
     def run(self, duration_wall: float | None = None) -> dict:

@@ -22,6 +22,7 @@ import socket
 import statistics
 import tempfile
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from datetime import datetime, timezone
 from pathlib import Path
@@ -119,7 +120,7 @@ def run_label(variant: dict, seed: int) -> str:
     value may hold anything, a '/' or '..' included), never hidden, at most 120 characters."""
     def text(x):
         return "_".join(map(str, x)) if isinstance(x, (list, tuple)) else str(x)
-    raw = "-".join(f"{k.split('.')[-1]}{text(x)}" for k, x in variant.items()) + f"-seed{seed}"
+    raw = "-".join([f"{k.split('.')[-1]}{text(x)}" for k, x in variant.items()] + [f"seed{seed}"])
     return re.sub(r"[^A-Za-z0-9._+=,-]", "_", raw).lstrip(".")[:120] or f"seed{seed}"
 
 
@@ -131,13 +132,17 @@ def wall_limit_for(sc, factor: float = 4.0) -> float:
     return 120.0 + factor * float(span)
 
 
-def run_one(sc, run_dir: str, base: int = 0, shared_cores: bool = True, wall_limit: float | None = None) -> dict:
-    """One campaign run (also the Dask task): claim an instance, fly, release, return the result.
+def run_one(sc, run_dir: str, base: int = 0, shared_cores: bool = True, wall_limit: float | None = None,
+            engine: str = "stack") -> dict:
+    """One campaign run: claim an instance (the stack engine's ports), fly, release, return the
+    result.
 
     ``shared_cores``: other stacks run beside this one, so its processes sleep instead of
     busy-polling while they wait for each other (ZAGI_SPIN_S=0): two stacks on two cores then
     run at 11x each instead of 3x."""
     from .runner import run_scenario
+    if engine == "batch":
+        return run_scenario(sc, Path(run_dir), 0, progress=False, report=False, wall_limit=wall_limit, engine="batch")
     if shared_cores:
         os.environ["ZAGI_SPIN_S"] = "0"
     n, lock = claim_instance(base)
@@ -145,6 +150,58 @@ def run_one(sc, run_dir: str, base: int = 0, shared_cores: bool = True, wall_lim
         return run_scenario(sc, Path(run_dir), n, progress=False, report=False, wall_limit=wall_limit)
     finally:
         lock.unlink(missing_ok=True)
+
+
+#: a run folder's marker of a run that has begun (:func:`_fly_marked`): a worker that dies leaves
+#: it behind, which tells its runs from those it had not started
+STARTED = ".started"
+
+
+def _fly_marked(sc, run_dir: str, base: int, wall_limit: float | None, engine: str) -> dict:
+    """:func:`run_one` in a worker process of the local batch pool, the run folder marked begun."""
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    (Path(run_dir) / STARTED).write_text(str(os.getpid()))
+    try:
+        return run_one(sc, run_dir, base, True, wall_limit, engine)
+    finally:
+        (Path(run_dir) / STARTED).unlink(missing_ok=True)
+
+
+def _warm_worker() -> None:
+    """A worker process's start: the compiled kernels loaded once, for all its runs."""
+    from .stack import compile_kernels
+    compile_kernels(say=lambda text: None)
+
+
+def fly_chunk(runs: list, engine: str = "batch", base: int = 0, fetch: bool = True) -> list:
+    """A Dask task: several runs ``(label, scenario, wall limit)`` flown one after another in this
+    worker (its kernels loaded once), each in a folder of its own in the worker's temporary
+    space. Returns per run ``(label, result, files)``: ``files`` the run folder's files as
+    ``{name: bytes}`` when ``fetch`` (the client writes them under its ``--out``), else none;
+    the worker keeps nothing."""
+    import shutil
+    _warm_worker()
+    out = []
+    for label, sc, limit in runs:
+        tmp = Path(tempfile.mkdtemp(prefix=f"zagi-run-{os.getpid()}-"))
+        try:
+            result = run_one(sc, str(tmp / label), base, True, limit, engine)
+            files = {}
+            if fetch:
+                for f in sorted((tmp / label).rglob("*")):
+                    if f.is_file():
+                        files[str(f.relative_to(tmp / label))] = f.read_bytes()
+            out.append((label, result, files))
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def _lost_result(sc, run_dir: str, why: str) -> dict:
+    """The result of a run that never came back (its worker died twice under it)."""
+    return {"scenario": sc.name, "seed": sc.seed, "params": sc.params, "run_dir": run_dir, "error": why,
+            "passed": False, "mission_start": 0.0, "complete_at": None, "touchdown_at": None, "sim_time": 0.0,
+            "wall_time": 0.0, "figures": {}, "faults": {}, "timeline": [], "checks": [], "detections": []}
 
 
 # -- aggregation ---------------------------------------------------------------------------------------------
@@ -261,15 +318,28 @@ def format_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+ENGINES = ("batch", "stack")
+
+
 def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out: Path | None = None,
                  cluster: str | None = None, instance_base: int = 0, progress: bool = True,
-                 first_seed: int = 0, run_limit: float | None = None) -> dict:
+                 first_seed: int = 0, run_limit: float | None = None, engine: str = "batch",
+                 fetch_runs: bool = True, chunk: int | None = None) -> dict:
     """Run every (variant, seed); write runs.csv and table.md into ``out``; return the summary.
-    ``run_limit``: wall-clock seconds one run may take before it fails (a row with an error, not
-    a campaign held up); default :func:`wall_limit_for` the scenario."""
+
+    ``engine``: "batch" (default) flies each run in one process (:mod:`groundstation.batch`),
+    ``jobs`` worker processes at a time that each fly many runs; "stack" on the real two
+    processes, ``jobs`` stacks at a time. ``cluster``: a Dask scheduler (or "local" for a
+    LocalCluster of ``jobs`` workers) that gets tasks of ``chunk`` runs each (default: a few per
+    worker); ``fetch_runs``: the run folders come back to ``out`` (else only their rows).
+    ``run_limit``: wall-clock seconds one run may take before it fails (a row with an error, not a
+    campaign held up); default :func:`wall_limit_for` the scenario. A run whose worker dies is
+    flown again once, then reported as an error."""
     vary = vary or []
     if seeds < 1 or jobs < 1:
         raise CampaignError("--seeds and --jobs must be at least 1")
+    if engine not in ENGINES:
+        raise CampaignError(f"--engine {engine!r}: choose from {', '.join(ENGINES)}")
     plan = []
     for variant in variants(vary):
         for seed in range(first_seed, first_seed + seeds):
@@ -284,40 +354,19 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
     name = plan[0][2].name
     out = Path(out) if out else Path("runs") / f"campaign-{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-{name}"
     out.mkdir(parents=True, exist_ok=True)
-    label = run_label
-    dirs = [str((out / label(v, s)).resolve()) for v, s, _ in plan]
+    labels = [run_label(v, s) for v, s, _ in plan]
+    dirs = [str((out / label).resolve()) for label in labels]
     from .progress import ProgressBar
     bar = ProgressBar(len(plan), f"campaign {name}:", "runs", enabled=progress)
-    results: list = [None] * len(plan)
+    t0 = time.monotonic()
     if cluster:
-        mode = f"Dask cluster {cluster}"
-        try:
-            from dask.distributed import Client, LocalCluster
-        except ImportError:
-            raise CampaignError("--cluster needs Dask: pip install 'zagi-sitl-autopilot[cluster]'") from None
-        local = None
-        if cluster == "local":
-            local = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None)
-            client = Client(local)
-            mode = f"Dask LocalCluster of {jobs} workers"
-        else:
-            try:
-                client = Client(cluster, timeout=10)
-            except (OSError, TimeoutError) as exc:
-                raise CampaignError(f"--cluster {cluster}: cannot reach the scheduler: {exc}") from None
-        try:
-            futures = {client.submit(run_one, sc, d, instance_base, True, limits[i], pure=False): i
-                       for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
-            from dask.distributed import as_completed as dask_completed
-            for done, fut in enumerate(dask_completed(list(futures)), 1):
-                results[futures[fut]] = fut.result()
-                bar.update(done)
-        finally:
-            client.close()
-            if local is not None:
-                local.close()
+        results, mode = _on_dask(cluster, jobs, plan, labels, dirs, limits, engine, instance_base, fetch_runs,
+                                 chunk, bar)
+    elif engine == "batch":
+        results, mode = _on_processes(jobs, plan, dirs, limits, instance_base, bar), f"{jobs} local workers (batch)"
     else:
         mode = f"{jobs} local jobs"
+        results = [None] * len(plan)
         with ThreadPoolExecutor(max_workers=jobs) as pool:
             futures = {pool.submit(run_one, sc, d, instance_base, jobs > 1, limits[i]): i
                        for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
@@ -325,6 +374,7 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
                 results[futures[fut]] = fut.result()
                 bar.update(done)
     bar.close()
+    wall = time.monotonic() - t0
     rows = [run_row(r, v, s, sc) for r, (v, s, sc) in zip(results, plan)]
     keys = [k.split(".")[-1] for k, _ in vary]
     with open(out / "runs.csv", "w", newline="") as f:
@@ -332,11 +382,121 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
         w.writeheader()
         w.writerows(rows)
     groups = aggregate(rows, keys)
-    summary = {"scenario": name, "seeds": seeds, "runs": len(rows), "keys": keys, "mode": mode,
+    sim = sum(r.get("sim_time") or 0.0 for r in results)
+    summary = {"scenario": name, "seeds": seeds, "runs": len(rows), "keys": keys, "mode": mode, "engine": engine,
                "groups": groups, "table": groups, "errors": sum(g["errors"] for g in groups),
-               "csv": str(out / "runs.csv")}
+               "csv": str(out / "runs.csv"), "wall_time": wall, "sim_time": sim,
+               "flight_hours_per_hour": sim / wall if wall > 0 else 0.0}
     text = format_table(summary)
     (out / "table.md").write_text(text + "\n")
     summary["table"] = str(out / "table.md")
     summary["table_rows"] = groups
     return summary
+
+
+def _on_processes(jobs: int, plan, dirs, limits, base: int, bar) -> list:
+    """The batch engine on ``jobs`` worker processes of this machine, each flying many runs. A
+    worker that dies takes down the pool: the runs that had begun in it (their folders marked
+    :data:`STARTED`) count one attempt, the rest none, and all of them go to a new pool; a run
+    that has begun twice without a result is reported lost."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+    results: list = [None] * len(plan)
+    attempts = [0] * len(plan)
+    todo = list(range(len(plan)))
+    done = 0
+    ctx = multiprocessing.get_context("spawn")          # (no fork of a process holding threads)
+    while todo:
+        broken = False
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_worker) as pool:
+            futures = {pool.submit(_fly_marked, plan[i][2], dirs[i], base, limits[i], "batch"): i for i in todo}
+            for fut in as_completed(futures):
+                i = futures[fut]
+                try:
+                    results[i] = fut.result()
+                except BrokenProcessPool:
+                    broken = True
+                    continue
+                done += 1
+                bar.update(done)
+        left = [i for i in todo if results[i] is None]
+        if not broken and left:                          # (an exception in a run is its row's error)
+            raise RuntimeError(f"campaign: {len(left)} runs neither finished nor failed")
+        todo = []
+        for i in left:
+            if (Path(dirs[i]) / STARTED).exists():
+                (Path(dirs[i]) / STARTED).unlink(missing_ok=True)
+                attempts[i] += 1
+            if attempts[i] >= 2:
+                results[i] = _lost_result(plan[i][2], dirs[i], "its worker process died twice during the run")
+                done += 1
+                bar.update(done)
+            else:
+                todo.append(i)
+    return results
+
+
+def _on_dask(cluster: str, jobs: int, plan, labels, dirs, limits, engine: str, base: int, fetch: bool,
+             chunk: int | None, bar) -> tuple[list, str]:
+    """The runs as Dask tasks of ``chunk`` runs each; results (and the run folders, with
+    ``fetch``) gathered here. A task whose worker dies is submitted once more; if that one is lost
+    too, its runs are reported as errors."""
+    try:
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
+    except ImportError:
+        raise CampaignError("--cluster needs Dask: pip install 'zagi-sitl-autopilot[cluster]'") from None
+    import dask
+    local = None
+    if cluster == "local":
+        # a task whose worker dies is rescheduled once by the scheduler, then ends as KilledWorker
+        try:
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+                local = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None)
+        except (RuntimeError, OSError, TimeoutError) as exc:
+            raise CampaignError(f"--cluster local: the Dask workers did not start: {exc}") from None
+        client = Client(local)
+        mode = f"Dask LocalCluster of {jobs} workers ({engine})"
+    else:
+        try:
+            client = Client(cluster, timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"--cluster {cluster}: cannot reach the scheduler: {exc}") from None
+        mode = f"Dask cluster {cluster} ({engine})"
+    results: list = [None] * len(plan)
+    try:
+        workers = max(1, len(client.scheduler_info().get("workers", {})) or jobs)
+        size = chunk or max(1, min(4, math.ceil(len(plan) / (3 * workers))))
+        chunks = [list(range(k, min(k + size, len(plan)))) for k in range(0, len(plan), size)]
+        submit = lambda idx: client.submit(fly_chunk, [(labels[i], plan[i][2], limits[i]) for i in idx], engine,
+                                           base, fetch, pure=False)
+        futures = {submit(idx): (idx, 0) for idx in chunks}
+        done = 0
+        pending = dask_completed(list(futures))
+        for fut in pending:
+            idx, tries = futures.pop(fut)
+            try:
+                got = fut.result()
+            except Exception as exc:                 # KilledWorker, a lost connection: the worker died
+                if tries == 0:
+                    again = submit(idx)
+                    futures[again] = (idx, 1)
+                    pending.add(again)
+                    continue
+                got = [(labels[i], _lost_result(plan[i][2], dirs[i], f"its Dask worker was lost twice ({type(exc).__name__})"),
+                        {}) for i in idx]
+            for i, (label, result, files) in zip(idx, got):
+                for rel, data in files.items():
+                    dest = Path(dirs[i]) / rel
+                    dest.parent.mkdir(parents=True, exist_ok=True)
+                    dest.write_bytes(data)
+                result["run_dir"] = dirs[i]
+                results[i] = result
+                done += 1
+                bar.update(done)
+    finally:
+        client.close()
+        if local is not None:
+            local.close()
+    return results, mode

@@ -466,7 +466,7 @@ def cmd_run(args, s):
         run_dir = (args.run_dir / sc.name) if args.run_dir and len(args.scenario) > 1 else args.run_dir
         run_dir = run_dir or Path("runs") / f"{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-{sc.name}"
         result = run_scenario(sc, run_dir, args.instance, progress=not args.json and not args.quiet,
-                              report=not args.no_report)
+                              report=not args.no_report, engine=args.engine)
         results.append(result)
         if not args.json:
             print(format_result(result))
@@ -500,14 +500,16 @@ def cmd_campaign(args, s):
         vary = parse_vary(args.vary)
         summary = run_campaign(args.scenario, seeds=args.seeds, jobs=args.jobs, vary=vary, out=args.out,
                                cluster=args.cluster, instance_base=args.instance, progress=not args.json,
-                               first_seed=args.first_seed, run_limit=args.run_limit)
+                               first_seed=args.first_seed, run_limit=args.run_limit, engine=args.engine,
+                               fetch_runs=not args.no_run_folders, chunk=args.chunk)
     except CampaignError as exc:
         raise UsageError(str(exc)) from None
     if args.json:
         print(json.dumps(summary, default=str))
     else:
         print(format_table(summary))
-        print(f"runs: {summary['csv']}; table: {summary['table']}")
+        print(f"runs: {summary['csv']}; table: {summary['table']}; {summary['sim_time'] / 3600:.2f} flight hours in "
+              f"{summary['wall_time']:.0f} s ({summary['flight_hours_per_hour']:.0f} flight hours per hour)")
     return 0 if summary["errors"] == 0 else 1
 
 
@@ -616,6 +618,9 @@ def build_parser() -> argparse.ArgumentParser:
     ru.add_argument("--run-dir", type=Path, help="run folder (default runs/<UTC time>-<name>)")
     ru.add_argument("--no-report", action="store_true", help="skip report.md and the plots")
     ru.add_argument("--quiet", action="store_true", help="no progress bar")
+    ru.add_argument("--engine", choices=("stack", "batch"), default="stack",
+                    help="stack: the real SITL and autopilot processes (default); batch: both in this process "
+                         "without sockets, the same records, faster")
     ru.set_defaults(func=cmd_run)
 
     ca = sub.add_parser("campaign", help="run a scenario over seeds and variants in parallel; aggregate",
@@ -635,6 +640,13 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--run-limit", type=float, metavar="S",
                     help="wall-clock seconds one run may take before it fails as a row with an error "
                          "(default: 120 s + 4x the scenario's simulated span)")
+    ca.add_argument("--engine", choices=("batch", "stack"), default="batch",
+                    help="batch: each run in one process, the world and the autopilot's core without sockets "
+                         "(the same records as the stack's, much faster; default); stack: the real two "
+                         "processes and their links")
+    ca.add_argument("--chunk", type=int, metavar="N", help="with --cluster: runs per Dask task (default: a few per worker)")
+    ca.add_argument("--no-run-folders", action="store_true",
+                    help="with --cluster: bring back only the runs' rows, not their folders")
     ca.set_defaults(func=cmd_campaign)
     return ap
 

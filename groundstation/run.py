@@ -27,13 +27,13 @@ from contract.modes import Mode
 from contract.ports import AUTOPILOT_GCS_PORT, GCS_API_PORT, GCS_QGC_PORT, MAX_INSTANCE, port, vehicle_sysid
 from contract.severity import SEV_CRITICAL
 from contract.signing import key_file_arg
+from contract.truthfile import read_truth
 
 from .client import GcsClient, LinkError
 from .missionfile import MissionFileError, read_mission
 from .progress import reader_gone
 from .stack import Stack, StackOptions
-from .track import flight_figures, read_truth
-from .world_client import TruthRecorder, WorldClient
+from .track import flight_figures
 
 
 def build_parser():
@@ -79,7 +79,7 @@ def build_parser():
 POLL_S = 0.01
 
 
-def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print, world=None, recorder=None) -> dict:
+def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print) -> dict:
     """Upload, arm, start and wait for completion; raises LinkError with the reason.
 
     Returns the simulated and wall-clock duration of the flight (mission start to complete)."""
@@ -109,10 +109,6 @@ def fly_mission(client: GcsClient, items, start: str, timeout: float, say=print,
     wall0 = time.monotonic()
     reported = set()
     while True:
-        if world is not None:
-            msgs = world.poll()
-            if recorder is not None:
-                recorder.feed(msgs)
         # in batches, 100 times a wall second: woken for every datagram (two thousand a second
         # at 30x), this process took a core from the lockstep pair 13 % of the time
         time.sleep(POLL_S)
@@ -170,7 +166,7 @@ def main(argv=None) -> int:
                                    faults=args.faults,
                                    params=args.params, realtime=args.realtime, speedup=args.speedup,
                                    autopilot_type=args.autopilot_type, signing_key=key_file,
-                                   state=folder / "state")
+                                   state=folder / "state", truth=folder / "truth.csv")
             v = Vehicle(n, folder, Stack(options, folder))
             vehicles.append(v)
             v.stack.start_autopilot()
@@ -183,9 +179,6 @@ def main(argv=None) -> int:
                   f"MAVProxy: --master=udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, n)}")
         for v in vehicles:
             v.stack.wait_started(v.client)
-            v.world = WorldClient(v.instance, signing_key=key)
-            v.world.keepalive()
-            v.recorder = TruthRecorder(v.folder / "truth.csv")
         if items is None:
             print("zagi-run: running; Ctrl-C stops " + ("both" if args.count == 1 else f"all {args.count} stacks"))
             while not any(v.stack.dead() for v in vehicles):
@@ -201,8 +194,7 @@ def main(argv=None) -> int:
                 extra = f" ({', '.join(dead)} exited; see {v.folder})" if dead else ""
                 print(f"zagi-run: {v.label}{v.error}{extra}", file=sys.stderr)
                 continue
-            v.recorder.close()
-            v.recorder = None
+            v.stack.stop()                          # (the SITL's truth.csv is complete once it has stopped)
             v.figures = f = run_figures(v.folder, items, home, args.params)
             print(f"zagi-run: {v.label}on ground truth: cross-track RMS {f['crosstrack_rms']:.2f} m "
                   f"(max {f['crosstrack_max']:.1f} m), altitude RMS {f['altitude_rms']:.2f} m and "
@@ -228,9 +220,8 @@ def main(argv=None) -> int:
         return reader_gone()                  # the stacks are stopped all the same (below)
     finally:
         for v in vehicles:
-            for c in (v.client, v.world, v.recorder):
-                if c:
-                    c.close()
+            if v.client:
+                v.client.close()
             v.stack.stop()
 
 
@@ -259,8 +250,6 @@ class Vehicle:
     folder: Path
     stack: Stack
     client: GcsClient | None = None
-    world: WorldClient | None = None
-    recorder: TruthRecorder | None = None
     label: str = ""
     times: dict | None = None
     figures: dict | None = None
@@ -275,7 +264,7 @@ def _fly_all(vehicles: list, items, args) -> None:
     def fly(v):
         v.label = f"vehicle {vehicle_sysid(v.instance)}: " if many else ""
         try:
-            v.times = fly_mission(v.client, items, args.start, args.timeout, world=v.world, recorder=v.recorder,
+            v.times = fly_mission(v.client, items, args.start, args.timeout,
                                   say=(lambda text, v=v: print(text.replace("zagi-run: ", f"zagi-run: {v.label}", 1))))
         except LinkError as exc:
             v.error = str(exc)

@@ -26,13 +26,14 @@ from contract.modes import Mode
 from contract.ports import AUTOPILOT_GCS_PORT, HOST, WORLD_PORT, port
 from contract.severity import SEV_CRITICAL
 from contract.states import WORLD_LANDED
+from contract.truthfile import read_truth
 
 from .client import GcsClient, LinkError
 from .progress import ProgressBar
 from .scenario import Scenario, evaluate, scenario_param
 from .stack import STARTUP_TIMEOUT, Stack, StackOptions
-from .track import flight_figures, read_truth
-from .world_client import TruthRecorder, WorldClient
+from .track import flight_figures
+from .world_client import WorldClient
 
 T_ARM = 1.0                # s of simulation: GPS fix and home before arming
 ITEM_CHUNK = 0.5           # s between holds while an action waits for a mission item
@@ -65,11 +66,20 @@ def read_events(path: Path) -> list[tuple[float, int, str]]:
     return [(float(r["t"]), int(r["severity"]), str(r["text"])) for r in _read_csv(path)]
 
 
+#: how a scenario is flown: on the real two processes and their links, or in one process
+#: (:mod:`groundstation.batch`, the same flight without the sockets)
+ENGINES = ("stack", "batch")
+
+
 class ScenarioRun:
-    """One flight of a scenario on instance ``instance``, recorded into ``run_dir``."""
+    """One flight of a scenario on instance ``instance``, recorded into ``run_dir``, by
+    ``engine`` (:data:`ENGINES`)."""
 
     def __init__(self, sc: Scenario, run_dir: Path, instance: int = 0, progress: bool = True, say=print,
-                 wall_limit: float | None = None):
+                 wall_limit: float | None = None, engine: str = "stack"):
+        if engine not in ENGINES:
+            raise ValueError(f"engine {engine!r}: choose from {', '.join(ENGINES)}")
+        self.engine = engine
         self.sc = sc
         self.wall_limit = wall_limit               # wall-clock seconds the flight may take (None: no limit)
         self.run_dir = Path(run_dir)
@@ -83,14 +93,18 @@ class ScenarioRun:
         self.t0 = None
 
     # -- the links -------------------------------------------------------------------------------
-    def _drain(self):
+    def _drain(self, at_hold: bool = False):
+        """What the vehicle said (completion), progress, and whether a process died; at a hold
+        also whether the aircraft is on the ground -- decided only there, on the truth at the
+        hold's time, so the flight's end does not depend on when a datagram was read."""
         for m in self.gcs.recv(0.0):
             kind = m.get_type()
             if kind == "MISSION_CURRENT" and m.mission_state == 5:
                 self.complete = True
             elif kind == "STATUSTEXT" and "mission complete" in m.text:
                 self.complete = True
-        if self.world.state is not None and self.world.state.state == WORLD_LANDED and self.landed_at is None:
+        if (at_hold and self.world.state is not None and self.world.state.state == WORLD_LANDED
+                and self.landed_at is None):
             self.landed_at = self.world.t
         if self.bar is not None and self.t0 is not None:
             self.bar.update(self.world.t - self.t0, f"item {self.gcs.reached[-1] if self.gcs.reached else '-'}")
@@ -100,7 +114,27 @@ class ScenarioRun:
 
     def _hold(self, t: float):
         self.world.run_until(t)
-        self._drain()
+        self._drain(at_hold=True)
+
+    def _start(self, options: StackOptions, wall0: float) -> None:
+        """The two processes and their clients (or the batch engine's one process and its faces)."""
+        if self.engine == "batch":
+            from .batch import BatchStack
+            self.stack = BatchStack(options, self.run_dir)
+            self.gcs, self.world = self.stack.gcs, self.stack.world
+            if self.wall_limit is not None:
+                self.world.deadline = wall0 + self.wall_limit
+            return
+        self.stack = Stack(options, self.run_dir)
+        self.stack.start_autopilot()
+        self.gcs = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, self.instance)))
+        self.stack.start_sitl()
+        self.stack.wait_started(self.gcs)
+        self.world = WorldClient(addr=(HOST, port(WORLD_PORT, self.instance)))
+        if self.wall_limit is not None:
+            self.world.deadline = wall0 + self.wall_limit
+        self.world.wait_heartbeat(STARTUP_TIMEOUT)
+        self.world.idle = self._drain
 
     def _apply(self, a, t: float):
         w, g = self.world, self.gcs
@@ -127,22 +161,13 @@ class ScenarioRun:
         options = StackOptions(instance=self.instance, seed=sc.seed, airframe=sc.airframe, model=sc.model,
                                sensors=sc.sensors,
                                wind=sc.wind, turbulence=sc.turbulence, start=sc.start, home=sc.home,
-                               params=self.run_dir / "params.parm", hold=True)
-        self.stack = Stack(options, self.run_dir)
+                               params=self.run_dir / "params.parm", hold=True, truth=self.run_dir / "truth.csv")
+        self.stack = None
         self.bar = None
-        self.gcs = self.world = recorder = None
+        self.gcs = self.world = None
         wall0 = time.monotonic()
         try:
-            self.stack.start_autopilot()
-            self.gcs = GcsClient(connect=(HOST, port(AUTOPILOT_GCS_PORT, self.instance)))
-            self.stack.start_sitl()
-            self.stack.wait_started(self.gcs)
-            self.world = WorldClient(addr=(HOST, port(WORLD_PORT, self.instance)))
-            if self.wall_limit is not None:
-                self.world.deadline = wall0 + self.wall_limit
-            self.world.wait_heartbeat(STARTUP_TIMEOUT)
-            recorder = self.world.recorder = TruthRecorder(self.run_dir / "truth.csv")
-            self.world.idle = self._drain
+            self._start(options, wall0)
             self.gcs.upload_mission(sc.items)
             if sc.fence:
                 self.gcs.upload_mission(sc.fence, mission_type=mi.TYPE_FENCE)
@@ -202,16 +227,13 @@ class ScenarioRun:
             for c in (self.gcs, self.world):
                 if c is not None:
                     c.close()
-            self.stack.stop()
-            if recorder is not None:
-                recorder.close()
+            if self.stack is not None:
+                self.stack.stop()
 
     def _finish(self, wall: float, error: str | None) -> dict:
         """Everything the run measured, as a JSON-able dict (also written to result.json)."""
-        self.stack.stop()
-        if self.world is not None and self.world.recorder is not None:
-            self.world.recorder.close()
-            self.world.recorder = None
+        if self.stack is not None:
+            self.stack.stop()
         sc, d = self.sc, self.run_dir
         truth = read_truth(d / "truth.csv") if (d / "truth.csv").exists() else []
         events = read_events(d / "events.csv")
@@ -228,7 +250,7 @@ class ScenarioRun:
         checks = evaluate(sc, t0, truth, flight, events, self.applied, complete_at, touchdown, figures)
         sim = (truth[-1]["t"] - t0) if truth else 0.0
         result = {
-            "scenario": sc.name, "path": str(sc.path) if sc.path else None, "seed": sc.seed,
+            "scenario": sc.name, "path": str(sc.path) if sc.path else None, "seed": sc.seed, "engine": self.engine,
             "params": sc.params, "run_dir": str(d), "error": error,
             "passed": error is None and all(c.passed for c in checks),
             "mission_start": t0, "complete_at": complete_at, "touchdown_at": touchdown,
@@ -256,11 +278,11 @@ def _jsonable(x):
 
 
 def run_scenario(sc: Scenario, run_dir: Path, instance: int = 0, progress: bool = True, report: bool = True,
-                 say=print, wall_limit: float | None = None) -> dict:
+                 say=print, wall_limit: float | None = None, engine: str = "stack") -> dict:
     """Fly ``sc`` and return its result dict; with ``report`` also write report.md and the plots.
     ``wall_limit``: wall-clock seconds after which the flight fails (its ``error`` says so) instead
-    of waiting on."""
-    run = ScenarioRun(sc, run_dir, instance, progress, say, wall_limit)
+    of waiting on (the stack engine's); ``engine``: :data:`ENGINES`."""
+    run = ScenarioRun(sc, run_dir, instance, progress, say, wall_limit, engine)
     result = run.fly()
     if report:
         from .report import write_report

@@ -37,6 +37,7 @@ class StackOptions:
     autopilot_type: str = "px4"
     signing_key: Path | None = None     # MAVLink 2 signing key file for both processes (--signing-key)
     state: Path | None = None           # the autopilot's state folder (--state): mission, home, the flight
+    truth: Path | None = None           # the SITL writes the ground truth here (--truth: truth.csv)
     extra_sitl: list = field(default_factory=list)
     extra_autopilot: list = field(default_factory=list)
 
@@ -52,6 +53,8 @@ class StackOptions:
             cmd += ["--realtime", "--speedup", str(self.speedup)]
         if self.hold:
             cmd += ["--hold"]
+        if self.truth:
+            cmd += ["--truth", str(self.truth)]
         if self.signing_key:
             cmd += ["--signing-key", str(self.signing_key)]
         return cmd + list(self.extra_sitl)

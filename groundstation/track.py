@@ -13,14 +13,13 @@ Mission mode (a hold or a return the user commanded) are not judged.
 from __future__ import annotations
 
 import bisect
-import csv
 import math
 
 from contract import geodesy
 from contract import mission as mi
 from contract.flightlog import MODE_CODES
 
-__all__ = ["flight_figures", "mission_polyline", "read_truth", "segment_distance"]
+__all__ = ["flight_figures", "mission_polyline", "segment_distance"]
 
 #: items whose position the aircraft flies to (their leg ends there)
 _PLACED = (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME, mi.NAV_LOITER_TURNS, mi.NAV_LOITER_UNLIM)
@@ -38,12 +37,6 @@ def mission_polyline(items, home):
     """(n, e, h) of the waypoint-like items in list order (NED about home, h above home): the
     plan as drawn (report plots), not as flown."""
     return [_local(it, home) for it in items if it.command in _PLACED]
-
-
-def read_truth(path):
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    return [{k: float(v) for k, v in r.items()} for r in rows]
 
 
 def segment_distance(pn, pe, a, b):

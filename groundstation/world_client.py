@@ -1,14 +1,14 @@
 """Client of the SITL's world endpoint: ground truth in, fault commands out.
 
-Test harnesses, ``zagi-run``, ``zagi-gcs fault`` and the scenario runner use it; the autopilot
-never does. :class:`TruthRecorder` writes the ZAGI_WORLD_STATE stream as CSV for the run folder.
+Test harnesses, ``zagi-gcs fault`` and the scenario runner use it; the autopilot never does.
+The run folder's ``truth.csv`` is written by the SITL itself (``zagi-sitl run --truth``,
+:mod:`contract.truthfile`), not from this stream: a UDP stream can lose datagrams on a loaded
+machine.
 """
 
 from __future__ import annotations
 
-import csv
 import time
-from pathlib import Path
 
 from contract.dialect import zagi
 from contract.endpoint import MavEndpoint
@@ -16,10 +16,6 @@ from contract.ports import GCS_COMPID, GCS_SYSID, HOST, SITL_COMPID, WORLD_PORT,
 from contract.signing import LINK_ID_WORLD_CLIENT
 
 from .client import LinkError
-
-TRUTH_FIELDS = ["t", "pn", "pe", "pd", "vn", "ve", "vd", "airspeed", "alpha", "beta", "wind_n", "wind_e",
-                "wind_d", "elevator", "throttle", "aileron", "rudder", "state", "faults", "roll", "pitch", "yaw"]
-
 
 #: how long a command that answered IN_PROGRESS may be silent before it is asked again
 IN_PROGRESS_RESEND_S = 10.0
@@ -58,7 +54,6 @@ class WorldClient:
         self.faults: list = []
         self._fault_buf: dict[int, object] = {}
         self.acks: list = []
-        self.recorder = None           # a TruthRecorder fed with everything polled
         self.idle = None               # called while a command waits (the runner drains the GCS link)
         self._backlog: list = []       # polled after the last wait's match, not yet seen by a wait
         self.in_progress_resend_s = IN_PROGRESS_RESEND_S
@@ -90,8 +85,6 @@ class WorldClient:
                 self.system = m.get_srcSystem()
             self._note(m)
             out.append(m)
-        if self.recorder is not None and out:
-            self.recorder.feed(out)          # each truth pair arrives in one datagram
         return out
 
     def _note(self, m):
@@ -215,35 +208,3 @@ class WorldClient:
             if abs(m.param_value - float(value)) > 1e-4:
                 why = self.statustexts[-1][1] if len(self.statustexts) > n else "refused"
                 raise LinkError(f"wind: {why}")
-
-
-class TruthRecorder:
-    """Writes every ZAGI_WORLD_STATE (with the attitude of the latest HIL_STATE_QUATERNION)."""
-
-    def __init__(self, path: Path):
-        self.f = open(path, "w", newline="")
-        self.w = csv.writer(self.f)
-        self.w.writerow(TRUTH_FIELDS)
-
-    def feed(self, msgs, attitude=None) -> None:
-        """Write the ZAGI_WORLD_STATE rows of ``msgs``, each with the HIL_STATE_QUATERNION sent
-        just before it (the SITL sends the pair together)."""
-        import math
-        for m in msgs:
-            if m.get_msgId() == zagi.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
-                attitude = m
-                continue
-            if m.get_msgId() != zagi.MAVLINK_MSG_ID_ZAGI_WORLD_STATE:
-                continue
-            roll = pitch = yaw = math.nan
-            if attitude is not None:
-                q0, q1, q2, q3 = attitude.attitude_quaternion
-                roll = math.atan2(2 * (q0 * q1 + q2 * q3), 1 - 2 * (q1 * q1 + q2 * q2))
-                pitch = math.asin(max(-1.0, min(1.0, 2 * (q0 * q2 - q3 * q1))))
-                yaw = math.atan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 * q2 + q3 * q3))
-            row = [m.time_usec * 1e-6, *m.position, *m.velocity, m.airspeed, m.alpha, m.beta, *m.wind,
-                   *m.controls, m.state, m.fault_count, roll, pitch, yaw]
-            self.w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in row])
-
-    def close(self):
-        self.f.close()

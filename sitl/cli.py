@@ -83,7 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rate", type=float, default=100.0, help="HIL_SENSOR rate, 50..250 Hz (default 100)")
     run.add_argument("--physics-rate", type=float, default=200.0, help="RK4 rate, >= 200 Hz (default 200)")
     run.add_argument("--truth-rate", type=float, default=25.0,
-                     help="ground-truth stream rate on the world endpoint, Hz of sim time (default 25)")
+                     help="ground-truth rate on the world endpoint and in --truth, Hz of sim time (default 25)")
+    run.add_argument("--truth", metavar="FILE", help="write the ground truth to this CSV (truth.csv of a run folder)")
     run.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
     run.add_argument("--speedup", type=_positive, default=1.0, help="with --realtime: N times the wall clock")
     run.add_argument("--instance", type=_instance, default=0, help="instance N: its ports and system id 1+N (contract/ports.py), default 0")
@@ -189,7 +190,7 @@ def cmd_run(args) -> int:
     key = args.signing_key.key if args.signing_key is not None else None
     try:
         summary = serve(world, args.instance, args.realtime, args.speedup, args.duration,
-                        args.truth_rate, log=log, hold=args.hold, signing_key=key)
+                        args.truth_rate, log=log, hold=args.hold, signing_key=key, truth_path=args.truth)
     except OSError as exc:
         print(f"zagi-sitl: cannot open the links: {exc} (is another instance running? try --instance N)",
               file=sys.stderr)

@@ -22,6 +22,7 @@ import time
 
 from contract.ports import HIL_PORT, HOST, WORLD_PORT, port, vehicle_sysid
 from contract.severity import SEV_NOTICE, SEV_WARNING
+from contract.truthfile import TruthWriter
 
 from .hil_link import HilLink
 from .world import World
@@ -37,8 +38,12 @@ class SitlServer:
 
     def __init__(self, world: World, instance: int = 0, host: str = HOST, realtime: bool = False,
                  speedup: float = 1.0, truth_rate: float = 25.0, log=print, hold: bool = False,
-                 signing_key: bytes | None = None):
+                 signing_key: bytes | None = None, truth_path=None):
         self.world = world
+        #: truth.csv, written here at ``truth_rate`` (contract.truthfile): what a ground station
+        #: records of the world endpoint's stream can lose datagrams, this cannot
+        self.truth = (TruthWriter(truth_path, int(round(1e6 / truth_rate)) if truth_rate > 0 else 40_000)
+                      if truth_path else None)
         self.realtime = realtime
         self.speedup = speedup
         self.log = log
@@ -62,6 +67,8 @@ class SitlServer:
     def close(self):
         self.hil.close()
         self.world_link.close()
+        if self.truth is not None:
+            self.truth.close()
 
     def _report(self):
         w = self.world
@@ -103,6 +110,8 @@ class SitlServer:
                 continue
             frame = w.sample()
             self.hil.send_frame(frame)
+            if self.truth is not None and self.truth.due(w.time_usec):
+                self.truth.write(w.truth_row())
             # the world link's work while the autopilot computes (lockstep is serial: the time
             # between a frame and its reply is the only time that is not on the critical path)
             step += 1
@@ -148,10 +157,10 @@ class SitlServer:
 
 def serve(world: World, instance: int = 0, realtime: bool = False, speedup: float = 1.0,
           duration: float | None = None, truth_rate: float = 25.0, log=print, hold: bool = False,
-          signing_key: bytes | None = None) -> dict:
+          signing_key: bytes | None = None, truth_path=None) -> dict:
     """Start the links, run, and close them; SIGINT and SIGTERM stop the loop cleanly."""
     server = SitlServer(world, instance, realtime=realtime, speedup=speedup,
-                        truth_rate=truth_rate, log=log, hold=hold, signing_key=signing_key)
+                        truth_rate=truth_rate, log=log, hold=hold, signing_key=signing_key, truth_path=truth_path)
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     for s in old:
         signal.signal(s, server.stop)

@@ -22,6 +22,7 @@ import math
 
 from contract.faults import Unit
 from contract.geodesy import DEFAULT_HOME
+from contract.states import WORLD_FLYING, WORLD_FROZEN, WORLD_LANDED
 from zagi_airframe.aerodynamics import air_data, coefficients
 from zagi_airframe.airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 from zagi_airframe.dynamics import (euler_to_quaternion, flight_outputs_c, quaternion_to_euler, rk4_step_c,
@@ -86,6 +87,7 @@ class World:
         self.landed: dict | None = None
         self.events: list[str] = []      # things worth telling a user (launch, touchdown, ...)
         self.rejected_commands = 0
+        self._truth = None               # the truth of the last sample (truth_row)
         e = euler_to_quaternion(0.0, tr.theta, heading)
         if start == "air":
             self.x = _state(0.0, 0.0, -altitude, *self._trim_velocity(e), *e, tr.p, tr.q, tr.r)
@@ -206,7 +208,30 @@ class World:
 
     def sample(self) -> SensorFrame:
         """Every sensor reading at the current time."""
-        return self.sensors.sample(self.time_usec, self.truth())
+        self._truth = tr = self.truth()
+        return self.sensors.sample(self.time_usec, tr)
+
+    def wind_ned(self, tr: Truth) -> list:
+        """The wind the aircraft is in, NED (m/s): the steady wind and the gusts (body axes) rotated."""
+        wind_n, wind_e, wind_d = self.wind.steady_ned
+        gu, gv, gw = self.wind.gust_body
+        c = tr.c_bn
+        return [wind_n + c[0][0] * gu + c[0][1] * gv + c[0][2] * gw,
+                wind_e + c[1][0] * gu + c[1][1] * gv + c[1][2] * gw,
+                wind_d + c[2][0] * gu + c[2][1] * gv + c[2][2] * gw]
+
+    @property
+    def state(self) -> int:
+        """ZAGI_WORLD_STATE.state: frozen, flying or landed (:mod:`contract.states`)."""
+        return WORLD_LANDED if self.landed else (WORLD_FROZEN if self.frozen else WORLD_FLYING)
+
+    def truth_row(self) -> list:
+        """The ground truth now, a row of ``truth.csv`` (:data:`contract.truthfile.TRUTH_FIELDS`),
+        of the truth the last :meth:`sample` saw (the frame's)."""
+        tr = self._truth if self._truth is not None and self._truth.t == self.t else self.truth()
+        return [self.t, tr.pn, tr.pe, tr.pd, tr.vn, tr.ve, tr.vd, tr.va, tr.alpha, tr.beta, *self.wind_ned(tr),
+                *(float(v) for v in self.actuators.effective), self.state, len(self.faults.faults),
+                tr.phi, tr.theta, tr.psi]
 
     def fault_units(self) -> list[Unit]:
         return sorted({f.unit for f in self.faults.faults})

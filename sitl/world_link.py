@@ -23,7 +23,6 @@ from contract.faults import (ACTUATOR_TYPE_TO_KIND, ACTUATOR_UNITS, INSTANCES, T
 from contract.ports import SITL_COMPID, SITL_SYSID, WORLD_MAX_PEERS, WORLD_PEER_TIMEOUT_S
 from contract.severity import SEV_INFO, SEV_NOTICE, SEV_WARNING
 from contract.signing import LINK_ID_WORLD
-from contract.states import WORLD_FLYING, WORLD_FROZEN, WORLD_LANDED
 
 from .faults import FaultError, make_fault
 from .world import World
@@ -90,6 +89,32 @@ def interpret_inject_failure(world: World, params) -> tuple[int, str, list | Non
         return DENIED, f"inject failure: {exc}", None, None
     text = "; ".join(f.describe() for f in faults)
     return ACCEPTED, f"fault injected: {text}", faults, None
+
+
+def apply_inject_failure(world: World, params) -> tuple[int, str]:
+    """MAV_CMD_INJECT_FAILURE params 1-7 applied to ``world`` (:func:`interpret_inject_failure`);
+    returns the MAV_RESULT and what was done (or why not). Nothing changes unless ACCEPTED."""
+    try:
+        result, text, faults, clear = interpret_inject_failure(world, params)
+    except Exception as exc:      # never let a command crash the simulator
+        return FAILED, f"inject failure: internal error {exc}"
+    if result == ACCEPTED:
+        if faults:
+            world.faults.add(faults)
+        if clear:
+            world.faults.clear(clear[0], clear[1])
+    return result, text
+
+
+def set_sim_param(world: World, name: str, value: float) -> tuple[bool, str]:
+    """SIM_WIND_N/E/D set to ``value`` m/s (steady wind, as ArduPilot's SITL has SIM_WIND_*):
+    (False, why) outside -30..30 m/s, and nothing changes."""
+    if not (math.isfinite(value) and abs(value) <= 30.0):
+        return False, f"SITL world endpoint: {name} {value:g} not in -30..30 m/s"
+    wind = list(world.wind.steady_ned)
+    wind[SIM_PARAMS.index(name)] = value
+    world.wind.set_steady(wind)
+    return True, f"steady wind now {wind} m/s"
 
 
 class WorldLink:
@@ -160,15 +185,8 @@ class WorldLink:
             self._ack(addr, m, UNSUPPORTED, f"SITL world endpoint: command {m.command} unsupported")
             return
         params = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
-        try:
-            result, text, faults, clear = interpret_inject_failure(self.world, params)
-        except Exception as exc:      # never let a command crash the simulator
-            result, text, faults, clear = FAILED, f"inject failure: internal error {exc}", None, None
+        result, text = apply_inject_failure(self.world, params)
         if result == ACCEPTED:
-            if faults:
-                self.world.faults.add(faults)
-            if clear:
-                self.world.faults.clear(clear[0], clear[1])
             self.log(f"zagi-sitl: t={self.world.t:.2f} s: {text}")
             self._ack(addr, m, result, None)
             self.statustext(text, SEV_NOTICE)
@@ -186,15 +204,12 @@ class WorldLink:
                                               f"it has {', '.join(SIM_PARAMS)}", addr)
             return
         axis = SIM_PARAMS.index(name)
-        wind = list(self.world.wind.steady_ned)
         if m.get_msgId() == zagi.MAVLINK_MSG_ID_PARAM_SET:
-            value = float(m.param_value)
-            if not (math.isfinite(value) and abs(value) <= 30.0):
-                self.link.statustext(SEV_WARNING, f"SITL world endpoint: {name} {value:g} not in -30..30 m/s", addr)
+            ok, text = set_sim_param(self.world, name, float(m.param_value))
+            if not ok:
+                self.link.statustext(SEV_WARNING, text, addr)
             else:
-                wind[axis] = value
-                self.world.wind.set_steady(wind)
-                self.log(f"zagi-sitl: t={self.world.t:.2f} s: steady wind now {wind} m/s")
+                self.log(f"zagi-sitl: t={self.world.t:.2f} s: {text}")
         self.link.send(self.mav.param_value_encode(name.encode(), float(self.world.wind.steady_ned[axis]),
                                                    zagi.MAV_PARAM_TYPE_REAL32, len(SIM_PARAMS), axis), addr)
 
@@ -270,15 +285,10 @@ class WorldLink:
         pn, pe, pd, u, v, wv, e0, e1, e2, e3, p, q, r = w.x
         lat, lon, alt = geodesy.ned_to_geodetic(pn, pe, pd, w.home)
         g = 9.80665
-        wind_n, wind_e, wind_d = w.wind.steady_ned
-        gu, gv, gw = w.wind.gust_body
-        c = tr.c_bn
-        wind = [wind_n + c[0][0] * gu + c[0][1] * gv + c[0][2] * gw,
-                wind_e + c[1][0] * gu + c[1][1] * gv + c[1][2] * gw,
-                wind_d + c[2][0] * gu + c[2][1] * gv + c[2][2] * gw]
+        wind = w.wind_ned(tr)
         mg = lambda a: max(-32767, min(32767, int(round(a / g * 1000))))
         cms = lambda a: max(-32767, min(32767, int(round(a * 100))))
-        state = WORLD_LANDED if w.landed else (WORLD_FROZEN if w.frozen else WORLD_FLYING)
+        state = w.state
         return [
             self.mav.hil_state_quaternion_encode(
                 w.time_usec, [e0, e1, e2, e3], p, q, r, int(round(lat * 1e7)), int(round(lon * 1e7)),

@@ -3,6 +3,7 @@ LocalCluster give the same table."""
 
 import csv
 import json
+import tempfile
 import time
 from pathlib import Path
 
@@ -43,27 +44,68 @@ def _rows(path):
         return [{k: v for k, v in r.items() if k != "run_dir"} for r in csv.DictReader(f)]
 
 
-def test_local_jobs_and_a_dask_local_cluster_give_the_same_runs(tmp_path, capsys):
-    # one seed: two runs, one round of the two jobs, each way
+def test_the_batch_engine_dask_and_the_stack_give_the_same_runs(tmp_path, capsys):
+    """The same campaign three ways -- the batch engine on local worker processes (the default),
+    on a Dask LocalCluster (the run folders brought back to --out), and on real stacks -- gives
+    the same rows: the flights are the same flights."""
     args = ["--json", "campaign", str(SHORT), "--seeds", "1", "--jobs", "2", "--vary", "params.EST_TYPE=0,3"]
     rc = cli.main(args + ["--out", str(tmp_path / "local")])
     local = json.loads(capsys.readouterr().out)
-    assert rc == 0 and local["runs"] == 2 and local["mode"] == "2 local jobs"
+    assert rc == 0 and local["runs"] == 2 and local["mode"] == "2 local workers (batch)"
     by_type = {g["EST_TYPE"]: g for g in local["table_rows"]}
     assert by_type[3]["detected"] == 1 and by_type[3]["isolation_accuracy"] == 1.0
     assert by_type[3]["completed"] == 1
     rc = cli.main(args + ["--out", str(tmp_path / "dask"), "--cluster", "local"])
     dask = json.loads(capsys.readouterr().out)
     assert rc == 0 and dask["mode"].startswith("Dask LocalCluster")
-    # the same runs: identical flights; the truth figures may differ in the 3rd digit when a
-    # truth datagram is lost on a loaded machine (UDP), so compare those to 1 %
-    for a, b in zip(_rows(tmp_path / "local" / "runs.csv"), _rows(tmp_path / "dask" / "runs.csv")):
-        for k in a:
-            try:
-                assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-2, abs=1e-6), k
-            except ValueError:
-                assert a[k] == b[k], k
+    rc = cli.main(["--instance", "63"] + args + ["--out", str(tmp_path / "stack"), "--engine", "stack"])
+    stack = json.loads(capsys.readouterr().out)
+    assert rc == 0 and stack["mode"] == "2 local jobs"
+    rows = {way: _rows(tmp_path / way / "runs.csv") for way in ("local", "dask", "stack")}
+    assert rows["local"] == rows["dask"] == rows["stack"]
+    for way in ("local", "dask"):                 # the run folders are where the client is
+        assert (tmp_path / way / "EST_TYPE3-seed0" / "flight.ulg").stat().st_size > 1000, way
+        assert (tmp_path / way / "EST_TYPE3-seed0" / "truth.csv").read_bytes() == \
+            (tmp_path / "stack" / "EST_TYPE3-seed0" / "truth.csv").read_bytes(), way
     assert "| EST_TYPE |" in (tmp_path / "local" / "table.md").read_text()
+
+
+@pytest.mark.parametrize("cluster", [None, "local"], ids=["local workers", "dask"])
+def test_a_worker_killed_mid_campaign_loses_only_its_runs(tmp_path, cluster):
+    """SIGKILL one of the two worker processes while its runs fly: the campaign still ends (its
+    runs flown again on a worker that lives, or reported), every run is a row, none hangs."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-m", "groundstation.cli", "--json", "campaign", str(SHORT), "--seeds", "6", "--jobs", "2",
+           "--out", str(out)] + (["--cluster", cluster, "--chunk", "3"] if cluster else [])
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        workers = []
+        t_end = time.monotonic() + 120
+        while time.monotonic() < t_end and not workers:
+            time.sleep(0.5)
+            # the worker processes are the campaign's children that multiprocessing spawned
+            ps = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(p.pid)], capture_output=True, text=True)
+            workers = [int(line.split()[0]) for line in ps.stdout.splitlines() if "spawn_main" in line]
+            # ... flying: a run folder marked begun (local workers), a Dask worker's run folder
+            if cluster:
+                workers = [w for w in workers if list(Path(tempfile.gettempdir()).glob(f"zagi-run-{w}-*"))]
+            elif not list(out.glob("*/.started")):
+                workers = []
+        assert workers, "no worker process seen flying"
+        os.kill(workers[0], signal.SIGKILL)
+        stdout, stderr = p.communicate(timeout=300)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    summary = json.loads(stdout)
+    assert summary["runs"] == 6, stderr[-2000:]
+    rows = _rows(out / "runs.csv")
+    assert len(rows) == 6 and all(r["error"] or r["completed"] == "1" for r in rows)
+    assert sum(1 for r in rows if r["completed"] == "1") >= 3          # the other worker's runs at least
 
 
 def test_a_run_folder_name_cannot_lead_outside_the_campaign_folder():

@@ -16,7 +16,7 @@ from contract.cmdline import parse_args
 from contract.flightlog import MODE_CODES, load_flight
 from contract.geodesy import DEFAULT_HOME
 from groundstation.missionfile import MissionFileError, read_mission, write_plan, write_wpl
-from groundstation.track import read_truth
+from contract.truthfile import read_truth
 
 #: a square of 200 m sides, north then east, back to the start, at 100 m: the corners (n, e)
 CORNERS = [(200.0, 0.0), (200.0, 200.0), (0.0, 200.0), (0.0, 0.0)]

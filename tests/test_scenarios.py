@@ -1,5 +1,7 @@
-"""Every scenario of scenarios/ flies on a real stack in lockstep and meets its expectations;
-a failing expectation makes ``zagi-gcs run`` exit 1 and name the row; runs repeat exactly."""
+"""Every scenario of scenarios/ meets its expectations -- flown by the batch engine, which flies
+them as the real stack does (byte-identical records: tests/test_batch.py), and model_mismatch on
+the real stack, whose two processes each say which airframe they fly; a failing expectation makes
+``zagi-gcs run`` exit 1 and name the row; runs repeat exactly."""
 
 import json
 from pathlib import Path
@@ -16,13 +18,17 @@ pytestmark = pytest.mark.xdist_group("stack")      # one stack at a time: lockst
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
-def test_scenario_passes(path, instance, tmp_path):
-    result = run_scenario(load_scenario(path), tmp_path, instance, progress=False, report=path.stem == "ch6_theta_bias")
+def test_scenario_passes(path, request, tmp_path):
+    on_stack = path.stem == "model_mismatch"
+    instance = request.getfixturevalue("instance") if on_stack else 0
+    result = run_scenario(load_scenario(path), tmp_path, instance, progress=False,
+                          report=path.stem == "ch6_theta_bias", engine="stack" if on_stack else "batch")
     failed = [c for c in result["checks"] if not c["passed"]]
     assert result["error"] is None, result["error"]
     assert not failed, failed
-    assert (tmp_path / "gcs.tlog").stat().st_size > 0 and (tmp_path / "truth.csv").exists()
-    if path.stem == "model_mismatch":               # each process flew with its own airframe
+    assert (tmp_path / "flight.ulg").stat().st_size > 0 and (tmp_path / "truth.csv").exists()
+    if on_stack:                                    # each process flew with its own airframe
+        assert (tmp_path / "gcs.tlog").stat().st_size > 0
         assert "airframe book," in (tmp_path / "sitl.log").read_text()
         assert "airframe model zagi-e1;" in (tmp_path / "autopilot.log").read_text()
     if path.stem == "ch6_theta_bias":               # the report with its plots
@@ -54,9 +60,11 @@ def test_a_broken_scenario_file_is_refused_before_anything_starts(tmp_path, caps
 
 
 def test_the_same_scenario_flies_the_same_flight(instance, tmp_path):
+    """Twice on the real stack: the same records, as the processes write them (the SITL its
+    truth.csv, the autopilot its events and flight record: nothing read off a UDP stream)."""
     sc = load_scenario(ROOT / "tests" / "data" / "short_fault.toml")
     a = run_scenario(sc, tmp_path / "a", instance, progress=False, report=False)
     b = run_scenario(sc, tmp_path / "b", instance, progress=False, report=False)
-    assert (tmp_path / "a" / "truth.csv").read_bytes() == (tmp_path / "b" / "truth.csv").read_bytes()
-    assert (tmp_path / "a" / "events.csv").read_bytes() == (tmp_path / "b" / "events.csv").read_bytes()
+    for name in ("truth.csv", "events.csv", "flight.ulg"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     assert a["checks"] == b["checks"] and a["passed"]

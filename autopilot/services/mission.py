@@ -116,14 +116,7 @@ class MissionService:
             if m.seq != up["expected"]:
                 self._request(now)                    # duplicate or out of order: ask again
                 return True
-            if kind == "MISSION_ITEM":
-                x, y = _to_int_coord(m.x), _to_int_coord(m.y)
-                placed = m.command in mi.NAV_COMMANDS or m.command in mi.POSITION_COMMANDS
-                frame = {0: 5, 3: 6}.get(m.frame, m.frame) if placed else m.frame
-            else:
-                x, y, frame = m.x, m.y, m.frame
-            item = mi.MissionItem(m.seq, frame, m.command, m.param1, m.param2, m.param3, m.param4,
-                                  x, y, float(m.z), m.current, m.autocontinue)
+            item = item_from_message(m)
             code, why = mi.check_plan_item(mtype, item, up["count"])
             if code != mi.ACCEPTED:
                 self._fail_upload(code, why)
@@ -208,6 +201,19 @@ class MissionService:
             return
         up["retries"] += 1
         self._request(now)
+
+
+def item_from_message(m) -> mi.MissionItem:
+    """The mission item a MISSION_ITEM_INT (or the deprecated MISSION_ITEM, float degrees in a
+    non-INT frame) carries."""
+    if m.get_type() == "MISSION_ITEM":
+        x, y = _to_int_coord(m.x), _to_int_coord(m.y)
+        placed = m.command in mi.NAV_COMMANDS or m.command in mi.POSITION_COMMANDS
+        frame = {0: 5, 3: 6}.get(m.frame, m.frame) if placed else m.frame
+    else:
+        x, y, frame = m.x, m.y, m.frame
+    return mi.MissionItem(m.seq, frame, m.command, m.param1, m.param2, m.param3, m.param4,
+                          x, y, float(m.z), m.current, m.autocontinue)
 
 
 def _to_int_coord(v: float) -> int:

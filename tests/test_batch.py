@@ -1,0 +1,41 @@
+"""The batch engine (groundstation/batch.py) flies a scenario as the real two-process stack does:
+the same truth.csv, events.csv and flight.ulg byte for byte -- a fault-free, a sensor-fault and
+an actuator-fault scenario of scenarios/, and one with every kind of timeline action."""
+
+from pathlib import Path
+
+import pytest
+
+from groundstation.runner import run_scenario
+from groundstation.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORDS = ("truth.csv", "events.csv", "flight.ulg")
+
+
+@pytest.mark.parametrize("path", [ROOT / "scenarios" / "baseline.toml", ROOT / "scenarios" / "ch6_theta_bias.toml",
+                                  ROOT / "scenarios" / "rakf_right_elevon_stuck.toml",
+                                  ROOT / "tests" / "data" / "every_action.toml"], ids=lambda p: p.stem)
+def test_batch_and_stack_write_the_same_records(path, instance, tmp_path):
+    sc = load_scenario(path)
+    batch = run_scenario(sc, tmp_path / "batch", progress=False, report=False, engine="batch")
+    stack = run_scenario(sc, tmp_path / "stack", instance, progress=False, report=False, engine="stack")
+    assert batch["error"] is None and stack["error"] is None, (batch["error"], stack["error"])
+    for name in RECORDS:
+        a, b = (tmp_path / "batch" / name).read_bytes(), (tmp_path / "stack" / name).read_bytes()
+        assert len(a) > 50 and a == b, name
+    assert batch["checks"] == stack["checks"] and batch["passed"] and stack["passed"]
+    assert batch["engine"] == "batch" and not (tmp_path / "batch" / "gcs.tlog").exists()
+    if path.stem == "every_action":                 # every action was applied, at its time
+        applied = [e["what"] for e in batch["timeline"]]
+        assert len(applied) == 6 and applied == [e["what"] for e in stack["timeline"]]
+
+
+def test_a_refused_action_fails_the_run_in_both_engines_alike(instance, tmp_path):
+    """An action the vehicle refuses (a parameter outside its range, sent from outside the
+    scenario file's checks) ends the run with the same error in both engines."""
+    sc = load_scenario(ROOT / "tests" / "data" / "short_fault.toml")
+    sc.timeline[0].kind, sc.timeline[0].name, sc.timeline[0].value = "param", "NAV_CRUISE_SPD", 99.0
+    errors = [run_scenario(sc, tmp_path / eng, instance, progress=False, report=False, engine=eng)["error"]
+              for eng in ("batch", "stack")]
+    assert all(e and "NAV_CRUISE_SPD" in e for e in errors), errors
