@@ -178,6 +178,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         # a faulty sensor's scale factor (Eq. 5.11 on its channel) beyond which its readings are
         # not a bias and a drift: the mean of ``window`` chi^2(1) terms at alpha
         self._scale_out = float(chi2_isf(self.alpha, self.window) / self.window)
+        self._external: int | None = None             # a sensor named by a check outside the bank
+        self._r0 = None                               # the nominal R (set_noise_scale)
 
     # -- the bank -------------------------------------------------------------------------------
     def _bank_init(self, p: int, F, H) -> None:
@@ -321,6 +323,41 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             return 0.0
         pos = next((i for i, f in enumerate(est.faults) if f[1] == self.channel), -1)
         return est.deviation(pos)
+
+    # -- what another check says ------------------------------------------------------------------
+    def name_sensor(self, i: int) -> None:
+        """Sensor ``i`` is named faulty by a check outside the bank (a slow drift seen against
+        the rate gyros' integral and GPS, a noise increment: :mod:`.aid_checks`): its fault is
+        estimated from now on (bias, drift, noise: :class:`.FaultEstimator`), and while that
+        estimator lasts the bank's evidence does not name another sensor in its place (it is
+        the weaker witness of what the other check saw)."""
+        est = self.estimator
+        if est is not None and (est.kind, est.index) == ("sensor", int(i)):
+            self._external = int(i)
+            return
+        if est is None:
+            self._begin_episode()
+        self._start_estimator("sensor", int(i))
+        self._external = int(i)
+
+    def _external_holds(self, est) -> bool:
+        return self._external is not None and (est.kind, est.index) == ("sensor", self._external)
+
+    def set_noise_scale(self, i: int, factor: float) -> None:
+        """Measurement ``i``'s noise variance ``factor`` times its nominal (a noise level measured
+        outside the bank, :class:`.aid_checks.NoiseCheck`; 1 restores it): the nominal filter,
+        the hypothesis filters and the fault estimator use it from the next step."""
+        if self._r0 is None:
+            self._r0 = self.R.copy()
+        R = self.R.copy()
+        R[i, i] = self._r0[i, i] * float(factor)
+        self.R = R
+        self._r_diag = np.diag(R).copy()
+        if self._hr is not None:
+            self._hr[:, i, i] = R[i, i]
+            self._hr[i, i, i] = R[i, i] * SENSOR_OUT
+        if self.estimator is not None:
+            self.estimator.R = R
 
     # -- detection ------------------------------------------------------------------------------
     def _alarm(self, beta, innovations, s) -> bool:
@@ -502,7 +539,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                     # fault is named at its first): until the episode is ``evidence`` steps old the
                     # margin asked for grows from a one-dof chi^2 at alpha (a tie is no reason to
                     # change), so the verdict follows the evidence
-                    if self._margin(est) > max(self._t_one, self._t_half * min(1.0, age / self.evidence)):
+                    if (self._margin(est) > max(self._t_one, self._t_half * min(1.0, age / self.evidence))
+                            and not self._external_holds(est)):
                         self._start_estimator(kind, idx)
                 else:
                     if len(est.faults) >= self.max_faults:
@@ -582,6 +620,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         result = super().step(z, u)
         if self.estimator is None:
             self._rivals = {}
+            self._external = None
         result.beta_robust = float(stats[self.m:].min())
         result.channel_index = self.channel if result.fault != "none" else None
         if (self.estimator is None and result.fault == "none" and not self._healthy_alarm

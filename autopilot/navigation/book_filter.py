@@ -186,6 +186,8 @@ class BookFilter:
         #: whether the height is predicted with the barometer-free climb rate (the module docstring)
         self.inertial_height = self.kind == "rakf_bank"
         self.events: list[tuple[int, str]] = []
+        #: measured states a check outside this filter has named and reported (name_sensor)
+        self.named_elsewhere: set[str] = set()
         self.inputs = (params["CTRL_TRIM_DE"], params["CTRL_TRIM_DT"], 0.0, 0.0)
         self.filter = None
         self.correction = np.zeros(9)
@@ -285,6 +287,9 @@ class BookFilter:
         if not decisive and evidence is not None and r.channel_index is not None and not clear:
             return                                   # the named fault not (yet) clear enough
         named = self.channel()
+        if named in self.named_elsewhere and r.fault == "sensor":
+            self._reported = (r.fault, named)         # another check has reported it: one report a fault
+            return
         if (r.fault, named) != self._reported and (named is not None or r.fault != self._reported[0]):
             # a new fault, or the same kind named on another channel (the RAKF decided again)
             if r.channel_index is not None:
@@ -343,6 +348,26 @@ class BookFilter:
             opts["mean_test"] = False
             opts["freeze_steps"] = int(p["EST_FREEZE_N"])
         self.filter = make_filter(self.kind, F, B, np.eye(9), Q, R, x0, np.diag(sig ** 2), f=f, **opts)
+
+    def name_sensor(self, name: str) -> bool:
+        """A check outside the book filter names measured state ``name`` (:data:`NAMES`) faulty:
+        the RAKF-bank estimates that sensor's fault from now on (its report is the check's, not
+        made again). False where this filter cannot (another kind, not started)."""
+        f = self.filter
+        if self.kind != "rakf_bank" or f is None or name not in NAMES:
+            return False
+        f.name_sensor(NAMES.index(name))
+        self.named_elsewhere.add(name)
+        return True
+
+    def set_noise_scale(self, name: str, factor: float) -> bool:
+        """Measured state ``name``'s noise ``factor`` times its nominal variance (a noise check's
+        figure), for the RAKF-bank; False where this filter cannot."""
+        f = self.filter
+        if self.kind != "rakf_bank" or f is None or name not in NAMES:
+            return False
+        f.set_noise_scale(NAMES.index(name), factor)
+        return True
 
     def distrusted(self) -> np.ndarray | None:
         """Per measured state, whether the last sensor verdict holds it faulty: the one the RAKF

@@ -84,9 +84,14 @@ class FlightEstimator:
         self.nav: NavState = self.nav_filter.nav
         self.est_type = int(params["EST_TYPE"])
         self.book = self._make_book(self.est_type, math.inf)
+        # the estimator that names faults watches the aid sources the nine states leave out too
+        self.nav_filter.enable_checks(self.name == "rakf_bank")
         self.status = EstimatorStatus(kind=self.name)
         self._raw = None                  # the navigation filter's own nine states, before correction
         self._seen = None                 # the book filter result the status shows
+        self._forwarded: set[str] = set()          # states the attitude check named to the book filter
+        self._held: set[str] = set()               # measured states the book filter holds faulty
+        self._noise_scales: dict[str, float] = {}  # noise scales given to it
 
     @property
     def name(self) -> str:
@@ -109,13 +114,16 @@ class FlightEstimator:
         self._raw = None
         self.book = book
         self.est_type = kind
+        self.nav_filter.enable_checks(self.name == "rakf_bank")
         self.status = EstimatorStatus(kind=self.name, tas_ratio=self.status.tas_ratio)
 
     def restart(self, t: float, hold: float = 2.0) -> None:
         """At arming: the air-data FDI and the book filter start afresh ``hold`` s after ``t``."""
         self.nav_filter.restart_fdi(t, hold)
+        self._forwarded, self._noise_scales = set(), {}
         if self.book is not None:
             self.book.restart(t, hold)
+            self.book.named_elsewhere = set()
             st = self.status
             st.beta = st.threshold = math.nan
             st.verdict = st.channel = st.innovation = st.innovation_var = st.variance = st.scale = None
@@ -140,7 +148,8 @@ class FlightEstimator:
         if book is not None:
             self._restore_raw()                 # the navigation filter integrates its own values
             m = book.substitute(m)
-        self.nav_filter.step(m)
+        self.nav_filter.held = self._held
+        self.nav_filter.step(m, raw)
         if book is not None and book.measures_raw:
             # the RAKF-bank measures the sensors themselves: fed its own substitute for an
             # isolated sensor, it would see the fault vanish, drop its estimate, see it again --
@@ -149,7 +158,7 @@ class FlightEstimator:
             # worse, altitude RMS 0.59 m instead of below half the OKF's 0.63 m.)
             m = raw
         st = self.status
-        nav.distrusted = frozenset()
+        nav.distrusted = frozenset(self.nav_filter.distrusted())
         if book is not None:
             nav_x = np.array([nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi])
             self._raw = nav_x
@@ -160,7 +169,9 @@ class FlightEstimator:
                 # held faulty, not lost: the book filter's own (confirmed) report names it; the
                 # health watcher's "no valid data" is for data that stopped (it said so of every
                 # unconfirmed verdict on a gyro: 3 of 8 reports in five fault-free gusty flights)
-                nav.distrusted = frozenset(book.unhealthy_sensors())
+                nav.distrusted = nav.distrusted | frozenset(book.unhealthy_sensors())
+                bad = book.distrusted()
+                self._held = set() if bad is None else {NAMES[i] for i in np.flatnonzero(bad)}
             r = book.result
             if r is not None and r is not self._seen:     # a new 10 Hz filter step
                 self._seen = r
@@ -170,11 +181,29 @@ class FlightEstimator:
                 st.elevon = book.failed_elevon()
                 st.vel_ratio = book.vel_ratio
         nf = self.nav_filter
+        if book is not None:
+            self._forward_checks(book, nf)
         st.tas_ratio = nf.tas_ratio
         st.pos_horiz_accuracy, st.pos_vert_accuracy = nf.position_accuracy()
         fdi = nf.fdi
         st.airdata_isolated = tuple(fdi.replaced) if fdi is not None else ()
         return nav
+
+    def _forward_checks(self, book, nf) -> None:
+        """What the aid-source checks name among the nine states goes to the book filter: a
+        sensor to estimate the fault of (a drifting attitude), a noise level to weigh it by."""
+        ac = nf.attitude_check
+        if ac is not None and ac.failed in NAMES and ac.failed not in self._forwarded:
+            if book.name_sensor(ac.failed):
+                self._forwarded.add(ac.failed)
+        nc = nf.noise_check
+        if nc is not None:
+            scales = {name: nc.scale(name) for name in NAMES if name in nc.names}
+            for name, scale in scales.items():
+                if scale != self._noise_scales.get(name, 1.0) and book.set_noise_scale(name, scale):
+                    self._noise_scales[name] = scale
+                    if scale != 1.0:
+                        book.named_elsewhere.add(name)
 
     def finish(self) -> bool:
         """The filters' slow steps of the last frame (the air-data FDI's, the book filter's at

@@ -32,12 +32,18 @@ from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT, TAS_BITS
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 
 from ..estimation import AirDataFDI
+from ..estimation.aid_checks import AttitudeCheck, GpsPositionCheck, HeadingCheck, NoiseCheck
 from ..estimation.airspeed_check import AirspeedCheck
 from .state import Measurements, NavState
 
 __all__ = ["AxisKF", "NavFilter"]
 
 G = 9.81
+#: the sensor family (SYS_STATUS health bit) of each channel the checks name
+FAMILY_OF = {"p": "gyro", "q": "gyro", "r": "gyro", "phi": "attitude", "theta": "attitude", "psi": "attitude",
+             "h": "baro", "accelerometer x": "accel", "accelerometer y": "accel", "accelerometer z": "accel",
+             "magnetometer x": "mag", "magnetometer y": "mag", "magnetometer z": "mag",
+             **{f"{s}{i}": "airspeed" for s in ("TAS", "AoA", "AoS") for i in (1, 2, 3)}}
 
 
 class AxisKF:
@@ -109,6 +115,136 @@ class NavFilter:
         self.aspd = None                # common-mode airspeed check, built at the first use
         self.events: list[tuple[int, str]] = []
         self._last_ok: dict = {}
+        #: the aid-source checks (estimation.aid_checks): GPS position against the inertial
+        #: prediction, the heading sources against each other and GPS course; built by
+        #: :meth:`enable_checks` (the estimator that names faults runs them)
+        self.gps_check: GpsPositionCheck | None = None
+        self.heading_check: HeadingCheck | None = None
+        self.attitude_check: AttitudeCheck | None = None
+        self.noise_check: NoiseCheck | None = None
+        self._dpsi = 0.0                # the gyros' heading change since the heading check's last update
+        self._mag_psi = None            # the magnetometer's heading this frame (None: not valid)
+        self._dv_ins = [0.0, 0.0, 0.0]  # the accelerometers' velocity change since the last GPS fix
+        self._fix = None                # (t, vn, ve, vd) of the last GPS fix
+        #: measured states the book filter holds faulty this frame (set by the flight estimator):
+        #: the checks leave those to it
+        self.held: set[str] = set()
+
+    def enable_checks(self, on: bool) -> None:
+        """Run the aid-source checks (or not): each named fault is done without (a GPS fix beyond
+        its gate is not used; a heading source held faulty no longer steers psi; accelerometers
+        held faulty no longer drive the inertial prediction)."""
+        if not on:
+            self.gps_check = self.heading_check = self.attitude_check = self.noise_check = None
+            return
+        prm = self.params
+        if self.gps_check is None:
+            self.gps_check = GpsPositionCheck(prm["EST_GPS_GATE"])
+        if self.heading_check is None:
+            self.heading_check = HeadingCheck(sigma_att=prm["EST_ATTU_PSI_SD"], sigma_mag=prm["EST_MAG_PSI_SD"])
+        if self.attitude_check is None:
+            self.attitude_check = AttitudeCheck(sigma_att=prm["EST_ATTU_SD"], sigma_vel=prm["EST_GPS_VEL_SD"],
+                                                att_tau=prm["EST_ATT_TAU"])
+        if self.noise_check is None:
+            self.noise_check = NoiseCheck(self._noise_floors(), angles=("phi", "psi"))
+
+    def _noise_floors(self) -> dict:
+        """The channels the noise check watches, with the noise each has at least (1 sigma)."""
+        prm = self.params
+        g, a, att, psi = prm["EST_GYRO_SD"], prm["EST_ACC_NOISE"], prm["EST_ATTU_SD"], prm["EST_ATTU_PSI_SD"]
+        return {"p": g, "q": g, "r": g, "accelerometer x": a, "accelerometer y": a, "accelerometer z": a,
+                "phi": att, "theta": att, "psi": psi, "magnetometer x": prm["EST_MAG_NOISE"],
+                "magnetometer y": prm["EST_MAG_NOISE"], "magnetometer z": prm["EST_MAG_NOISE"],
+                "h": prm["EST_BARO_SD"], **{f"TAS{i}": prm["FDI_TAS_SD"] for i in (1, 2, 3)},
+                **{f"AoA{i}": prm["FDI_AOA_SD"] for i in (1, 2, 3)}, **{f"AoS{i}": prm["FDI_AOS_SD"] for i in (1, 2)}}
+
+    def _noise_step(self, m) -> None:
+        valid = m.airdata_valid
+        alt = atmosphere.altitude_from_pressure(m.pressure) if m.baro_ok else math.nan
+        values = (*m.gyro, *m.acc, *m.attitude, *m.mag, alt, *m.tas, *m.aoa, *m.aos)
+        ok = ((m.gyro_ok,) * 3 + (m.acc_ok,) * 3 + (m.attitude_ok,) * 3 + (m.mag_ok,) * 3 + (m.baro_ok,)
+              + tuple(bool(valid & (1 << (TAS_BIT + i))) for i in range(3))
+              + tuple(bool(valid & (1 << (AOA_BIT + i))) for i in range(3))
+              + tuple(bool(valid & (1 << (AOS_BIT + i))) for i in range(2)))
+        for failed, _, text in self.noise_check.step(values, ok):
+            self.events.append((SEV_CRITICAL if failed else SEV_NOTICE, text))
+
+    def distrusted(self) -> set[str]:
+        """The sensor families the aid-source checks hold faulty now (SYS_STATUS health bits)."""
+        out = set()
+        if self.gps_check is not None and self.gps_check.status.failed:
+            out.add("gps")
+        hc = self.heading_check
+        if hc is not None and hc.status.failed:
+            out.add({"attitude psi": "attitude", "magnetometer": "mag", "GPS course": "gps"}[hc.status.culprit])
+        ac = self.attitude_check
+        if ac is not None and ac.failed:
+            out.add(FAMILY_OF.get(ac.failed, "accel"))
+        if self.noise_check is not None:
+            out.update(FAMILY_OF[name] for name in self.noise_check.failed)
+        return out
+
+    @property
+    def accel_failed(self) -> bool:
+        """Whether the accelerometers are held faulty (the inertial prediction does without them)."""
+        ac = self.attitude_check
+        return ac is not None and ac.failed.startswith("accelerometer")
+
+    def _check_event(self, event) -> None:
+        if event is not None:
+            self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[-1]))
+
+    def _inertial_residual(self, m, c) -> None:
+        """At a GPS fix: GPS velocity's change since the last fix less the accelerometers'
+        integral over the interval, per second, turned to body axes (the attitude check)."""
+        g, last = m.gps, self._fix
+        self._fix = (m.t, g["vn"], g["ve"], g["vd"])
+        dv, self._dv_ins = self._dv_ins, [0.0, 0.0, 0.0]
+        if last is None or not (0.05 < m.t - last[0] < 1.0) or m.t < self._fdi_hold or self.nav.airspeed < 3.0:
+            return
+        fix_dt = m.t - last[0]
+        r = [(g["vn"] - last[1] - dv[0]) / fix_dt, (g["ve"] - last[2] - dv[1]) / fix_dt,
+             (g["vd"] - last[3] - dv[2]) / fix_dt]
+        body = [c[0][i] * r[0] + c[1][i] * r[1] + c[2][i] * r[2] for i in range(3)]     # C^T r
+        self._check_event(self.attitude_check.fix(m.t, fix_dt, body))
+
+    def _heading_reference(self, m) -> float | None:
+        """What psi is pulled towards: the attitude unit's, or -- while the heading check holds it
+        faulty -- the check's heading from the other sources, carried on by the gyros."""
+        hc = self.heading_check
+        if hc is not None and hc.status.failed and hc.status.culprit == "attitude psi":
+            return _wrap(hc.psi + self._dpsi)
+        return m.attitude[2] if m.attitude_ok else None
+
+    def _magnetic_heading(self, m) -> float | None:
+        """psi of the magnetometer (Eq. 3.19 turned back by roll and pitch, plus the declination)."""
+        if not m.mag_ok:
+            return None
+        nav = self.nav
+        mx, my, mz = m.mag
+        sph, cph, sth, cth = math.sin(nav.phi), math.cos(nav.phi), math.sin(nav.theta), math.cos(nav.theta)
+        # the level frame: R_y(theta) R_x(phi) m_body
+        y_l = cph * my - sph * mz
+        x_l = cth * mx + sth * (sph * my + cph * mz)
+        if x_l * x_l + y_l * y_l < 1e-8:
+            return None
+        return _wrap(math.atan2(-y_l, x_l) + math.radians(self.params["EST_MAG_DECL"]))
+
+    def _heading_check_step(self, m) -> None:
+        """At a GPS fix: the heading check's update (its sources at this frame)."""
+        hc, nav = self.heading_check, self.nav
+        g = m.gps
+        sph, cph, sth, cth = math.sin(nav.phi), math.cos(nav.phi), math.sin(nav.theta), math.cos(nav.theta)
+        u, v, w = nav.u, nav.v, nav.w
+        # the air velocity in the level frame (turned by roll, then pitch: R_y(theta) R_x(phi))
+        y_l = cph * v - sph * w
+        x_l = cth * u + sth * (sph * v + cph * w)
+        att = m.attitude[2] if m.attitude_ok else None
+        v_gps = (g["vn"], g["ve"]) if nav.airspeed > 3.0 else None
+        event = hc.step(m.t, self._dpsi, att, self._mag_psi, v_gps, (x_l, y_l), (nav.wind_n, nav.wind_e))
+        self._dpsi = 0.0
+        if event is not None:
+            self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
 
     def _fdi_step(self, m, c, dt, v_ned, half=None) -> None:
         r = self._airdata_fdi(m, c, dt, v_ned, half)
@@ -142,7 +278,11 @@ class NavFilter:
             self._fdi_failed(exc)
         return True
 
-    def step(self, m: Measurements) -> NavState:
+    def step(self, m: Measurements, raw: Measurements | None = None) -> NavState:
+        """One frame. ``m`` is what the navigation filter flies on (the book filter's substitute
+        for an isolated attitude); ``raw`` the sensors as they read (default ``m``), which the
+        aid-source checks judge."""
+        raw = m if raw is None else raw
         if not self.deferred:
             self.finish(split=False)    # if the caller did not (a test stepping the filter alone)
         self.deferred = False           # (a deferred half: at this frame's finish)
@@ -174,14 +314,27 @@ class NavFilter:
             cth = cth if abs(cth) > 1e-3 else 1e-3
             tth = math.sin(nav.theta) / cth
             p, q, r = nav.p, nav.q, nav.r
+            dpsi = dt * (q * sph + r * cph) / cth
             nav.phi += dt * (p + (q * sph + r * cph) * tth)
             nav.theta += dt * (q * cph - r * sph)
-            nav.psi += dt * (q * sph + r * cph) / cth
+            nav.psi += dpsi
+            self._dpsi += dpsi
+            k = min(1.0, dt / prm["EST_ATT_TAU"])
             if m.attitude_ok:
-                k = min(1.0, dt / prm["EST_ATT_TAU"])
-                nav.phi += k * _wrap(m.attitude[0] - nav.phi)
-                nav.theta += k * (m.attitude[1] - nav.theta)
-                nav.psi += k * _wrap(m.attitude[2] - nav.psi)
+                rho_phi, rho_theta = _wrap(m.attitude[0] - nav.phi), m.attitude[1] - nav.theta
+                nav.phi += k * rho_phi
+                nav.theta += k * rho_theta
+                if self.attitude_check is not None and m.t >= self._fdi_hold and raw.attitude_ok:
+                    # the attitude unit as it reads against the gyros' propagation -- on the axes
+                    # the book filter does not hold faulty (where it does, it has the fault)
+                    ac = self.attitude_check
+                    ac.held = ("phi" in self.held, "theta" in self.held)
+                    self._check_event(ac.frame(m.t, dt, _wrap(raw.attitude[0] - nav.phi + k * rho_phi),
+                                               raw.attitude[1] - nav.theta + k * rho_theta))
+            psi_ref = self._heading_reference(m) if self.heading_check is not None else (
+                m.attitude[2] if m.attitude_ok else None)
+            if psi_ref is not None:
+                nav.psi += k * _wrap(psi_ref - nav.psi)
             nav.phi, nav.psi = _wrap(nav.phi), _wrap(nav.psi)
         # -- position / velocity --
         cph, sph = math.cos(nav.phi), math.sin(nav.phi)
@@ -194,6 +347,12 @@ class NavFilter:
             f = m.acc
             a_ned = [c[i][0] * f[0] + c[i][1] * f[1] + c[i][2] * f[2] for i in range(3)]
             a_ned[2] += G
+            dv = self._dv_ins
+            dv[0] += a_ned[0] * dt
+            dv[1] += a_ned[1] * dt
+            dv[2] += a_ned[2] * dt
+            if self.accel_failed:
+                a_ned = [0.0, 0.0, 0.0]      # done without: GPS velocity carries the prediction
         else:
             a_ned = [0.0, 0.0, 0.0]
         kn, ke, kd = self._kf
@@ -203,6 +362,8 @@ class NavFilter:
         kdi.predict(a_ned[2], dt)
         if m.gps is not None and m.gps.get("fix_type", 0) >= 3:
             g = m.gps
+            if self.attitude_check is not None:
+                self._inertial_residual(m, c)
             if nav.home is None:
                 nav.home = (g["lat"], g["lon"], g["alt"])
             if not self._gps_init:
@@ -212,8 +373,14 @@ class NavFilter:
             n, e, _ = geodesy.geodetic_to_ned(g["lat"], g["lon"], g["alt"], nav.home)
             rp = prm["EST_GPS_POS_SD"] ** 2
             rv = prm["EST_GPS_VEL_SD"] ** 2
-            kn.update_pos(n, rp)
-            ke.update_pos(e, rp)
+            use = True
+            if self.gps_check is not None:
+                use, event = self.gps_check.step((n - kn.x, e - ke.x), (kn.p11 + rp, ke.p11 + rp))
+                if event is not None:
+                    self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
+            if use:
+                kn.update_pos(n, rp)
+                ke.update_pos(e, rp)
             kn.update_vel(g["vn"], rv)
             ke.update_vel(g["ve"], rv)
             kd.update_vel(g["vd"], rv)
@@ -274,6 +441,14 @@ class NavFilter:
                 nav.airspeed = math.sqrt(vb[0] ** 2 + vb[1] ** 2 + vb[2] ** 2)
         va, ca, cb = nav.airspeed, math.cos(nav.alpha), math.cos(nav.beta)
         nav.u, nav.v, nav.w = va * ca * cb, va * math.sin(nav.beta), va * math.sin(nav.alpha) * cb
+        if (self.heading_check is not None and m.gps is not None and m.gps.get("fix_type", 0) >= 3
+                and m.t >= self._fdi_hold):
+            # (the magnetometer's heading leans on roll and pitch: not while either is held faulty)
+            doubt = self.held & {"phi", "theta"} or (self.attitude_check is not None and self.attitude_check.doubtful)
+            self._mag_psi = None if doubt else self._magnetic_heading(raw)
+            self._heading_check_step(raw)
+        if self.noise_check is not None and m.t >= self._fdi_hold:
+            self._noise_step(raw)
         if tas and not fused:
             k = min(1.0, dt / prm["EST_WIND_TAU"])
             air = [c[i][0] * nav.u + c[i][1] * nav.v + c[i][2] * nav.w for i in range(3)]
@@ -303,6 +478,10 @@ class NavFilter:
         self._fdi_pending = self._fdi_half = None
         self._fdi_count = -1
         self._fdi_hold = t + hold
+        if self.heading_check is not None:    # the aid-source checks too (their wind, their means)
+            self.enable_checks(False)
+            self.enable_checks(True)
+            self._fix = None
 
     def _airdata_fdi(self, m, c, dt, v_ned, half=None):
         prm = self.params

@@ -1,0 +1,496 @@
+"""Checks of the aid sources the book's nine states leave out (ours, not the book's): GPS
+position, heading, accelerometers, and every sensor channel's noise.
+
+The book's filters watch the nine states of Eq. 4.30 (:mod:`.rakf_bank` names a faulty one).
+What the aircraft also flies on -- the GPS position its guidance follows, the heading that turns
+air velocity into ground velocity, the accelerometers that carry the inertial prediction between
+GPS fixes -- and the noise of every channel, is checked here, each against what another source
+says of the same quantity, as PX4's EKF2 tests each aid source's innovation against its gate
+(``estimator_aid_source*`` status, ``EKF2_*_GATE``). Each check is a small object fed once per
+update; :class:`AidStatus` is what it says about itself (one struct per source, as EKF2's), and
+``step`` returns an *event* -- ``(failed, text)`` -- when its verdict changes. Pure functions of
+their inputs: no clocks, no I/O.
+
+- :class:`GpsPositionCheck`: the GPS fix against the inertial prediction (accelerometers and GPS
+  velocity), per axis normalised by its innovation variance: a fix beyond the gate is not used;
+  ``confirm`` in a row name the GPS position faulty (a step, a freeze, a drift once it is out of
+  the gate, a zero or scaled output), and ``recover`` in a row inside the gate clear it -- while
+  faulty the fixes go on being tested against the dead-reckoned position, which GPS velocity keeps
+  within metres for minutes.
+- :class:`HeadingCheck`: a bank of four heading filters on ``[psi, wind_n, wind_e]``, the heading
+  propagated by the rate gyros (Euler rates, Eq. 2.26b), measured by the attitude unit's psi, the
+  magnetometer's (tilt-compensated, Eq. 3.19) and GPS velocity less the wind (the air velocity
+  turned by psi): all three, and each with one left out. While the three agree nothing is said;
+  when the full filter's windowed statistic exceeds its chi-square threshold, the source whose
+  filter without it explains the window (the largest chi-square p-value) is named -- the
+  generalised likelihood ratio of the RAKF-bank (:mod:`.rakf_bank`) on three sources.
+- :class:`AttitudeCheck`: the attitude unit's roll and pitch against the rate gyros' integral, and
+  the change of GPS velocity between fixes against the accelerometers' integral over the same
+  interval (turned to body axes): which of the attitude unit, a rate gyro and an accelerometer
+  disagrees with the others (a slow drift included).
+- :class:`NoiseCheck`: per channel, the variance of the second difference of its 100 Hz readings
+  over a window against the same channel's fault-free level (learnt, never below the floor the
+  sensor's noise gives): white noise's second difference has 6 sigma^2, the motion's is small, so
+  a noise increment (Eq. 3.22) shows as a ratio of its square.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kalman import chi2_isf
+
+__all__ = ["AidStatus", "AttitudeCheck", "GpsPositionCheck", "HeadingCheck", "NoiseCheck"]
+
+
+@dataclass
+class AidStatus:
+    """What a check says about its source, refreshed at every update."""
+    name: str
+    test_ratio: float = 0.0       # innovation^2 / (gate^2 S): above 1 the update is rejected
+    rejected: bool = False        # this update was not used
+    failed: bool = False          # the source is held faulty (named), and done without
+    culprit: str = ""             # what is faulty, named as the reports name it
+    detail: str = ""
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class GpsPositionCheck:
+    """See the module docstring. ``gate`` in sigmas (PX4's EKF2_GPS_P_GATE is 5), ``confirm``
+    and ``recover`` in fixes."""
+
+    def __init__(self, gate: float = 5.0, confirm: int = 3, recover: int = 10):
+        self.gate, self.confirm, self.recover = float(gate), int(confirm), int(recover)
+        self.status = AidStatus("GPS position")
+        self._out = 0                 # fixes in a row beyond the gate
+        self._in = 0                  # fixes in a row inside it (while faulty)
+
+    def step(self, innovations, variances):
+        """One fix: ``innovations`` (m) and their ``variances`` (m^2) per horizontal axis.
+        Returns ``(use, event)``: whether to use the fix, and the event if the verdict changed."""
+        st = self.status
+        ratio = max(e * e / (self.gate ** 2 * max(s, 1e-9)) for e, s in zip(innovations, variances))
+        st.test_ratio = ratio
+        st.rejected = ratio > 1.0
+        event = None
+        if st.rejected:
+            self._out += 1
+            self._in = 0
+            if not st.failed and self._out >= self.confirm:
+                st.failed = True
+                st.culprit = "GPS position"
+                off = math.hypot(*innovations)
+                st.detail = f"{off:.0f} m from the inertial prediction"
+                event = (True, f"GPS: sensor fault detected: GPS position ({st.detail}); flying on the "
+                               "inertial position")
+        else:
+            self._out = 0
+            self._in += 1
+            if st.failed and self._in >= self.recover:
+                st.failed = False
+                st.culprit = st.detail = ""
+                event = (False, "GPS: GPS position consistent again; fault cleared")
+        return not (st.rejected or st.failed), event
+
+
+#: the heading sources, in the order of :class:`HeadingCheck`'s hypotheses ("without this one")
+HEADING_SOURCES = ("attitude psi", "magnetometer", "GPS course")
+
+
+class _HeadingFilter:
+    """One filter of the heading bank on x = [psi, wind_n, wind_e], using the sources ``uses``."""
+
+    __slots__ = ("x", "P", "uses", "nis", "dof")
+
+    def __init__(self, psi: float, wind, uses: tuple, p_psi: float, p_wind: float):
+        self.x = [float(psi), float(wind[0]), float(wind[1])]
+        self.P = [[p_psi, 0.0, 0.0], [0.0, p_wind, 0.0], [0.0, 0.0, p_wind]]
+        self.uses = uses
+        self.nis = 0.0
+        self.dof = 0
+
+    def predict(self, dpsi: float, q_psi: float, q_wind: float) -> None:
+        self.x[0] = _wrap(self.x[0] + dpsi)
+        P = self.P
+        P[0][0] += q_psi
+        P[1][1] += q_wind
+        P[2][2] += q_wind
+
+    def update(self, e: float, h, r: float) -> None:
+        """A scalar measurement: innovation ``e``, row ``h`` (3), variance ``r`` (Joseph-free:
+        the scalar update keeps P symmetric to rounding, and P is re-symmetrised)."""
+        P = self.P
+        ph = [P[i][0] * h[0] + P[i][1] * h[1] + P[i][2] * h[2] for i in range(3)]
+        s = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + r
+        k = [v / s for v in ph]
+        self.x[0] = _wrap(self.x[0] + k[0] * e)
+        self.x[1] += k[1] * e
+        self.x[2] += k[2] * e
+        for i in range(3):
+            for j in range(i, 3):
+                v = P[i][j] - k[i] * ph[j]
+                P[i][j] = P[j][i] = v
+        self.nis += e * e / s
+        self.dof += 1
+
+
+class HeadingCheck:
+    """See the module docstring. Noise figures (1 sigma): ``sigma_att`` and ``sigma_mag`` of the
+    two heading readings (rad), ``sigma_vel`` of GPS velocity less the air velocity (m/s, the air
+    data's error included), ``gyro_rate`` the heading rate's uncertainty (rad/s), ``wind_walk``
+    the wind's (m/s per sqrt(s): gusts); ``window`` updates are judged together at ``alpha``;
+    ``confirm`` updates in a row must name the same source; ``recover`` s of agreement clear it."""
+
+    def __init__(self, sigma_att: float = 0.0175, sigma_mag: float = 0.015, sigma_vel: float = 0.4,
+                 gyro_rate: float = 0.01, wind_walk: float = 1.0, window: int = 10, alpha: float = 1e-4,
+                 confirm: int = 3, recover: float = 20.0):
+        self.r = {"attitude psi": sigma_att ** 2, "magnetometer": sigma_mag ** 2, "GPS course": sigma_vel ** 2}
+        self.gyro_rate, self.wind_walk = gyro_rate, wind_walk
+        self.window, self.alpha, self.confirm, self.recover = int(window), float(alpha), int(confirm), float(recover)
+        self.status = AidStatus("heading")
+        self.filters: list[_HeadingFilter] | None = None
+        self._sums: deque = deque(maxlen=self.window)      # per update: [(nis, dof) per filter]
+        self._named: deque = deque(maxlen=self.confirm)
+        self._agree_since: float | None = None
+        self._t = None
+        self._scale = [1.0] * 4           # per filter: its fault-free NIS per dof (learnt)
+        self._last_readings = (None, None)
+
+    @property
+    def psi(self) -> float | None:
+        """The heading of the filter that does without the source held faulty (else the full one)."""
+        if self.filters is None:
+            return None
+        st = self.status
+        k = 1 + HEADING_SOURCES.index(st.culprit) if st.failed else 0
+        return self.filters[k].x[0]
+
+    def _start(self, psi: float, wind) -> None:
+        uses = (HEADING_SOURCES,) + tuple(tuple(s for s in HEADING_SOURCES if s != out) for out in HEADING_SOURCES)
+        self.filters = [_HeadingFilter(psi, wind, u, 0.05 ** 2, 2.0 ** 2) for u in uses]
+        self._sums.clear()
+
+    def step(self, t: float, dpsi: float, psi_att, psi_mag, v_gps, air_level, wind0=(0.0, 0.0)):
+        """One update at time ``t``: ``dpsi`` the gyros' heading change since the last (rad),
+        ``psi_att`` / ``psi_mag`` the two headings (None when not valid), ``v_gps`` (vn, ve) of a
+        new fix (None without one), ``air_level`` the air velocity in the level frame (x ahead,
+        y right: the body air velocity turned by roll and pitch), ``wind0`` where the wind states
+        start. Returns the event, or None."""
+        st = self.status
+        dt = 0.2 if self._t is None else max(1e-3, t - self._t)
+        self._t = t
+        if self.filters is None:
+            start = psi_att if psi_att is not None else psi_mag
+            if start is None:
+                return None
+            self._start(start, wind0)
+        q_psi, q_wind = (self.gyro_rate * dt) ** 2, self.wind_walk ** 2 * dt
+        readings = {"attitude psi": psi_att, "magnetometer": psi_mag}
+        self._last_readings = (psi_att, psi_mag)
+        for f in self.filters:
+            f.predict(dpsi, q_psi, q_wind)
+            f.nis, f.dof = 0.0, 0
+            for src in ("attitude psi", "magnetometer"):
+                z = readings[src]
+                if z is not None and src in f.uses:
+                    f.update(_wrap(z - f.x[0]), (1.0, 0.0, 0.0), self.r[src])
+            if v_gps is not None and "GPS course" in f.uses:
+                ax, ay = air_level
+                c, s = math.cos(f.x[0]), math.sin(f.x[0])
+                # v = wind + R(psi) a: d/dpsi of the north and east components
+                for comp in range(2):
+                    pred_n, pred_e = f.x[1] + c * ax - s * ay, f.x[2] + s * ax + c * ay
+                    e = (v_gps[0] - pred_n) if comp == 0 else (v_gps[1] - pred_e)
+                    h = (-s * ax - c * ay, 1.0, 0.0) if comp == 0 else (c * ax - s * ay, 0.0, 1.0)
+                    f.update(e, h, self.r["GPS course"])
+                    c, s = math.cos(f.x[0]), math.sin(f.x[0])
+        if v_gps is None:
+            return None                   # judged at the fixes: every source has had its say
+        self._sums.append([(f.nis / self._scale[k], f.dof) for k, f in enumerate(self.filters)])
+        if len(self._sums) < self.window:
+            return None
+        total = [(sum(u[k][0] for u in self._sums), sum(u[k][1] for u in self._sums)) for k in range(4)]
+        nis0, dof0 = total[0]
+        alarm = dof0 > 0 and nis0 > chi2_isf(self.alpha, dof0)
+        st.test_ratio = nis0 / chi2_isf(self.alpha, dof0) if dof0 else 0.0
+        if not alarm:
+            self._learn()
+        return self._decide(t, alarm, total)
+
+    def _learn(self) -> None:
+        """A healthy window moves each filter's fault-free NIS per dof towards its own (model
+        errors in flight -- the air data's calibration, sideslip -- make GPS's larger than 1)."""
+        u = self._sums[-1]
+        for k, (nis, dof) in enumerate(u):
+            if dof:
+                self._scale[k] = max(1.0, min(4.0, self._scale[k] + 0.01 * (nis * self._scale[k] / dof - self._scale[k])))
+
+    def _decide(self, t: float, alarm: bool, total):
+        from scipy.special import chdtrc
+        st = self.status
+        p = [float(chdtrc(dof, nis)) if dof else 0.0 for nis, dof in total[1:]]
+        best = int(np.argmax(p))
+        if st.failed:
+            # the source held faulty agrees again (the full filter passes its test) for ``recover`` s
+            if alarm:
+                self._agree_since = None
+            elif self._agree_since is None:
+                self._agree_since = t
+            elif t - self._agree_since >= self.recover:
+                gone = st.culprit
+                st.failed, st.culprit, st.detail = False, "", ""
+                self._named.clear()
+                return False, f"heading: {gone} consistent again; fault cleared"
+            return None
+        if not alarm or p[best] < self.alpha:
+            self._named.clear()
+            return None
+        self._named.append(best)
+        if len(self._named) < self.confirm or len(set(self._named)) > 1:
+            return None
+        st.failed = True
+        st.culprit = HEADING_SOURCES[best]
+        self._agree_since = None
+        good = self.filters[1 + best]
+        off = {"attitude psi": 0, "magnetometer": 1}.get(st.culprit)
+        st.detail = ""
+        if off is not None:
+            st.detail = f"{math.degrees(abs(self._reading_offset(good, off))):.0f} deg off"
+        others = " and ".join(s for s in HEADING_SOURCES if s != st.culprit)
+        return True, (f"heading: sensor fault detected: psi ({st.culprit}{', ' + st.detail if st.detail else ''}; "
+                      f"heading from the {others})")
+
+    def _reading_offset(self, good: _HeadingFilter, which: int) -> float:
+        """How far the faulty reading was from the good filter's heading at the last update."""
+        z = self._last_readings[which]
+        return 0.0 if z is None else _wrap(z - good.x[0])
+
+
+class NoiseCheck:
+    """See the module docstring: ``channels`` maps a channel's name to its noise floor (the
+    sensor's 1-sigma noise: its second difference's variance is at least 6 sigma^2); ``window``
+    samples make one judgement, ``ratio`` (of variances) is the alarm, ``confirm`` windows in a row
+    name the channel, ``recover`` windows below ``ratio / 2`` clear it."""
+
+    def __init__(self, channels: dict, window: int = 100, ratio: float = 6.0, confirm: int = 2, recover: int = 5,
+                 angles=(), warmup: int = 10):
+        self.names = list(channels)
+        #: the channels that are angles: their differences are wrapped (a heading crossing +-pi)
+        self._angle = np.array([name in angles for name in self.names])
+        self.floor = np.array([6.0 * s * s for s in channels.values()])
+        self.window, self.ratio, self.confirm, self.recover = int(window), float(ratio), int(confirm), int(recover)
+        n = len(self.names)
+        self.base = self.floor.copy()           # the learnt fault-free level of each channel
+        self._prev = np.full((2, n), np.nan)    # the last two readings
+        self._sum = np.zeros(n)
+        self._count = np.zeros(n)
+        self._over = np.zeros(n, dtype=int)
+        self._under = np.zeros(n, dtype=int)
+        self._windows = 0
+        self.warmup = int(warmup)               # windows that only learn the fault-free level
+        self.failed: dict[str, float] = {}      # channel -> the variance ratio it was named at
+        self.status = AidStatus("noise")
+
+    def step(self, values, valid) -> list:
+        """One frame: ``values`` in channel order (NaN where not read), ``valid`` their flags.
+        Returns the events (channels named, or cleared)."""
+        y = np.where(valid, np.asarray(values, float), np.nan)
+        d1, d0 = y - self._prev[1], self._prev[1] - self._prev[0]
+        if self._angle.any():
+            a = self._angle
+            d1[a] = (d1[a] + math.pi) % (2.0 * math.pi) - math.pi
+            d0[a] = (d0[a] + math.pi) % (2.0 * math.pi) - math.pi
+        d2 = d1 - d0
+        self._prev[0], self._prev[1] = self._prev[1], y
+        ok = np.isfinite(d2)
+        self._sum[ok] += d2[ok] ** 2
+        self._count[ok] += 1
+        if self._count.max() < self.window:
+            return []
+        full = self._count >= self.window
+        var = np.where(full, self._sum / np.maximum(self._count, 1), np.nan)
+        self._sum[full] = 0.0
+        self._count[full] = 0
+        self._windows += 1
+        if self._windows <= self.warmup:
+            # the first windows after the start only learn: the level of each channel in this
+            # flight (the motion adds to a sensor's own noise -- moderate turbulence up to 3x
+            # the floor in the gyros, more in the accelerometers), their mean, never below the floor
+            w = 1.0 / self._windows
+            ok = full & np.isfinite(var)
+            self.base[ok] = np.maximum(self.floor[ok], (self.base[ok] if self._windows > 1 else 0.0) * (1 - w)
+                                       + w * var[ok])
+            return []
+        r = var / self.base
+        events = []
+        for i in np.flatnonzero(full):
+            name = self.names[i]
+            if r[i] > self.ratio:
+                self._over[i] += 1
+                self._under[i] = 0
+                if name not in self.failed and self._over[i] >= self.confirm:
+                    self.failed[name] = float(r[i])
+                    events.append((True, name, f"noise: sensor fault detected: {name} (noise x{math.sqrt(r[i]):.0f})"))
+            else:
+                self._over[i] = 0
+                if name not in self.failed:
+                    # the fault-free level, learnt on (slowly: a gust's second does not move it far)
+                    self.base[i] = max(self.floor[i], self.base[i] + 0.02 * (var[i] - self.base[i]))
+                if r[i] < self.ratio / 2:
+                    self._under[i] += 1
+                    if name in self.failed and self._under[i] >= self.recover:
+                        del self.failed[name]
+                        events.append((False, name, f"noise: {name} as noisy as before; fault cleared"))
+        self.status.failed = bool(self.failed)
+        self.status.culprit = ", ".join(self.failed)
+        self.status.test_ratio = float(np.nanmax(r)) / self.ratio if np.isfinite(r).any() else 0.0
+        return events
+
+    def scale(self, name: str) -> float:
+        """The noise variance of ``name`` against its fault-free level while named (else 1)."""
+        return self.failed.get(name, 1.0)
+
+
+class AttitudeCheck:
+    """The attitude unit's roll and pitch against the rate gyros' integral, and the inertial
+    prediction against GPS velocity (ours). ``rho`` is what the navigation filter's complementary
+    step pulls by (the attitude unit less the gyro-propagated attitude): white noise, unless the
+    two disagree -- an attitude reading that drifts (or jumps) or a gyro that is biased. The
+    inertial residual -- GPS velocity's change between fixes less the accelerometers' integral,
+    turned to body axes -- tells them apart: an attitude that is wrong turns gravity into the
+    inertial prediction (``g`` times the error, across the roll axis for roll, along it for
+    pitch), a biased gyro does not (the attitude unit holds the attitude right); and an
+    accelerometer that is biased shows there with no disagreement of the attitude.
+
+    A disagreement on an axis beyond ``gate`` sigmas of its mean (time constant ``tau_rho``)
+    that holds for ``confirm`` s is judged within ``decide`` s: the attitude unit's axis if the
+    inertial residual on the axis it drives goes beyond its gate, else the gyro's. An inertial
+    residual beyond its gate with no disagreement in the last ``quiet`` s names that
+    accelerometer axis."""
+
+    AXES = ("phi", "theta")
+    GYROS = ("p", "q")
+    ACCEL = ("accelerometer x", "accelerometer y", "accelerometer z")
+
+    def __init__(self, sigma_att: float = 0.0087, sigma_vel: float = 0.05, tau_rho: float = 1.0,
+                 tau_ins: float = 3.0, gate: float = 6.0, confirm: float = 0.5, decide: float = 8.0,
+                 quiet: float = 20.0, att_tau: float = 1.0):
+        self.sigma_att, self.sigma_vel = float(sigma_att), float(sigma_vel)
+        self.tau_rho, self.tau_ins, self.gate = float(tau_rho), float(tau_ins), float(gate)
+        self.confirm, self.decide, self.quiet = float(confirm), float(decide), float(quiet)
+        self.att_tau = float(att_tau)
+        self.rho = [0.0, 0.0]
+        self.ins = [0.0, 0.0, 0.0]                  # the inertial residual, body axes (m/s^2)
+        self._ins_n = 0
+        # the residual's own variance per fix, per axis: from the GPS velocity noise given (an
+        # upper bound), then learnt from the fault-free fixes (receivers are better than their
+        # stated figures; the vertical axis is twice as noisy)
+        self._var: list | None = None
+        self._learnt = 0
+        self._since = [None, None]                  # when each axis's disagreement began
+        self._last_alarm = -math.inf                # the last time either axis disagreed
+        self.suspect: tuple | None = None           # (axis, since): a disagreement being judged
+        self.failed: str = ""                       # what is named: phi, theta, p, q, accelerometer ...
+        self.status = AidStatus("attitude")
+        self.held = (False, False)                  # roll, pitch held faulty elsewhere (not judged here)
+        self._t = None
+
+    @property
+    def doubtful(self) -> bool:
+        """Whether roll or pitch is in doubt: a disagreement being judged, or named faulty."""
+        return self.suspect is not None or self.failed in self.AXES
+
+    def rho_sigma(self, dt: float) -> float:
+        """The standard deviation of ``rho``'s mean: the attitude unit's noise through the
+        complementary step (gain dt / att_tau) and the mean's time constant."""
+        return self.sigma_att * math.sqrt(dt / (2.0 * self.tau_rho))
+
+    def ins_sigma(self, fix_dt: float, axis: int = 0) -> float:
+        """... and of the inertial residual's mean on ``axis`` (its variance per fix, learnt)."""
+        per = math.sqrt(self._var[axis]) if self._var is not None else (
+            math.sqrt(2.0) * self.sigma_vel / fix_dt * (2.0 if axis == 2 else 1.0))
+        return per * math.sqrt(fix_dt / (2.0 * self.tau_ins))
+
+    def frame(self, t: float, dt: float, rho_phi: float, rho_theta: float):
+        """Every frame: the complementary step's disagreement on roll and pitch."""
+        k = min(1.0, dt / self.tau_rho)
+        self.rho[0] += k * (rho_phi - self.rho[0])
+        self.rho[1] += k * (rho_theta - self.rho[1])
+        gate = self.gate * self.rho_sigma(dt)
+        for i in range(2):
+            if self.held[i]:                         # another filter holds this axis faulty
+                self._since[i] = None
+                self._last_alarm = t
+                if self.suspect is not None and self.suspect[0] == i:
+                    self.suspect = None
+                continue
+            if abs(self.rho[i]) > gate:
+                self._last_alarm = t
+                if self._since[i] is None:
+                    self._since[i] = t
+                if self.suspect is None and not self.failed and t - self._since[i] >= self.confirm:
+                    self.suspect = (i, t)
+            else:
+                self._since[i] = None
+        return self._judge(t)
+
+    def fix(self, t: float, fix_dt: float, residual_body):
+        """At a GPS fix: the inertial residual (m/s^2, body axes) over the interval since the last."""
+        k = min(1.0, fix_dt / self.tau_ins)
+        self._ins_n += 1
+        if self._var is None:
+            per = math.sqrt(2.0) * self.sigma_vel / fix_dt
+            self._var = [per ** 2, per ** 2, (2.0 * per) ** 2]
+            self._var0 = list(self._var)
+        quiet = not self.failed and self.suspect is None and not any(self._ins_over(i) for i in range(3))
+        for i in range(3):
+            self.ins[i] += k * (residual_body[i] - self.ins[i])
+            if quiet:
+                # the mean of the fault-free fixes, the stated value weighing as 10 of them, with a
+                # memory of 300 (a minute), never below a tenth of the stated noise
+                w = 1.0 / min(10 + self._learnt, 300)
+                self._var[i] = max(self._var0[i] / 100.0, self._var[i] + w * (residual_body[i] ** 2 - self._var[i]))
+        if quiet:
+            self._learnt += 1
+        self._fix_dt = fix_dt
+        return self._judge(t)
+
+    def _ins_over(self, axis: int, gate: float | None = None) -> bool:
+        if self._ins_n < 3 * self.tau_ins * 5:
+            return False                            # (the first seconds: the mean is settling)
+        return abs(self.ins[axis]) > (gate or self.gate) * self.ins_sigma(getattr(self, "_fix_dt", 0.2), axis)
+
+    def _judge(self, t: float):
+        if self.failed:
+            return None
+        if self.suspect is not None:
+            axis, since = self.suspect
+            # roll drives the inertial prediction across the wing (body y), pitch along it (x);
+            # between two explanations of a disagreement already seen, 4 sigmas decide
+            if self._ins_over(1 if axis == 0 else 0, gate=4.0):
+                return self._name(self.AXES[axis], f"{math.degrees(abs(self.rho[axis])):.1f} deg from the rate "
+                                                   "gyros' integral, and the inertial prediction against GPS")
+            if t - since >= self.decide:
+                return self._name(self.GYROS[axis], f"biased by about {self.rho[axis] / self.att_tau:.3f} rad/s "
+                                                    "against the attitude unit")
+            return None
+        if t - self._last_alarm >= self.quiet:
+            over = [i for i in range(3) if self._ins_over(i)]
+            if over:
+                i = max(over, key=lambda j: abs(self.ins[j]) / (2.0 if j == 2 else 1.0))
+                return self._name(self.ACCEL[i], f"{self.ins[i]:+.2f} m/s^2 against GPS velocity")
+        return None
+
+    def _name(self, what: str, detail: str):
+        self.failed = what
+        self.suspect = None
+        st = self.status
+        st.failed, st.culprit, st.detail = True, what, detail
+        return True, what, f"attitude check: sensor fault detected: {what} ({detail})"
