@@ -10,6 +10,7 @@ STATUSTEXT; ``reached`` the mission items reached since the shell last read them
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import replace
 
 from contract import geodesy
@@ -22,6 +23,7 @@ from .battery import Battery
 from .control.mixer import ETA_AMPLIFY, allocate, to_channels
 from .guidance.fence import fence_from_items, rally_from_items
 from .guidance.mission import MissionExecutor, Target
+from .guidance.reactions import Reactions
 from .guidance.path import follow_line, follow_orbit
 from .navigation import Measurements, make_estimator
 #: Sensors whose loss of valid data is reported as a fault (air data: by the Ch. 7 FDI; the
@@ -65,6 +67,9 @@ class FlightCore:
         self._land: Target | None = None        # Land mode's glide line (start, touchdown, h at start)
         self._takeoff_h: float | None = None    # a takeoff height asked for by NAV_TAKEOFF param7
         self._landed_since: float | None = None
+        self._low: deque = deque(maxlen=400)   # (t, sink, |bank|) of the last 4 s in the air below 10 m
+        #: how the last touchdown came: sink (m/s), bank (rad), crashed (harder than a belly landing)
+        self.touchdown: dict | None = None
         self._home_noted = False
         self._rtl_dest = (0.0, 0.0)
         self.fence_items: list = []
@@ -76,6 +81,11 @@ class FlightCore:
         self.time_usec = 0
         self.last_meas: Measurements | None = None     # the sensor frame of the last step (telemetry)
         self.battery = Battery(params["BAT_CAPACITY"], int(params["BAT_N_CELLS"]), params["BAT_MAX_CURRENT"])
+        #: what the named faults leave and what the autopilot does about it (guidance.reactions)
+        self.reactions = Reactions(params, self.model)
+        self._ft_decision = "continue"
+        self._glide_from: tuple | None = None
+        self._theta_glide: float | None = None
 
     # -- commands (from the GCS services) ------------------------------------------------------
     def in_flight(self) -> bool:
@@ -118,6 +128,11 @@ class FlightCore:
         return True, ""
 
     def set_mode(self, mode: Mode) -> tuple[bool, str]:
+        if mode != Mode.LAND and self.reactions.landing is not None:
+            # a ground station takes the aircraft out of the forced landing: its choice stands
+            self.reactions.landing = None
+            self._ft_decision = "overridden"
+            self.events.append((SEV_WARNING, f"fault reaction: forced landing cancelled by mode {mode.value}"))
         if mode == Mode.MISSION and not self.executor.items:
             return False, "mission mode refused: no mission uploaded"
         if mode == Mode.REPOSITION and self._reposition is None:
@@ -334,14 +349,24 @@ class FlightCore:
             self.surfaces = Surfaces()
             self.channels = [0.0, 0.0, 0.0, 0.0]
             return self.channels
+        if self.on_ground is False:
+            self._react(nav)
         cmd = self.setpoint if self.setpoint is not None else self._guidance(nav, m.t)
-        elevon = self.estimator.status.elevon
-        if elevon is not None and elevon[1] < ETA_AMPLIFY and not cmd.elevator_lost:
+        status = self.estimator.status
+        actuators = status.actuators
+        lost = any(eta < ETA_AMPLIFY for name, (eta, _) in actuators.items() if name.endswith("elevon")
+                   or name == "both elevons")
+        if lost and not cmd.elevator_lost:
             cmd = replace(cmd, elevator_lost=True)
+        r = self.reactions
+        if self.setpoint is None and (not r.authority.healthy or r.degraded):
+            # the limits scaled to what is left, the speed kept above a degraded estimate's margin
+            cmd = replace(cmd, bank_limit=r.bank_limit(), pitch_limit=r.pitch_limit(),
+                          airspeed=max(cmd.airspeed, r.min_airspeed()) if cmd.airspeed > 0 else cmd.airspeed)
         self.command = cmd
         self.surfaces = self.controller.step(nav, cmd, dt, m)     # LQR/LQG feed back the sensors (Ch. 10)
-        # an elevon the RAKF-bank has named failed: the other gives the roll (control.mixer.allocate)
-        self.surfaces = allocate(self.surfaces, elevon, p["CTRL_MAX_DEFL"])
+        # the actuators the RAKF-bank has named failed: flown around (control.mixer.allocate)
+        self.surfaces = allocate(self.surfaces, actuators, p["CTRL_MAX_DEFL"])
         self.channels = to_channels(self.surfaces, p["CTRL_MAX_DEFL"])
         self.battery.step(self.surfaces.throttle, dt)
         return self.channels
@@ -357,12 +382,20 @@ class FlightCore:
 
     #: at rest on the ground: below this height (m), ground speed (m/s) and sink rate (m/s) ...
     LANDED = (2.0, 1.0, 0.5)
+    #: a touchdown harder than a belly landing: more sink (m/s) or more bank (rad) than this
+    CRASH_SINK, CRASH_BANK = 3.0, math.radians(30.0)
+    #: the seconds before the aircraft came to rest that the touchdown is judged over
+    TOUCHDOWN_WINDOW = 1.5
 
     def _detect_landing(self, nav) -> None:
-        """... for NAV_LND_DISARM s in flight: landed (after a landing, or a crash), so the
-        aircraft is on the ground, a NAV_LAND item is reached, and it disarms as PX4 does
-        (COM_DISARM_LAND). The wind blows over a resting Zagi, so airspeed is no test."""
+        """... for NAV_LND_DISARM s in flight: on the ground (after a landing, or a crash), so a
+        NAV_LAND item is reached and it disarms as PX4 does (COM_DISARM_LAND). The wind blows over
+        a resting Zagi, so airspeed is no test. How it came down is judged on the estimate of the
+        last seconds in the air: "landed", or "crashed" when the sink or the bank was more than a
+        belly landing takes (CRASH_SINK, CRASH_BANK)."""
         h_max, gs_max, vd_max = self.LANDED
+        if self.armed and self.on_ground is False and nav.h < 10.0:
+            self._low.append((nav.t, nav.vd, abs(nav.phi)))
         if not self.armed or self.on_ground is not False or not (
                 nav.h < h_max and nav.groundspeed < gs_max and abs(nav.vd) < vd_max):
             self._landed_since = None
@@ -371,10 +404,17 @@ class FlightCore:
             self._landed_since = nav.t
         if nav.t - self._landed_since < self.params["NAV_LND_DISARM"]:
             return
+        came = [(vd, bank) for t, vd, bank in self._low if self._landed_since - self.TOUCHDOWN_WINDOW <= t <= self._landed_since]
+        sink, bank = max((vd for vd, _ in came), default=0.0), max((b for _, b in came), default=0.0)
+        self.touchdown = {"sink": sink, "bank": bank, "crashed": sink > self.CRASH_SINK or bank > self.CRASH_BANK}
         self._landed_since = None
         self.on_ground = True
         self._land = None
-        self.events.append((SEV_NOTICE, "landed"))
+        if self.touchdown["crashed"]:
+            self.events.append((SEV_CRITICAL, f"crashed: touchdown at {sink:.1f} m/s sink, "
+                                              f"{math.degrees(bank):.0f} deg bank"))
+        else:
+            self.events.append((SEV_NOTICE, "landed"))
         if self.mode == Mode.MISSION:
             self.executor.landed()
             if self.executor.complete:
@@ -395,6 +435,102 @@ class FlightCore:
             if was and not ok:
                 self._health_lost.add(name)
             self._health[name] = ok
+
+    # -- fault reactions (guidance.reactions) ----------------------------------------------------
+    def _react(self, nav) -> None:
+        """What the named faults leave, and what to do with it (FT_ACTION): a return, or -- level
+        flight out of reach -- the glide to a landing site it can reach (Land mode)."""
+        r = self.reactions
+        healthy = {fam: nav.sensor_ok(fam) for fam in ("airspeed", "baro", "gps", "attitude", "gyro", "accel", "mag")}
+        r.update(self.estimator.status, nav, healthy, self.in_flight())
+        decision = r.decide(nav, self.mode == Mode.MISSION)
+        if decision != self._ft_decision and self._ft_decision != "overridden":
+            self._ft_decision = decision
+            if decision == "land" and r.landing is None and self.armed:
+                sites = [("home", 0.0, 0.0)] + [(f"rally point {k + 1}", q.n, q.e)
+                                                for k, q in enumerate(self._rally_points())]
+                r.plan_landing(nav, sites, self._geofence())
+                if self.mode != Mode.LAND:
+                    self.events.append((SEV_INFO, "mode land"))
+                self.mode = Mode.LAND
+                self._land = None
+            elif decision == "rtl" and self.mode not in (Mode.RTL, Mode.LAND):
+                r.announce(("decision", "rtl"), "fault reaction: too little roll or pitch authority left for the "
+                                                "mission: returning to launch")
+                self.set_mode(Mode.RTL)
+        if r.events:
+            self.events.extend(r.events)
+            r.events = []
+
+    def _forced_landing(self, nav) -> Command:
+        """The glide to the landing site the reactions chose (:class:`ForcedLanding`): to the gate
+        downwind of it, circling there down to the final's height, then the final into the wind,
+        the flare -- the motor useless, the pitch flying the best glide's speed."""
+        p, r = self.params, self.reactions
+        L, perf, lim = r.landing, r.landing_perf, r.table["landing"]
+        gn, ge = L.gate
+        radius = p["NAV_LOITER_RAD"]
+        h_final = L.approach * L.slope
+        v_ref = perf.airspeed
+        # the pitch flies the speed: too fast, nose up; too slow, nose down (the glide's own pitch
+        # is the level trim's at that speed less the glide angle)
+        theta_glide = self._glide_theta(perf)
+        theta = max(-0.35, min(0.25, theta_glide + lim["pitch_per_speed"] * (nav.airspeed - v_ref)))
+        if L.phase == "glide":
+            if math.hypot(nav.pn - gn, nav.pe - ge) < 1.5 * radius or nav.h <= h_final:
+                L.phase = "descend"
+            else:
+                if self._glide_from is None:
+                    self._glide_from = (nav.pn, nav.pe)
+                sn, se = self._glide_from
+                qn, qe = gn - sn, ge - se
+                norm = math.hypot(qn, qe) or 1.0
+                chi, self.crosstrack = follow_line(nav.pn, nav.pe, nav.chi, sn, se, qn / norm, qe / norm,
+                                                   p["NAV_CHI_INF"], p["NAV_K_PATH"])
+                self.target = Target("line", gn, ge, nav.h, start_n=sn, start_e=se)
+                return Command(h=nav.h - 5.0, airspeed=v_ref, chi=chi, theta=theta, throttle=0.0)
+        if L.phase == "descend":
+            un, ue = L.into_wind
+            bn, be = L.n - nav.pn, L.e - nav.pe
+            dist = math.hypot(bn, be) or 1.0
+            lined_up = (bn * un + be * ue) / dist > math.cos(math.radians(25.0))
+            heading_in = math.cos(nav.chi) * bn / dist + math.sin(nav.chi) * be / dist > math.cos(math.radians(40.0))
+            # leave the circle at the first pass heading in from which the next pass would be too
+            # low: a circle loses 2 pi r / V of the best glide's sink, and the final takes up to
+            # that much more height by being steeper (faster) than the best glide
+            per_circle = 2.0 * math.pi * radius / v_ref * perf.sink()
+            if nav.h <= h_final + per_circle and lined_up and heading_in:
+                L.phase = "final"
+                self._glide_from = (nav.pn, nav.pe)
+            else:
+                chi, self.crosstrack = follow_orbit(nav.pn, nav.pe, nav.chi, gn, ge, radius, 1, p["NAV_K_ORBIT"])
+                self.target = Target("orbit", gn, ge, nav.h, radius=radius)
+                return Command(h=nav.h - 5.0, airspeed=v_ref, chi=chi, theta=theta, throttle=0.0)
+        # final: the line from where it began to the site, the height on it; the flare below NAV_LND_FLARE
+        sn, se = self._glide_from if self._glide_from is not None else L.gate
+        qn, qe = L.n - sn, L.e - se
+        norm = math.hypot(qn, qe) or 1.0
+        chi, self.crosstrack = follow_line(nav.pn, nav.pe, nav.chi, sn, se, qn / norm, qe / norm,
+                                           p["NAV_CHI_INF"], p["NAV_K_PATH"])
+        self.target = Target("land", L.n, L.e, nav.h, start_n=sn, start_e=se)
+        if nav.h <= p["NAV_LND_FLARE"]:
+            return Command(h=0.0, airspeed=v_ref, chi=chi, phi=0.0, theta=p["CTRL_TRIM_THETA"] + 0.05, throttle=0.0)
+        to_go = max(0.0, ((L.n - nav.pn) * qn + (L.e - nav.pe) * qe) / norm)
+        h_ref = min(nav.h, to_go * L.slope)
+        if nav.airspeed < r.min_airspeed() + 0.5:
+            return Command(h=h_ref, airspeed=v_ref, chi=chi, theta=theta, throttle=0.0)   # speed first
+        return Command(h=h_ref, airspeed=v_ref, chi=chi, throttle=0.0)
+
+    def _glide_theta(self, perf) -> float:
+        """The pitch of the best glide: the level trim's at its speed less the glide angle."""
+        if self._theta_glide is None:
+            from zagi_airframe.trim import TrimError, trim
+            try:
+                tr = trim(perf.airspeed, 0.0, math.inf, self.model)
+                self._theta_glide = tr.theta - math.atan(1.0 / perf.ratio)
+            except TrimError:
+                self._theta_glide = self.params["CTRL_TRIM_THETA"] - 0.1
+        return self._theta_glide
 
     def _switch_estimator(self, kind: int) -> None:
         """EST_TYPE changed in flight: the navigation filter carries on, the book filter starts
@@ -443,6 +579,8 @@ class FlightCore:
         elif self.mode == Mode.REPOSITION:
             target = self._reposition
         elif self.mode == Mode.LAND:
+            if self.reactions.landing is not None:
+                return self._forced_landing(nav)
             target = self._land
         if target is None:                                   # HOLD
             if self._hold is None:

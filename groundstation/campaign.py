@@ -338,8 +338,6 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
     vary = vary or []
     if seeds < 1 or jobs < 1:
         raise CampaignError("--seeds and --jobs must be at least 1")
-    if engine not in ENGINES:
-        raise CampaignError(f"--engine {engine!r}: choose from {', '.join(ENGINES)}")
     plan = []
     for variant in variants(vary):
         for seed in range(first_seed, first_seed + seeds):
@@ -350,30 +348,12 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
             plan.append((variant, seed, sc))
     if run_limit is not None and not run_limit > 0:
         raise CampaignError(f"--run-limit must be a positive number of seconds, got {run_limit}")
-    limits = [run_limit if run_limit is not None else wall_limit_for(sc) for _, _, sc in plan]
     name = plan[0][2].name
     out = Path(out) if out else Path("runs") / f"campaign-{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-{name}"
-    out.mkdir(parents=True, exist_ok=True)
-    labels = [run_label(v, s) for v, s, _ in plan]
-    dirs = [str((out / label).resolve()) for label in labels]
-    from .progress import ProgressBar
-    bar = ProgressBar(len(plan), f"campaign {name}:", "runs", enabled=progress)
     t0 = time.monotonic()
-    if cluster:
-        results, mode = _on_dask(cluster, jobs, plan, labels, dirs, limits, engine, instance_base, fetch_runs,
-                                 chunk, bar)
-    elif engine == "batch":
-        results, mode = _on_processes(jobs, plan, dirs, limits, instance_base, bar), f"{jobs} local workers (batch)"
-    else:
-        mode = f"{jobs} local jobs"
-        results = [None] * len(plan)
-        with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(run_one, sc, d, instance_base, jobs > 1, limits[i]): i
-                       for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
-            for done, fut in enumerate(as_completed(futures), 1):
-                results[futures[fut]] = fut.result()
-                bar.update(done)
-    bar.close()
+    results, mode = fly_plan([(run_label(v, s), sc) for v, s, sc in plan], out, jobs=jobs, cluster=cluster,
+                             engine=engine, instance_base=instance_base, progress=progress, run_limit=run_limit,
+                             fetch_runs=fetch_runs, chunk=chunk, label=f"campaign {name}:")
     wall = time.monotonic() - t0
     rows = [run_row(r, v, s, sc) for r, (v, s, sc) in zip(results, plan)]
     keys = [k.split(".")[-1] for k, _ in vary]
@@ -392,6 +372,41 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
     summary["table"] = str(out / "table.md")
     summary["table_rows"] = groups
     return summary
+
+
+def fly_plan(runs: list, out: Path, jobs: int = 2, cluster: str | None = None, engine: str = "batch",
+             instance_base: int = 0, progress: bool = True, run_limit: float | None = None,
+             fetch_runs: bool = True, chunk: int | None = None, label: str = "runs:") -> tuple[list, str]:
+    """Fly ``runs`` -- ``(folder name, scenario)`` -- into folders of ``out``: the machinery of
+    :func:`run_campaign` (batch worker processes, real stacks, or Dask tasks), which the
+    closed-loop fault matrix uses too. Returns the results in the order of ``runs`` and a line
+    saying how they were flown."""
+    if engine not in ENGINES:
+        raise CampaignError(f"--engine {engine!r}: choose from {', '.join(ENGINES)}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = [(None, None, sc) for _, sc in runs]
+    labels = [name for name, _ in runs]
+    dirs = [str((out / name).resolve()) for name in labels]
+    limits = [run_limit if run_limit is not None else wall_limit_for(sc) for _, sc in runs]
+    from .progress import ProgressBar
+    bar = ProgressBar(len(plan), label, "runs", enabled=progress)
+    if cluster:
+        results, mode = _on_dask(cluster, jobs, plan, labels, dirs, limits, engine, instance_base, fetch_runs,
+                                 chunk, bar)
+    elif engine == "batch":
+        results, mode = _on_processes(jobs, plan, dirs, limits, instance_base, bar), f"{jobs} local workers (batch)"
+    else:
+        mode = f"{jobs} local jobs"
+        results = [None] * len(plan)
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(run_one, sc, d, instance_base, jobs > 1, limits[i]): i
+                       for i, ((_, _, sc), d) in enumerate(zip(plan, dirs))}
+            for done, fut in enumerate(as_completed(futures), 1):
+                results[futures[fut]] = fut.result()
+                bar.update(done)
+    bar.close()
+    return results, mode
 
 
 def _on_processes(jobs: int, plan, dirs, limits, base: int, bar) -> list:

@@ -40,7 +40,7 @@ CHECKS = {
     "altitude_min": ("min", "lowest true height above home in flight, m"),
     "detected": ("within", "delay from the fault to its first detection, s"),
     "no_false_alarm": ("before", "fault detections before this time"),
-    "touchdown": ("within", "time from the start to touchdown, s"),
+    "touchdown": ("within", "time from the start to touchdown, s (max_sink m/s, max_bank deg: how hard)"),
     "landed": ("within", "time from the start to the autopilot's 'landed' (at rest, disarmed), s"),
     "event": ("within", "time from the start to the first autopilot event (STATUSTEXT) containing 'text', s"),
     "estimate_rms": ("max", "RMS of the autopilot's estimate against truth"),
@@ -94,13 +94,17 @@ class Expectation:
     as_: str = ""              # detected: "sensor", "actuator", "sensor:theta", "actuator:left elevon" or an air-data sensor (TAS1, AoA3)
     state: str = ""            # estimate_rms: h, airspeed, roll, pitch
     text: str = ""             # event: a part of the event's text
+    max_sink: float = math.inf # touchdown: the sink rate it may hit the ground with, m/s
+    max_bank: float = math.inf # touchdown: the bank it may hit the ground with, deg
     t_from: float | None = None
     t_to: float | None = None
 
     def label(self) -> str:
         key = CHECKS[self.check][0]
+        hard = "".join(f", {k} {v:g}" for k, v in (("max_sink", self.max_sink), ("max_bank", self.max_bank))
+                       if math.isfinite(v))
         extra = {"detected": f" {self.fault}" + (f" as {self.as_}" if self.as_ else ""),
-                 "estimate_rms": f" {self.state}", "event": f" '{self.text}'"}.get(self.check, "")
+                 "estimate_rms": f" {self.state}", "event": f" '{self.text}'", "touchdown": hard}.get(self.check, "")
         window = ""
         if self.t_from is not None or self.t_to is not None:
             window = f" [{self.t_from if self.t_from is not None else 0:g}, " \
@@ -381,7 +385,7 @@ def _expectation(entry, i: int, fault_ids) -> Expectation:
         raise ScenarioError(f"{where}.check: {check!r}; choose from {', '.join(CHECKS)}")
     key = CHECKS[check][0]
     allowed = {"check", key, "from", "to"} | {"detected": {"fault", "as"}, "estimate_rms": {"state"},
-                                              "event": {"text"}}.get(check, set())
+                                              "event": {"text"}, "touchdown": {"max_sink", "max_bank"}}.get(check, set())
     _unknown(entry, allowed, where)
     if key not in entry:
         raise ScenarioError(f"{where}: '{check}' needs '{key}'")
@@ -394,6 +398,11 @@ def _expectation(entry, i: int, fault_ids) -> Expectation:
             raise ScenarioError(f"{where}.fault: {e.fault!r} is no fault of the timeline "
                                 f"({', '.join(fault_ids) or 'there are none'})")
         e.as_ = str(entry.get("as", ""))
+    if check == "touchdown":
+        if "max_sink" in entry:
+            e.max_sink = _number(entry["max_sink"], f"{where}.max_sink", 0, 100)
+        if "max_bank" in entry:
+            e.max_bank = _number(entry["max_bank"], f"{where}.max_bank", 0, 180)
     if check == "event":
         e.text = str(entry.get("text", ""))
         if not e.text:
@@ -581,6 +590,12 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: dict, events: list, a
             m = touchdown_at - t0 if touchdown_at is not None else math.inf
             ok = m <= e.limit
             note = "" if touchdown_at is not None else "no touchdown reported"
+            if touchdown_at is not None:
+                sink, bank = touchdown_state(truth)
+                note = f"sink {sink:.1f} m/s, bank {bank:.0f} deg"
+                if sink > e.max_sink or bank > e.max_bank:
+                    ok = False
+                    note += " (harder than a belly landing allows here)"
         elif e.check == "event":
             at = next((t for t, _, text in events if e.text.lower() in text.lower() and t >= t0 + (e.t_from or 0.0)),
                       None)
@@ -602,6 +617,20 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: dict, events: list, a
             ok = math.isfinite(m) and m <= e.limit
         out.append(Check(e.label(), e.limit, m, bool(ok), note))
     return out
+
+
+def touchdown_state(truth: list) -> tuple[float, float]:
+    """How the aircraft met the ground, on truth: the sink rate (m/s, down) and the bank (deg) of
+    the last row in the air before the first on the ground."""
+    last = None
+    for r in truth:
+        if r.get("state", 1) == 2:
+            break
+        if r.get("state", 1) == 1:
+            last = r
+    if last is None:
+        return math.nan, math.nan
+    return float(last["vd"]), abs(math.degrees(float(last.get("roll", 0.0))))
 
 
 def estimate_rms(flight: dict, truth: list, state: str, t_from: float, t_to: float) -> float:

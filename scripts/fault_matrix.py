@@ -12,7 +12,8 @@ detected, the delay, verdict % and channel % of the alarms, the false-alarm rate
 steps. See :mod:`zagi_lab.fault_matrix`.
 
 Usage: ``python scripts/fault_matrix.py [--seeds 20] [--jobs 2] [--rows PATTERN] [--profile varying|book]
-[--size 1] [--json] [--out FILE]``; ``--size 0.5`` halves every fault (5-sigma biases, effectiveness
+[--size 1] [--json] [--out FILE]``; ``--closed-loop [--seeds 5] [--estimators 0,4,3,5] [--cluster ADDR]``
+flies the closed-loop matrix on the SITL instead (:mod:`zagi_lab.closed_loop`); ``--size 0.5`` halves every fault (5-sigma biases, effectiveness
 to 75 %), ``--size 1.5`` makes them half as large again. 20 seeds of the RAKF-bank alone take about 15 minutes on two cores.
 """
 
@@ -31,19 +32,70 @@ from groundstation.progress import ProgressBar  # noqa: E402
 from zagi_lab import fault_matrix as fm  # noqa: E402
 
 
+def closed_loop(args) -> int:
+    """``--closed-loop``: every fault kind on every channel of the SITL, flown (zagi_lab.closed_loop)."""
+    from datetime import datetime, timezone
+    from groundstation.campaign import fly_plan
+    from zagi_lab import closed_loop as cl
+    ests = [int(e) for e in args.estimators.split(",") if e]
+    rows = [r for r in cl.rows() if fnmatch.fnmatch(r.name, args.rows)]
+    if not rows:
+        print(f"fault_matrix: --rows {args.rows!r} matches no row of the closed-loop matrix "
+              "(names look like 'gyro p bias', 'left elevon stuck', 'motor off')", file=sys.stderr)
+        return 2
+    out = args.runs_dir or Path("runs") / f"closed-loop-{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}"
+    plan, meta = [], []
+    for r in rows:
+        for e in ests:
+            for seed in range(args.seeds):
+                label = f"{r.name.replace(' ', '_').replace('%', 'pc')}-EST{e}-seed{seed}"
+                plan.append((label, cl.scenario(r, seed, e)))
+                meta.append((r, e))
+    results, mode = fly_plan(plan, out, jobs=args.jobs, cluster=args.cluster, label="closed-loop matrix:",
+                             progress=not args.json)
+    outcomes = []
+    for (label, _), (r, e), res in zip(plan, meta, results):
+        o = cl.outcome(r, res, Path(res["run_dir"]))
+        o["est"] = e
+        outcomes.append(o)
+    summary = cl.summarise(outcomes)
+    text = (cl.table(summary, ests) + "\n\n" + cl.scorecard(summary, ests)
+            + f"\n\n{len(plan)} runs ({len(rows)} rows x {len(ests)} estimators x {args.seeds} seeds), {mode}; "
+              f"run folders in {out}")
+    if 5 in ests:
+        miss = cl.misses(summary, 5)
+        text += "\n\nRows where the default estimator misses a target:\n" + (
+            "\n".join(f"- {m}" for m in miss) if miss else "- none")
+    if args.out:
+        args.out.write_text(text + "\n")
+    print(json.dumps(summary, indent=1, default=str) if args.json else text)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20, help="seeds per row and filter (default 20)")
     ap.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
     ap.add_argument("--rows", default="*", help="fnmatch pattern on row names, e.g. 'sensor:theta:*' (default all)")
-    ap.add_argument("--filters", default=",".join(fm.FILTERS), help=f"comma-separated (default {','.join(fm.FILTERS)})")
+    ap.add_argument("--filters", default=",".join(fm.FILTERS + (fm.ORACLE,)),
+                    help=f"comma-separated (default {','.join(fm.FILTERS + (fm.ORACLE,))}: the oracle, the bound "
+                         "no filter can pass, sets the sensor rows' target where it is above 2x)")
     ap.add_argument("--profile", choices=("varying", "book"), default="varying", help="input signal (default varying)")
     ap.add_argument("--size", type=float, default=1.0,
                     help="scale every fault's size: sigmas x SIZE, a scale factor 1 + 2 SIZE, an effectiveness "
                          "loss of 50 %% x SIZE (default 1)")
     ap.add_argument("--json", action="store_true", help="print the per-row summary as JSON")
     ap.add_argument("--out", type=Path, help="also write the Markdown table to this file")
+    ap.add_argument("--closed-loop", action="store_true",
+                    help="fly every fault kind on every channel of the SITL instead (batch engine; --seeds default 5)")
+    ap.add_argument("--estimators", default="0,4,3,5", help="with --closed-loop: EST_TYPEs side by side (default 0,4,3,5)")
+    ap.add_argument("--cluster", help="with --closed-loop: a Dask scheduler address, or 'local'")
+    ap.add_argument("--runs-dir", type=Path, help="with --closed-loop: where the run folders go (default runs/closed-loop-<time>)")
     args = ap.parse_args(argv)
+    if args.closed_loop:
+        if args.seeds == 20 and "--seeds" not in (argv or sys.argv):
+            args.seeds = 5
+        return closed_loop(args)
     if args.seeds < 1:
         ap.error("--seeds must be >= 1")
     if not 0 < args.size <= 10:
@@ -62,6 +114,10 @@ def main(argv=None) -> int:
     bar.close()
     summary = fm.summarise(results)
     text = fm.table(summary, filters) + "\n\n" + fm.scorecard(summary, filters)
+    if "rakf_bank" in filters:
+        short = fm.shortfalls(summary, "rakf_bank")
+        text += "\n\nRows where the default estimator (rakf_bank) misses a target:\n" + (
+            "\n".join(f"- {line}" for line in short) if short else "- none")
     if args.out:
         args.out.write_text(text + "\n")
     print(json.dumps(summary, indent=1) if args.json else text)

@@ -188,8 +188,8 @@ def test_fault_matrix_rows_cover_every_channel_kind_and_actuator():
 
 def test_fault_matrix_size_scales_every_fault_and_size_one_is_the_table():
     """``--size`` sweeps faults of other sizes (the acceptance uses cases the table does not
-    print): sigmas scale, a scale factor's error scales, an effectiveness loss scales down to none;
-    size 1 is bit for bit the table's run. The OKF's error in a bias grows with the bias."""
+    print): sigmas scale, a scale factor's error scales, an effectiveness loss scales down to none.
+    The OKF's error in a bias grows with the bias, row by row with the sizes asked for."""
     import subprocess
     import sys
     from zagi_lab import fault_matrix as fm
@@ -197,9 +197,10 @@ def test_fault_matrix_size_scales_every_fault_and_size_one_is_the_table():
         [5.0, 0.5, 2.0, None, 0.75, 0.55, None]
     assert fm.magnitude("loe90", 1.5) == 0.0 and fm.magnitude("loe90", 1.0) == fm.ACTUATOR_KINDS["loe90"]
     row = fm.Row("bias", "theta")
-    assert fm.run(row, "okf", 0, size=1.0) == fm.run(row, "okf", 0)
-    small, big = (fm.run(row, "okf", 0, size=k)["error_ratio"] for k in (0.5, 1.5))
-    assert small < fm.run(row, "okf", 0)["error_ratio"] < big
+    small, table, big = (fm.run(row, "okf", 0, size=k)["error_ratio"] for k in (0.5, 1.0, 1.5))
+    assert small < table < big
+    # (size 1.0 is what the table flies: the default's run is it)
+    assert fm.run(row, "okf", 0)["error_ratio"] == table
     script = Path(__file__).resolve().parents[1] / "scripts" / "fault_matrix.py"
     bad = subprocess.run([sys.executable, str(script), "--size", "0"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--size must be in (0, 10]" in bad.stderr

@@ -142,6 +142,10 @@ class FuzzyFamily:
         if self._t >= self._next - 1e-9:                   # the outer loops at the book's 0.1 s
             self._next = self._t + STEP
             th_lim, bank = p["PID_THETA_LIM"], p["NAV_BANK_LIM"]
+            if cmd.pitch_limit is not None:          # scaled to a named fault's authority left
+                th_lim = min(th_lim, cmd.pitch_limit)
+            if cmd.bank_limit is not None:
+                bank = min(bank, cmd.bank_limit)
             self.theta_ref = p["CTRL_TRIM_THETA"] + clamp(self.h(cmd.h - nav.h), -th_lim, th_lim)
             # with the elevator lost the throttle flies the total energy, as the PID family's does
             e_v = energy_speed_error(cmd, nav) if cmd.elevator_lost else cmd.airspeed - nav.airspeed
@@ -151,6 +155,7 @@ class FuzzyFamily:
         inner = Command(h=cmd.h, airspeed=cmd.airspeed, chi=cmd.chi,
                         phi=self.phi_ref if cmd.phi is None else cmd.phi,
                         theta=self.theta_ref if cmd.theta is None else cmd.theta,
-                        throttle=self.throttle if cmd.throttle is None else cmd.throttle)
+                        throttle=self.throttle if cmd.throttle is None else cmd.throttle,
+                        bank_limit=cmd.bank_limit, pitch_limit=cmd.pitch_limit)
         self.last = self.inner.step(nav, inner, dt, m)
         return self.last

@@ -76,7 +76,7 @@ class PidFamily:
         if cmd.theta is None:
             e_h = cmd.h - nav.h
             hdot = -nav.vd
-            th_lim = p["PID_THETA_LIM"]
+            th_lim = p["PID_THETA_LIM"] if cmd.pitch_limit is None else min(p["PID_THETA_LIM"], cmd.pitch_limit)
             raw = p["PID_H_P"] * e_h - p["PID_H_D"] * hdot + self.i_h.value
             sat_hi, sat_lo = raw > th_lim, raw < -th_lim
             self.i_h.step(p["PID_H_I"] * e_h * dt, sat_hi, sat_lo)
@@ -104,7 +104,7 @@ class PidFamily:
         else:
             thr = clamp(cmd.throttle, 0.0, 1.0)
         # -- course -> roll -> aileron --
-        bank = p["NAV_BANK_LIM"]
+        bank = p["NAV_BANK_LIM"] if cmd.bank_limit is None else min(p["NAV_BANK_LIM"], cmd.bank_limit)
         if cmd.phi is None:
             phi_ref = clamp(p["PID_PSI_P"] * _wrap(cmd.chi - nav.chi), -bank, bank)
         else:

@@ -22,6 +22,10 @@ class Command:
     #: control.mixer.allocate): the PID family's throttle then flies the total energy -- the
     #: height as well as the speed -- since with the elevator fixed the pitch trims itself
     elevator_lost: bool = False
+    #: limits scaled to the authority a named fault has left (autopilot.guidance.reactions); None:
+    #: the parameters' (NAV_BANK_LIM, PID_THETA_LIM)
+    bank_limit: float | None = None
+    pitch_limit: float | None = None
 
 
 @dataclass

@@ -149,19 +149,25 @@ class HeadingCheck:
     ``confirm`` updates in a row must name the same source; ``recover`` s of agreement clear it."""
 
     def __init__(self, sigma_att: float = 0.0175, sigma_mag: float = 0.015, sigma_vel: float = 0.4,
-                 gyro_rate: float = 0.01, wind_walk: float = 1.0, window: int = 10, alpha: float = 1e-4,
-                 confirm: int = 3, recover: float = 20.0):
+                 gyro_rate: float = 0.01, wind_walk: float = 1.5, window: int = 10, alpha: float = 1e-5,
+                 confirm: int = 3, recover: float = 20.0, confirm_gps: int = 15):
         self.r = {"attitude psi": sigma_att ** 2, "magnetometer": sigma_mag ** 2, "GPS course": sigma_vel ** 2}
         self.gyro_rate, self.wind_walk = gyro_rate, wind_walk
         self.window, self.alpha, self.confirm, self.recover = int(window), float(alpha), int(confirm), float(recover)
+        # GPS course is the heading source turbulence moves most (the wind in it is gusty): it is
+        # named only after ``confirm_gps`` updates in a row (3 s), the two headings after ``confirm``
+        self.confirm_gps = int(confirm_gps)
         self.status = AidStatus("heading")
         self.filters: list[_HeadingFilter] | None = None
         self._sums: deque = deque(maxlen=self.window)      # per update: [(nis, dof) per filter]
-        self._named: deque = deque(maxlen=self.confirm)
+        self._named: deque = deque(maxlen=max(self.confirm, self.confirm_gps))
         self._agree_since: float | None = None
         self._t = None
         self._scale = [1.0] * 4           # per filter: its fault-free NIS per dof (learnt)
         self._last_readings = (None, None)
+        #: the heading's propagation is in doubt (a rate gyro or roll and pitch held faulty
+        #: elsewhere): the filters run on, nothing is judged
+        self.doubt = False
 
     @property
     def psi(self) -> float | None:
@@ -213,6 +219,10 @@ class HeadingCheck:
                     c, s = math.cos(f.x[0]), math.sin(f.x[0])
         if v_gps is None:
             return None                   # judged at the fixes: every source has had its say
+        if self.doubt:
+            self._sums.clear()
+            self._named.clear()
+            return None
         self._sums.append([(f.nis / self._scale[k], f.dof) for k, f in enumerate(self.filters)])
         if len(self._sums) < self.window:
             return None
@@ -253,7 +263,9 @@ class HeadingCheck:
             self._named.clear()
             return None
         self._named.append(best)
-        if len(self._named) < self.confirm or len(set(self._named)) > 1:
+        need = self.confirm_gps if HEADING_SOURCES[best] == "GPS course" else self.confirm
+        recent = list(self._named)[-need:]
+        if len(recent) < need or len(set(recent)) > 1:
             return None
         st.failed = True
         st.culprit = HEADING_SOURCES[best]
@@ -279,7 +291,7 @@ class NoiseCheck:
     samples make one judgement, ``ratio`` (of variances) is the alarm, ``confirm`` windows in a row
     name the channel, ``recover`` windows below ``ratio / 2`` clear it."""
 
-    def __init__(self, channels: dict, window: int = 100, ratio: float = 6.0, confirm: int = 2, recover: int = 5,
+    def __init__(self, channels: dict, window: int = 100, ratio: float = 20.0, confirm: int = 2, recover: int = 5,
                  angles=(), warmup: int = 10):
         self.names = list(channels)
         #: the channels that are angles: their differences are wrapped (a heading crossing +-pi)
@@ -395,6 +407,7 @@ class AttitudeCheck:
         self._var: list | None = None
         self._learnt = 0
         self._since = [None, None]                  # when each axis's disagreement began
+        self._clear_since = [None, None]            # ... and when it went back inside the gate
         self._last_alarm = -math.inf                # the last time either axis disagreed
         self.suspect: tuple | None = None           # (axis, since): a disagreement being judged
         self.failed: str = ""                       # what is named: phi, theta, p, q, accelerometer ...
@@ -433,12 +446,21 @@ class AttitudeCheck:
                 continue
             if abs(self.rho[i]) > gate:
                 self._last_alarm = t
+                self._clear_since[i] = None
                 if self._since[i] is None:
                     self._since[i] = t
                 if self.suspect is None and not self.failed and t - self._since[i] >= self.confirm:
                     self.suspect = (i, t)
             else:
                 self._since[i] = None
+                # a disagreement that has gone again (a gust's second) is no fault: the suspicion
+                # ends after ``confirm`` s back inside the gate (a drift or a bias stays outside)
+                if self.suspect is not None and self.suspect[0] == i:
+                    if self._clear_since[i] is None:
+                        self._clear_since[i] = t
+                    elif t - self._clear_since[i] >= 2.0 * self.confirm:
+                        self.suspect = None
+                        self._clear_since[i] = None
         return self._judge(t)
 
     def fix(self, t: float, fix_dt: float, residual_body):
@@ -472,13 +494,23 @@ class AttitudeCheck:
             return None
         if self.suspect is not None:
             axis, since = self.suspect
-            # roll drives the inertial prediction across the wing (body y), pitch along it (x);
-            # between two explanations of a disagreement already seen, 4 sigmas decide
-            if self._ins_over(1 if axis == 0 else 0, gate=4.0):
-                return self._name(self.AXES[axis], f"{math.degrees(abs(self.rho[axis])):.1f} deg from the rate "
-                                                   "gyros' integral, and the inertial prediction against GPS")
+            # the navigation filter's attitude is wrong either way, and the inertial residual says
+            # how: an attitude error e turns gravity into it, -g e across the wing for roll (body y),
+            # +g e along it for pitch (x). A biased gyro b leaves the filter e = b tau = -rho (the
+            # pull towards the attitude unit balances it); a drifting or jumping attitude reading
+            # leaves e of rho's own sign, growing with a drift. So the residual's sign against
+            # rho's names the culprit, once it is 3 sigmas out (the residual's mean is steadier
+            # than white noise: GPS velocity's errors cancel from fix to fix)
+            k = 1 if axis == 0 else 0
+            towards_attitude = (-1.0 if axis == 0 else 1.0) * math.copysign(1.0, self.rho[axis]) * self.ins[k]
+            if self._ins_over(k, gate=3.0):
+                if towards_attitude > 0:
+                    return self._name(self.AXES[axis], f"{math.degrees(abs(self.rho[axis])):.1f} deg from the rate "
+                                                       "gyros' integral, and the inertial prediction against GPS")
+                return self._name(self.GYROS[axis], f"biased by about {-self.rho[axis] / self.att_tau:+.3f} rad/s "
+                                                    "against the attitude unit and GPS")
             if t - since >= self.decide:
-                return self._name(self.GYROS[axis], f"biased by about {self.rho[axis] / self.att_tau:.3f} rad/s "
+                return self._name(self.GYROS[axis], f"biased by about {-self.rho[axis] / self.att_tau:+.3f} rad/s "
                                                     "against the attitude unit")
             return None
         if t - self._last_alarm >= self.quiet:

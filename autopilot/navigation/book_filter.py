@@ -416,21 +416,31 @@ class BookFilter:
             return NAMES[int(np.argmax(r.test_ratio))]
         return NAMES[int(np.argmax(np.diag(r.scale)))]
 
-    def failed_elevon(self) -> tuple | None:
-        """``(name, eta, offset)`` of the left or right elevon while the RAKF-bank names it and
-        has reported it (confirmed): its estimated effectiveness and offset (rad, the command
-        ``delta_e +- delta_a`` of :data:`ACTUATOR_COMMAND`); else None."""
+    def failed_actuators(self) -> dict:
+        """``{name: (eta, offset)}`` of the actuators (:data:`ACTUATORS`) the RAKF-bank names and
+        has reported (confirmed), as it estimates them -- effectiveness and offset (rad, or
+        throttle fraction, on the command of :data:`ACTUATOR_COMMAND`) -- and the throttle while
+        the propulsion check holds the motor short of the model's thrust (its effectiveness, no
+        offset)."""
+        out = {}
         r, est = self.result, getattr(self.filter, "estimator", None)
-        if r is None or est is None or r.fault != "actuator" or r.channel_index not in (0, 1):
-            return None
-        name = ACTUATORS[r.channel_index]
-        if self._reported != ("actuator", name):
-            return None
-        pos = next((i for i, f in enumerate(est.faults) if f == ("actuator", r.channel_index)), None)
-        if pos is None:
-            return None
-        eta, offset = est.params(pos)
-        return name, float(eta), float(offset)
+        if r is not None and est is not None and r.fault == "actuator" and r.channel_index is not None:
+            name = ACTUATORS[r.channel_index]
+            pos = next((i for i, f in enumerate(est.faults) if f == ("actuator", r.channel_index)), None)
+            if self._reported == ("actuator", name) and pos is not None:
+                eta, offset = est.params(pos)
+                out[name] = (float(eta), float(offset))
+        if self.motor_failed:
+            out["throttle"] = (float(self.propulsion.status.effectiveness), 0.0)
+        return out
+
+    def failed_elevon(self) -> tuple | None:
+        """``(name, eta, offset)`` of the left or right elevon among :meth:`failed_actuators`,
+        else None."""
+        for name, (eta, offset) in self.failed_actuators().items():
+            if name in ("left elevon", "right elevon"):
+                return name, eta, offset
+        return None
 
     @property
     def motor_failed(self) -> bool:

@@ -60,8 +60,18 @@ class EstimatorStatus:
     #: (name, eta, offset rad) of an elevon the RAKF-bank has reported failed, as it estimates it
     #: (control.mixer.allocate flies around it); None otherwise
     elevon: tuple | None = None
+    #: every actuator held failed, as estimated: name -> (effectiveness, offset) (the reactions
+    #: of :mod:`autopilot.guidance.reactions` scale the limits and choose what to do by these)
+    actuators: dict = field(default_factory=dict)
     vel_ratio: float = 0.0
     tas_ratio: float = 0.0
+    #: the aid-source checks (EST_TYPE 5): the GPS position's and the heading sources' test ratios
+    #: (ESTIMATOR_STATUS pos_horiz_ratio, mag_ratio), a GPS fix rejected or the GPS position held
+    #: faulty (ESTIMATOR_GPS_GLITCH), the accelerometers held faulty (ESTIMATOR_ACCEL_ERROR)
+    gps_ratio: float = 0.0
+    heading_ratio: float = 0.0
+    gps_glitch: bool = False
+    accel_error: bool = False
     pos_horiz_accuracy: float = 0.0
     pos_vert_accuracy: float = 0.0
     attitude_isolated: bool = False
@@ -129,6 +139,7 @@ class FlightEstimator:
             st.verdict = st.channel = st.innovation = st.innovation_var = st.variance = st.scale = None
             st.attitude_isolated = False
             st.elevon = None
+            st.actuators = {}
 
     def _restore_raw(self) -> None:
         if self._raw is not None:
@@ -178,11 +189,17 @@ class FlightEstimator:
                 st.beta, st.threshold, st.verdict, st.channel = r.beta, r.threshold, book.verdict(), book.channel()
                 st.innovation, st.innovation_var, st.scale = r.innovation, r.innovation_var, np.diag(r.scale)
                 st.variance, st.rejected = np.diag(r.P), r.rejected
+                st.actuators = book.failed_actuators()
                 st.elevon = book.failed_elevon()
                 st.vel_ratio = book.vel_ratio
         nf = self.nav_filter
         if book is not None:
             self._forward_checks(book, nf)
+        if nf.gps_check is not None:
+            g, h = nf.gps_check.status, nf.heading_check.status
+            st.gps_ratio, st.heading_ratio = g.test_ratio, h.test_ratio
+            st.gps_glitch = g.rejected or g.failed
+            st.accel_error = nf.accel_failed or any(n.startswith("accelerometer") for n in nf.noise_check.failed)
         st.tas_ratio = nf.tas_ratio
         st.pos_horiz_accuracy, st.pos_vert_accuracy = nf.position_accuracy()
         fdi = nf.fdi

@@ -303,6 +303,10 @@ class NavFilter:
         if self.fdi is not None and ("tas", 0) in self.fdi.replaced:
             nav.healthy["airspeed"] = False          # the pitot (TAS1) is isolated by the FDI
         # -- attitude: complementary filter (Eq. 2.26b + attitude unit) --
+        # the rates over the frame: the mean of this reading and the last (the trapezoid: the
+        # rectangle of this one alone lags by half a frame's angular acceleration, which moderate
+        # turbulence makes a milliradian a frame -- what the attitude check reads as a disagreement)
+        p0, q0, r0 = nav.p, nav.q, nav.r
         if m.gyro_ok:
             nav.p, nav.q, nav.r = m.gyro
         if not self._att_init and m.attitude_ok:
@@ -313,7 +317,7 @@ class NavFilter:
             cth = math.cos(nav.theta)
             cth = cth if abs(cth) > 1e-3 else 1e-3
             tth = math.sin(nav.theta) / cth
-            p, q, r = nav.p, nav.q, nav.r
+            p, q, r = 0.5 * (p0 + nav.p), 0.5 * (q0 + nav.q), 0.5 * (r0 + nav.r)
             dpsi = dt * (q * sph + r * cph) / cth
             nav.phi += dt * (p + (q * sph + r * cph) * tth)
             nav.theta += dt * (q * cph - r * sph)
@@ -444,8 +448,13 @@ class NavFilter:
         if (self.heading_check is not None and m.gps is not None and m.gps.get("fix_type", 0) >= 3
                 and m.t >= self._fdi_hold):
             # (the magnetometer's heading leans on roll and pitch: not while either is held faulty)
-            doubt = self.held & {"phi", "theta"} or (self.attitude_check is not None and self.attitude_check.doubtful)
+            # while the rate gyros or roll and pitch are in doubt (a fault held on them, or being
+            # judged) the heading sources cannot be judged: the magnetometer's heading leans on
+            # roll and pitch, every heading filter on the gyros between fixes
+            ac = self.attitude_check
+            doubt = bool(self.held & {"phi", "theta", "p", "q", "r"}) or (ac is not None and (ac.doubtful or bool(ac.failed)))
             self._mag_psi = None if doubt else self._magnetic_heading(raw)
+            self.heading_check.doubt = doubt
             self._heading_check_step(raw)
         if self.noise_check is not None and m.t >= self._fdi_hold:
             self._noise_step(raw)

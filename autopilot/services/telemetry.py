@@ -183,6 +183,9 @@ class TelemetryService:
     def heartbeat(self):
         c = self.core
         status = S.MAV_STATE_ACTIVE if c.armed else S.MAV_STATE_STANDBY
+        if c.armed:
+            # flying on what a named fault left: CRITICAL; gliding to a forced landing: EMERGENCY
+            status = {"degraded": S.MAV_STATE_CRITICAL, "emergency": S.MAV_STATE_EMERGENCY}.get(c.reactions.state, status)
         return self.link.mav.heartbeat_encode(S.MAV_TYPE_FIXED_WING, self.autopilot_type,
                                               modes.base_mode(c.armed), modes.custom_mode(c.mode), status)
 
@@ -284,6 +287,8 @@ class TelemetryService:
         c = self.core
         if c.on_ground:
             landed = S.MAV_LANDED_STATE_TAKEOFF if c.armed and c.mode == modes.Mode.TAKEOFF else S.MAV_LANDED_STATE_ON_GROUND
+        elif c.mode == modes.Mode.LAND:
+            landed = S.MAV_LANDED_STATE_LANDING
         else:
             landed = S.MAV_LANDED_STATE_IN_AIR
         return self.link.mav.extended_sys_state_encode(S.MAV_VTOL_STATE_UNDEFINED, landed)
@@ -376,8 +381,14 @@ class TelemetryService:
             flags |= (S.ESTIMATOR_VELOCITY_HORIZ | S.ESTIMATOR_VELOCITY_VERT | S.ESTIMATOR_POS_HORIZ_REL
                       | S.ESTIMATOR_POS_HORIZ_ABS | S.ESTIMATOR_POS_VERT_ABS)
         st = self.core.estimator.status
+        if st.gps_glitch:
+            flags |= S.ESTIMATOR_GPS_GLITCH
+        if st.accel_error:
+            flags |= S.ESTIMATOR_ACCEL_ERROR
+        if not n.sensor_ok("attitude") and not n.sensor_ok("gyro"):
+            flags &= ~S.ESTIMATOR_ATTITUDE
         return self.link.mav.estimator_status_encode(
-            int(n.t * 1e6), flags, st.vel_ratio, 0.0, 0.0, 0.0, 0.0, st.tas_ratio,
+            int(n.t * 1e6), flags, st.vel_ratio, st.gps_ratio, 0.0, st.heading_ratio, 0.0, st.tas_ratio,
             st.pos_horiz_accuracy, st.pos_vert_accuracy)
 
     def mission_current(self):
