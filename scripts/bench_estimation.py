@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
-"""Cost of one estimator step on this machine: the RAKF on the book's 9 states -- the flight
-default ``rakf_bank`` (its bank of 13 hypothesis filters) and the book's ``rakf`` (its one
-isolation filter) -- plus the Ch. 7 air-data FDI (three local filters, federated fusion). Prints
-microseconds per step. Targets: <= 1 ms for the RAKF and the FDI together (issues 4, 11);
-<= 150 us, and our OKF no slower than filterpy's ``KalmanFilter`` (``predict`` + ``update`` on the
-same 9-state model, timed in the same run when filterpy is installed: ``pip install .[bench]``)
-(issue 14).
+"""Cost of one estimator step on this machine: the RAKF on the book's 9 states -- the default
+``rakf_bank`` (its bank of 14 hypothesis filters, its fault estimator and rivals) and the book's
+``rakf`` (its one isolation filter) -- and the OKF, the multiple-MNSF RKF and the Ch. 7 air-data
+FDI (three local filters, federated fusion). The filters see the book's linear model flying
+(Eq. 4.39 with doublets on every input, its process and measurement noise): fault-free, and --
+for the two RAKFs -- with the elevator column at half effectiveness, a fault the bank names and
+estimates. Prints microseconds per step and the default's cost over the book RAKF's (target: at
+most 2, fault-free), and our OKF against filterpy's ``KalmanFilter`` on the same model when
+filterpy is installed (``pip install .[bench]``; target: no slower).
 
 Usage: ``python scripts/bench_estimation.py [--steps 3000] [--json]``.
 """
@@ -42,6 +44,26 @@ def filterpy_step(F, B, R, steps: int, rng) -> float | None:
     return (time.perf_counter() - t0) / steps * 1e6
 
 
+def trajectory(F, B, steps: int, rng, loss: float | None = None):
+    """Inputs and measurements of the book's linear model flying (Eq. 4.39 with the fault
+    matrix's doublets on every input, process noise Q, measurement noise R): what the filters see
+    in flight, fault-free -- or, with ``loss``, the elevator column losing that much from the start
+    (a fault the bank names and estimates: the cost of a step during a fault episode)."""
+    from zagi_lab.fault_matrix import input_signal
+    x = np.zeros(9)
+    b_true = B.copy()
+    if loss is not None:
+        b_true[:, 0] *= loss
+    us, zs = [], []
+    q = np.sqrt(np.diag(bc.Q_BOOK))
+    for k in range(steps + 50):
+        u = input_signal(k * bm.DT, "varying")
+        x = F @ x + b_true @ u + q * rng.standard_normal(9)
+        us.append(u)
+        zs.append(x + bm.SIGMA * rng.standard_normal(9))
+    return us, zs
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
@@ -51,15 +73,19 @@ def main(argv=None) -> int:
     F, B = bm.discrete()
     R = np.diag(bm.SIGMA ** 2)
     results = {}
+    clean = trajectory(F, B, args.steps, rng)
+    faulty = trajectory(F, B, args.steps, rng, loss=0.5)
     for kind in ("okf", "rkf_multiple", "rakf", "rakf_bank"):
-        f = make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, R, np.zeros(9), np.eye(9), window=bc.WINDOW)
-        zs = rng.standard_normal((args.steps, 9)) * bm.SIGMA
-        for z in zs[:20]:               # warm up: numba's compiled kernels load (or compile) at first use
-            f.step(z, bm.U_BOOK)
-        t0 = time.perf_counter()
-        for z in zs:
-            f.step(z, bm.U_BOOK)
-        results[kind] = (time.perf_counter() - t0) / args.steps * 1e6
+        for label, (us, zs) in (("", clean), ("_in_fault", faulty)):
+            if label and kind not in ("rakf", "rakf_bank"):
+                continue
+            f = make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, R, np.zeros(9), np.eye(9), window=bc.WINDOW)
+            for u, z in zip(us[:50], zs[:50]):   # warm up: numba's compiled kernels load (or compile) at first use
+                f.step(z, u)
+            t0 = time.perf_counter()
+            for u, z in zip(us[50:], zs[50:]):
+                f.step(z, u)
+            results[kind + label] = (time.perf_counter() - t0) / (len(zs) - 50) * 1e6
     fdi = AirDataFDI(0.2, 0.0087, 0.0087, 0.1, 0.01, sigma_attitude=(0.0087, 0.0087, 0.0175))
     c = np.eye(3)
     tas = 10 + 0.2 * rng.standard_normal((args.steps, 3))
@@ -74,6 +100,8 @@ def main(argv=None) -> int:
     results["airdata_fdi"] = (time.perf_counter() - t0) / args.steps * 1e6
     results["rakf_plus_airdata"] = results["rakf"] + results["airdata_fdi"]
     results["rakf_bank_plus_airdata"] = results["rakf_bank"] + results["airdata_fdi"]
+    results["default_over_rakf"] = results["rakf_bank"] / results["rakf"]
+    results["default_over_rakf_in_fault"] = results["rakf_bank_in_fault"] / results["rakf_in_fault"]
     results["filterpy_kf"] = filterpy_step(F, B, R, args.steps, rng)
     if results["filterpy_kf"] is not None:
         results["okf_over_filterpy"] = results["okf"] / results["filterpy_kf"]
@@ -83,12 +111,15 @@ def main(argv=None) -> int:
         for k, v in results.items():
             if k == "okf_over_filterpy":
                 print(f"{'okf / filterpy':22s} {v:8.2f}        (target <= 1)")
+            elif k.startswith("default_over_rakf"):
+                what = "the default (rakf_bank) / the book's rakf" + (", in a fault" if k.endswith("fault") else "")
+                print(f"{what:22s} {v:8.2f}        (target <= 2)")
             elif v is None:
                 print(f"{k:22s}   not installed (pip install .[bench])")
             else:
                 print(f"{k:22s} {v:8.1f} us/step")
-        print(f"target: RAKF + air-data FDI <= 150 us/step -> "
-              f"{'met' if results['rakf_plus_airdata'] <= 150 else 'NOT met'}")
+        print(f"target: the default's step <= 2x the book RAKF's -> "
+              f"{'met' if results['default_over_rakf'] <= 2.0 else 'NOT met'}")
     return 0
 
 

@@ -36,6 +36,7 @@ from collections import deque
 
 import numpy as np
 
+from . import kernels
 from .kalman import chi2_isf
 
 __all__ = ["FaultEstimator"]
@@ -117,6 +118,7 @@ class FaultEstimator:
         self.S = None                          # and that innovation's covariance
         self.innovations: deque = deque(maxlen=int(window))
         self.betas_unscaled: deque = deque(maxlen=int(window))
+        self._struct = None                    # the faults as the compiled step takes them
         self.add(kind, index, free=free, constant=constant)
 
     # -- the faults ---------------------------------------------------------------------------
@@ -176,46 +178,40 @@ class FaultEstimator:
         return self.x[self.n + 2 * pos:self.n + 2 * pos + 2]
 
     # -- the filter ---------------------------------------------------------------------------
+    def _structure(self):
+        """The faults as the compiled step takes them: kinds (0 sensor, 1 actuator), indices, the
+        random walks of their two parameters per step (cached until the faults change)."""
+        key = (tuple(self.faults), frozenset(self.free), frozenset(self.constant), self.R[0, 0])
+        if self._struct is None or self._struct[0] != key:
+            kinds = np.array([1 if k == "actuator" else 0 for k, _ in self.faults], dtype=np.int64)
+            idxs = np.array([i for _, i in self.faults], dtype=np.int64)
+            walks = np.empty((len(self.faults), 2))
+            for f, (kind, idx) in enumerate(self.faults):
+                if kind == "actuator":
+                    walks[f] = ETA_WALK, OFFSET_WALK
+                else:
+                    sd = float(np.sqrt(self.R[idx, idx]))
+                    walk = FREE_BIAS_WALK if idx in self.free else BIAS_WALK
+                    rate_walk = RATE_WALK
+                    if idx in self.constant:
+                        walk = rate_walk = 0.0
+                    walks[f] = walk * sd, rate_walk * sd
+            self._struct = (key, kinds, idxs, walks)
+        return self._struct[1:]
+
     def step(self, z, a, x_nom, F, B, H, xn_pred, zn, Q):
         """One step; ``a`` the actuators' commands, ``B`` their columns, ``x_nom`` the nominal
         estimate the linearisation was taken at, ``xn_pred`` and ``zn`` its prediction and
-        predicted measurement, ``Q`` the process noise."""
-        n, k = self.n, len(self.x)
+        predicted measurement, ``Q`` the process noise. The matrix algebra is compiled
+        (:func:`.kernels.augmented_predict`, :func:`.kernels.augmented_update`); between the two,
+        the twin's gate and the faulty channels' scale factors."""
+        n = self.n
         self.age += 1
-        Fa = np.eye(k)
-        Fa[:n, :n] = F
-        x_pred = xn_pred + F @ (self.x[:n] - x_nom)
-        Ha = np.zeros((H.shape[0], k))
-        Ha[:, :n] = H
-        Qa = np.zeros((k, k))
-        Qa[:n, :n] = Q
-        par = self.x[n:].copy()
-        for f, (kind, idx) in enumerate(self.faults):
-            c = n + 2 * f
-            if kind == "actuator":
-                bj, aj = B[:, idx], float(a[idx])
-                x_pred = x_pred + bj * ((self.x[c] - 1.0) * aj + self.x[c + 1])
-                Fa[:n, c] = bj * aj
-                Fa[:n, c + 1] = bj
-                Qa[c, c], Qa[c + 1, c + 1] = ETA_WALK ** 2, OFFSET_WALK ** 2
-            else:
-                Fa[c, c + 1] = 1.0             # b_k = b_{k-1} + b_dot
-                par[2 * f] += par[2 * f + 1]
-                sd = float(np.sqrt(self.R[idx, idx]))
-                walk = FREE_BIAS_WALK if idx in self.free else BIAS_WALK
-                rate_walk = RATE_WALK
-                if idx in self.constant:
-                    walk = rate_walk = 0.0
-                Qa[c, c], Qa[c + 1, c + 1] = (walk * sd) ** 2, (rate_walk * sd) ** 2
-                Ha[idx, c] = 1.0
-        xa = np.concatenate([x_pred, par])
-        Pa = Fa @ self.P @ Fa.T + Qa
-        zp = zn + H @ (x_pred - xn_pred)
-        for f, (kind, idx) in enumerate(self.faults):
-            if kind == "sensor":
-                zp[idx] += par[2 * f]
-        e = np.asarray(z, float) - zp
-        hph = Ha @ Pa @ Ha.T
+        kinds, idxs, walks = self._structure()
+        a = np.zeros(B.shape[1]) if a is None else np.asarray(a, float)
+        xa, Pa, Ha, hph = kernels.augmented_predict(self.x, self.P, F, B, H, x_nom, xn_pred, zn, Q, self.R, a,
+                                                    kinds, idxs, walks)
+        e = np.asarray(z, float) - self._predicted(xa, H, xn_pred, zn, kinds, idxs)
         gated = self._gate_constant(e, hph, Pa)
         if self.constant:
             hph = Ha @ Pa @ Ha.T                # (the bias may have been learnt again: Pa changed)
@@ -235,20 +231,18 @@ class FaultEstimator:
         if gated:
             idx = gated[0]
             e[idx] = 0.0
+            Ha = Ha.copy()
             Ha[idx, :] = 0.0
-            hph = Ha @ Pa @ Ha.T
-        S = hph + R
-        self.beta = float(e @ np.linalg.solve(S, e))
+        x, P, beta, beta0, loglik, S = kernels.augmented_update(xa, Pa, Ha, e, self.R, R)
+        self.beta = float(beta)
         self.S = S
         # the same statistic without the faulty channels' scale factors: what the fault model's
         # prediction is worth beside the healthy model's (a noise factor grown to cover a bias
         # that has gone would otherwise make any prediction look right)
-        self.betas_unscaled.append(float(e @ np.linalg.solve(hph + self.R, e)))
+        self.betas_unscaled.append(float(beta0))
         #: -2 log-likelihood of this step's innovation (constant dropped), what the bank's test
         #: that the faults have gone compares with a healthy filter's
-        self.loglik = self.beta + float(np.linalg.slogdet(S)[1])
-        K = np.linalg.solve(S, Ha @ Pa).T
-        self.x = xa + K @ e
+        self.loglik = float(loglik)
         for f, (kind, _) in enumerate(self.faults):
             if kind == "actuator":
                 # an actuator cannot do more than its range: a lost surface's effectiveness is
@@ -256,17 +250,26 @@ class FaultEstimator:
                 # measurement far outside the model -- a gyro at full range -- cannot be read as
                 # a surface deflected 30 rad and blow the estimate up)
                 c = n + 2 * f
-                self.x[c] = min(ETA_RANGE[1], max(ETA_RANGE[0], self.x[c]))
-                self.x[c + 1] = min(OFFSET_RANGE, max(-OFFSET_RANGE, self.x[c + 1]))
-        ikh = np.eye(k) - K @ Ha
-        P = ikh @ Pa @ ikh.T + K @ R @ K.T
-        self.P = 0.5 * (P + P.T)
+                x[c] = min(ETA_RANGE[1], max(ETA_RANGE[0], x[c]))
+                x[c + 1] = min(OFFSET_RANGE, max(-OFFSET_RANGE, x[c + 1]))
+        self.x, self.P = x, P
         if self.form is not None:
             self.form._hrow = np.asarray(H, float)[self.faults[0][1]].copy()
             self.form.step(z, a, x_nom, F, B, H, xn_pred, zn, Q)
             if not (np.isfinite(self.form.x).all() and np.isfinite(self.form.P).all()):
                 self.form = None
         return self.x[:n].copy(), self.P[:n, :n].copy()
+
+    @staticmethod
+    def _predicted(xa, H, xn_pred, zn, kinds, idxs):
+        """The predicted measurement: the nominal one moved by the states' prediction, plus each
+        sensor fault's bias."""
+        n = xn_pred.shape[0]
+        zp = zn + H @ (xa[:n] - xn_pred)
+        for f in range(len(kinds)):
+            if kinds[f] == 0:
+                zp[idxs[f]] += xa[n + 2 * f]
+        return zp
 
     def _gate_constant(self, e, hph, Pa):
         """For the twin's sensor (``constant``, one fault alone): ``(index, the innovation at the

@@ -11,7 +11,11 @@ they are written once, compiled by numba where it is installed (plain numpy othe
 - :func:`guard` -- symmetrise and clip eigenvalues below the floor;
 - :func:`airdata_local_step` -- one local filter of the Ch. 7 air-data FDI (Eqs. 7.2-7.7 and the
   body-axis normalised innovation of Eq. 7.11);
-- :func:`federated` -- the federated fusion of Eqs. 7.8/7.9.
+- :func:`federated` -- the federated fusion of Eqs. 7.8/7.9;
+- :func:`bank_step` -- every hypothesis filter of the RAKF-bank in one call (and
+  :func:`bank_step_direct`, the same where H = I and R is diagonal, in loops);
+- :func:`augmented_predict`, :func:`augmented_update` -- the fault estimator's step (the states
+  augmented with each named fault's two parameters).
 
 Arguments are float64 numpy arrays (C-contiguous); results are new arrays.
 """
@@ -24,7 +28,8 @@ import numpy as np
 
 from zagi_airframe.jit import njit
 
-__all__ = ["airdata_local_step", "federated", "guard", "innovate", "joseph_update", "nis", "warm_up"]
+__all__ = ["airdata_local_step", "augmented_predict", "augmented_update", "bank_step", "bank_step_direct", "federated", "guard",
+           "innovate", "joseph_update", "nis", "warm_up"]
 
 
 @njit
@@ -143,6 +148,205 @@ def federated(xs, Ps):
     return p_m @ vec, p_m
 
 
+@njit
+def bank_step(x, F, b, H, xn, zn, q, hx, hp, hr, z, m, q_r2):
+    """Every hypothesis filter of the RAKF-bank one step (:meth:`.rakf_bank.BankRobustAdaptiveKalmanFilter._bank_step`):
+    ``hx`` (k x n) and ``hp`` (k x n x n) their estimates, ``hr`` (k x m x m) their R; the first
+    ``m`` do without one measurement each, the rest are blind to one actuator column of ``b``
+    (Eq. 6.11, V = e_j e_j^T, weight ``q_r2``). They share the nominal filter's linearisation at
+    ``x``: x_pred = xn + F (x_h - x). Returns their statistics e^T S^-1 e and the new estimates."""
+    k, n = hx.shape[0], x.shape[0]
+    stats = np.empty(k)
+    x_out = np.empty_like(hx)
+    p_out = np.empty_like(hp)
+    eye = np.eye(n)
+    ht = np.ascontiguousarray(H.T)
+    ft = np.ascontiguousarray(F.T)
+    for h in range(k):
+        xp = xn + F @ (hx[h] - x)
+        pp = F @ hp[h] @ ft + q
+        if h >= m:
+            bj = b[:, h - m]
+            pp += q_r2 * np.outer(bj, bj)
+        e = z - (zn + H @ (xp - xn))
+        ph = pp @ ht
+        s = H @ ph + hr[h]
+        stats[h] = e @ np.linalg.solve(s, e)
+        K = np.linalg.solve(s, ph.T).T
+        x_out[h] = xp + K @ e
+        ikh = eye - K @ H
+        pn = ikh @ pp @ ikh.T + K @ hr[h] @ K.T
+        p_out[h] = 0.5 * (pn + pn.T)
+    return stats, x_out, p_out
+
+
+@njit
+def _cholesky_solve_inplace(s, rhs, n, k):
+    """Solve s X = rhs (s symmetric positive definite, n x n; rhs n x k, overwritten by X) by
+    Cholesky in loops: the bank's 9 x 9 systems without a LAPACK call's overhead each."""
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = s[i, j]
+            for q in range(j):
+                acc -= L[i, q] * L[j, q]
+            if i == j:
+                if acc <= 0.0:
+                    return False
+                L[i, i] = math.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    for c in range(k):
+        for i in range(n):                       # forward: L y = b
+            acc = rhs[i, c]
+            for q in range(i):
+                acc -= L[i, q] * rhs[q, c]
+            rhs[i, c] = acc / L[i, i]
+        for i in range(n - 1, -1, -1):           # back: L^T x = y
+            acc = rhs[i, c]
+            for q in range(i + 1, n):
+                acc -= L[q, i] * rhs[q, c]
+            rhs[i, c] = acc / L[i, i]
+    return True
+
+
+@njit
+def bank_step_direct(x, F, b, xn, q, hx, hp, hr_diag, z, m, q_r2):
+    """:func:`bank_step` where every sensor measures its state (H = I) and R is diagonal (the
+    bank's hypotheses in flight and on the book's model), in loops: e = z - x_pred, S = P_pred +
+    R, K = P_pred S^-1, P = P_pred - K P_pred. ``hr_diag`` (k x n): each hypothesis's R diagonal."""
+    k, n = hx.shape[0], x.shape[0]
+    stats = np.empty(k)
+    x_out = np.empty_like(hx)
+    p_out = np.empty_like(hp)
+    fp = np.empty((n, n))
+    pp = np.empty((n, n))
+    s = np.empty((n, n))
+    rhs = np.empty((n, n + 1))
+    dx = np.empty(n)
+    xp = np.empty(n)
+    e = np.empty(n)
+    for h in range(k):
+        for i in range(n):
+            dx[i] = hx[h, i] - x[i]
+        for i in range(n):
+            acc = xn[i]
+            for j in range(n):
+                acc += F[i, j] * dx[j]
+            xp[i] = acc
+            e[i] = z[i] - acc
+        # P_pred = F P F^T + Q (+ q_r^2 b_j b_j^T for an actuator hypothesis)
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for l in range(n):
+                    acc += F[i, l] * hp[h, l, j]
+                fp[i, j] = acc
+        for i in range(n):
+            for j in range(i, n):
+                acc = q[i, j]
+                for l in range(n):
+                    acc += fp[i, l] * F[j, l]
+                pp[i, j] = acc
+                pp[j, i] = acc
+        if h >= m:
+            jj = h - m
+            for i in range(n):
+                for j in range(n):
+                    pp[i, j] += q_r2 * b[i, jj] * b[j, jj]
+        for i in range(n):
+            for j in range(n):
+                s[i, j] = pp[i, j]
+                rhs[i, j] = pp[j, i]          # (P_pred S^-1)^T = S^-1 P_pred
+            s[i, i] += hr_diag[h, i]
+            rhs[i, n] = e[i]
+        if not _cholesky_solve_inplace(s, rhs, n, n + 1):
+            stats[h] = np.inf
+            x_out[h] = xp
+            p_out[h] = pp
+            continue
+        st = 0.0
+        for i in range(n):
+            st += e[i] * rhs[i, n]
+        stats[h] = st
+        # K = P_pred S^-1 (rhs holds S^-1 P_pred = K^T); x = x_pred + K e; P = P_pred - K P_pred,
+        # symmetric (the optimal gain's update: the Joseph form's value, for a quarter of the work)
+        for i in range(n):
+            acc = xp[i]
+            for j in range(n):
+                acc += rhs[j, i] * e[j]
+            x_out[h, i] = acc
+        for i in range(n):
+            for j in range(i, n):
+                acc = pp[i, j]
+                for l in range(n):
+                    acc -= rhs[l, i] * pp[l, j]
+                p_out[h, i, j] = acc
+                p_out[h, j, i] = acc
+    return stats, x_out, p_out
+
+
+@njit
+def augmented_predict(x, P, F, B, H, x_nom, xn_pred, zn, Q, R, a, kinds, idxs, walks):
+    """The fault estimator's prediction (:meth:`.fault_estimation.FaultEstimator.step`): the
+    states and, per fault f (``kinds[f]`` 0 sensor, 1 actuator; ``idxs[f]`` its measurement or
+    input column; ``walks[f]`` its parameters' random walks, per step), its two parameters --
+    a sensor's bias and rate (b_k = b_{k-1} + b_dot), an actuator's effectiveness and offset
+    (the input moves (eta - 1) a_j + d more than commanded). Returns the augmented prediction,
+    its covariance, the innovation and H_a P H_a^T, and H_a."""
+    n, k, m = x_nom.shape[0], x.shape[0], R.shape[0]
+    nf = kinds.shape[0]
+    fa = np.eye(k)
+    fa[:n, :n] = F
+    xp = xn_pred + F @ (x[:n] - x_nom)
+    ha = np.zeros((m, k))
+    ha[:, :n] = H
+    qa = np.zeros((k, k))
+    qa[:n, :n] = Q
+    par = x[n:].copy()
+    for f in range(nf):
+        c = n + 2 * f
+        j = idxs[f]
+        if kinds[f] == 1:
+            bj = B[:, j]
+            aj = a[j]
+            xp = xp + bj * ((x[c] - 1.0) * aj + x[c + 1])
+            fa[:n, c] = bj * aj
+            fa[:n, c + 1] = bj
+        else:
+            fa[c, c + 1] = 1.0
+            par[2 * f] += par[2 * f + 1]
+            ha[j, c] = 1.0
+        qa[c, c] = walks[f, 0] ** 2
+        qa[c + 1, c + 1] = walks[f, 1] ** 2
+    xa = np.empty(k)
+    xa[:n] = xp
+    xa[n:] = par
+    pa = fa @ P @ fa.T + qa
+    zp = zn + H @ (xp - xn_pred)
+    for f in range(nf):
+        if kinds[f] == 0:
+            zp[idxs[f]] += par[2 * f]
+    return xa, pa, ha, ha @ pa @ ha.T
+
+
+@njit
+def augmented_update(xa, pa, ha, e, R, r_eff):
+    """... and its update with the effective R (the faulty channels' scale factors): returns
+    (x, P, beta with r_eff, beta with the nominal R, -2 log-likelihood with r_eff, S)."""
+    hph = ha @ pa @ ha.T
+    s = hph + r_eff
+    si_e = np.linalg.solve(s, e)
+    beta = e @ si_e
+    beta0 = e @ np.linalg.solve(hph + R, e)
+    sign, logdet = np.linalg.slogdet(s)
+    K = np.linalg.solve(s, ha @ pa).T
+    x = xa + K @ e
+    ikh = np.eye(xa.shape[0]) - K @ ha
+    P = ikh @ pa @ ikh.T + K @ r_eff @ K.T
+    return x, 0.5 * (P + P.T), beta, beta0, beta + logdet, s
+
+
 def warm_up(model=None, part: int | None = None) -> None:
     """Call every kernel once with the argument types the flight uses, so numba loads (or, the
     first time on a machine, compiles) them now -- at start-up, not in the middle of the first
@@ -171,6 +375,13 @@ def warm_up(model=None, part: int | None = None) -> None:
         airdata_local_step(np.zeros(3), i3, i3, i3, i3, i3, i3, i3, z3, z3)
     if part != 0:
         joseph_update(x, eye, eye, x, eye, 1e-12)
+        bank_step(x, eye, np.zeros((n, 5)), eye, x, x, eye, np.zeros((14, n)), np.array([eye] * 14),
+                  np.array([eye] * 14), x, 9, 1.0)
+        bank_step_direct(x, eye, np.zeros((n, 5)), x, eye, np.zeros((14, n)), np.array([eye] * 14),
+                         np.ones((14, n)), x, 9, 1.0)
+        xa, pa, ha, _ = augmented_predict(np.zeros(n + 2), np.eye(n + 2), eye, np.zeros((n, 5)), eye, x, x, x, eye,
+                                          eye, np.zeros(5), np.array([0]), np.array([0]), np.zeros((1, 2)))
+        augmented_update(xa, pa, ha, x, eye, eye)
         multiple_scale_factors(eye, eye, eye)
         airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3, np.array([z3, z3, z3]),
                           z3)

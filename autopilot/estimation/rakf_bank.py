@@ -155,6 +155,11 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._shadows: list = []                      # healthy filters started from the estimate (_shadow_step)
         self.rivals = int(rivals)
         self._rivals: dict = {}                       # (kind, idx) -> [fault estimator, -2 log-lik. sum, recent ones]
+        self._rivals_due = False                      # rivals closed while the named fault looks healthy
+        self._direct: bool | None = None              # H = I, R diagonal: the bank's loops kernel
+        self._hr_diag = None                          # ... and the hypotheses' R diagonals it takes
+        self._idle = None                             # (b, the actuator columns that move nothing measured)
+        self._bt = None                               # (B, B T): the actuators' columns of the last B
         self._recent: deque = deque(maxlen=self.evidence)  # per step: estimate before it, z, a, linearisation
         self._gone = False
         self.channel: int | None = None               # the sensor or input column named
@@ -192,26 +197,55 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         for i in range(self.m):
             r[i, i, i] *= SENSOR_OUT
         self._hr = r
+        self._hr_diag = None
 
     def _bank_step(self, z, u) -> np.ndarray:
         """Advance every hypothesis filter one step (all at once, stacked); returns their
         statistics. They share the nominal filter's linearisation: x_pred = f(x_nom, u) +
         F (x_h - x_nom), exact for a linear model."""
         b = self.model.B(self.x, u)
-        if self.T is not None:
-            b = b @ self.T                                # one column per physical actuator
+        if self.T is not None:                            # one column per physical actuator
+            if self._bt is None or self._bt[0] is not b:
+                self._bt = (b, np.ascontiguousarray(b @ self.T, dtype=float))
+            b = self._bt[1]
         F = self.model.F(self.x, u)
         if self._hx is None:
             self._bank_init(b.shape[1], F, self.model.H(self.x))
         xn = self.model.predict(self.x, u)
-        x_pred = xn + (self._hx - self.x) @ F.T
         q = self.process_noise()
-        p_pred = F @ self._hp @ F.T + q
-        for j in range(b.shape[1]):                       # actuator j: Eq. 6.11 with V = e_j e_j^T
-            p_pred[self.m + j] += self.q_r ** 2 * np.outer(b[:, j], b[:, j])
         # while faults are known every hypothesis is "the known faults and one more": the bank
         # also does without the known faulty sensors and inputs
         known = self.estimator.faults if self.estimator is not None and self.max_faults > 1 else []
+        if not known:
+            # (the one-fault bank, every step: the hypotheses in one compiled call)
+            H = self.model.H(xn)
+            zn = self.model.measure(xn)
+            self._lin = (self.x.copy(), F, b, H, xn, zn, q)
+            F, b, H = (np.ascontiguousarray(v, dtype=float) for v in (F, b, H))
+            if self._direct is None:
+                # every sensor measures its state (H = I, no nonlinear h) and R is diagonal: the
+                # loops' kernel
+                self._direct = (self.model._h is None and not callable(self.model._H)
+                                and H.shape[0] == H.shape[1] and np.array_equal(H, np.eye(H.shape[0]))
+                                and np.count_nonzero(self._hr - np.array([np.diag(np.diag(r)) for r in self._hr])) == 0)
+            if self._direct:
+                if self._hr_diag is None:
+                    self._hr_diag = np.ascontiguousarray(np.diagonal(self._hr, axis1=1, axis2=2))
+                stats, self._hx, self._hp = kernels.bank_step_direct(
+                    self.x, F, b, xn, q, self._hx, self._hp, self._hr_diag, np.asarray(z, dtype=float), self.m,
+                    self.q_r ** 2)
+            else:
+                stats, self._hx, self._hp = kernels.bank_step(self.x, F, b, H, xn, np.asarray(zn, float), q, self._hx,
+                                                             self._hp, self._hr, np.asarray(z, dtype=float), self.m,
+                                                             self.q_r ** 2)
+            if self._idle is None or self._idle[0] is not b:
+                self._idle = (b, np.abs(H @ b).sum(axis=0) < 1e-12)
+            stats[self.m:][self._idle[1]] = np.inf
+            return stats
+        x_pred = xn + (self._hx - self.x) @ F.T
+        p_pred = F @ self._hp @ F.T + q
+        for j in range(b.shape[1]):                       # actuator j: Eq. 6.11 with V = e_j e_j^T
+            p_pred[self.m + j] += self.q_r ** 2 * np.outer(b[:, j], b[:, j])
         r = self._hr
         if known:
             r = r.copy()
@@ -356,6 +390,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         if self._hr is not None:
             self._hr[:, i, i] = R[i, i]
             self._hr[i, i, i] = R[i, i] * SENSOR_OUT
+            self._hr_diag = None
         if self.estimator is not None:
             self.estimator.R = R
 
@@ -367,8 +402,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             return True
         if not self.mean_test or len(innovations) < self.window:
             return False
-        e_bar = np.mean(innovations, axis=0)
-        return float(self.window * e_bar @ np.linalg.solve(s, e_bar)) > self._t_half
+        e_bar = sum(innovations) / len(innovations)
+        return self.window * kernels.nis(e_bar, np.ascontiguousarray(s)) > self._t_half
 
     # -- adaptation -----------------------------------------------------------------------------
     def _begin_episode(self) -> None:
@@ -392,19 +427,22 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self.channel = idx
         self._healthy_betas.clear()
         self._shadows = []
-        if rival is not None or self.max_faults > 1 or self.rivals < 1:
-            return
-        # the named fault and the bank's runners-up, each estimated in its own parametric form
-        # (a sensor's bias and drift, an actuator's effectiveness and offset), all from the same
-        # estimate before the last ``evidence`` steps and on the same readings since: their
-        # likelihoods compare directly (_rival_step)
+        self._rivals_due = False
+        if rival is None and self.max_faults == 1 and self.rivals >= 1:
+            self._open_rivals(k)
+
+    def _open_rivals(self, k: int) -> None:
+        """The named fault and the bank's runners-up, each estimated in its own parametric form
+        (a sensor's bias and drift, an actuator's effectiveness and offset), all from the same
+        estimate before the last ``evidence`` steps and on the same readings since: their
+        likelihoods compare directly (:meth:`_rival_step`)."""
         ev = self._evidence()
         order = [int(j) for j in np.argsort(ev) if int(j) != k and ev[j] < STAT_CAP / 2]
         self._rivals = {}
         for j in [k] + order[:self.rivals]:
             h = ("sensor", j) if j < self.m else ("actuator", j - self.m)
-            est, lls = self._replay(h)
-            self._rivals[h] = [est, self._weighted(lls), lls]
+            r, lls = self._replay(h)
+            self._rivals[h] = [r, self._weighted(lls), lls]
 
     def _replay(self, h: tuple[str, int]):
         """A rival for hypothesis ``h``: its fault estimator started at the estimate before the
@@ -591,7 +629,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             stats = np.zeros_like(stats)
         # capped (a statistic of a blown-up step reaches 1e300, and twenty of them overflow the
         # evidence sum); 1e12 is still no candidate beside any statistic of a real step
-        self._raw = np.minimum(np.nan_to_num(stats, nan=np.inf), STAT_CAP)
+        stats[np.isnan(stats)] = np.inf
+        self._raw = np.minimum(stats, STAT_CAP)
         if self._mu is None or self._mu.shape != self._raw.shape:
             self._mu, self._mu_n = np.full(self._raw.shape, float(self.m - 1)), 0
         # the bank compares its hypotheses by their statistics less each one's fault-free mean:
@@ -611,6 +650,16 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             self._gone = False
             if self._rivals:
                 self._rival_step(z, a)
+                if self._rivals and self.estimator is not None and min(self.estimator.quiet) >= 2 * self.evidence:
+                    # the named fault's parameters healthy for 2 ``evidence`` steps (a chance
+                    # alarm's episode, lingering): no rival can take over (_rival_step asks for
+                    # both significant), and the rivals close -- they are three more fault
+                    # estimators a step -- until the named fault is significant again
+                    self._rivals, self._rivals_due = {}, True
+            elif self._rivals_due and self.estimator.is_significant():
+                est = self.estimator
+                self._open_rivals(self._hypothesis(est.kind, est.index))
+                self._rivals_due = False
             if self.shadow and not self.estimator.free:
                 # (not a sensor that is the only observation of its state: a healthy filter
                 # explains the barometer's bias as well as the fault model -- the height takes it)

@@ -254,7 +254,8 @@ class BookFilter:
         parameters are clear of the healthy ones at EST_ALPHA_HI (chi^2, 2 dof): a gust moves
         them for a moment, a real bias or a lost surface for good; and for the RAKF-bank a step
         where they are clear counts as an exceedance (its estimated fault no longer exceeds). A
-        sensor the RAKF-bank holds frozen is reported at once."""
+        sensor the RAKF-bank holds frozen is reported at once, and a step beyond EST_ALPHA_HI that
+        the RAKF-bank's named hypothesis explains (a spike: its parameters never get clear)."""
         label = LABELS[self.kind]
         n_confirm = int(self.params["EST_CONFIRM"])
         if self._exceeded.maxlen != 2 * n_confirm + 1:
@@ -284,8 +285,8 @@ class BookFilter:
         decisive = frozen is not None and r.fault == "sensor" and r.channel_index in frozen()
         if not decisive and sum(self._exceeded) < n_confirm and r.beta < self._t_hi and self._reported[0] == "none":
             return                                   # not confirmed yet
-        if not decisive and evidence is not None and r.channel_index is not None and not clear:
-            return                                   # the named fault not (yet) clear enough
+        if not decisive and evidence is not None and r.channel_index is not None and not clear and r.beta < self._t_hi:
+            return                                   # the named fault not (yet) clear enough (a spike is)
         named = self.channel()
         if named in self.named_elsewhere and r.fault == "sensor":
             self._reported = (r.fault, named)         # another check has reported it: one report a fault
