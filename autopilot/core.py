@@ -42,7 +42,7 @@ class FlightCore:
         self.estimator = make_estimator(params, self.model)
         self.nav = self.estimator.nav
         if home is not None:
-            self.nav.home = tuple(home)
+            self.estimator.set_home(home)
         self.home_fixed = home is not None
         self.est_type = int(params["EST_TYPE"])
         self.ctrl_type = int(params["CTRL_TYPE"])
@@ -58,6 +58,7 @@ class FlightCore:
         self.channels = [0.0, 0.0, 0.0, 0.0]
         self.command = Command()
         self.target: Target | None = None
+        self._judging_held = False       # no fault judged since the flare (FlightEstimator.hold)
         self.crosstrack = 0.0
         self.on_ground = None           # decided at the first frame with air data
         self.setpoint: Command | None = None   # when set, bypasses guidance (step tests, analysis)
@@ -115,6 +116,7 @@ class FlightCore:
             self.armed = True
             self.controller.engage(self.nav, None)
             self.estimator.restart(self.nav.t)
+            self._judging_held = False
             self.events.append((SEV_NOTICE, "armed"))
             if self.mode == Mode.HOLD:
                 self._hold = None
@@ -309,7 +311,7 @@ class FlightCore:
             if far > self.HOME_FAR_M or abs(d) > 500.0:
                 return False, (f"set home refused in flight: {far / 1000:.1f} km and {abs(d):.0f} m in height from "
                                f"the aircraft (RTL would fly there); force it with param2 21196")
-        self.nav.home = home
+        self.estimator.set_home(home)
         self.home_fixed = True
         self.events.append((SEV_INFO, f"home set to {lat:.6f}, {lon:.6f}, {alt:.1f} m"))
         return True, ""
@@ -328,7 +330,9 @@ class FlightCore:
             self.controller = make_controller(self.ctrl_type, p, self.model)
             self.controller.engage(self.nav, self.surfaces)
             self.events.append((SEV_INFO, f"controller {self.controller.name}"))
-        nav = self.estimator.step(m, self.surfaces.as_tuple())     # the model is driven by the surfaces
+        # the model is driven by the surfaces, as the HIL_ACTUATOR_CONTROLS' float32 carries them
+        # (what the flight record holds, so that a replay gives the estimator the same inputs)
+        nav = self.estimator.step(m, self.surfaces.as_float32())
         self._watch_health(nav)
         self.events.extend(self.estimator.take_events())
         if self.on_ground is None and m.airdata_valid:
@@ -351,6 +355,10 @@ class FlightCore:
             return self.channels
         if self.on_ground is False:
             self._react(nav)
+        if (not self._judging_held and self.in_flight() and nav.h < p["NAV_LND_FLARE"]
+                and (self.mode == Mode.LAND or self.reactions.landing is not None)):
+            self._judging_held = True       # the flare: the touchdown's blow is no fault (FlightEstimator.hold)
+            self.estimator.hold()
         cmd = self.setpoint if self.setpoint is not None else self._guidance(nav, m.t)
         status = self.estimator.status
         actuators = status.actuators
@@ -497,9 +505,13 @@ class FlightCore:
             heading_in = math.cos(nav.chi) * bn / dist + math.sin(nav.chi) * be / dist > math.cos(math.radians(40.0))
             # leave the circle at the first pass heading in from which the next pass would be too
             # low: a circle loses 2 pi r / V of the best glide's sink, and the final takes up to
-            # that much more height by being steeper (faster) than the best glide
+            # that much more height by being steeper (faster) than the best glide; the final's
+            # height is that of the slope from here (the circle is wide), and one the best glide
+            # would not make from here leaves at once, heading in or not
             per_circle = 2.0 * math.pi * radius / v_ref * perf.sink()
-            if nav.h <= h_final + per_circle and lined_up and heading_in:
+            h_final = dist * L.slope
+            short = nav.h <= dist / perf.ratio * 1.1
+            if (nav.h <= h_final + per_circle and lined_up and heading_in) or short:
                 L.phase = "final"
                 self._glide_from = (nav.pn, nav.pe)
             else:

@@ -9,6 +9,7 @@ as not valid (and reported), so neither a NaN nor a 3.4e38 ever reaches the esti
 from __future__ import annotations
 
 import math
+import struct
 
 from contract.dialect import zagi
 from contract.faults import SENSOR_RANGE, Unit
@@ -27,6 +28,18 @@ _TAS, _ANGLE = SENSOR_RANGE[Unit.AIRSPEED] * _MARGIN, SENSOR_RANGE[Unit.AOA] * _
 _YAW = 2 * math.pi * _MARGIN           # attitude units report yaw in 0..2 pi or -pi..pi
 _PRESSURE_HPA = (10.0, 1200.0)         # 30 km up to a deep mine
 _GPS_ALT_MM = (-1_000_000, 100_000_000)
+
+
+_F1 = struct.Struct("<f")
+
+
+def _f32(x: float) -> float:
+    """``x`` rounded to float32: a value converted to SI units is kept as the flight record's
+    float32 field holds it, so that a replay reads back the very frame the estimator had."""
+    try:
+        return _F1.unpack(_F1.pack(x))[0]
+    except OverflowError:                  # beyond float32: what the wire would have made of it
+        return math.copysign(math.inf, x)
 
 
 def _within(limit: float, *vals) -> bool:
@@ -64,9 +77,9 @@ def measurements_from_messages(msgs):
            or (bool(f & MAG_BITS) and not mag_ok) or (bool(f & ABS_PRESSURE) and not baro_ok))
     meas = Measurements(t=s.time_usec * 1e-6, gyro=(s.xgyro, s.ygyro, s.zgyro) if gyro_ok else (0.0, 0.0, 0.0),
                         acc=(s.xacc, s.yacc, s.zacc) if acc_ok else (0.0, 0.0, 0.0),
-                        mag=(s.xmag, s.ymag, s.zmag), pressure=s.abs_pressure * 100.0,
+                        mag=(s.xmag, s.ymag, s.zmag), pressure=_f32(s.abs_pressure * 100.0),
                         temperature=s.temperature, gyro_ok=gyro_ok, acc_ok=acc_ok, mag_ok=mag_ok,
-                        baro_ok=baro_ok, diff_pressure=s.diff_pressure * 100.0, diff_ok=bool(f & DIFF_PRESSURE))
+                        baro_ok=baro_ok, diff_pressure=_f32(s.diff_pressure * 100.0), diff_ok=bool(f & DIFF_PRESSURE))
     if air is not None and air.time_usec == s.time_usec:
         valid = air.valid
         limits = (_ANGLE,) * 5 + (_TAS,) * 3
@@ -83,7 +96,9 @@ def measurements_from_messages(msgs):
         if (gps.fix_type >= 2 and abs(gps.lat) <= 900_000_000 and abs(gps.lon) <= 1_800_000_000
                 and _GPS_ALT_MM[0] <= gps.alt <= _GPS_ALT_MM[1]):
             meas.gps = {"lat": gps.lat * 1e-7, "lon": gps.lon * 1e-7, "alt": gps.alt * 1e-3,
-                        "vn": gps.vn * 0.01, "ve": gps.ve * 0.01, "vd": gps.vd * 0.01, "fix_type": gps.fix_type}
+                        "vn": _f32(gps.vn * 0.01), "ve": _f32(gps.ve * 0.01), "vd": _f32(gps.vd * 0.01),
+                        "fix_type": gps.fix_type, "eph": gps.eph, "epv": gps.epv,
+                        "satellites": gps.satellites_visible, "cog": gps.cog}
         else:
             gps = None
     return meas, s.time_usec, nan, gps

@@ -102,7 +102,7 @@ def restore(core, snap: dict) -> dict:
     core.set_fence(snap["fence"])
     core.set_rally(snap["rally"])
     if snap["home"] is not None:
-        core.nav.home = tuple(snap["home"])
+        core.estimator.set_home(snap["home"])
         core.home_fixed = bool(snap["home_fixed"])
     return {mi.TYPE_MISSION: items, mi.TYPE_FENCE: list(snap["fence"]), mi.TYPE_RALLY: list(snap["rally"])}
 

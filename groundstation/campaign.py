@@ -30,6 +30,9 @@ from pathlib import Path
 from .scenario import ScenarioError, _matches, is_detection, load_scenario
 
 
+__all__ = ["CampaignError", "fly_plan", "parse_vary", "run_campaign", "variants"]
+
+
 class CampaignError(ValueError):
     """A campaign that cannot start (bad --vary, a broken scenario, no Dask)."""
 

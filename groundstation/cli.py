@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import time
@@ -451,6 +452,70 @@ def cmd_log_export(args):
     return 0
 
 
+# -- replay ------------------------------------------------------------------------------------------------
+def cmd_replay(args, s):
+    """The estimators re-run on a recorded flight (groundstation.replay)."""
+    import time
+
+    from .progress import ProgressBar
+    from .replay import ReplayError, compare, plot
+    kinds = None
+    if args.est_type:
+        try:
+            kinds = [int(k) for k in args.est_type.split(",") if k.strip()]
+        except ValueError:
+            raise UsageError(f"--est-type {args.est_type!r}: give EST_TYPE numbers separated by commas (0,3,4,5)") from None
+    params = {}
+    for item in args.param:
+        name, eq, value = item.partition("=")
+        if not eq:
+            raise UsageError(f"--param {item!r}: give NAME=VALUE")
+        try:
+            params[name.strip().upper()] = float(value)
+        except ValueError:
+            raise UsageError(f"--param {item!r}: {value!r} is not a number") from None
+    bar = ProgressBar(100, "replay", "%", enabled=not args.json)
+    t0 = time.monotonic()
+    try:
+        jobs = args.jobs or min(len(kinds or [0]), (os.cpu_count() or 2) + 1)
+        cmp = compare(args.run_dir, kinds, params, args.inject, args.out, jobs=jobs,
+                      progress=lambda f: bar.update(100 * f))
+    except ReplayError as exc:
+        raise UsageError(str(exc)) from None
+    wall = time.monotonic() - t0
+    bar.update(100)
+    out = Path(cmp["out"])
+    figure = None if args.no_plot else plot(cmp, out / "replay.png")
+    table = {lab: {k: v for k, v in row.items()} for lab, row in cmp["table"].items()}
+    summary = {"run_dir": cmp["run_dir"], "out": cmp["out"], "inject": cmp["inject"], "fault_at": cmp["fault_at"],
+               "frames": cmp["frames"], "sim_time": cmp["sim_time"], "wall_time": wall,
+               "plot": str(figure) if figure else None, "table": table}
+    (out / "replay.json").write_text(json.dumps(summary, indent=2))
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"replay of {cmp['run_dir']}: {cmp['frames']} frames ({cmp['sim_time']:.0f} s) in {wall:.1f} s"
+          + (f"; injected {', '.join(cmp['inject'])}" if cmp["inject"] else ""))
+    names = ["roll", "pitch", "yaw", "h", "airspeed"]
+    print(f"  {'run':10s} {'estimator':10s} " + " ".join(f"{n:>8s}" for n in names)
+          + f" {'reports':>7s} {'false':>5s} {'first after fault':>17s}")
+    for lab, row in table.items():
+        rms = row["rms"]
+        cells = " ".join(f"{math.degrees(rms[n]) if n in ('roll', 'pitch', 'yaw') else rms[n]:8.3f}"
+                         if n in rms else f"{'-':>8s}" for n in names)
+        first = row["first_report"]
+        first = "-" if first is None else (f"{first - cmp['fault_at']:+.2f} s" if cmp["fault_at"] is not None
+                                           else f"{first:.2f} s")
+        print(f"  {lab:10s} {row['estimator']:10s} {cells} {len(row['reports']):7d} {row['false_alarms']:5d} "
+              f"{first:>17s}")
+    print("  (RMS against truth.csv: roll, pitch, yaw in deg, h in m, airspeed in m/s)")
+    for lab, row in table.items():
+        for t, text in row["reports"][:6]:
+            print(f"  {lab}: {t:9.2f} s  {text}")
+    print(f"  {'records, ' if args.out else ''}replay.json{', replay.png' if figure else ''} in {out}")
+    return 0
+
+
 # -- scenarios and campaigns ---------------------------------------------------------------------------------
 def cmd_run(args, s):
     from datetime import datetime, timezone
@@ -603,11 +668,31 @@ def build_parser() -> argparse.ArgumentParser:
     lsub = lo.add_subparsers(dest="action", required=True, metavar="ACTION")
     ls = lsub.add_parser("summary", help="what a .tlog holds: messages, modes, flight, STATUSTEXT")
     ls.add_argument("file", type=Path)
-    le = lsub.add_parser("export", help="the flight record (flight.ulg, ULog) as CSV, one row per control step")
+    le = lsub.add_parser("export", help="the flight record (flight.ulg, ULog) as CSV, a row every 40 ms (the record's vehicle_local_position samples)")
     le.add_argument("--csv", action="store_true", help="CSV (the only export format; accepted for clarity)")
     le.add_argument("file", type=Path, help="a flight.ulg, or the run folder holding it")
     le.add_argument("-o", "--output", type=Path, help="the CSV file (default: beside the record; - for stdout)")
     lo.set_defaults(func=cmd_log)
+
+    rp = sub.add_parser("replay", help="re-run estimators on a recorded flight and compare them with the truth",
+                        description="Reads RUN_DIR/flight.ulg (recorded with SDLOG_PROFILE 3, estimator replay), "
+                                    "feeds every sensor frame to the estimators of --est-type (open loop: the "
+                                    "flight is what it was), writes their records to --out and prints each one's "
+                                    "RMS error against RUN_DIR/truth.csv, its fault reports and false alarms. With "
+                                    "the flight's own parameters the estimates are the flight's, bit for bit.")
+    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run folder (or its flight.ulg)")
+    rp.add_argument("--est-type", metavar="K,K,...", help="EST_TYPEs to replay (default: the flight's own)")
+    rp.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a parameter instead of the flight's (repeatable)")
+    rp.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                    help="a sensor fault in the recorded stream (repeatable): unit=attitude,kind=bias,axis=pitch,"
+                         "magnitude=0.05,at=30[,instance=1,duration=S] -- at: s after the mission's start")
+    rp.add_argument("--out", type=Path, help="write each replay's flight record (EST_TYPE<k>.ulg) here, with replay.json "
+                                              "and replay.png (default: only those two, in RUN_DIR/replay)")
+    rp.add_argument("--jobs", type=int, help="worker processes (default: one more than the cores, at most one per "
+                                             "estimator: the short replays fill the cores while the long one runs)")
+    rp.add_argument("--no-plot", action="store_true", help="skip replay.png")
+    rp.set_defaults(func=cmd_replay)
 
     ru = sub.add_parser("run", help="fly scenario files on a stack of their own and check them",
                         description="Starts zagi-sitl and zagi-autopilot in lockstep on --instance, flies each "

@@ -21,6 +21,9 @@ from contract.ports import (AUTOPILOT_COMPID, GCS_API_PORT, GCS_COMPID, GCS_SYSI
 from contract.signing import LINK_ID_GCS_CLIENT
 
 
+__all__ = ["GcsClient", "LinkError"]
+
+
 class LinkError(RuntimeError):
     """The vehicle did not answer, or refused; the message says which and what to do."""
 

@@ -12,6 +12,7 @@ Times in a scenario are seconds of simulation time after the mission start.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +23,10 @@ from contract.faults import AXIS_NAMES, INSTANCES, Kind, Unit, kind_from_name, u
 from contract.geodesy import DEFAULT_HOME
 from contract.modes import MODE_NAMES, Mode
 from contract.severity import SEV_CRITICAL
+
+
+__all__ = ["Action", "Check", "Expectation", "Scenario", "ScenarioError", "apply_override", "evaluate",
+           "is_detection", "load_scenario", "parse_scenario", "scenario_param"]
 
 
 class ScenarioError(ValueError):
@@ -40,9 +45,11 @@ CHECKS = {
     "altitude_min": ("min", "lowest true height above home in flight, m"),
     "detected": ("within", "delay from the fault to its first detection, s"),
     "no_false_alarm": ("before", "fault detections before this time"),
-    "touchdown": ("within", "time from the start to touchdown, s (max_sink m/s, max_bank deg: how hard)"),
+    "touchdown": ("within", "time from the start to touchdown, s (max_sink m/s, max_bank deg: how hard; "
+                            "max_distance m: from the landing site the autopilot announced)"),
     "landed": ("within", "time from the start to the autopilot's 'landed' (at rest, disarmed), s"),
     "event": ("within", "time from the start to the first autopilot event (STATUSTEXT) containing 'text', s"),
+    "no_event": ("before", "autopilot events containing 'text' before this time from the start (none may come)"),
     "estimate_rms": ("max", "RMS of the autopilot's estimate against truth"),
 }
 ESTIMATES = {"h": ("h", lambda r: -r["pd"]), "airspeed": ("airspeed", lambda r: r["airspeed"]),
@@ -96,15 +103,17 @@ class Expectation:
     text: str = ""             # event: a part of the event's text
     max_sink: float = math.inf # touchdown: the sink rate it may hit the ground with, m/s
     max_bank: float = math.inf # touchdown: the bank it may hit the ground with, deg
+    max_distance: float = math.inf  # touchdown: how far from the site the autopilot chose, m
     t_from: float | None = None
     t_to: float | None = None
 
     def label(self) -> str:
         key = CHECKS[self.check][0]
-        hard = "".join(f", {k} {v:g}" for k, v in (("max_sink", self.max_sink), ("max_bank", self.max_bank))
-                       if math.isfinite(v))
+        hard = "".join(f", {k} {v:g}" for k, v in (("max_sink", self.max_sink), ("max_bank", self.max_bank),
+                                                     ("max_distance", self.max_distance)) if math.isfinite(v))
         extra = {"detected": f" {self.fault}" + (f" as {self.as_}" if self.as_ else ""),
-                 "estimate_rms": f" {self.state}", "event": f" '{self.text}'", "touchdown": hard}.get(self.check, "")
+                 "estimate_rms": f" {self.state}", "event": f" '{self.text}'", "no_event": f" '{self.text}'",
+                 "touchdown": hard}.get(self.check, "")
         window = ""
         if self.t_from is not None or self.t_to is not None:
             window = f" [{self.t_from if self.t_from is not None else 0:g}, " \
@@ -385,7 +394,7 @@ def _expectation(entry, i: int, fault_ids) -> Expectation:
         raise ScenarioError(f"{where}.check: {check!r}; choose from {', '.join(CHECKS)}")
     key = CHECKS[check][0]
     allowed = {"check", key, "from", "to"} | {"detected": {"fault", "as"}, "estimate_rms": {"state"},
-                                              "event": {"text"}, "touchdown": {"max_sink", "max_bank"}}.get(check, set())
+                                              "event": {"text"}, "no_event": {"text"}, "touchdown": {"max_sink", "max_bank", "max_distance"}}.get(check, set())
     _unknown(entry, allowed, where)
     if key not in entry:
         raise ScenarioError(f"{where}: '{check}' needs '{key}'")
@@ -403,10 +412,12 @@ def _expectation(entry, i: int, fault_ids) -> Expectation:
             e.max_sink = _number(entry["max_sink"], f"{where}.max_sink", 0, 100)
         if "max_bank" in entry:
             e.max_bank = _number(entry["max_bank"], f"{where}.max_bank", 0, 180)
-    if check == "event":
+        if "max_distance" in entry:
+            e.max_distance = _number(entry["max_distance"], f"{where}.max_distance", 0)
+    if check in ("event", "no_event"):
         e.text = str(entry.get("text", ""))
         if not e.text:
-            raise ScenarioError(f"{where}: 'event' needs 'text', a part of the event to look for")
+            raise ScenarioError(f"{where}: '{check}' needs 'text', a part of the event to look for")
     if check == "estimate_rms":
         e.state = str(entry.get("state", ""))
         if e.state not in ESTIMATES:
@@ -596,6 +607,10 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: dict, events: list, a
                 if sink > e.max_sink or bank > e.max_bank:
                     ok = False
                     note += " (harder than a belly landing allows here)"
+                if math.isfinite(e.max_distance):
+                    off = landing_miss(sc, truth, events)
+                    note += f", {off:.0f} m from the site chosen" if math.isfinite(off) else ", no landing site announced"
+                    ok = ok and off <= e.max_distance
         elif e.check == "event":
             at = next((t for t, _, text in events if e.text.lower() in text.lower() and t >= t0 + (e.t_from or 0.0)),
                       None)
@@ -603,6 +618,10 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: dict, events: list, a
             ok = m <= e.limit
             note = next((text for t, _, text in events if t == at and e.text.lower() in text.lower()), "") \
                 if at is not None else f"no event containing {e.text!r}"
+        elif e.check == "no_event":
+            hits = [text for t, _, text in events if e.text.lower() in text.lower() and t - t0 < e.limit]
+            m, ok = float(len(hits)), not hits
+            note = hits[0] if hits else ""
         elif e.check == "landed":
             at = next((t for t, _, text in events if text == "landed"), None)
             disarmed = at is not None and any(text == "disarmed" and t >= at for t, _, text in events)
@@ -617,6 +636,25 @@ def evaluate(sc: Scenario, t0: float, truth: list, flight: dict, events: list, a
             ok = math.isfinite(m) and m <= e.limit
         out.append(Check(e.label(), e.limit, m, bool(ok), note))
     return out
+
+
+def landing_miss(sc: "Scenario", truth: list, events: list) -> float:
+    """How far (m) the touchdown (truth) is from the landing site the autopilot announced ("gliding
+    to home", "gliding to rally point K"); NaN without an announcement or a touchdown."""
+    site = None
+    for _, _, text in events:
+        m = re.search(r"gliding to (home|rally point (\d+))", text)
+        if m:
+            if m[1] == "home":
+                site = (0.0, 0.0)
+            elif 0 < int(m[2]) <= len(sc.rally):
+                q = sc.rally[int(m[2]) - 1]
+                n, e, _ = geodesy.geodetic_to_ned(q.x * 1e-7, q.y * 1e-7, sc.home[2], sc.home)
+                site = (n, e)
+    down = next((r for r in truth if r.get("state") == 2), None)
+    if site is None or down is None:
+        return math.nan
+    return math.hypot(down["pn"] - site[0], down["pe"] - site[1])
 
 
 def touchdown_state(truth: list) -> tuple[float, float]:

@@ -68,6 +68,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--markdown", action="store_true", help="a Markdown table (what docs/estimation.md shows)")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
     F, B = bm.discrete()
@@ -107,6 +108,18 @@ def main(argv=None) -> int:
         results["okf_over_filterpy"] = results["okf"] / results["filterpy_kf"]
     if args.json:
         print(json.dumps(results, indent=2))
+    elif args.markdown:
+        names = {"okf": "OKF", "rkf_multiple": "RKF, multiple MNSF", "rakf": "RAKF (the book's, EST_TYPE 3)",
+                 "rakf_in_fault": "RAKF, elevator at half", "rakf_bank": "RAKF-bank (the default, EST_TYPE 5)",
+                 "rakf_bank_in_fault": "RAKF-bank, elevator at half", "airdata_fdi": "air-data FDI (Ch. 7)",
+                 "filterpy_kf": "filterpy KalmanFilter (the same model)"}
+        print("| step | us |")
+        print("|---|---|")
+        for k, label in names.items():
+            if results.get(k) is not None:
+                print(f"| {label} | {results[k]:.0f} |")
+        print(f"\nThe default's step over the book RAKF's: {results['default_over_rakf']:.1f}x fault-free, "
+              f"{results['default_over_rakf_in_fault']:.1f}x in a fault (target 2x).")
     else:
         for k, v in results.items():
             if k == "okf_over_filterpy":

@@ -14,7 +14,7 @@ Each figure is the best of ``--repeat`` runs (default 3): this machine's speed w
 percent from minute to minute, and the best run is the one least disturbed.
 
 Usage: ``python scripts/bench_sitl.py [--seconds 60] [--repeat 3] [--instance 9] [--json]``.
-Targets (issue 14): physics + sensors at least as fast as JSBSim c172x (ratio >= 1), lockstep >= 100x.
+Targets: physics + sensors at least as fast as JSBSim c172x (ratio >= 1), lockstep >= 100x.
 """
 
 from __future__ import annotations

@@ -15,9 +15,13 @@ With ``--contention`` it also flies two stacks at once and one beside a CPU-boun
 (``python -c "while True: pass"``) and prints each against the single figure, with the SITL
 lost-link reports the autopilot sent.
 
+With ``--compare-est K`` it flies the default and EST_TYPE K alternately and the SITL against an
+echo peer (``python -m sitl.echo``, an autopilot that costs nothing) in the same run, and prints
+the default against both.
+
 Usage: ``python scripts/bench_stack.py [--wind 0,4,0 --turbulence light] [--repeat 2] [--instance 8]
-[--one-shot-peers 1000] [--contention] [--json]``.
-Targets (issue 14): >= 50x on this 2-core machine; >= 40 % of it for each of two stacks at once and
+[--one-shot-peers 1000] [--contention] [--compare-est 3 [--markdown]] [--json]``.
+Targets: >= 50x on this 2-core machine; >= 40 % of it for each of two stacks at once and
 beside a CPU hog, no lost link.
 """
 
@@ -50,7 +54,7 @@ def _one_shot_peers(n: int, addr, stop: threading.Event, spread_s: float = 20.0)
                 pass
 
 
-def _fly(args, flood: int) -> dict:
+def _fly(args, flood: int, est_type: int | None = None) -> dict:
     from contract.ports import AUTOPILOT_GCS_PORT, HOST, port
     stop = threading.Event()
     th = None
@@ -58,9 +62,13 @@ def _fly(args, flood: int) -> dict:
         th = threading.Thread(target=_one_shot_peers, args=(flood, (HOST, port(AUTOPILOT_GCS_PORT, args.instance)),
                                                              stop), daemon=True)
     with tempfile.TemporaryDirectory() as tmp:
+        extra = []
+        if est_type is not None:
+            (Path(tmp) / "est.params").write_text(f"EST_TYPE {est_type}\n")
+            extra = ["--params", str(Path(tmp) / "est.params")]
         proc = subprocess.Popen([sys.executable, "-m", "groundstation.run", "--mission", args.mission, "--instance",
-                                 str(args.instance), "--run-dir", tmp, "--wind", args.wind, "--turbulence",
-                                 args.turbulence, "--seed", str(args.seed), "--json"],
+                                 str(args.instance), "--run-dir", str(Path(tmp) / "run"), "--wind", args.wind,
+                                 "--turbulence", args.turbulence, "--seed", str(args.seed), "--json", *extra],
                                 cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         if th is not None:
             time.sleep(3.0)                # the stack is up and flying
@@ -71,7 +79,7 @@ def _fly(args, flood: int) -> dict:
             print(out + err, file=sys.stderr)
             raise SystemExit(1)
         result = json.loads(out.strip().splitlines()[-1])
-        result.update(_budget(Path(tmp), result))
+        result.update(_budget(Path(tmp) / "run", result))
     return result
 
 
@@ -97,7 +105,7 @@ def _budget(run_dir: Path, result: dict) -> dict:
 
 
 def _contention(args) -> dict:
-    """Issue 14's fairness figures: the best single flight, two stacks at once (each against it),
+    """The fairness figures: the best single flight, two stacks at once (each against it),
     one beside a CPU-bound process."""
     import copy
     single = max((_fly(args, 0) for _ in range(args.repeat)), key=lambda r: r["realtime_factor"])
@@ -124,6 +132,27 @@ def _contention(args) -> dict:
     return out
 
 
+def _echo(args) -> float:
+    """The SITL in lockstep against a minimal echo peer (``python -m sitl.echo``), 60 s simulated:
+    what the stack would fly at with an autopilot that costs nothing."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from bench_sitl import lockstep
+    return lockstep(60.0, args.instance + 3)["realtime_factor"]
+
+
+def _compare(args) -> dict:
+    """The default estimator against EST_TYPE ``args.compare_est``, alternating flights, and the
+    echo-lockstep figure in the same run; each the best of ``--repeat``."""
+    default, other, echo = [], [], []
+    for _ in range(args.repeat):
+        default.append(_fly(args, 0)["realtime_factor"])
+        other.append(_fly(args, 0, args.compare_est)["realtime_factor"])
+        echo.append(_echo(args))
+    return {"default": max(default), "other": max(other), "echo": max(echo), "other_est_type": args.compare_est,
+            "default_runs": default, "other_runs": other, "echo_runs": echo,
+            "default_over_other": max(default) / max(other), "default_over_echo": max(default) / max(echo)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mission", default=str(ROOT / "examples" / "ten_minutes.plan"))
@@ -137,8 +166,31 @@ def main(argv=None) -> int:
     ap.add_argument("--contention", action="store_true",
                     help="also fly two stacks at once and one beside a CPU-bound process; print each "
                          "against the single figure (target: >= 40 %%, no lost link)")
+    ap.add_argument("--compare-est", type=int, metavar="K",
+                    help="also fly with EST_TYPE K, alternating, and the SITL against an echo peer; print the "
+                         "default against both (targets: >= 95 %% of EST_TYPE 3's, >= 0.8 of the echo's)")
+    ap.add_argument("--markdown", action="store_true", help="with --compare-est: a Markdown table")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if args.compare_est is not None:
+        res = _compare(args)
+        if args.json:
+            print(json.dumps(res, indent=2))
+        elif args.markdown:
+            print(f"| the 10-minute mission in lockstep, best of {args.repeat} | sim s / wall s | against the default |")
+            print("|---|---|---|")
+            print(f"| the default (EST_TYPE 5, the RAKF-bank) | {res['default']:.1f} | 1.00 |")
+            print(f"| EST_TYPE {args.compare_est} | {res['other']:.1f} | {res['other'] / res['default']:.2f} |")
+            print(f"| the SITL against an echo peer (an autopilot that costs nothing) | {res['echo']:.1f} | "
+                  f"{res['echo'] / res['default']:.2f} |")
+        else:
+            print(f"10-minute mission, best of {args.repeat}: default {res['default']:.1f}x, EST_TYPE "
+                  f"{args.compare_est} {res['other']:.1f}x -> {100 * res['default_over_other']:.0f} % (target >= 95 %); "
+                  f"echo lockstep {res['echo']:.1f}x -> {res['default_over_echo']:.2f} (target >= 0.8)")
+            print("  runs: default " + ", ".join(f"{v:.1f}" for v in res["default_runs"]) + f"; EST_TYPE "
+                  f"{args.compare_est} " + ", ".join(f"{v:.1f}" for v in res["other_runs"]) + "; echo "
+                  + ", ".join(f"{v:.1f}" for v in res["echo_runs"]))
+        return 0
     if args.contention:
         res = _contention(args)
         if args.json:

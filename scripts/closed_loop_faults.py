@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Issue 4's closed-loop fault flights: each fault injected through the SITL's world endpoint in
+"""Closed-loop fault flights: each fault injected through the SITL's world endpoint in
 the middle of a mission, flown with EST_TYPE 0 (OKF) and 3 (RAKF), against the fault-free run.
 The cruise speed goes up by 2 m/s at 45 s in every run.
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The campaign table over every fault scenario: each flown with the OKF, the PX4 EKF2-style
 innovation gate, the book's RAKF and the RAKF-bank (EST_TYPE 0, 4, 3, 5), a few seeds each, and
-the cross-track RMS, completion, detection and isolation per fault family (issue 11).
+the cross-track RMS, completion, detection and isolation per fault family.
 
 Every scenario of ``scenarios/`` and ``scenarios/open/`` with a fault on its timeline is a
 ``zagi-gcs campaign`` (real stacks in lockstep, :func:`groundstation.campaign.run_campaign`) with

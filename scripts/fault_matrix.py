@@ -60,8 +60,8 @@ def closed_loop(args) -> int:
         outcomes.append(o)
     summary = cl.summarise(outcomes)
     text = (cl.table(summary, ests) + "\n\n" + cl.scorecard(summary, ests)
-            + f"\n\n{len(plan)} runs ({len(rows)} rows x {len(ests)} estimators x {args.seeds} seeds), {mode}; "
-              f"run folders in {out}")
+            + f"\n\n{len(plan)} runs ({len(rows)} rows x {len(ests)} estimators x {args.seeds} seeds).")
+    print(f"fault_matrix: {mode}; run folders in {out}", file=sys.stderr)
     if 5 in ests:
         miss = cl.misses(summary, 5)
         text += "\n\nRows where the default estimator misses a target:\n" + (
@@ -86,6 +86,8 @@ def main(argv=None) -> int:
                          "loss of 50 %% x SIZE (default 1)")
     ap.add_argument("--json", action="store_true", help="print the per-row summary as JSON")
     ap.add_argument("--out", type=Path, help="also write the Markdown table to this file")
+    ap.add_argument("--scorecard", action="store_true",
+                    help="print only the scorecard and the default's shortfalls (what the README shows)")
     ap.add_argument("--closed-loop", action="store_true",
                     help="fly every fault kind on every channel of the SITL instead (batch engine; --seeds default 5)")
     ap.add_argument("--estimators", default="0,4,3,5", help="with --closed-loop: EST_TYPEs side by side (default 0,4,3,5)")
@@ -113,7 +115,7 @@ def main(argv=None) -> int:
                        size=args.size)
     bar.close()
     summary = fm.summarise(results)
-    text = fm.table(summary, filters) + "\n\n" + fm.scorecard(summary, filters)
+    text = ("" if args.scorecard else fm.table(summary, filters) + "\n\n") + fm.scorecard(summary, filters)
     if "rakf_bank" in filters:
         short = fm.shortfalls(summary, "rakf_bank")
         text += "\n\nRows where the default estimator (rakf_bank) misses a target:\n" + (

@@ -8,7 +8,7 @@ visible. After every upload a direct client downloads the mission: a success mus
 it item for item, a failure must have left the previous one intact. Prints, per level: uploads
 completed, mean and max time, failures, and whether every failure kept the previous mission.
 
-Targets (issue 13): 100 % at 10 % loss within 15 s each, >= 95 % at 30 %, >= 50 % at 50 %.
+Targets: 100 % at 10 % loss within 15 s each, >= 95 % at 30 %, >= 50 % at 50 %.
 
 Usage: ``python scripts/mission_loss.py [--levels 0.1,0.3,0.5] [--uploads 20] [--items 20]
 [--instance 31] [--json]``.

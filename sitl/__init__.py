@@ -7,14 +7,16 @@ I/O): :class:`World`, :func:`load_sensor_config`. The MAVLink shell is :mod:`sit
 For a process that steps the world itself (the batch engine of :mod:`groundstation.batch`), the
 shell's own pieces without their sockets: :func:`sensor_fields` (the messages of one HIL frame),
 :func:`apply_inject_failure` (MAV_CMD_INJECT_FAILURE's parameters applied) and
-:func:`set_sim_param` (SIM_WIND_*).
+:func:`set_sim_param` (SIM_WIND_*). The fault vocabulary (:func:`make_fault`, :class:`FaultTable`)
+also breaks a recorded sensor stream (``zagi-gcs replay --inject``).
 """
 
+from .faults import FaultError, FaultTable, make_fault
 from .sensors import list_presets, load_sensor_config
 from .world import World
 
-__all__ = ["World", "apply_inject_failure", "list_presets", "load_sensor_config", "sensor_fields",
-           "set_sim_param"]
+__all__ = ["FaultError", "FaultTable", "World", "apply_inject_failure", "list_presets", "load_sensor_config",
+           "make_fault", "sensor_fields", "set_sim_param"]
 
 
 def __getattr__(name):

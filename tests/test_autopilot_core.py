@@ -35,9 +35,10 @@ def test_parameter_table_is_complete_and_valid():
     assert len(p.names) >= 40
     for name, spec in p.specs.items():
         assert len(name) <= 16 and name == name.upper() and spec.description
-        # our groups, and PX4's names where QGroundControl and MAVSDK read them (FW_, RTL_, MIS_, GF_, SYS_)
-        assert name.split("_")[0] in ("EST", "FDI", "ASPD", "CTRL", "PID", "LQR", "FZ", "NAV", "FS", "BAT",
-                                      "FW", "RTL", "MIS", "GF", "SYS", "COM")
+        # our groups, and PX4's names where QGroundControl and MAVSDK read them (FW_, RTL_, MIS_, GF_, SYS_,
+        # SDLOG_)
+        assert name.split("_")[0] in ("EST", "FDI", "ASPD", "CTRL", "PID", "LQR", "FZ", "NAV", "FS", "FT", "BAT",
+                                      "FW", "RTL", "MIS", "GF", "SYS", "COM", "SDLOG")
     assert p["PID_H_P"] == 0.1794 and p["PID_H_D"] == 0.132 and p["PID_P_P"] == 0.165
 
 
@@ -355,7 +356,7 @@ def test_the_rakf_names_a_failed_elevon_and_clears_the_health_bit_of_a_failed_se
             if bench.world.t > 22.0 and int(round(bench.world.t * 100)) % 10 == 0:
                 unhealthy.append(not bench.core.nav.sensor_ok(family))
                 assert bench.core.nav.healthy[family]       # valid data all along
-        return [t for _, t in bench.core.events if "fault" in t], unhealthy
+        return [t for _, t in bench.core.events if "fault detected" in t or "fault cleared" in t], unhealthy
 
     texts, _ = flight(make_fault("servo", 2, "loe", 0.3, start=20.0), 40.0)
     assert texts and texts[0] == "RAKF-bank: actuator fault detected: right elevon", texts
@@ -391,7 +392,7 @@ def test_the_climb_rate_the_rakf_bank_predicts_its_height_with_is_not_the_barome
 def test_only_the_rakf_bank_predicts_its_height_without_the_barometer():
     """EST_TYPE 5's height row is its prediction's (h carries itself: no other state and no input
     moves it) and its Q for h is the barometer-free climb rate's; the book's RAKF keeps the
-    calm-air row (dh/dtheta = u dt) and its Q, as it flew before (docs/estimation.md, session 17)."""
+    calm-air row (dh/dtheta = u dt) and its Q, as it flew before (docs/estimation.md)."""
     import numpy as np
     from autopilot.navigation.book_filter import BookFilter
     from zagi_airframe import DEFAULT_AIRFRAME, load_airframe
@@ -525,14 +526,21 @@ def test_the_telemetry_mavsdk_and_qgc_subscribe_to_is_built_and_sane():
 def test_finish_says_which_frames_had_a_slow_step():
     """The server defers a frame's telemetry when its slow steps ran (both together outlasted
     the SITL's step): in flight the RAKF's and the air-data FDI's 10 Hz steps, each in two
-    halves, are four frames of ten, apart, and finish says so on those and only those."""
-    bench = _flying_bench()
+    halves, are four frames of ten, apart, and finish says so on those and only those (the book's
+    RAKF: the RAKF-bank's step is one call, three frames of ten)."""
+    bench = _flying_bench(EST_TYPE=3)
     marks = []
     for _ in range(100):
         bench.step()
         marks.append(bench.slow)
     assert sum(marks) == 40, marks
     assert [k for k, v in enumerate(marks[:10]) if v] == [k for k, v in enumerate(marks[10:20]) if v]
+    bench = _flying_bench()
+    marks = []
+    for _ in range(100):
+        bench.step()
+        marks.append(bench.slow)
+    assert sum(marks) == 30, marks
 
 
 def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
@@ -575,8 +583,9 @@ def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():
 def test_the_book_filters_step_waits_a_frame_when_it_falls_with_the_fdis():
     """Two slow halves in one frame outlasted the SITL's step: when the RAKF's step (its first
     half, :meth:`BookFilter.finish`) falls in a frame of the air-data FDI's, it waits for the next
-    frame's gap -- never before a frame's reply, never two halves in one frame."""
-    bench = _flying_bench()
+    frame's gap -- never before a frame's reply, never two halves in one frame (the book's RAKF,
+    whose step is in two halves)."""
+    bench = _flying_bench(EST_TYPE=3)
     est = bench.core.estimator
     book, nf = est.book, est.nav_filter
 

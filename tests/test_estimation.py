@@ -212,7 +212,7 @@ def test_fault_matrix_size_scales_every_fault_and_size_one_is_the_table():
 def test_rakf_bank_names_the_sensor_or_actuator_the_book_filter_cannot():
     """The hypothesis bank (one filter per sensor left out, one per actuator ignored) names the
     failed actuator and the failed sensor, where the book's isolation (blind to the elevator only)
-    names no column and takes a noisy rate gyro for an actuator (issue 11's cases)."""
+    names no column and takes a noisy rate gyro for an actuator."""
     from zagi_lab import fault_matrix as fm
     book = fm.run(fm.Row("loe50", "elevator"), "rakf", 0)
     bank = fm.run(fm.Row("loe50", "elevator"), "rakf_bank", 0)
@@ -324,7 +324,7 @@ def test_rakf_bank_lets_a_weak_actuator_fault_go_when_a_healthy_filter_explains_
     a healthy one by little in one step: its effectiveness is learnt over several reversals (a
     slow parameter walk), and when the fault ends the one-step test cannot see it -- without the
     healthy-filter test (``shadow``) the estimated half-lost throttle is reported for a third of
-    the fault-free steps after it (seed 12: 33 %; before session 22's offset prior the rudder at
+    the fault-free steps after it (seed 12: 33 %; before the offset prior the rudder at
     half, seeds 2 and 7, was too). The healthy filters started from the estimate every 6 s
     explain those steps better, and the fault is let go; the fault itself is still held."""
     from zagi_lab import fault_matrix as fm

@@ -1,4 +1,4 @@
-"""Closed loop on the SITL (issue 4): faults injected through the SITL's world endpoint in the
+"""Closed loop on the SITL: faults injected through the SITL's world endpoint in the
 middle of a mission, flown with EST_TYPE 3 (RAKF) and 0 (OKF, air-data FDI off) on real stacks
 in lockstep (scripts/closed_loop_faults.py prints the same runs as a table)."""
 
@@ -42,7 +42,7 @@ def test_rakf_keeps_the_path_and_the_okf_degrades(fault, fault_free, instance, t
 
 
 def test_no_fault_report_after_a_long_hold_and_none_for_single_gusty_steps():
-    """Two fault-free cases that used to raise "RAKF: ... fault detected" (issue 11): the first
+    """Two fault-free cases that used to raise "RAKF: ... fault detected": the first
     filter step after arming following a long hold (its input averaged over the idle hold), and
     moderate turbulence, whose single steps just over the chi-square threshold are now adapted
     to but not reported (EST_CONFIRM); a theta spike is still reported in its step (EST_ALPHA_HI)."""

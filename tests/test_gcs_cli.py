@@ -88,7 +88,7 @@ def test_arm_mode_goto_disarm(stack, capsys):
 def test_param_list_get_set_and_refusals(stack, capsys):
     rc, out, _ = gcs(stack, capsys, "--json", "param", "list")
     values = json.loads(out)
-    assert rc == 0 and len(values) > 50 and values["EST_TYPE"] == 3
+    assert rc == 0 and len(values) > 50 and values["EST_TYPE"] == 5          # the RAKF-bank, the default
     rc, out, _ = gcs(stack, capsys, "param", "set", "NAV_K_PATH", 0.03)
     assert rc == 0 and "NAV_K_PATH = 0.03" in out
     rc, out, _ = gcs(stack, capsys, "param", "get", "NAV_K_PATH")
@@ -98,7 +98,7 @@ def test_param_list_get_set_and_refusals(stack, capsys):
     rc, _, err = gcs(stack, capsys, "param", "get", "NO_SUCH")
     assert rc == 1 and "NO_SUCH" in err
     rc, out, _ = gcs(stack, capsys, "param", "get", "EST_TYPE")
-    assert "EST_TYPE = 3" in out                          # the refused set changed nothing
+    assert "EST_TYPE = 5" in out                          # the refused set changed nothing
 
 
 def test_fault_inject_list_clear_and_refusals(stack, capsys):

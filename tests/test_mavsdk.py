@@ -53,7 +53,7 @@ def test_mavsdk_flies_a_mission(instance, tmp_path):
         names = {p.name for p in params.int_params} | {p.name for p in params.float_params}
         assert names == set(ParamStore().names)
         ints = {p.name: p.value for p in params.int_params}          # bytewise INT32, as MAVSDK decodes them
-        assert ints["EST_TYPE"] == 3 and ints["FDI_WINDOW"] == ParamStore()["FDI_WINDOW"]
+        assert ints["EST_TYPE"] == 5 and ints["FDI_WINDOW"] == ParamStore()["FDI_WINDOW"]
         param.set_param_int("FS_GCS_ENABLE", 1)
         assert param.get_param_int("FS_GCS_ENABLE") == 1
         assert param.get_param_float("PID_H_P") == pytest.approx(0.1794)

@@ -134,7 +134,8 @@ def _laps(run_dir, home):
         for k, (n, e) in enumerate(CORNERS):
             if math.hypot(r["pn"] - n, r["pe"] - e) < 40.0 and (not passed or passed[-1] != k):
                 passed.append(k)
-    return flown, passed
+    # (from the first corner on: the climb-out from home may pass near the last one first)
+    return flown, passed[passed.index(0):] if 0 in passed else passed
 
 
 def _rms_to_flown_legs(run_dir):

@@ -87,7 +87,7 @@ def test_qgroundcontrols_connect_and_fly_sequence(instance, tmp_path):
         params = qgc.param_list(10.0)
         store = ParamStore()
         assert set(params) == set(store.names)
-        assert params["EST_TYPE"] == 3 and params["SYS_FAILURE_EN"] == 0 and params["RTL_RETURN_ALT"] == 60.0
+        assert params["EST_TYPE"] == 5 and params["SYS_FAILURE_EN"] == 0 and params["RTL_RETURN_ALT"] == 60.0
         for mtype in (mi.TYPE_MISSION, mi.TYPE_FENCE, mi.TYPE_RALLY):
             assert qgc.download_mission(mission_type=mtype) == []
         assert qgc.command(zagi.MAV_CMD_REQUEST_MESSAGE, zagi.MAVLINK_MSG_ID_HOME_POSITION) == ACCEPTED

@@ -20,13 +20,13 @@ def test_zagi_run_flies_the_example_mission(instance, tmp_path):
     for name in ("gcs.tlog", "flight.ulg", "truth.csv", "sitl.log", "autopilot.log"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert "reached item 4 of 4" in p.stdout
-    # the flight record exports to the CSV of earlier versions, one row per control step
+    # the flight record exports to the CSV of earlier versions, a row every 40 ms (25 Hz) armed
     e = subprocess.run([sys.executable, "-m", "groundstation.cli", "--json", "log", "export", "--csv", str(tmp_path)],
                        capture_output=True, text=True, timeout=60)
     assert e.returncode == 0, e.stderr
     out = json.loads(e.stdout)
     lines = (tmp_path / "flight.csv").read_text().splitlines()
-    assert lines[0].startswith("t,mode,armed,phi") and len(lines) == out["rows"] + 1 > 10000
+    assert lines[0].startswith("t,mode,armed,phi") and len(lines) == out["rows"] + 1 > 20 * summary["sim_time"]
     assert any(",mission,1," in line for line in lines[-100:])
 
 

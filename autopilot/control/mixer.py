@@ -62,7 +62,7 @@ def allocate_elevon(s: Surfaces, failed: tuple, limit: float) -> Surfaces:
     from where the failed one will be, and the pitch gets what is left. Roll first: a flying wing
     is statically stable in pitch, and with the normal mix a stuck elevon let the pitch loop's
     demand roll the aircraft into a spiral it could not leave (``scenarios/
-    rakf_right_elevon_stuck``, before session 18). A healthy estimate (eta 1, offset 0) gives the
+    rakf_right_elevon_stuck`` flown with the normal mix). A healthy estimate (eta 1, offset 0) gives the
     normal mix back."""
     name, eta, offset = failed
     sign = 1.0 if name == "left elevon" else -1.0          # left = de + da, right = de - da

@@ -3,10 +3,13 @@
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from typing import Protocol
 
 __all__ = ["Command", "ControllerFamily", "Surfaces"]
+
+_F4 = struct.Struct("<4f")
 
 
 @dataclass
@@ -38,6 +41,10 @@ class Surfaces:
 
     def as_tuple(self):
         return self.elevator, self.throttle, self.aileron, self.rudder
+
+    def as_float32(self) -> tuple:
+        """:meth:`as_tuple` rounded to float32."""
+        return _F4.unpack(_F4.pack(self.elevator, self.throttle, self.aileron, self.rudder))
 
 
 class ControllerFamily(Protocol):

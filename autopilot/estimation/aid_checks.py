@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .kalman import chi2_isf
 
 __all__ = ["AidStatus", "AttitudeCheck", "GpsPositionCheck", "HeadingCheck", "NoiseCheck"]
@@ -313,18 +314,9 @@ class NoiseCheck:
     def step(self, values, valid) -> list:
         """One frame: ``values`` in channel order (NaN where not read), ``valid`` their flags.
         Returns the events (channels named, or cleared)."""
-        y = np.where(valid, np.asarray(values, float), np.nan)
-        d1, d0 = y - self._prev[1], self._prev[1] - self._prev[0]
-        if self._angle.any():
-            a = self._angle
-            d1[a] = (d1[a] + math.pi) % (2.0 * math.pi) - math.pi
-            d0[a] = (d0[a] + math.pi) % (2.0 * math.pi) - math.pi
-        d2 = d1 - d0
-        self._prev[0], self._prev[1] = self._prev[1], y
-        ok = np.isfinite(d2)
-        self._sum[ok] += d2[ok] ** 2
-        self._count[ok] += 1
-        if self._count.max() < self.window:
+        top = kernels.noise_accumulate(np.asarray(values, float), np.asarray(valid, dtype=np.bool_), self._prev,
+                                       self._angle, self._sum, self._count)
+        if top < self.window:
             return []
         full = self._count >= self.window
         var = np.where(full, self._sum / np.maximum(self._count, 1), np.nan)

@@ -67,13 +67,13 @@ FORM_REOPEN = 3
 #: anywhere in its +-30 deg range (the airframes' ``max_deflection``, 0.5236 rad) is an offset of
 #: 0.5236/sqrt(3) = 0.30 rad (a throttle stuck anywhere in 0..1: 0.29). While the command is
 #: constant the two are one unknown, (eta - 1) a + d, which the filter splits as the priors weigh
-#: them: with both at 1 (before session 22) an offset was the cheap explanation of any deficit (a
+#: them: with both at 1 an offset was the cheap explanation of any deficit (a
 #: throttle at half, commanded +0.1, learnt as d = -0.05: at the next reversal that mispredicts by
 #: the whole deficit), and a surface stuck and freed again kept an offset the data had to unlearn
 #: (the fault matrix's stuck rudder: 1.08 % false alarms -> 0.77 %); with the offset's prior alone
 #: made 0.3, a command far from zero (the book's rudder at 0.2) put a chance alarm's fit into the
 #: effectiveness, which ran to its range's end (h spike, seed 8: 11 -> 55 reported fault-free
-#: steps; with both, 2). docs/estimation.md, session 22
+#: steps; with both, 2). docs/estimation.md
 ETA_PRIOR, ETA_WALK = 1.0 / np.sqrt(3.0), 0.001
 OFFSET_PRIOR, OFFSET_WALK = 0.5236 / np.sqrt(3.0), 0.001
 #: what an actuator fault can be: effectiveness between these, offset within +- this (input units)

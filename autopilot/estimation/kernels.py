@@ -15,7 +15,8 @@ they are written once, compiled by numba where it is installed (plain numpy othe
 - :func:`bank_step` -- every hypothesis filter of the RAKF-bank in one call (and
   :func:`bank_step_direct`, the same where H = I and R is diagonal, in loops);
 - :func:`augmented_predict`, :func:`augmented_update` -- the fault estimator's step (the states
-  augmented with each named fault's two parameters).
+  augmented with each named fault's two parameters);
+- :func:`noise_accumulate` -- a frame of the noise check's second differences.
 
 Arguments are float64 numpy arrays (C-contiguous); results are new arrays.
 """
@@ -29,7 +30,7 @@ import numpy as np
 from zagi_airframe.jit import njit
 
 __all__ = ["airdata_local_step", "augmented_predict", "augmented_update", "bank_step", "bank_step_direct", "federated", "guard",
-           "innovate", "joseph_update", "nis", "warm_up"]
+           "innovate", "joseph_update", "nis", "noise_accumulate", "warm_up"]
 
 
 @njit
@@ -347,6 +348,32 @@ def augmented_update(xa, pa, ha, e, R, r_eff):
     return x, 0.5 * (P + P.T), beta, beta0, beta + logdet, s
 
 
+@njit
+def noise_accumulate(y, valid, prev, angle, acc, count):
+    """One frame of the noise check (:class:`.aid_checks.NoiseCheck`), in place: each channel's
+    second difference (wrapped to +-pi where ``angle``; none where a reading is not ``valid`` or
+    one of the last two was not) squared into ``acc`` and counted in ``count``; ``prev`` (2 x n)
+    the last two readings (NaN: not read). Returns the largest count."""
+    n = y.shape[0]
+    top = 0.0
+    for i in range(n):
+        v = y[i] if valid[i] else np.nan
+        d1 = v - prev[1, i]
+        d0 = prev[1, i] - prev[0, i]
+        if angle[i]:
+            d1 = (d1 + math.pi) % (2.0 * math.pi) - math.pi
+            d0 = (d0 + math.pi) % (2.0 * math.pi) - math.pi
+        d2 = d1 - d0
+        prev[0, i] = prev[1, i]
+        prev[1, i] = v
+        if math.isfinite(d2):
+            acc[i] += d2 * d2
+            count[i] += 1.0
+        if count[i] > top:
+            top = count[i]
+    return top
+
+
 def warm_up(model=None, part: int | None = None) -> None:
     """Call every kernel once with the argument types the flight uses, so numba loads (or, the
     first time on a machine, compiles) them now -- at start-up, not in the middle of the first
@@ -386,3 +413,5 @@ def warm_up(model=None, part: int | None = None) -> None:
         airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3, np.array([z3, z3, z3]),
                           z3)
         federated(np.zeros((3, 3)), np.array([i3, i3, i3]))
+        noise_accumulate(np.zeros(3), np.ones(3, dtype=np.bool_), np.full((2, 3), np.nan), np.zeros(3, dtype=np.bool_),
+                         np.zeros(3), np.zeros(3))

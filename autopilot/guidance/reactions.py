@@ -30,7 +30,7 @@ from pathlib import Path
 from contract.datafile import tomllib
 from contract.severity import SEV_ALERT, SEV_CRITICAL, SEV_WARNING
 
-__all__ = ["Authority", "ForcedLanding", "GlidePerformance", "Reactions", "authority", "glide_performance",
+__all__ = ["Authority", "ForcedLanding", "GlidePerformance", "Reactions", "authority", "final_approach", "glide_performance",
            "landing_site", "load_table"]
 
 TABLE = Path(__file__).resolve().parents[1] / "reactions.toml"
@@ -148,6 +148,40 @@ def landing_site(pn: float, pe: float, h: float, wind, sites, perf: GlidePerform
         if best is None or d < best[3]:
             best = (name, n, e, d, r)
     return best
+
+
+def final_approach(nav, site, into, wind, perf: GlidePerformance, slope: float, lim: dict, fence=None,
+                   radius: float = 40.0) -> tuple[tuple, float]:
+    """The final's course and length: into the wind, as long as the table's ``approach`` where the
+    height left over the site allows -- the glide there, then the leg out to the gate downwind and
+    the final back at ``slope`` must fit in it above the flare's ``reserve`` / 3 -- never shorter
+    than ``min_approach``; and inside the ``fence`` (the gate's circle too): shorter, then turned
+    off the wind by 30 deg steps up to 90, until it fits."""
+    n, e = site
+    d = math.hypot(n - nav.pn, e - nav.pe)
+    along = (wind[0] * (n - nav.pn) + wind[1] * (e - nav.pe)) / d if d > 1.0 else 0.0
+    h_site = nav.h - d * perf.sink() / max(1.0, perf.airspeed + along)
+    w_back = -(wind[0] * into[0] + wind[1] * into[1])        # the wind along the leg out (downwind)
+    per_m = slope + perf.sink() / max(1.0, perf.airspeed + w_back)
+    longest = lim["approach"]
+    fit = (h_site - lim["reserve"] / 3.0) / per_m
+    approach = max(lim.get("min_approach", 100.0), min(longest, fit))
+    if fence is None:
+        return into, approach
+    base = math.atan2(into[1], into[0])
+    for turn in (0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0):
+        a = base + math.radians(turn)
+        u = (math.cos(a), math.sin(a))
+        length = approach
+        while length >= lim.get("min_approach", 100.0) - 1e-6:
+            gn, ge = n - length * u[0], e - length * u[1]
+            inside = fence.path_breach(n, e, gn, ge, margin=10.0) is None and all(
+                fence.path_breach(gn, ge, gn + radius * math.cos(b), ge + radius * math.sin(b), margin=10.0) is None
+                for b in (0.0, math.pi / 2, math.pi, 1.5 * math.pi))
+            if inside:
+                return u, length
+            length *= 0.8
+    return into, approach
 
 
 @dataclass
@@ -293,7 +327,12 @@ class Reactions:
         wind = (nav.wind_n, nav.wind_e)
         site = landing_site(nav.pn, nav.pe, nav.h, wind, sites, perf, lim["reach_margin"], lim["reserve"], fence)
         w = math.hypot(*wind)
+        # the final into the wind; in calm air straight in from where the aircraft is (no leg out
+        # beyond the site and back: on a calm day that cost the glide 2 x the final's length)
         into = (-wind[0] / w, -wind[1] / w) if w > 0.5 else (math.cos(nav.chi), math.sin(nav.chi))
+        if w <= 0.5 and site is not None and math.hypot(site[1] - nav.pn, site[2] - nav.pe) > 1.0:
+            d = math.hypot(site[1] - nav.pn, site[2] - nav.pe)
+            into = ((site[1] - nav.pn) / d, (site[2] - nav.pe) / d)
         if site is None:
             # nothing within reach: straight ahead, into the wind, where it can
             name, n, e = "straight ahead", nav.pn + into[0] * 2 * lim["approach"], nav.pe + into[1] * 2 * lim["approach"]
@@ -304,7 +343,10 @@ class Reactions:
             text = (f"fault reaction: level flight out of reach (thrust {self.authority.thrust:.0%} of level "
                     f"flight's); gliding to {name} ({d:.0f} m; reach {r:.0f} m at L/D {perf.ratio:.1f}, "
                     f"{perf.airspeed:.1f} m/s) to land")
-        self.landing = ForcedLanding(name, n, e, into, lim["approach"], 1.0 / (lim["slope_factor"] * perf.ratio))
+        slope = 1.0 / (lim["slope_factor"] * perf.ratio)
+        into, approach = final_approach(nav, (n, e), into, wind, perf, slope, lim, fence,
+                                        p["NAV_LOITER_RAD"])
+        self.landing = ForcedLanding(name, n, e, into, approach, slope)
         self.landing_perf = perf
         self.state = "emergency"
         self._say(("landing", name), SEV_ALERT, text)

@@ -13,7 +13,7 @@ from the barometer, beta from the sideslip vanes. The RAKF-bank (EST_TYPE 5) pre
 with the climb rate of the accelerometers and the GPS alone (:attr:`NavState.vd_inertial`), not
 the navigation filter's, which the barometer pulls (its hypothesis "barometer faulty" must be told
 from "healthy"), with the height row of its Jacobian as that prediction has it; the book's
-filters (EST_TYPE 0-4) keep the fused climb rate (docs/estimation.md, session 17: measured, the
+filters (EST_TYPE 0-4) keep the fused climb rate (docs/estimation.md: measured, the
 book's RAKF lost a q-gyro-bias flight and sank in the compound fault without it).
 
 Between filter steps the controllers get the 100 Hz navigation values plus the filter's last
@@ -64,6 +64,8 @@ FAILURE_QUIET = 3000    # frames (30 s) without a numerical failure end a burst 
 #: filter steps (1 s) without a fault before "fault cleared" is reported: under a lasting bias the
 #: adapted beta hovers at the threshold and the verdict flips every few steps (a STATUSTEXT storm)
 CLEAR_REPORT_STEPS = 10
+#: the noise scale of a measured state the RAKF-bank does without (do_without): it weighs nothing
+WITHOUT = 1e6
 
 
 #: the input steps of the B Jacobian's finite differences (rad, throttle fraction)
@@ -196,6 +198,7 @@ class BookFilter:
         self._last_fault = "none"
         self._reported, self._quiet_steps = ("none", None), 0   # what the events said (fault, channel), how long quiet
         self._exceeded = deque(maxlen=7)  # the last filter steps: over the threshold? (confirmation)
+        self.without: set[str] = set()    # measured states the RAKF-bank does without (do_without)
         self._t_hi = None                 # the EST_ALPHA_HI threshold
         self._F = self._B = None
         self.vel_ratio = 0.0              # beta / threshold at the last filter step
@@ -370,10 +373,32 @@ class BookFilter:
         f.set_noise_scale(NAMES.index(name), factor)
         return True
 
+    def do_without(self, name: str, on: bool = True) -> bool:
+        """The RAKF-bank does without measured state ``name`` (another check holds it faulty while
+        the bank estimates some other fault; one fault at a time is all it estimates): its noise
+        variance made huge in every filter of the bank, and :meth:`distrusted` holds it faulty --
+        or, ``on`` False, uses it again. False where this filter cannot."""
+        f = self.filter
+        if self.kind != "rakf_bank" or f is None or name not in NAMES:
+            return False
+        f.set_noise_scale(NAMES.index(name), WITHOUT if on else 1.0)
+        (self.without.add if on else self.without.discard)(name)
+        return True
+
     def distrusted(self) -> np.ndarray | None:
         """Per measured state, whether the last sensor verdict holds it faulty: the one the RAKF
         names; else its MNSF S*_ii above 10 (the scaled R makes the filter ignore it), or for the
-        gating filter, rejected by the gate. None without a sensor verdict."""
+        gating filter, rejected by the gate; and every state done without (:meth:`do_without`).
+        None without either."""
+        bad = self._verdict_distrusts()
+        if not self.without:
+            return bad
+        out = np.zeros(9, dtype=bool) if bad is None else bad.copy()
+        for name in self.without:
+            out[NAMES.index(name)] = True
+        return out
+
+    def _verdict_distrusts(self) -> np.ndarray | None:
         r = self.result
         if self._last_fault != "sensor" or r is None:
             return None

@@ -18,11 +18,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from contract.dialect import zagi as _mav
+
 from .book_filter import KINDS, NAMES, BookFilter
 from .nav_filter import NavFilter
 from .state import Measurements, NavState
 
-__all__ = ["EST_NAV_ONLY", "EstimatorStatus", "FlightEstimator", "estimator_kinds", "make_estimator"]
+__all__ = ["EST_NAV_ONLY", "EstimatorStatus", "FlightEstimator", "estimator_kinds", "make_estimator",
+           "solution_status"]
 
 #: EST_TYPE of the navigation filter alone
 EST_NAV_ONLY = 9
@@ -102,6 +105,19 @@ class FlightEstimator:
         self._forwarded: set[str] = set()          # states the attitude check named to the book filter
         self._held: set[str] = set()               # measured states the book filter holds faulty
         self._noise_scales: dict[str, float] = {}  # noise scales given to it
+        #: what was done to the estimator besides its frames, in order, for the flight record's
+        #: replay profile (:mod:`autopilot.logs`, ``zagi-gcs replay``): ("param0", name, value) for
+        #: each parameter off its default at the start, ("param", name, value) for a change,
+        #: ("restart", t, hold), ("kind", EST_TYPE, armed), ("home", lat, lon, alt), ("hold",). The record
+        #: takes them after each frame (the frame itself: :attr:`last_frame`, :attr:`last_inputs`)
+        self.journal: list[tuple] = []
+        self.last_frame: Measurements | None = None
+        self.last_inputs: tuple | None = None
+        self._param_values = dict(params.values)
+        self._param_version = params.version
+        specs = getattr(params, "specs", {})
+        self.journal += [("param0", name, v) for name, v in self._param_values.items()
+                         if name in specs and v != specs[name].default]
 
     @property
     def name(self) -> str:
@@ -114,10 +130,30 @@ class FlightEstimator:
             raise ValueError(f"EST_TYPE {kind} is not available ({', '.join(map(str, sorted(estimator_kinds())))})")
         return BookFilter(self.params, kind, self.model, hold_until)
 
+    def _note_params(self) -> None:
+        """Parameters changed since the last look go into the journal (before whatever reads them)."""
+        p = self.params
+        if p.version == self._param_version:
+            return
+        self._param_version = p.version
+        for name, v in p.values.items():
+            if self._param_values.get(name) != v:
+                self.journal.append(("param", name, v))
+        self._param_values = dict(p.values)
+
+    def set_home(self, home) -> None:
+        """A home given from outside (a fixed home, MAV_CMD_DO_SET_HOME); the first GPS fix's
+        is the navigation filter's own."""
+        self.nav.home = None if home is None else tuple(home)
+        if home is not None:
+            self.journal.append(("home", *map(float, home)))
+
     def set_kind(self, kind: int, armed: bool) -> None:
         """EST_TYPE changed: the navigation filter carries on with its own values, a new book
         filter (or none) starts -- at once when ``armed``, else at the next arming."""
         kind = int(kind)
+        self._note_params()
+        self.journal.append(("kind", kind, bool(armed)))
         old_hold = self.book._hold_until if self.book is not None else math.inf
         book = self._make_book(kind, min(old_hold, self.nav.t if armed else math.inf))
         self._restore_raw()
@@ -129,6 +165,8 @@ class FlightEstimator:
 
     def restart(self, t: float, hold: float = 2.0) -> None:
         """At arming: the air-data FDI and the book filter start afresh ``hold`` s after ``t``."""
+        self._note_params()
+        self.journal.append(("restart", float(t), float(hold)))
         self.nav_filter.restart_fdi(t, hold)
         self._forwarded, self._noise_scales = set(), {}
         if self.book is not None:
@@ -141,6 +179,16 @@ class FlightEstimator:
             st.elevon = None
             st.actuators = {}
 
+    def hold(self) -> None:
+        """The landing's last metres (the flare, the touchdown, the slide): no fault is judged until
+        the next arming (:meth:`restart`) -- the ground's blow is no sensor's fault, and the estimate
+        no longer flies the aircraft. The filters keep estimating."""
+        self._note_params()
+        self.journal.append(("hold",))
+        self.nav_filter.hold_checks()
+        if self.book is not None:
+            self.book._hold_until = math.inf
+
     def _restore_raw(self) -> None:
         if self._raw is not None:
             n = self.nav
@@ -148,6 +196,8 @@ class FlightEstimator:
 
     def step(self, m: Measurements, inputs) -> NavState:
         """One sensor frame; ``inputs`` are the surfaces commanded last (Eq. 4.31 order)."""
+        self._note_params()
+        self.last_frame, self.last_inputs = m, inputs
         book = self.book
         # the book filter's slow step of the last frame, if the caller did not run it (a
         # deferred one runs at this frame's finish), before its verdict substitutes the frame;
@@ -213,6 +263,18 @@ class FlightEstimator:
         if ac is not None and ac.failed in NAMES and ac.failed not in self._forwarded:
             if book.name_sensor(ac.failed):
                 self._forwarded.add(ac.failed)
+        if ac is not None:
+            # the bank estimates one fault at a time: once it names another while the attitude
+            # check still holds this state faulty, it does without it (a drift left to run would
+            # pull the attitude as it grows: scenarios/drift_then_elevon)
+            failed = ac.failed if ac.failed in NAMES else None
+            r = book.result
+            elsewhere = failed is not None and r is not None and r.fault != "none" and book.channel() != failed
+            if elsewhere and failed not in book.without:
+                book.do_without(failed)
+            for name in list(book.without):
+                if name != failed:
+                    book.do_without(name, False)
         nc = nf.noise_check
         if nc is not None:
             scales = {name: nc.scale(name) for name in NAMES if name in nc.names}
@@ -248,6 +310,24 @@ class FlightEstimator:
             self.book.events = []
         self.status.events += len(out)
         return out
+
+
+def solution_status(nav: NavState, st: EstimatorStatus) -> int:
+    """ESTIMATOR_STATUS ``flags`` (ESTIMATOR_STATUS_FLAGS; PX4's ``solution_status_flags``): what
+    the estimate is good for now."""
+    flags = 0
+    if nav.healthy.get("attitude") or nav.healthy.get("gyro"):
+        flags |= _mav.ESTIMATOR_ATTITUDE
+    if nav.home is not None and nav.healthy.get("gps"):
+        flags |= (_mav.ESTIMATOR_VELOCITY_HORIZ | _mav.ESTIMATOR_VELOCITY_VERT | _mav.ESTIMATOR_POS_HORIZ_REL
+                  | _mav.ESTIMATOR_POS_HORIZ_ABS | _mav.ESTIMATOR_POS_VERT_ABS)
+    if st.gps_glitch:
+        flags |= _mav.ESTIMATOR_GPS_GLITCH
+    if st.accel_error:
+        flags |= _mav.ESTIMATOR_ACCEL_ERROR
+    if not nav.sensor_ok("attitude") and not nav.sensor_ok("gyro"):
+        flags &= ~_mav.ESTIMATOR_ATTITUDE
+    return flags
 
 
 def make_estimator(params, model) -> FlightEstimator:

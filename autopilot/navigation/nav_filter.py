@@ -478,6 +478,12 @@ class NavFilter:
             self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
         return st.failed
 
+    def hold_checks(self) -> None:
+        """No air-data FDI and no aid-source check until :meth:`restart_fdi` (a landing's touchdown)."""
+        self._fdi_hold = math.inf
+        self.fdi = None
+        self._fdi_pending = self._fdi_half = None
+
     def restart_fdi(self, t: float, hold: float = 2.0) -> None:
         """Start the air-data FDI afresh ``hold`` s after ``t`` (arming). Its wind states are
         the difference of ground and air velocity: a release from the hand (or the SITL's frozen

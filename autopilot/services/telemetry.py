@@ -15,6 +15,8 @@ from contract.dialect import zagi
 from contract.hil import ABS_PRESSURE, ACC_BITS, DIFF_PRESSURE, GYRO_BITS, MAG_BITS, TEMPERATURE
 from zagi_airframe.dynamics import euler_to_quaternion
 
+from ..navigation.estimator import solution_status
+
 MSG = zagi
 S = zagi  # enum access
 #: the streams' phases: this many groups, this far apart (us; two frames of the lockstep)
@@ -374,19 +376,8 @@ class TelemetryService:
 
     def estimator_status(self):
         n = self.core.nav
-        flags = 0
-        if n.healthy.get("attitude") or n.healthy.get("gyro"):
-            flags |= S.ESTIMATOR_ATTITUDE
-        if n.home is not None and n.healthy.get("gps"):
-            flags |= (S.ESTIMATOR_VELOCITY_HORIZ | S.ESTIMATOR_VELOCITY_VERT | S.ESTIMATOR_POS_HORIZ_REL
-                      | S.ESTIMATOR_POS_HORIZ_ABS | S.ESTIMATOR_POS_VERT_ABS)
         st = self.core.estimator.status
-        if st.gps_glitch:
-            flags |= S.ESTIMATOR_GPS_GLITCH
-        if st.accel_error:
-            flags |= S.ESTIMATOR_ACCEL_ERROR
-        if not n.sensor_ok("attitude") and not n.sensor_ok("gyro"):
-            flags &= ~S.ESTIMATOR_ATTITUDE
+        flags = solution_status(n, st)
         return self.link.mav.estimator_status_encode(
             int(n.t * 1e6), flags, st.vel_ratio, st.gps_ratio, 0.0, st.heading_ratio, 0.0, st.tas_ratio,
             st.pos_horiz_accuracy, st.pos_vert_accuracy)

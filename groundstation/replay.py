@@ -1,0 +1,502 @@
+"""Replay: the estimators re-run on a recorded flight (``zagi-gcs replay``).
+
+A flight recorded with the estimator-replay profile (SDLOG_PROFILE 3; :mod:`contract.flightlog`)
+holds every sensor frame the autopilot's estimator was given, the surfaces it was driven with,
+and what was done to it besides (parameters, arming, EST_TYPE, home: ``zagi_estimator_event``).
+:func:`read_stream` reads them back; :func:`replay` feeds them to a fresh flight estimator
+(:func:`autopilot.make_estimator`: the navigation filter, the book filter of EST_TYPE, the
+air-data FDI) frame by frame -- open loop: the flight is what it was, whatever the estimator
+says -- and writes its topics of the flight record again (:class:`autopilot.EstimateRecord`).
+With the flight's own parameters the estimates are the flight's own, bit for bit.
+
+Faults can be put into the stream (:func:`parse_inject`: the fault vocabulary of ``zagi-gcs
+fault inject`` and the scenario files, through :class:`sitl.FaultTable`): a fault-free flight in
+turbulence becomes a fault study without flying again. Sensor faults only, and not
+``noise_increment`` (a recorded reading does not hold its noise apart); an actuator fault
+changes the flight, which a replay cannot.
+
+:func:`compare` runs several EST_TYPEs (on worker processes) and measures each against
+``truth.csv``: RMS error per state, the fault reports with their times and channels, the
+false alarms (reports before the first fault); :func:`plot` draws them.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from contract import geodesy
+from contract.faults import SENSOR_KINDS, Kind, Unit
+from contract.flightlog import EVENTS, MODE_CODES, VALID_BITS, load_topics
+from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT
+
+__all__ = ["ReplayError", "Stream", "compare", "parse_inject", "plot", "read_stream", "replay"]
+
+_F1 = struct.Struct("<f")
+#: the states compared with the truth: (name, the estimate's attribute, truth column, angle)
+STATES = [("roll", "phi", "roll", True), ("pitch", "theta", "pitch", True), ("yaw", "psi", "yaw", True),
+          ("h", "h", None, False), ("airspeed", "airspeed", "airspeed", False),
+          ("alpha", "alpha", "alpha", True), ("beta", "beta", "beta", True)]
+
+
+class ReplayError(ValueError):
+    """A record that cannot be replayed, or an option that cannot be applied; says why."""
+
+
+def _f32(x: float) -> float:
+    return _F1.unpack(_F1.pack(x))[0]
+
+
+@dataclass
+class Stream:
+    """A recorded flight as the estimator saw it: ``frames`` ``(time_usec, Measurements,
+    inputs)``, ``events`` per frame index (what was done to the estimator before that frame),
+    ``initial`` the parameters off their defaults at the start, ``armed`` per frame, the airframe
+    ``model`` the autopilot flew with, ``mission_start`` (s, the first frame in mission mode)."""
+    frames: list
+    events: dict
+    initial: dict
+    armed: np.ndarray
+    model: str
+    mission_start: float | None
+    home: tuple | None = None
+    source: str = ""
+    params: dict = field(default_factory=dict)
+
+
+def _s(v) -> str:
+    return bytes(int(c) & 0xFF for c in v).split(b"\0", 1)[0].decode()
+
+
+def read_stream(path) -> Stream:
+    """The estimator's frames of the record ``path`` (a run folder or its ``flight.ulg``)."""
+    from pyulog import ULog
+    from autopilot import Measurements
+    p = Path(path)
+    p = p / "flight.ulg" if p.is_dir() else p
+    if not p.exists():
+        raise ReplayError(f"{p}: no flight record here (zagi-autopilot writes flight.ulg in its --run-dir)")
+    try:
+        ulog = ULog(str(p))
+    except Exception as exc:                    # pyulog's own errors on a file that is not a ULog
+        raise ReplayError(f"{p}: not a readable flight record ({exc})") from None
+    data = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
+    need = ("zagi_estimator_input", "sensor_combined", "vehicle_magnetometer", "vehicle_air_data",
+            "differential_pressure", "zagi_air_data", "zagi_attitude_unit")
+    if any(n not in data for n in need):
+        raise ReplayError(f"{p}: the record has no estimator-replay topics: fly with SDLOG_PROFILE 3 "
+                          f"(zagi-gcs param set SDLOG_PROFILE 3, or params = {{SDLOG_PROFILE = 3}} in a scenario)")
+    inp = data["zagi_estimator_input"]
+    t_us = inp["timestamp"]
+    n = len(t_us)
+    for name in need[1:]:
+        if not np.array_equal(data[name]["timestamp"], t_us):
+            raise ReplayError(f"{p}: {name} is not on every estimator frame (a record cut short?)")
+    sc, mg, ad, dp = (data[k] for k in need[1:5])
+    air, att = data["zagi_air_data"], data["zagi_attitude_unit"]
+    gps = data.get("vehicle_gps_position")
+    gps_at = {} if gps is None else {int(t): i for i, t in enumerate(gps["timestamp"])}
+
+    def col(d, name):
+        return d[name].astype(np.float64).tolist()
+
+    gyro = [col(sc, f"gyro_rad[{i}]") for i in range(3)]
+    acc = [col(sc, f"accelerometer_m_s2[{i}]") for i in range(3)]
+    mag = [col(mg, f"magnetometer_ga[{i}]") for i in range(3)]
+    aoa = [col(air, f"aoa[{i}]") for i in range(3)]
+    aos = [col(air, f"aos[{i}]") for i in range(2)]
+    tas = [col(air, f"tas[{i}]") for i in range(3)]
+    atts = [col(att, k) for k in ("roll", "pitch", "yaw")]
+    press, temp, diff = col(ad, "baro_pressure_pa"), col(ad, "baro_temp_celcius"), col(dp, "differential_pressure_pa")
+    valid, airv = inp["valid"].tolist(), inp["airdata_valid"].tolist()
+    inputs = [col(inp, f"inputs[{i}]") for i in range(4)]
+    bit = {name: 1 << i for i, name in enumerate(VALID_BITS)}
+    frames = []
+    for k in range(n):
+        v = valid[k]
+        us = int(t_us[k])
+        m = Measurements(t=us * 1e-6, gyro=(gyro[0][k], gyro[1][k], gyro[2][k]), acc=(acc[0][k], acc[1][k], acc[2][k]),
+                         mag=(mag[0][k], mag[1][k], mag[2][k]), pressure=press[k], temperature=temp[k],
+                         gyro_ok=bool(v & bit["gyro_ok"]), acc_ok=bool(v & bit["acc_ok"]),
+                         mag_ok=bool(v & bit["mag_ok"]), baro_ok=bool(v & bit["baro_ok"]), diff_pressure=diff[k],
+                         diff_ok=bool(v & bit["diff_ok"]), aoa=(aoa[0][k], aoa[1][k], aoa[2][k]),
+                         aos=(aos[0][k], aos[1][k]), tas=(tas[0][k], tas[1][k], tas[2][k]), airdata_valid=airv[k],
+                         attitude=(atts[0][k], atts[1][k], atts[2][k]), attitude_ok=bool(v & bit["attitude_ok"]))
+        if v & bit["gps"]:
+            j = gps_at.get(us)
+            if j is None:
+                raise ReplayError(f"{p}: a GPS fix of the frame at {us * 1e-6:.2f} s is missing")
+            m.gps = {"lat": float(gps["latitude_deg"][j]), "lon": float(gps["longitude_deg"][j]),
+                     "alt": float(gps["altitude_msl_m"][j]), "vn": float(gps["vel_n_m_s"][j]),
+                     "ve": float(gps["vel_e_m_s"][j]), "vd": float(gps["vel_d_m_s"][j]),
+                     "fix_type": int(gps["fix_type"][j])}
+        frames.append((us, m, (inputs[0][k], inputs[1][k], inputs[2][k], inputs[3][k])))
+    # what was done to the estimator, by the frame it came before
+    events: dict[int, list] = {}
+    initial: dict[str, float] = {}
+    ev = data.get("zagi_estimator_event")
+    index = {int(t): k for k, t in enumerate(t_us)}
+    if ev is not None:
+        codes = {v: k for k, v in EVENTS.items()}
+        for i in range(len(ev["timestamp"])):
+            kind = codes.get(int(ev["event"][i]))
+            vals = [float(ev[f"value[{j}]"][i]) for j in range(3)]
+            if kind == "param":
+                name = _s([ev[f"name[{j}]"][i] for j in range(16)])
+                if vals[1] == 1.0:
+                    initial[name] = vals[0]
+                    continue
+                entry = ("param", name, vals[0])
+            elif kind == "restart":
+                entry = ("restart", vals[0], vals[1])
+            elif kind == "kind":
+                entry = ("kind", int(vals[0]), bool(vals[1]))
+            elif kind == "home":
+                entry = ("home", *vals)
+            elif kind == "hold":
+                entry = ("hold",)
+            else:
+                continue
+            events.setdefault(index.get(int(ev["timestamp"][i]), 0), []).append(entry)
+    st = data.get("vehicle_status")
+    if st is not None and len(st["timestamp"]):
+        j = np.searchsorted(st["timestamp"], t_us, side="right") - 1
+        armed = np.where(j >= 0, st["arming_state"][np.clip(j, 0, None)] == 2, False)
+    else:
+        armed = np.zeros(n, dtype=bool)
+    ctl = data.get("zagi_control")
+    mission_start = None
+    if ctl is not None:
+        on = np.flatnonzero(ctl["mode"] == MODE_CODES["mission"])
+        if on.size:
+            mission_start = float(ctl["timestamp"][on[0]]) * 1e-6
+    home = data.get("home_position")
+    home = None if home is None or not len(home["timestamp"]) else (
+        float(home["lat"][0]), float(home["lon"][0]), float(home["alt"][0]))
+    return Stream(frames, events, initial, armed, ulog.msg_info_dict.get("zagi_model", "zagi"), mission_start,
+                  home, str(p), {k: v for k, v in ulog.initial_parameters.items()})
+
+
+# -- faults in the stream ---------------------------------------------------------------------------------
+_KEYS = {"unit", "kind", "instance", "axis", "magnitude", "at", "duration", "period"}
+
+
+def parse_inject(text: str, t0: float = 0.0) -> list:
+    """``unit=attitude,kind=bias,axis=pitch,magnitude=0.05,at=30[,instance=1,duration=10]``
+    (the keys of a scenario's fault action; ``at`` s after ``t0``, the mission's start) ->
+    :class:`sitl.faults.Fault` list. Raises :class:`ReplayError` naming what is wrong."""
+    import sitl
+    spec = {}
+    for part in filter(None, (s.strip() for s in text.split(","))):
+        key, eq, value = part.partition("=")
+        if not eq or key.strip() not in _KEYS:
+            raise ReplayError(f"--inject {text!r}: {part!r} is not KEY=VALUE with KEY one of {', '.join(sorted(_KEYS))}")
+        spec[key.strip()] = value.strip()
+    if "unit" not in spec or "kind" not in spec:
+        raise ReplayError(f"--inject {text!r}: give unit= and kind= (e.g. unit=attitude,kind=bias,axis=pitch,at=30)")
+    try:
+        num = {k: float(spec[k]) for k in ("magnitude", "at", "duration", "period") if k in spec}
+        axis = spec.get("axis", "0")
+        faults = sitl.make_fault(spec["unit"], int(spec.get("instance", 1)), spec["kind"], num.get("magnitude"),
+                                 int(axis) if axis.isdigit() else axis, start=t0 + num.get("at", 0.0),
+                                 duration=num.get("duration", math.inf), period=num.get("period", 0.0))
+    except sitl.FaultError as exc:
+        raise ReplayError(f"--inject {text!r}: {exc}") from None
+    except ValueError as exc:
+        raise ReplayError(f"--inject {text!r}: {exc}") from None
+    for f in faults:
+        if f.unit not in _SENSOR_FIELDS or f.kind not in SENSOR_KINDS:
+            raise ReplayError(f"--inject {text!r}: a replay breaks sensors only (an actuator fault changes "
+                              f"the flight, which a replay cannot): fly it (zagi-gcs fault inject)")
+        if f.kind == Kind.NOISE_INCREMENT:
+            raise ReplayError(f"--inject {text!r}: noise_increment needs the reading's noise, which a recorded "
+                              f"stream does not hold apart: fly it (zagi-gcs fault inject)")
+    return faults
+
+
+#: unit -> the frame field it breaks (an instance's element of a tuple where there are several)
+_SENSOR_FIELDS = {Unit.GYRO: "gyro", Unit.ACCEL: "acc", Unit.MAG: "mag", Unit.BARO: "pressure",
+                  Unit.AIRSPEED: "tas", Unit.AOA: "aoa", Unit.AOS: "aos", Unit.ATTITUDE: "attitude", Unit.GPS: "gps"}
+_OK = {Unit.GYRO: "gyro_ok", Unit.ACCEL: "acc_ok", Unit.MAG: "mag_ok", Unit.BARO: "baro_ok",
+       Unit.ATTITUDE: "attitude_ok"}
+_AIR_BIT = {Unit.AIRSPEED: TAS_BIT, Unit.AOA: AOA_BIT, Unit.AOS: AOS_BIT}
+
+
+def _break(table, m, home) -> None:
+    """Frame ``m`` through the fault table, in place, as the SITL's sensors would have read it
+    (values rounded to the float32 a HIL message carries)."""
+    t = m.t
+    for unit, name in _SENSOR_FIELDS.items():
+        for inst in {f.instance for f in table.faults if f.unit == unit}:
+            if not table.for_unit(unit, inst, t):
+                continue
+            if unit == Unit.GPS:
+                if m.gps is None or home is None:
+                    continue
+                g = m.gps
+                n, e, d = geodesy.geodetic_to_ned(g["lat"], g["lon"], g["alt"], home)
+                (n, e, d), ok = table.apply_sensor(unit, inst, t, [n, e, d], [0.0, 0.0, 0.0])
+                if not ok:
+                    m.gps = None
+                else:
+                    lat, lon, alt = geodesy.ned_to_geodetic(n, e, d, home)
+                    m.gps = dict(g, lat=round(lat * 1e7) * 1e-7, lon=round(lon * 1e7) * 1e-7, alt=round(alt * 1e3) * 1e-3)
+                continue
+            if unit in _AIR_BIT:
+                values = list(getattr(m, name))
+                i = inst - 1
+                old = values[i]
+                (v,), ok = table.apply_sensor(unit, inst, t, [old], [0.0])
+                values[i] = _f32(v)
+                setattr(m, name, tuple(values))
+                bitmask = 1 << (_AIR_BIT[unit] + i)
+                m.airdata_valid = (m.airdata_valid | bitmask) if ok else (m.airdata_valid & ~bitmask)
+                if unit == Unit.AIRSPEED and inst == 1:
+                    # the pitot of HIL_SENSOR is TAS1: q_c = 1/2 rho V^2 moves with it
+                    m.diff_pressure = _f32(m.diff_pressure * (v * abs(v)) / (old * abs(old))) if old else m.diff_pressure
+                    m.diff_ok = m.diff_ok and ok
+                continue
+            if unit == Unit.BARO:
+                (v,), ok = table.apply_sensor(unit, inst, t, [m.pressure], [0.0])
+                m.pressure = _f32(v)
+            else:
+                vals, ok = table.apply_sensor(unit, inst, t, list(getattr(m, name)), [0.0] * 3)
+                setattr(m, name, tuple(_f32(x) for x in vals))
+            if not ok:
+                setattr(m, _OK[unit], False)
+                if unit in (Unit.GYRO, Unit.ACCEL):
+                    setattr(m, name, (0.0, 0.0, 0.0))     # as the HIL decoding gives a field not updated
+
+
+# -- the replay -------------------------------------------------------------------------------------------
+def replay(stream: Stream, est_type: int | None = None, params: dict | None = None, inject: list | None = None,
+           out: Path | None = None, progress=None) -> dict:
+    """Run a fresh flight estimator over ``stream``; ``est_type`` instead of the flight's
+    EST_TYPE (its changes in flight then ignored), ``params`` over the flight's (the flight's
+    changes of them ignored), ``inject`` faults (:func:`parse_inject`) in the sensor stream.
+    Writes the estimator's topics to ``out`` (a ``.ulg``) if given. Returns the estimates per
+    frame (``t`` and the :data:`STATES` attributes), the fault reports ``(t, severity, text)``
+    and the EST_TYPE."""
+    import copy
+
+    import autopilot
+    from contract.ulog import ULogWriter
+    from zagi_airframe import load_airframe
+    store = autopilot.ParamStore()
+    overrides = dict(params or {})
+    if est_type is not None:
+        overrides["EST_TYPE"] = est_type
+    try:
+        for name, v in stream.initial.items():
+            if name in store.specs:
+                store.set(name, v)
+        for name, v in overrides.items():
+            store.set(name, v)
+    except autopilot.ParamError as exc:
+        raise ReplayError(str(exc)) from None
+    overridden = {store.canonical(n) for n in overrides}
+    model = load_airframe(stream.model)
+    est = autopilot.make_estimator(store, model)
+    table = None
+    if inject:
+        import sitl
+        table = sitl.FaultTable(np.random.default_rng(0))
+        table.add(inject)
+    log = rec = None
+    if out is not None:
+        log = ULogWriter(out)
+        log.info("sys_name", "zagi-gcs replay")
+        log.info("ver_data_format", 2)
+        rec = autopilot.EstimateRecord(log)
+    names = [a for _, a, _, _ in STATES]
+    series = {a: np.empty(len(stream.frames)) for a in names}
+    t = np.empty(len(stream.frames))
+    reports = []
+    armed = stream.armed
+    every = max(1, len(stream.frames) // 50)
+    for k, (us, m, inputs) in enumerate(stream.frames):
+        for entry in stream.events.get(k, ()):
+            kind = entry[0]
+            if kind == "param":
+                if store.canonical(entry[1]) not in overridden and entry[1] in store.specs:
+                    store.set(entry[1], entry[2])
+            elif kind == "restart":
+                est.restart(entry[1], entry[2])
+            elif kind == "kind":
+                if est_type is None:
+                    est.set_kind(entry[1], entry[2])
+            elif kind == "home":
+                est.set_home(entry[1:])
+            elif kind == "hold":
+                est.hold()
+        if table is not None:
+            m = copy.copy(m)
+            _break(table, m, est.nav.home or stream.home)
+        nav = est.step(m, inputs)
+        est.finish()
+        for sev, text in est.take_events():
+            reports.append((nav.t, sev, text))
+        if rec is not None:
+            rec.write(est, us, bool(armed[k]))
+        t[k] = us * 1e-6
+        for a in names:
+            series[a][k] = getattr(nav, a)
+        est.journal.clear()
+        if progress is not None and k % every == 0:
+            progress(k / len(stream.frames))
+    if log is not None:
+        for rt, sev, text in reports:
+            log.log(int(round(rt * 1e6)), sev, text)
+        log.close()
+    return {"est_type": int(store["EST_TYPE"]), "estimator": est.name, "t": t, "series": series,
+            "reports": reports}
+
+
+# -- comparison -----------------------------------------------------------------------------------------
+def _truth(run_dir: Path):
+    from contract.truthfile import read_truth
+    p = run_dir / "truth.csv"
+    return read_truth(p) if p.exists() else []
+
+
+def measure(result: dict, truth: list, fault_at: float | None, t_from: float = -math.inf) -> dict:
+    """RMS of each state against ``truth`` (its rows in flight, from ``t_from``), the fault
+    reports (time, text) and the false alarms among them (before ``fault_at``)."""
+    t, series = result["t"], result["series"]
+    rms = {}
+    rows = [r for r in truth if r.get("state", 1) == 1 and r["t"] >= t_from]
+    if rows:
+        tt = np.array([r["t"] for r in rows])
+        j = np.clip(np.searchsorted(t, tt + 1e-9, side="right") - 1, 0, len(t) - 1)
+        for name, attr, col, angle in STATES:
+            true = np.array([-r["pd"] for r in rows]) if col is None else np.array([r[col] for r in rows])
+            d = series[attr][j] - true
+            if angle:
+                d = np.arctan2(np.sin(d), np.cos(d))
+            rms[name] = float(np.sqrt(np.mean(d * d)))
+    faults = [(rt, text) for rt, sev, text in result["reports"] if "fault detected" in text]
+    false = [(rt, text) for rt, text in faults if fault_at is None or rt < fault_at]
+    return {"rms": rms, "reports": [(round(rt, 3), text) for rt, text in faults],
+            "false_alarms": len(false), "first_report": next((rt for rt, _ in faults if fault_at is None
+                                                              or rt >= fault_at), None)}
+
+
+_SHARED: dict = {}      # the stream and its faults, for the forked workers of compare()
+
+
+def _one(job):
+    """One EST_TYPE's replay in a worker process forked from :func:`compare` (which read the
+    stream): (est_type, params, out)."""
+    est_type, params, out = job
+    return replay(_SHARED["stream"], est_type, params, _SHARED["faults"], out)
+
+
+#: the replays' order on the workers: the costliest first, so that two workers finish together
+_COST = {5: 0, 3: 1, 4: 2, 2: 3, 1: 4, 0: 5, 9: 6}
+
+
+def compare(run_dir, est_types=None, params=None, inject=(), out=None, jobs: int = 2, progress=None) -> dict:
+    """Replay the run ``run_dir`` with each of ``est_types`` (default: the flight's own), on
+    ``jobs`` worker processes; measure each against the run's ``truth.csv``. Returns the table
+    (per EST_TYPE: estimator, rms, reports, false alarms, first report after the fault); with
+    ``out``, writes each one's record there (``EST_TYPE<k>.ulg``, ``flown.ulg``)."""
+    from concurrent.futures import ProcessPoolExecutor
+    run_dir = Path(run_dir)
+    stream = read_stream(run_dir)              # (refused here, with its reason, before any worker starts)
+    start = _result(run_dir).get("mission_start")
+    if start is not None:                      # (the runner's own, to the frame; the record's is to 40 ms)
+        stream.mission_start = float(start)
+    faults = [f for text in inject for f in parse_inject(text, stream.mission_start or 0.0)]
+    kinds = list(est_types) if est_types else [None]
+    records = out is not None                  # (the estimators' records only where asked for)
+    out = Path(out) if out is not None else run_dir / "replay"
+    out.mkdir(parents=True, exist_ok=True)
+    label = [f"EST_TYPE{k}" if k is not None else "flown" for k in kinds]
+    todo = [(k, params or {}, out / f"{lab}.ulg" if records else None) for k, lab in zip(kinds, label)]
+    if len(todo) == 1 or jobs <= 1:
+        results = [replay(stream, k, p, faults, o, progress=progress) for k, p, o in todo]
+    else:
+        # forked workers share the stream read here (a spawned one would read the file again)
+        import multiprocessing as mp
+        _SHARED.update(stream=stream, faults=faults)
+        order = sorted(range(len(todo)), key=lambda i: _COST.get(todo[i][0], 9))
+        results = [None] * len(todo)
+        try:
+            with ProcessPoolExecutor(min(jobs, len(todo)), mp_context=mp.get_context("fork")) as ex:
+                for i, res in zip(order, ex.map(_one, [todo[i] for i in order])):
+                    results[i] = res
+                    if progress is not None:
+                        progress(sum(r is not None for r in results) / len(results))
+        finally:
+            _SHARED.clear()
+    truth = _truth(run_dir)
+    fault_at = min((f.start for f in faults), default=None)
+    if fault_at is None:
+        fault_at = _flown_fault_onset(run_dir)
+    table = {}
+    for lab, res in zip(label, results):
+        row = measure(res, truth, fault_at, stream.mission_start or -math.inf)
+        row.update(estimator=res["estimator"], est_type=res["est_type"],
+                   record=str(out / f"{lab}.ulg") if records else None)
+        table[lab] = row
+    return {"run_dir": str(run_dir), "out": str(out), "inject": list(inject), "fault_at": fault_at,
+            "mission_start": stream.mission_start, "frames": len(stream.frames), "sim_time":
+            (stream.frames[-1][0] - stream.frames[0][0]) * 1e-6 if stream.frames else 0.0, "table": table,
+            "results": dict(zip(label, results))}
+
+
+def _result(run_dir: Path) -> dict:
+    """The run's result.json (the scenario runner's), or {}."""
+    import json
+    p = Path(run_dir) / "result.json"
+    try:
+        return json.loads(p.read_text()) if p.exists() else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _flown_fault_onset(run_dir: Path) -> float | None:
+    """The first fault the run's scenario applied (its result.json), in simulation time."""
+    r = _result(run_dir)
+    faults = r.get("faults") or {}
+    if not faults:
+        return None
+    return float(r.get("mission_start") or 0.0) + min(float(v) for v in faults.values())
+
+
+def plot(cmp: dict, path: Path) -> Path:
+    """Each estimator's error against the truth over time (roll, pitch, height, airspeed), the
+    fault reports marked: ``path`` (a PNG)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    truth = _truth(Path(cmp["run_dir"]))
+    rows = [r for r in truth if r.get("state", 1) == 1]
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    if rows:
+        tt = np.array([r["t"] for r in rows])
+        for ax, (name, attr, col, angle) in zip(axes, [STATES[0], STATES[1], STATES[3], STATES[4]]):
+            true = np.array([-r["pd"] for r in rows]) if col is None else np.array([r[col] for r in rows])
+            for lab, res in cmp["results"].items():
+                j = np.clip(np.searchsorted(res["t"], tt + 1e-9, side="right") - 1, 0, len(res["t"]) - 1)
+                d = res["series"][attr][j] - true
+                if angle:
+                    d = np.degrees(np.arctan2(np.sin(d), np.cos(d)))
+                ax.plot(tt, d, lw=0.8, label=f"{lab} ({res['estimator']})")
+                for rt, _, text in res["reports"]:
+                    if "fault detected" in text:
+                        ax.axvline(rt, color=ax.lines[-1].get_color(), lw=0.6, ls=":")
+            ax.set_ylabel(f"{name} error" + (", deg" if angle else ", m" if name == "h" else ", m/s"))
+            if cmp.get("fault_at") is not None:
+                ax.axvline(cmp["fault_at"], color="tab:red", lw=1.0)
+        axes[0].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("simulation time, s")
+    axes[0].set_title(f"replay of {Path(cmp['run_dir']).name}" + (f" with {', '.join(cmp['inject'])}" if cmp["inject"] else ""))
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
