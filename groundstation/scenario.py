@@ -531,9 +531,12 @@ def is_detection(text: str) -> bool:
 def _matches(text: str, as_: str) -> bool:
     """Whether a detection report says what ``as`` expects: "sensor" / "actuator" (the verdict),
     "sensor:theta" / "actuator:right elevon" (the verdict and the channel the RAKF names), or an
-    air-data sensor the Ch. 7 FDI isolates ("TAS1", "AoA3")."""
+    air-data sensor the Ch. 7 FDI isolates ("TAS1", "AoA3"); alternatives joined by "|" (every
+    sensor of a fault that breaks them all: "TAS1|TAS2|TAS3")."""
     if not as_:
         return True
+    if "|" in as_:
+        return any(_matches(text, one.strip()) for one in as_.split("|"))
     text = text.lower()
     kind, _, channel = as_.lower().partition(":")
     if kind in ("sensor", "actuator"):

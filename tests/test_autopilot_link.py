@@ -78,10 +78,19 @@ def test_protocol_version_and_a_quiet_refusal_at_connect(lone):
     assert c.statustexts[n:] == []
 
 
-def test_px4_presentation(instance, tmp_path):
-    s = Stack(instance, tmp_path, sitl=False, ap_args=("--autopilot-type", "px4"))
+def test_px4_presentation_is_the_default_and_generic_is_the_flags(instance, tmp_path):
+    """The autopilot presents itself as PX4 by default (QGroundControl's PX4 plugin flies it);
+    ``--autopilot-type generic`` -- the flag's non-default value -- changes what HEARTBEAT says."""
+    for way in ("px4", "generic"):
+        (tmp_path / way).mkdir()
+    s = Stack(instance, tmp_path / "px4", sitl=False)
     try:
         assert s.client.last["HEARTBEAT"].autopilot == zagi.MAV_AUTOPILOT_PX4
+    finally:
+        s.close()
+    s = Stack(instance, tmp_path / "generic", sitl=False, ap_args=("--autopilot-type", "generic"))
+    try:
+        assert s.client.last["HEARTBEAT"].autopilot == zagi.MAV_AUTOPILOT_GENERIC
     finally:
         s.close()
 
@@ -161,7 +170,7 @@ def test_upload_limits_and_the_timeout(lone):
     c.send(c.mav.mission_count_encode(c.target, 1, 2, 0))
     # never answer: the request is repeated (1.5 s), then the upload is cancelled
     reqs = []
-    t_end = time.monotonic() + 12
+    t_end = time.monotonic() + 60                 # (a guard: the loop ends at the vehicle's cancel)
     ack = None
     while time.monotonic() < t_end and ack is None:
         for m in c.recv(0.1):
@@ -169,6 +178,7 @@ def test_upload_limits_and_the_timeout(lone):
                 reqs.append(time.monotonic())
             elif m.get_type() == "MISSION_ACK":
                 ack = m
+    # the spec's 1500 ms timeout and 5 retries: the first request and 5 more, each a timeout apart
     assert ack is not None and ack.type == mi.OPERATION_CANCELLED and len(reqs) == 6
     assert all(b - a > 1.3 for a, b in zip(reqs, reqs[1:]))
 

@@ -70,6 +70,21 @@ def test_the_batch_engine_dask_and_the_stack_give_the_same_runs(tmp_path, capsys
     assert "| EST_TYPE |" in (tmp_path / "local" / "table.md").read_text()
 
 
+def _children(pid: int) -> list[tuple[int, str]]:
+    """(pid, command line) of ``pid``'s child processes, from /proc (``ps`` cuts its lines to
+    $COLUMNS, and a long interpreter path pushes the part that tells a worker out of them)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid:
+                args = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                found.append((int(stat.parent.name), args))
+        except (OSError, IndexError, ValueError):
+            continue                                 # a process that ended while we looked
+    return found
+
+
 @pytest.mark.parametrize("cluster", [None, "local"], ids=["local workers", "dask"])
 def test_a_worker_killed_mid_campaign_loses_only_its_runs(tmp_path, cluster):
     """SIGKILL one of the two worker processes while its runs fly: the campaign still ends (its
@@ -88,8 +103,7 @@ def test_a_worker_killed_mid_campaign_loses_only_its_runs(tmp_path, cluster):
         while time.monotonic() < t_end and not workers:
             time.sleep(0.5)
             # the worker processes are the campaign's children that multiprocessing spawned
-            ps = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(p.pid)], capture_output=True, text=True)
-            workers = [int(line.split()[0]) for line in ps.stdout.splitlines() if "spawn_main" in line]
+            workers = [pid for pid, args in _children(p.pid) if "spawn_main" in args]
             # ... flying: a run folder marked begun (local workers), a Dask worker's run folder
             if cluster:
                 workers = [w for w in workers if list(Path(tempfile.gettempdir()).glob(f"zagi-run-{w}-*"))]

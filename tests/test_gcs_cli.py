@@ -2,6 +2,7 @@
 and its refusals -- exit status 1 with the MAVLink result by name, 2 for bad input."""
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -73,8 +74,22 @@ def test_arm_mode_goto_disarm(stack, capsys):
     assert gcs(stack, capsys, "arm")[0] == 0
     rc, out, _ = gcs(stack, capsys, "mode", "mission")
     assert rc == 0 and "MAV_RESULT_ACCEPTED" in out
-    rc, _, _ = gcs(stack, capsys, "goto", 47.3985, 8.5460, 80)
+    rc, _, _ = gcs(stack, capsys, "goto", 47.3950, 8.5420, 80)
     assert rc == 0
+    # the effect, not the answer: the aircraft flies there (and loiters round it) -- 400 m
+    # south-west of home, where the square (north-east of home) never goes
+    from contract import geodesy
+    from groundstation.client import GcsClient
+    client = GcsClient(stack.instance)
+    try:
+        def near(m):
+            if m.get_type() != "GLOBAL_POSITION_INT":
+                return False
+            n, e, _ = geodesy.geodetic_to_ned(m.lat * 1e-7, m.lon * 1e-7, 0.0, (47.3950, 8.5420, 0.0))
+            return math.hypot(n, e) < 150.0
+        client.wait(near, 120, "the goto point reached")
+    finally:
+        client.close()
     rc, _, err = gcs(stack, capsys, "goto", 95, 8.5, 80)
     assert rc == 2 and "out of range" in err
     assert gcs(stack, capsys, "mode", "rtl")[0] == 0
@@ -128,9 +143,17 @@ def test_udpout_link_and_disarm(stack, capsys):
     from contract.ports import AUTOPILOT_GCS_PORT
     from contract.ports import port
     url = f"udpout:127.0.0.1:{port(AUTOPILOT_GCS_PORT, stack.instance)}"
+    # the shared stack's state decides the answer, and the answer must be that state's
+    from groundstation.client import GcsClient
+    client = GcsClient(stack.instance)
+    try:
+        ext = client.wait(lambda m: m.get_type() == "EXTENDED_SYS_STATE", 30, "EXTENDED_SYS_STATE")
+    finally:
+        client.close()
+    flying = ext.landed_state == 2                    # MAV_LANDED_STATE_IN_AIR
     rc, out, err = gcs(stack, capsys, "--gcs", url, "disarm")
-    if rc == 1:                                        # the shared stack is flying: plain disarm refused
-        assert "MAV_RESULT_DENIED" in err and "refused in flight" in err
+    if flying:                                        # plain disarm refused in flight, forced works
+        assert rc == 1 and "MAV_RESULT_DENIED" in err and "refused in flight" in err
         rc, out, _ = gcs(stack, capsys, "--gcs", url, "disarm", "--force")
     assert rc == 0 and "disarmed" in out
 

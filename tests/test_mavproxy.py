@@ -10,8 +10,6 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
-
 from contract.ports import AUTOPILOT_GCS_PORT, port
 from contract.tlog import read_tlog
 from stack import Stack, external_program
@@ -97,9 +95,11 @@ def test_mavproxy_flies_a_waypoints_file_as_written_and_changes_modes(instance, 
     reached = [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"]
     # the home line (item 0) is not flown; the jump (item 5) goes back to the first corner
     assert reached[:10] == [1, 2, 3, 4, 5, 1, 2, 3, 4, 5], reached
-    heights = [m.relative_alt / 1000 for m in msgs if m.get_type() == "GLOBAL_POSITION_INT"
-               and m.time_boot_ms > 2000]
-    assert min(heights) > 90.0                            # it used to dive to the file's ground level
+    # the corners at the file's 100 m above home, on both laps (it used to dive to the file's
+    # ground level): the heights between the first corner reached and the last
+    at = [i for i, m in enumerate(msgs) if m.get_type() == "MISSION_ITEM_REACHED"]
+    heights = [m.relative_alt / 1000 for m in msgs[at[0]:at[-1]] if m.get_type() == "GLOBAL_POSITION_INT"]
+    assert min(heights) > 90.0, min(heights)
 
 
 def test_mavproxy_names_the_px4_flavours_modes():

@@ -2,6 +2,7 @@
 the parameters, uploads a 5-waypoint mission (MISSION_ITEM_INT), arms, starts it, and the
 aircraft flies every item in lockstep; the autopilot's tlog shows MISSION_ITEM_REACHED for each."""
 
+import math
 import time
 
 import pytest
@@ -166,9 +167,26 @@ def test_mavsdk_plugins_telemetry_param_geofence_missionraw_failure_mission_and_
         act.hold()
         _poll(lambda: tel.flight_mode() == FlightMode.HOLD, 10, "Hold")
         lat, lon = ll(200, -200)
+
+        def off(n, e):
+            p = tel.position()
+            pn, pe, _ = geodesy.geodetic_to_ned(p.latitude_deg, p.longitude_deg, HOME[2], HOME)
+            return math.hypot(pn - n, pe - e)
+        # each action's effect on the flight, not only its acknowledgement: goto flies there (and
+        # loiters round it), orbit circles it at the radius asked, the speed is flown
         act.goto_location(lat, lon, HOME[2] + 90.0, float("nan"))
-        act.do_orbit(60.0, 10.0, OrbitYawBehavior.HOLD_FRONT_TANGENT_TO_CIRCLE, lat, lon, HOME[2] + 90.0)
-        act.set_current_speed(11.0)
+        _poll(lambda: off(200, -200) < 120, 60, "the goto point reached")
+        act.do_orbit(110.0, 10.0, OrbitYawBehavior.HOLD_FRONT_TANGENT_TO_CIRCLE, lat, lon, HOME[2] + 90.0)
+
+        def circling(radius, tol=25.0, samples=5):
+            for _ in range(samples):                 # on the circle at each of a few moments
+                if abs(off(200, -200) - radius) >= tol:
+                    return False
+                time.sleep(0.3)
+            return True
+        _poll(lambda: circling(110.0), 60, "circling at 110 m")
+        act.set_current_speed(13.5)                  # (no other command of this flight asks for 13.5)
+        _poll(lambda: abs(tel.fixedwing_metrics().airspeed_m_s - 13.5) < 0.6, 60, "13.5 m/s flown")
         act.return_to_launch()
         _poll(lambda: tel.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 10, "Return")
         act.land()

@@ -147,11 +147,28 @@ def test_gps_rate_position_and_velocity(default_run, tmp_path):
 
 
 def test_gm_stationary_sigma_does_not_depend_on_rate():
-    a = World(sensors="default").sensors.gps_stationary_sigma
+    """The GPS error's Gauss-Markov process has the same stationary sigma at 1, 5 and 20 Hz: its
+    driving noise is scaled to the rate (the sigma given is that of one gm_step)."""
+    import copy
+    from sitl.faults import FaultTable
+    from sitl.sensors.suite import SensorSuite
     cfg = load_sensor_config("default")
     k = cfg["gps"]["gm_rate"]
     expect = cfg["gps"]["gm_sigma"][0] / math.sqrt(1 - math.exp(-2 * k))
-    assert a[0] == pytest.approx(expect)          # about 4.9 m for Beard & McLain's GPS
+    assert World(sensors="default").sensors.gps_stationary_sigma[0] == pytest.approx(expect)   # about 4.9 m
+    steps = {}
+    for rate in (1.0, 5.0, 20.0):
+        c = copy.deepcopy(cfg)
+        c["gps"]["rate"] = rate
+        suite = SensorSuite(c, seed=3, faults=FaultTable(), home=(47.0, 8.0, 400.0), rho=1.2)
+        assert suite.gps_stationary_sigma[0] == pytest.approx(expect)
+        phi, eta = suite._gm_phi, suite._gm_eta[0]
+        # the process stepped at this rate: phi = exp(-k / rate), its stationary variance
+        # eta^2 / (1 - phi^2) the same at every rate
+        assert phi == pytest.approx(math.exp(-k / rate))
+        assert eta ** 2 / (1 - phi ** 2) == pytest.approx(expect ** 2)
+        steps[rate] = eta
+    assert steps[1.0] > steps[5.0] > steps[20.0]          # the rate changes the step, not the sigma
 
 
 def test_book_preset_gives_the_sigma_of_eq_4_36():

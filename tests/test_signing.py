@@ -37,9 +37,15 @@ def _pair(key_rx, key_tx):
     return rx, tx
 
 
-def _got(rx):
-    time.sleep(0.02)
-    return [m.get_type() for m, _ in rx.receive()]
+def _got(rx, wait: float = 2.0):
+    """What ``rx`` has been given: the first datagram's messages (waiting up to ``wait`` s for
+    one: a loaded machine delays loopback delivery), or nothing if none came in that time."""
+    end = time.monotonic() + wait
+    while True:
+        got = [m.get_type() for m, _ in rx.receive()]
+        if got or time.monotonic() > end:
+            return got
+        time.sleep(0.005)
 
 
 def test_the_endpoint_passes_signed_messages_and_unsigned_reads_and_holds_back_unsigned_writes():
@@ -63,13 +69,13 @@ def test_a_replayed_signed_packet_is_refused_and_a_forged_future_timestamp_locks
     tx.send_bytes(data)
     assert _got(rx) == ["PARAM_SET"]
     tx.send_bytes(data)                                        # the same bytes again: an old timestamp
-    assert _got(rx) == [] and rx.unsigned == 1
+    assert _got(rx, 0.3) == [] and rx.unsigned == 1
     # a forger signs with a wrong key and a timestamp far in the future on the real sender's stream
     forger = MavEndpoint(255, 190, connect=rx.address)
     forger.set_signing(OTHER, link_id=0)
     forger.mav.signing.timestamp = 2 ** 47
     forger.send(forger.mav.param_set_encode(1, 1, b"PID_H_P", 9.0, 9))
-    assert _got(rx) == []
+    assert _got(rx, 0.3) == []
     tx.send(tx.mav.param_set_encode(1, 1, b"PID_H_P", 0.2, 9))   # the real sender still gets through
     assert _got(rx) == ["PARAM_SET"]
     for e in (rx, tx, forger):

@@ -40,7 +40,7 @@ def test_zagi_run_ends_quietly_and_stops_its_stack_when_its_reader_goes(instance
     p.stdout.close()                              # the reader goes
     err = p.stderr.read()
     assert p.wait(120) == 141 and "Traceback" not in err, err
-    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    ps = subprocess.run(["ps", "-ww", "-eo", "args"], capture_output=True, text=True).stdout   # -ww: whole lines
     assert f"--run-dir {tmp_path}" not in ps, ps
 
 
