@@ -26,9 +26,9 @@ from .guidance.mission import MissionExecutor, Target
 from .guidance.reactions import Reactions
 from .guidance.path import follow_line, follow_orbit
 from .navigation import Measurements, make_estimator
-#: Sensors whose loss of valid data is reported as a fault (air data: by the Ch. 7 FDI; the
-#: attitude unit: by the book filter).
-HEALTH_REPORTED = ("gyro", "accel", "mag", "baro", "gps")
+#: Sensors whose loss of valid data is reported as a fault (each air-data sensor's:
+#: :mod:`autopilot.navigation.sample_hold`).
+HEALTH_REPORTED = ("gyro", "accel", "mag", "baro", "gps", "attitude")
 
 
 class FlightCore:

@@ -25,7 +25,7 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["ESTIMATORS", "Row", "outcome", "rows", "scenario", "scorecard", "summarise", "table"]
+__all__ = ["ESTIMATORS", "Row", "names", "outcome", "rows", "scenario", "scorecard", "summarise", "table"]
 
 #: the estimators the table sets side by side (EST_TYPE -> label)
 ESTIMATORS = {0: "OKF", 4: "gating", 3: "RAKF", 5: "RAKF-bank (default)"}
@@ -82,12 +82,20 @@ class Row:
         return self.unit in ("servo", "motor")
 
 
+#: the health watcher's name of each unit (autopilot.core.HEALTH_REPORTED): a report of the unit
+#: ("gyro: no valid data", "baro: intermittent data") names a fault that made its data invalid --
+#: the SITL's dropout and intermittent lose the whole unit, and a barometer reading zero is out of
+#: range; the air-data sensors' own names are already their channels' ("TAS2: no valid data")
+UNIT_NAMES = {"gyro": "gyro", "accel": "accel", "mag": "mag", "baro": "baro", "gps": "gps", "attitude": "attitude"}
+
+
 def rows() -> list[Row]:
     """Every sensor kind on every channel, then every actuator row."""
     out = []
     for unit, inst, axis, name, named in CHANNELS:
         for kind in SENSOR_KINDS:
-            out.append(Row(unit, inst, axis, kind, math.nan, f"{name} {kind.replace('_', ' ')}", named))
+            names = named + ((UNIT_NAMES[unit],) if unit in UNIT_NAMES else ())
+            out.append(Row(unit, inst, axis, kind, math.nan, f"{name} {kind.replace('_', ' ')}", names))
     for group in ACTUATORS:
         for unit, inst, kind, mag, name, named in group:
             out.append(Row(unit, inst, 0, kind, mag, name, (named,)))
@@ -127,6 +135,13 @@ def _site(events: list) -> tuple | None:
     return None
 
 
+def names(text: str, row: Row) -> bool:
+    """Whether a report names the row's channel: the bank's and the checks' "detected: p", the
+    FDI's "TAS1 faulty", a unit's loss "gyro: no valid data" (:data:`UNIT_NAMES`)."""
+    return any(f"detected: {n}" in text or f"{n} faulty" in text or text.startswith(f"{n}: ")
+               for n in row.named_as)
+
+
 def outcome(row: Row, result: dict, run_dir: Path) -> dict:
     """The figures of one run (see the module docstring)."""
     from contract.truthfile import read_truth
@@ -139,8 +154,8 @@ def outcome(row: Row, result: dict, run_dir: Path) -> dict:
     dets = [(t, text) for t, sev, text in events if sev <= 2 and is_detection(text)]
     after = [(t, text) for t, text in dets if t >= tf - 1e-9]
     first = after[0] if after else None
-    named = bool(first) and any(f"detected: {n}" in first[1] or f"{n} faulty" in first[1] for n in row.named_as)
-    named_any = any(any(f"detected: {n}" in text or f"{n} faulty" in text for n in row.named_as) for _, text in after)
+    named = bool(first) and names(first[1], row)
+    named_any = any(names(text, row) for _, text in after)
     before = [r for r in truth if tf - 5.0 <= r["t"] < tf and r.get("state", 1) == 1]
     h0 = sum(-r["pd"] for r in before) / len(before) if before else math.nan
     low = min((-r["pd"] for r in truth if r["t"] >= tf and r.get("state", 1) == 1), default=math.nan)

@@ -22,6 +22,7 @@ from contract.dialect import zagi as _mav
 
 from .book_filter import KINDS, NAMES, BookFilter
 from .nav_filter import NavFilter
+from .sample_hold import SampleHold
 from .state import Measurements, NavState
 
 __all__ = ["EST_NAV_ONLY", "EstimatorStatus", "FlightEstimator", "estimator_kinds", "make_estimator",
@@ -94,6 +95,7 @@ class FlightEstimator:
         self.params = params
         self.model = model
         self.nav_filter = NavFilter(params)
+        self.sample_hold = SampleHold()
         self.nav: NavState = self.nav_filter.nav
         self.est_type = int(params["EST_TYPE"])
         self.book = self._make_book(self.est_type, math.inf)
@@ -198,6 +200,7 @@ class FlightEstimator:
         """One sensor frame; ``inputs`` are the surfaces commanded last (Eq. 4.31 order)."""
         self._note_params()
         self.last_frame, self.last_inputs = m, inputs
+        m = self.sample_hold.frame(m)
         book = self.book
         # the book filter's slow step of the last frame, if the caller did not run it (a
         # deferred one runs at this frame's finish), before its verdict substitutes the frame;
@@ -305,6 +308,9 @@ class FlightEstimator:
         out = self.nav_filter.events
         if out:
             self.nav_filter.events = []
+        if self.sample_hold.events:
+            out = self.sample_hold.events + out
+            self.sample_hold.events = []
         if self.book is not None and self.book.events:
             out = out + self.book.events
             self.book.events = []

@@ -5,6 +5,7 @@ correct its output, they do not replace it (:class:`autopilot.navigation.FlightE
 
 - attitude: Euler rates from the gyros (Eq. 2.26b), pulled towards the attitude reference unit
   with time constant ``EST_ATT_TAU`` (a complementary filter); gyro-only while the unit is out;
+  without the gyros, the rates from the attitude unit (a Kalman filter on each Euler angle);
 - position and velocity: a Kalman filter per NED axis on [position, velocity], driven by the
   accelerometers' specific force rotated to NED plus gravity, updated by GPS position and
   velocity (north, east) and by barometric height and GPS vertical velocity (down); the down
@@ -97,12 +98,15 @@ class NavFilter:
         self.nav = NavState()
         self._t = None
         self._att_init = False
+        self._euler_kf = None           # [angle, rate] filters on the attitude unit while the gyros are out
         self._kf = [AxisKF(params["EST_ACC_SD"]) for _ in range(3)]
         # the down axis once more without the barometer: the climb rate the RAKF-bank predicts
         # its height with must not carry the barometer it then tests (NavState.vd_inertial)
         self._kd_inertial = AxisKF(params["EST_ACC_SD"])
         self._gps_init = False
         self._baro_init = False
+        self._baro_rejected = None      # t since when the barometer's height has been beyond its gate
+        self._baro_h = 0.0              # the height it said then (m above home)
         self.fdi = None                 # built at the first air-data frame (parameters may change before)
         self.fdi_result = None
         self._fdi_pending = None        # (m, c, dt, v_ned) of a step for finish()
@@ -147,6 +151,31 @@ class NavFilter:
                                                 att_tau=prm["EST_ATT_TAU"])
         if self.noise_check is None:
             self.noise_check = NoiseCheck(self._noise_floors(), angles=("phi", "psi"))
+
+    def _rates_from_attitude(self, att, dt: float) -> tuple[float, float, float]:
+        """The body rates without the gyros: per Euler angle a Kalman filter on [angle, rate]
+        (:class:`AxisKF`, white angular acceleration ``EST_RATE_ACC_SD``) on the attitude unit,
+        the rates by Eq. 2.26b inverted. A filter starts from the rates the gyros gave last, so a
+        single lost sample (an intermittent gyro) flies on the held reading."""
+        prm, nav = self.params, self.nav
+        kfs = self._euler_kf
+        r_att, r_psi = prm["EST_ATTU_SD"] ** 2, prm["EST_ATTU_PSI_SD"] ** 2
+        if kfs is None:
+            sph, cph = math.sin(nav.phi), math.cos(nav.phi)
+            cth = max(1e-3, math.cos(nav.theta))
+            qr = nav.q * sph + nav.r * cph
+            euler = (nav.p + qr * math.tan(nav.theta), nav.q * cph - nav.r * sph, qr / cth)
+            kfs = self._euler_kf = [AxisKF(prm["EST_RATE_ACC_SD"]) for _ in range(3)]
+            for kf, angle, rate, rr in zip(kfs, (nav.phi, nav.theta, nav.psi), euler, (r_att, r_att, r_psi)):
+                kf.x, kf.v = angle, rate
+                kf.p11, kf.p12, kf.p22 = rr, 0.0, (prm["EST_GYRO_SD"] * 10.0) ** 2
+        for kf, z, rr in zip(kfs, att, (r_att, r_att, r_psi)):
+            kf.predict(0.0, dt)
+            kf.update_pos(kf.x + _wrap(z - kf.x), rr)     # roll and heading wrap at +-pi
+            kf.x = _wrap(kf.x)
+        (phi, dphi), (theta, dtheta), dpsi = (kfs[0].x, kfs[0].v), (kfs[1].x, kfs[1].v), kfs[2].v
+        sph, cph, cth = math.sin(phi), math.cos(phi), math.cos(theta)
+        return (dphi - dpsi * math.sin(theta), dtheta * cph + dpsi * sph * cth, -dtheta * sph + dpsi * cph * cth)
 
     def _noise_floors(self) -> dict:
         """The channels the noise check watches, with the noise each has at least (1 sigma)."""
@@ -309,6 +338,9 @@ class NavFilter:
         p0, q0, r0 = nav.p, nav.q, nav.r
         if m.gyro_ok:
             nav.p, nav.q, nav.r = m.gyro
+            self._euler_kf = None
+        elif m.attitude_ok and self._att_init:
+            nav.p, nav.q, nav.r = self._rates_from_attitude(m.attitude, dt)
         if not self._att_init and m.attitude_ok:
             nav.phi, nav.theta, nav.psi = m.attitude
             self._att_init = True
@@ -328,9 +360,11 @@ class NavFilter:
                 rho_phi, rho_theta = _wrap(m.attitude[0] - nav.phi), m.attitude[1] - nav.theta
                 nav.phi += k * rho_phi
                 nav.theta += k * rho_theta
-                if self.attitude_check is not None and m.t >= self._fdi_hold and raw.attitude_ok:
+                if (self.attitude_check is not None and m.t >= self._fdi_hold and raw.attitude_ok
+                        and self._euler_kf is None):
                     # the attitude unit as it reads against the gyros' propagation -- on the axes
-                    # the book filter does not hold faulty (where it does, it has the fault)
+                    # the book filter does not hold faulty (where it does, it has the fault); not
+                    # while the rates come from the unit itself
                     ac = self.attitude_check
                     ac.held = ("phi" in self.held, "theta" in self.held)
                     self._check_event(ac.frame(m.t, dt, _wrap(raw.attitude[0] - nav.phi + k * rho_phi),
@@ -396,9 +430,28 @@ class NavFilter:
                 if not self._baro_init:
                     self._baro_init = True
                     kd.x, kd.p11 = -(alt_p - nav.home[2]), 1.0
-                kd.update_pos(-(alt_p - nav.home[2]), 0.5 ** 2)
+                z, r = -(alt_p - nav.home[2]), 0.5 ** 2
+                # the innovation gate (PX4's EKF2_BARO_GATE, here in metres: the filter's r is
+                # below the barometer's noise, and a gate in its SDs tripped in fault-free
+                # flight): a height jump beyond it -- a scale error of the pressure is hundreds of
+                # metres at once -- is not fused before the book filter has looked at it (an
+                # unchecked one made the climb rate, the wind and the synthetic airspeed
+                # 145 m/s); rejected for EST_BARO_RESET s, the barometer is taken again (the
+                # prediction, not the sensor, may be what is wrong)
+                if abs(z - kd.x) <= prm["EST_BARO_GATE"]:
+                    self._baro_rejected = None
+                    kd.update_pos(z, r)
+                else:
+                    self._baro_h = -z
+                    if self._baro_rejected is None:
+                        self._baro_rejected = t
+                    elif t - self._baro_rejected >= prm["EST_BARO_RESET"]:
+                        self._baro_rejected = None
+                        kd.update_pos(z, r)
         nav.pn, nav.pe, nav.h = kn.x, ke.x, -kd.x
-        nav.h_baro = nav.h
+        # the barometric height the book filter measures: the fused one -- or, while the gate
+        # rejects the barometer, what it says (the book filter is the one to judge it)
+        nav.h_baro = nav.h if self._baro_rejected is None else self._baro_h
         nav.vn, nav.ve, nav.vd = kn.v, ke.v, kd.v
         # without a GPS fix there is no climb rate independent of the barometer: then the fused one
         nav.vd_inertial = kdi.v if nav.healthy["gps"] else kd.v
