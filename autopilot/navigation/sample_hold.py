@@ -20,6 +20,7 @@ is by the health watcher: "TAS1: no valid data, sensor fault detected" after
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 from contract.hil import AOA_BIT, AOA_COUNT, AOS_BIT, AOS_COUNT, TAS_BIT, TAS_COUNT
@@ -27,7 +28,7 @@ from contract.severity import SEV_CRITICAL, SEV_NOTICE
 
 from .state import Measurements
 
-__all__ = ["AIR_DATA", "CLEAR", "HOLD", "LOST", "REPORT", "UNITS", "WINDOW", "SampleHold"]
+__all__ = ["AIR_ALL", "AIR_DATA", "CLEAR", "HOLD", "LOST", "REPORT", "UNITS", "WINDOW", "SampleHold"]
 
 #: s: the longest gap a held reading fills (one book-filter step, less a frame's jitter)
 HOLD = 0.105
@@ -44,6 +45,8 @@ UNITS = (("gyro", "gyro_ok", ("gyro",)), ("accel", "acc_ok", ("acc",)), ("mag", 
 AIR_DATA = tuple((f"{kind}{i + 1}", bit + i)
                  for kind, bit, n in (("AoA", AOA_BIT, AOA_COUNT), ("AoS", AOS_BIT, AOS_COUNT), ("TAS", TAS_BIT, TAS_COUNT))
                  for i in range(n))
+#: every air-data sensor valid
+AIR_ALL = sum(1 << bit for _, bit in AIR_DATA)
 
 
 class SampleHold:
@@ -56,41 +59,63 @@ class SampleHold:
         self._reported: set[str] = set()
         self._air_last: dict[str, float] = {}  # sensor -> t of its last valid sample
         self._air_lost: set[str] = set()
+        self._air_seen = False                  # any air-data sensor valid yet
+        self._whole = None                      # the last frame with every unit valid
+        self._quiet = True                      # nothing lost lately: the whole frame is the last reading
         self._t = None
         self.events: list[tuple[int, str]] = []
 
     def frame(self, m: Measurements) -> Measurements:
+        valid = m.airdata_valid
+        if (self._quiet and m.gyro_ok and m.acc_ok and m.mag_ok and m.attitude_ok and m.baro_ok
+                and (valid == AIR_ALL or not (valid or self._air_seen))):
+            self._t, self._whole = m.t, m     # (the fault-free frame: nothing to hold, nothing lost)
+            self._air_seen = self._air_seen or bool(valid)
+            return m
+        return self._gap(m)
+
+    def _gap(self, m: Measurements) -> Measurements:
         dt = 0.01 if self._t is None else max(0.0, min(0.1, m.t - self._t))
         self._t = m.t
         k = min(1.0, dt / WINDOW)
-        held = None
+        whole, held, lost = self._whole, None, self.lost
         for name, flag, fields in UNITS:
             ok = getattr(m, flag)
-            share = self.lost[name] = self.lost[name] + k * ((0.0 if ok else 1.0) - self.lost[name])
+            share = lost[name] = lost[name] + k * ((0.0 if ok else 1.0) - lost[name])
             if ok:
                 self._last[name] = (m.t, tuple(getattr(m, f) for f in fields))
             else:
                 last = self._last.get(name)
+                if whole is not None and (last is None or whole.t > last[0]):
+                    last = (whole.t, tuple(getattr(whole, f) for f in fields))
                 if last is not None and m.t - last[0] < HOLD:
                     held = {} if held is None else held
                     held.update(zip(fields, last[1]))
                     held[flag] = True
             self._intermittent(name, ok, share)
         valid = m.airdata_valid
-        if valid or self._air_last:             # (no air data at all: no air-data sensors)
+        self._air_seen = self._air_seen or bool(valid)
+        if self._air_seen:                      # (no air data at all: no air-data sensors)
+            whole_t = whole.t if whole is not None and whole.airdata_valid else -math.inf
             for name, bit in AIR_DATA:
                 ok = bool(valid & (1 << bit))
-                share = self.lost[name] = self.lost[name] + k * ((0.0 if ok else 1.0) - self.lost[name])
+                share = lost[name] = lost[name] + k * ((0.0 if ok else 1.0) - lost[name])
+                last_t = max(self._air_last.get(name, -math.inf), whole_t)
                 if ok:
                     self._air_last[name] = m.t
                     if name in self._air_lost:
                         self._air_lost.discard(name)
                         self.events.append((SEV_NOTICE, f"{name}: valid data again"))
-                elif (name in self._air_last and name not in self._air_lost
-                      and m.t - self._air_last[name] >= LOST):
+                elif name not in self._air_lost and math.isfinite(last_t) and m.t - last_t >= LOST:
                     self._air_lost.add(name)
                     self.events.append((SEV_CRITICAL, f"{name}: no valid data, sensor fault detected"))
                 self._intermittent(name, ok, share)
+        if max(lost.values()) < 1e-6 and not self._reported and not self._air_lost:
+            for name in lost:
+                lost[name] = 0.0
+            self._quiet = True
+        else:
+            self._quiet = False
         return m if held is None else replace(m, **held)
 
     def _intermittent(self, name: str, ok: bool, share: float) -> None:
