@@ -170,10 +170,28 @@ def _fly_marked(sc, run_dir: str, base: int, wall_limit: float | None, engine: s
         (Path(run_dir) / STARTED).unlink(missing_ok=True)
 
 
+_watching = False
+
+
 def _warm_worker() -> None:
-    """A worker process's start: the compiled kernels loaded once, for all its runs."""
+    """A worker process's start: the compiled kernels loaded once, for all its runs; and a watch
+    on its parent: a campaign killed (SIGTERM, SIGKILL: no clean-up of its pool) leaves no worker
+    flying on (a killed fault-matrix run's two workers went on for minutes)."""
+    global _watching
     from .stack import compile_kernels
     compile_kernels(say=lambda text: None)
+    if not _watching:
+        import os
+        import threading
+        import time
+        _watching = True
+        parent = os.getppid()
+
+        def watch():
+            while os.getppid() == parent:
+                time.sleep(1.0)
+            os._exit(1)
+        threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def fly_chunk(runs: list, engine: str = "batch", base: int = 0, fetch: bool = True) -> list:

@@ -122,6 +122,37 @@ def test_a_worker_killed_mid_campaign_loses_only_its_runs(tmp_path, cluster):
     assert sum(1 for r in rows if r["completed"] == "1") >= 3          # the other worker's runs at least
 
 
+def test_a_campaign_killed_leaves_no_worker_flying(tmp_path):
+    """SIGKILL the campaign itself while its worker processes fly: they end within seconds (no
+    pool clean-up runs; each worker watches its parent)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-m", "groundstation.cli", "campaign", str(SHORT), "--seeds", "4", "--jobs", "2",
+           "--out", str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        workers = []
+        t_end = time.monotonic() + 120
+        while time.monotonic() < t_end and not (workers and list(out.glob("*/.started"))):
+            time.sleep(0.2)
+            workers = [pid for pid, args in _children(p.pid) if "spawn_main" in args]
+        assert workers, "no worker process seen flying"
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=10)
+        t_end = time.monotonic() + 10
+        while time.monotonic() < t_end and any(Path(f"/proc/{w}").exists() for w in workers):
+            time.sleep(0.2)
+        alive = [w for w in workers if Path(f"/proc/{w}").exists()
+                 and Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"]
+        assert not alive, f"workers {alive} still running after their campaign was killed"
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
 def test_a_run_folder_name_cannot_lead_outside_the_campaign_folder():
     from groundstation.campaign import run_label
     assert run_label({"params.EST_TYPE": 3}, 2) == "EST_TYPE3-seed2"

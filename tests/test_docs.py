@@ -112,9 +112,11 @@ def test_every_generated_block_names_an_existing_command_and_is_filled():
     assert set(names) >= {"fault-matrix", "fault-free", "speed", "bench-estimation", "params-estimation"}
 
 
-def test_regenerating_a_table_changes_nothing_but_its_figures():
-    """A parameter table is deterministic: regenerated, it is what the page holds, byte for byte."""
-    page, name, cmd, body = next(b for b in update_docs.blocks() if b[1] == "params-estimation")
+@pytest.mark.parametrize("block", sorted({b[1] for b in update_docs.blocks() if b[1].startswith(update_docs.UNDATED)}))
+def test_regenerating_a_table_changes_nothing_but_its_figures(block):
+    """A table computed from the code alone (the parameters, the model's linearisation) is
+    deterministic: regenerated, it is what the page holds, byte for byte."""
+    page, name, cmd, body = next(b for b in update_docs.blocks() if b[1] == block)
     out = subprocess.run(cmd, shell=True, cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert update_docs.render(name, cmd, out, 0.0) == body
 
