@@ -72,6 +72,11 @@ def _s(v) -> str:
     return bytes(int(c) & 0xFF for c in v).split(b"\0", 1)[0].decode()
 
 
+#: the topics besides the sensor frames that a replay reads: fixes, what was done to the
+#: estimator, arming, the mission's start, home
+REPLAY_CONTEXT = ("vehicle_gps_position", "zagi_estimator_event", "vehicle_status", "zagi_control", "home_position")
+
+
 def read_stream(path) -> Stream:
     """The estimator's frames of the record ``path`` (a run folder or its ``flight.ulg``)."""
     from pyulog import ULog
@@ -80,13 +85,13 @@ def read_stream(path) -> Stream:
     p = p / "flight.ulg" if p.is_dir() else p
     if not p.exists():
         raise ReplayError(f"{p}: no flight record here (zagi-autopilot writes flight.ulg in its --run-dir)")
-    try:
-        ulog = ULog(str(p))
+    need = ("zagi_estimator_input", "sensor_combined", "vehicle_magnetometer", "vehicle_air_data",
+            "differential_pressure", "zagi_air_data", "zagi_attitude_unit")
+    try:                                        # (the topics replay reads only: half the record's messages)
+        ulog = ULog(str(p), message_name_filter_list=[*need, *REPLAY_CONTEXT])
     except Exception as exc:                    # pyulog's own errors on a file that is not a ULog
         raise ReplayError(f"{p}: not a readable flight record ({exc})") from None
     data = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
-    need = ("zagi_estimator_input", "sensor_combined", "vehicle_magnetometer", "vehicle_air_data",
-            "differential_pressure", "zagi_air_data", "zagi_attitude_unit")
     if any(n not in data for n in need):
         raise ReplayError(f"{p}: the record has no estimator-replay topics: fly with SDLOG_PROFILE 3 "
                           f"(zagi-gcs param set SDLOG_PROFILE 3, or params = {{SDLOG_PROFILE = 3}} in a scenario)")

@@ -48,9 +48,11 @@ def scenario(fault: str, est_type: int):
     return parse_scenario(doc, "closed_loop", Path("."))
 
 
-def fly(fault: str, est_type: int, instance: int, run_dir: Path) -> dict:
+def fly(fault: str, est_type: int, instance: int, run_dir: Path, engine: str = "stack") -> dict:
+    """One flight on a real stack on ``instance`` (or the batch engine: the same flight in one
+    process, tests/test_batch.py)."""
     from groundstation.runner import run_scenario
-    r = run_scenario(scenario(fault, est_type), run_dir, instance, progress=False, report=False)
+    r = run_scenario(scenario(fault, est_type), run_dir, instance, progress=False, report=False, engine=engine)
     fig = r["figures"]
     est = {f"{s}_estimate_rms": c["measured"] for s, c in zip(ESTIMATED, r["checks"][1:])}
     return {"fault": fault, "EST_TYPE": est_type, "completed": r["complete_at"] is not None,

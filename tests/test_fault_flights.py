@@ -1,6 +1,7 @@
-"""Closed loop on the SITL: faults injected through the SITL's world endpoint in the
-middle of a mission, flown with EST_TYPE 3 (RAKF) and 0 (OKF, air-data FDI off) on real stacks
-in lockstep (scripts/closed_loop_faults.py prints the same runs as a table)."""
+"""Closed loop on the SITL: faults injected in the middle of a mission, flown with EST_TYPE 3
+(RAKF) and 0 (OKF, air-data FDI off) by the batch engine -- the flights the real stack flies,
+record for record (tests/test_batch.py); scripts/closed_loop_faults.py flies them on real stacks
+and prints the table."""
 
 import sys
 from pathlib import Path
@@ -21,18 +22,13 @@ WATCH = {"pitch bias 0.2 rad": "pitch_estimate_rms", "TAS1 frozen": "airspeed_es
 
 @pytest.fixture(scope="module")
 def fault_free(tmp_path_factory):
-    from groundstation.campaign import claim_instance
-    n, lock = claim_instance(7)
-    try:
-        return fly("none", 3, n, tmp_path_factory.mktemp("none"))
-    finally:
-        lock.unlink(missing_ok=True)
+    return fly("none", 3, 0, tmp_path_factory.mktemp("none"), engine="batch")
 
 
 @pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
-def test_rakf_keeps_the_path_and_the_okf_degrades(fault, fault_free, instance, tmp_path):
-    rakf = fly(fault, 3, instance, tmp_path / "rakf")
-    okf = fly(fault, 0, instance, tmp_path / "okf")
+def test_rakf_keeps_the_path_and_the_okf_degrades(fault, fault_free, tmp_path):
+    rakf = fly(fault, 3, 0, tmp_path / "rakf", engine="batch")
+    okf = fly(fault, 0, 0, tmp_path / "okf", engine="batch")
     assert fault_free["completed"] and rakf["completed"], rakf
     assert rakf["crosstrack_rms"] <= 2.0 * fault_free["crosstrack_rms"], (rakf, fault_free)
     key = WATCH[fault]
