@@ -52,12 +52,15 @@ def fly(airframe: str, model: str, mission: Path, est_type: int, instance: int, 
                     if crash is None and int(r["state"]) == WORLD_LANDED:
                         crash = float(r["t"])
         faults = [e for e in events if "fault detected" in e["text"] or "faulty, isolated" in e["text"]]
-        fig = (summary or {}).get("figures", {})
-        return {"est_type": est_type, "airframe": airframe, "model": model, "completed": bool(summary),
+        # (zagi-run --json prints its summary for a failed flight too: "result" says which)
+        done = bool(summary) and summary.get("result") == "complete"
+        fig = (summary or {}).get("figures") or {}
+        return {"est_type": est_type, "airframe": airframe, "model": model, "completed": done,
                 "crosstrack_rms": fig.get("crosstrack_rms"), "altitude_rms": fig.get("altitude_rms"),
                 "height_min": h_min if h_min < float("inf") else None, "crashed_at": crash,
                 "fault_reports": len(faults), "first_report": faults[0]["text"] if faults else "",
-                "error": None if summary else (proc.stderr.strip().splitlines() or ["?"])[-1]}
+                "error": None if done else ((summary or {}).get("error")
+                                            or (proc.stderr.strip().splitlines() or ["?"])[-1])}
 
 
 def table(rows) -> str:

@@ -9,7 +9,7 @@ A generated block is
 
 and this script runs ``command`` (from the repository's root; its standard output is Markdown)
 and puts its output between the markers, headed by the machine and the date for a measured table
-(``params-*`` and ``model-*`` blocks are computed from the code alone and carry no date). Nothing outside
+(``params-*`` and ``model-book-matrices`` are computed from the code alone and carry no date). Nothing outside
 the markers changes.
 
 Usage: ``python scripts/update_docs.py [--only NAME[,NAME]] [--skip NAME[,NAME]] [--use NAME=FILE[:MIN]]
@@ -62,7 +62,7 @@ def machine() -> str:
 
 #: blocks computed from the code alone (the parameter table, the model's linearisation): no
 #: machine, no date
-UNDATED = ("params", "model-")
+UNDATED = ("params-", "model-book-matrices")
 
 
 def render(name: str, cmd: str, output: str, seconds: float) -> str:
