@@ -173,25 +173,23 @@ def _fly_marked(sc, run_dir: str, base: int, wall_limit: float | None, engine: s
 _watching = False
 
 
-def _warm_worker() -> None:
-    """A worker process's start: the compiled kernels loaded once, for all its runs; and a watch
-    on its parent: a campaign killed (SIGTERM, SIGKILL: no clean-up of its pool) leaves no worker
-    flying on (a killed fault-matrix run's two workers went on for minutes)."""
+def _warm_worker(parent: int | None = None) -> None:
+    """A worker process's start: a watch on its parent (the campaign's pid, given: it may have
+    died before this runs), then the compiled kernels loaded once, for all its runs. A campaign
+    killed (SIGTERM, SIGKILL: no clean-up of its pool) leaves no worker flying on (a killed
+    fault-matrix run's two workers went on for minutes)."""
     global _watching
-    from .stack import compile_kernels
-    compile_kernels(say=lambda text: None)
     if not _watching:
-        import os
-        import threading
-        import time
         _watching = True
-        parent = os.getppid()
+        parent = os.getppid() if parent is None else parent
 
         def watch():
             while os.getppid() == parent:
-                time.sleep(1.0)
+                time.sleep(0.5)
             os._exit(1)
         threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+    from .stack import compile_kernels
+    compile_kernels(say=lambda text: None)
 
 
 def fly_chunk(runs: list, engine: str = "batch", base: int = 0, fetch: bool = True) -> list:
@@ -445,7 +443,8 @@ def _on_processes(jobs: int, plan, dirs, limits, base: int, bar) -> list:
     ctx = multiprocessing.get_context("spawn")          # (no fork of a process holding threads)
     while todo:
         broken = False
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_worker) as pool:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_worker,
+                                 initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(_fly_marked, plan[i][2], dirs[i], base, limits[i], "batch"): i for i in todo}
             for fut in as_completed(futures):
                 i = futures[fut]
