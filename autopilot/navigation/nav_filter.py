@@ -155,8 +155,9 @@ class NavFilter:
     def _rates_from_attitude(self, att, dt: float) -> tuple[float, float, float]:
         """The body rates without the gyros: per Euler angle a Kalman filter on [angle, rate]
         (:class:`AxisKF`, white angular acceleration ``EST_RATE_ACC_SD``) on the attitude unit,
-        the rates by Eq. 2.26b inverted. A filter starts from the rates the gyros gave last, so a
-        single lost sample (an intermittent gyro) flies on the held reading."""
+        the rates by Eq. 2.26b inverted. It runs once a gap outlasts the sample hold
+        (:mod:`.sample_hold`: shorter ones are the last reading), from the rates the gyros gave
+        last."""
         prm, nav = self.params, self.nav
         kfs = self._euler_kf
         r_att, r_psi = prm["EST_ATTU_SD"] ** 2, prm["EST_ATTU_PSI_SD"] ** 2
