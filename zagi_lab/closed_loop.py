@@ -82,19 +82,17 @@ class Row:
         return self.unit in ("servo", "motor")
 
 
-#: the health watcher's name of each unit (autopilot.core.HEALTH_REPORTED): a report of the unit
-#: ("gyro: no valid data", "baro: intermittent data") names a fault that made its data invalid --
-#: the SITL's dropout and intermittent lose the whole unit, and a barometer reading zero is out of
-#: range; the air-data sensors' own names are already their channels' ("TAS2: no valid data")
-UNIT_NAMES = {"gyro": "gyro", "accel": "accel", "mag": "mag", "baro": "baro", "gps": "gps", "attitude": "attitude"}
-
-
 def rows() -> list[Row]:
-    """Every sensor kind on every channel, then every actuator row."""
+    """Every sensor kind on every channel, then every actuator row. A sensor row may also be named
+    by its unit, where the health watcher reports the unit by the SITL's name
+    (:data:`autopilot.core.HEALTH_REPORTED`: "gyro: no valid data", "baro: intermittent data"): the
+    SITL's dropout and intermittent lose the whole unit, and a barometer reading zero is out of
+    range. The air-data sensors' own names are already their channels' ("TAS2: no valid data")."""
+    from autopilot.core import HEALTH_REPORTED
     out = []
     for unit, inst, axis, name, named in CHANNELS:
         for kind in SENSOR_KINDS:
-            names = named + ((UNIT_NAMES[unit],) if unit in UNIT_NAMES else ())
+            names = named + ((unit,) if unit in HEALTH_REPORTED and unit not in named else ())
             out.append(Row(unit, inst, axis, kind, math.nan, f"{name} {kind.replace('_', ' ')}", names))
     for group in ACTUATORS:
         for unit, inst, kind, mag, name, named in group:
@@ -137,7 +135,7 @@ def _site(events: list) -> tuple | None:
 
 def names(text: str, row: Row) -> bool:
     """Whether a report names the row's channel: the bank's and the checks' "detected: p", the
-    FDI's "TAS1 faulty", a unit's loss "gyro: no valid data" (:data:`UNIT_NAMES`)."""
+    FDI's "TAS1 faulty", a unit's loss "gyro: no valid data" (see :func:`rows`)."""
     return any(f"detected: {n}" in text or f"{n} faulty" in text or text.startswith(f"{n}: ")
                for n in row.named_as)
 

@@ -74,6 +74,13 @@ class SampleHold:
             return m
         return self._gap(m)
 
+    def _share(self, name: str, ok: bool, k: float) -> float:
+        """The running share of ``name``'s samples lost over the last WINDOW s (an exponential
+        average of the lost flag, weight ``k`` = dt / WINDOW), updated with this sample."""
+        lost = self.lost
+        lost[name] += k * ((0.0 if ok else 1.0) - lost[name])
+        return lost[name]
+
     def _gap(self, m: Measurements) -> Measurements:
         dt = 0.01 if self._t is None else max(0.0, min(0.1, m.t - self._t))
         self._t = m.t
@@ -81,7 +88,7 @@ class SampleHold:
         whole, held, lost = self._whole, None, self.lost
         for name, flag, fields in UNITS:
             ok = getattr(m, flag)
-            share = lost[name] = lost[name] + k * ((0.0 if ok else 1.0) - lost[name])
+            share = self._share(name, ok, k)
             if ok:
                 self._last[name] = (m.t, tuple(getattr(m, f) for f in fields))
             else:
@@ -99,7 +106,7 @@ class SampleHold:
             whole_t = whole.t if whole is not None and whole.airdata_valid else -math.inf
             for name, bit in AIR_DATA:
                 ok = bool(valid & (1 << bit))
-                share = lost[name] = lost[name] + k * ((0.0 if ok else 1.0) - lost[name])
+                share = self._share(name, ok, k)
                 last_t = max(self._air_last.get(name, -math.inf), whole_t)
                 if ok:
                     self._air_last[name] = m.t
