@@ -31,7 +31,11 @@ their inputs: no clocks, no I/O.
 - :class:`NoiseCheck`: per channel, the variance of the second difference of its 100 Hz readings
   over a window against the same channel's fault-free level (learnt, never below the floor the
   sensor's noise gives): white noise's second difference has 6 sigma^2, the motion's is small, so
-  a noise increment (Eq. 3.22) shows as a ratio of its square.
+  a noise increment (Eq. 3.22) shows as a ratio of its square. The same differences show an
+  abnormal sample (Ch. 5's "instantaneous abnormal measurement", a spike): one reading that
+  leaves the one before by more than ``spike`` sigmas of that level and is followed by one that
+  comes back. It is reported, and cleared after ``spike_clear`` s without another; the channel
+  is not held faulty for it (one sample is what the robust filters are for).
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ import numpy as np
 from . import kernels
 from .kalman import chi2_isf
 
-__all__ = ["AidStatus", "AttitudeCheck", "GpsPositionCheck", "HeadingCheck", "NoiseCheck"]
+__all__ = ["AidStatus", "AttitudeCheck", "GpsHeightCheck", "GpsPositionCheck", "HeadingCheck", "NoiseCheck"]
 
 
 @dataclass
@@ -63,6 +67,38 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+class _AbnormalFix:
+    """One GPS fix beyond twice its check's gate between two within it: Ch. 5's abnormal
+    measurement (a spike). Reported when the fix after it is back, cleared after ``recover`` fixes
+    without another; the GPS is not held faulty for it (the fix was not used). Twice the gate:
+    a fix just beyond it now and then is the gate's own false-alarm rate, not a fault."""
+
+    def __init__(self, what: str, recover: int):
+        self.what, self.recover = what, int(recover)
+        self._off = 0.0               # how far the last fix beyond the gate was
+        self._big = False             # ... and whether beyond twice the gate
+        self._quiet: int | None = None  # fixes since the last abnormal one (None: none reported)
+
+    def step(self, rejected: bool, out_before: int, off: float, failed: bool, big: bool):
+        """This fix: beyond the gate or not, the fixes in a row beyond it before, how far it is,
+        whether beyond twice the gate."""
+        if rejected:
+            self._off, self._big = off, big
+            return None
+        if out_before == 1 and self._big and not failed:
+            known = self._quiet is not None
+            self._quiet = 0
+            if not known:
+                return True, f"GPS: sensor fault detected: {self.what} (an abnormal fix, {self._off:.0f} m off); not used"
+            return None
+        if self._quiet is not None:
+            self._quiet += 1
+            if self._quiet >= self.recover:
+                self._quiet = None
+                return False, f"GPS: {self.what} without abnormal fixes; fault cleared"
+        return None
+
+
 class GpsPositionCheck:
     """See the module docstring. ``gate`` in sigmas (PX4's EKF2_GPS_P_GATE is 5), ``confirm``
     and ``recover`` in fixes."""
@@ -72,6 +108,7 @@ class GpsPositionCheck:
         self.status = AidStatus("GPS position")
         self._out = 0                 # fixes in a row beyond the gate
         self._in = 0                  # fixes in a row inside it (while faulty)
+        self._abnormal = _AbnormalFix("GPS position", recover)
 
     def step(self, innovations, variances):
         """One fix: ``innovations`` (m) and their ``variances`` (m^2) per horizontal axis.
@@ -80,14 +117,14 @@ class GpsPositionCheck:
         ratio = max(e * e / (self.gate ** 2 * max(s, 1e-9)) for e, s in zip(innovations, variances))
         st.test_ratio = ratio
         st.rejected = ratio > 1.0
-        event = None
+        off = math.hypot(*innovations)
+        event = self._abnormal.step(st.rejected, self._out, off, st.failed, ratio > 4.0)
         if st.rejected:
             self._out += 1
             self._in = 0
             if not st.failed and self._out >= self.confirm:
                 st.failed = True
                 st.culprit = "GPS position"
-                off = math.hypot(*innovations)
                 st.detail = f"{off:.0f} m from the inertial prediction"
                 event = (True, f"GPS: sensor fault detected: GPS position ({st.detail}); flying on the "
                                "inertial position")
@@ -101,8 +138,65 @@ class GpsPositionCheck:
         return not (st.rejected or st.failed), event
 
 
+class GpsHeightCheck:
+    """GPS height against the height dead-reckoned from GPS velocity and the accelerometers (the
+    navigation filter's down axis without the barometer), not against the barometer: a barometer
+    fault is the book filter's to name, and must not make the GPS look wrong. Their difference
+    moves only as slowly as the receiver's own error (a Gauss-Markov process of 1,100 s) and the
+    dead reckoning's walk; its mean is learnt (time constant ``tau`` s) while it is within ``gate``
+    m. ``confirm`` fixes in a row beyond it name the GPS; ``recover`` fixes within it clear it.
+    Nothing flies on GPS height (the height is the barometer's), so nothing is done without."""
+
+    def __init__(self, gate: float = 8.0, tau: float = 30.0, confirm: int = 3, recover: int = 25, warmup: int = 25):
+        self.gate, self.tau, self.confirm, self.recover = float(gate), float(tau), int(confirm), int(recover)
+        self.warmup = int(warmup)     # fixes that only learn
+        self.status = AidStatus("GPS height")
+        self._mean: float | None = None
+        self._t: float | None = None
+        self._fixes = 0
+        self._out = 0
+        self._in = 0
+        self._abnormal = _AbnormalFix("GPS position", recover)
+
+    def step(self, t: float, h_gps: float, h_dr: float):
+        """One fix at ``t``: the GPS height and the dead-reckoned one (m, any common origin).
+        Returns the event if the verdict changed, else None."""
+        st = self.status
+        diff = h_gps - h_dr
+        dt = 0.2 if self._t is None else max(0.0, t - self._t)
+        self._t = t
+        if self._mean is None:
+            self._mean = diff
+        off = diff - self._mean
+        st.test_ratio = abs(off) / self.gate
+        st.rejected = abs(off) > self.gate
+        self._fixes += 1
+        if not st.rejected and not st.failed:
+            self._mean += min(1.0, dt / self.tau) * off
+        if self._fixes <= self.warmup:
+            return None
+        event = self._abnormal.step(st.rejected, self._out, abs(off), st.failed, abs(off) > 2.0 * self.gate)
+        if st.rejected:
+            self._out += 1
+            self._in = 0
+            if not st.failed and self._out >= self.confirm:
+                st.failed, st.culprit = True, "GPS position"
+                st.detail = f"height {off:+.0f} m off the height dead-reckoned from GPS velocity"
+                return True, f"GPS: sensor fault detected: GPS position ({st.detail}); GPS height not used"
+        else:
+            self._out = 0
+            self._in += 1
+            if st.failed and self._in >= self.recover:
+                st.failed, st.culprit, st.detail = False, "", ""
+                return False, "GPS: GPS height consistent again; fault cleared"
+        return event
+
+
 #: the heading sources, in the order of :class:`HeadingCheck`'s hypotheses ("without this one")
 HEADING_SOURCES = ("attitude psi", "magnetometer", "GPS course")
+#: the channel a report names for each source: the attitude unit's psi is the state psi (what the
+#: RAKF-bank names it too); the magnetometer and GPS course are sensors of their own
+HEADING_CHANNELS = {"attitude psi": "psi", "magnetometer": "magnetometer", "GPS course": "GPS course"}
 
 
 class _HeadingFilter:
@@ -277,8 +371,10 @@ class HeadingCheck:
         if off is not None:
             st.detail = f"{math.degrees(abs(self._reading_offset(good, off))):.0f} deg off"
         others = " and ".join(s for s in HEADING_SOURCES if s != st.culprit)
-        return True, (f"heading: sensor fault detected: psi ({st.culprit}{', ' + st.detail if st.detail else ''}; "
-                      f"heading from the {others})")
+        what = "attitude unit" if st.culprit == "attitude psi" else ""
+        said = ", ".join(x for x in (what, st.detail) if x)
+        return True, (f"heading: sensor fault detected: {HEADING_CHANNELS[st.culprit]} "
+                      f"({said + '; ' if said else ''}heading from the {others})")
 
     def _reading_offset(self, good: _HeadingFilter, which: int) -> float:
         """How far the faulty reading was from the good filter's heading at the last update."""
@@ -293,7 +389,7 @@ class NoiseCheck:
     name the channel, ``recover`` windows below ``ratio / 2`` clear it."""
 
     def __init__(self, channels: dict, window: int = 100, ratio: float = 20.0, confirm: int = 2, recover: int = 5,
-                 angles=(), warmup: int = 10):
+                 angles=(), warmup: int = 10, spike: float = 12.0, spike_clear: float = 2.0):
         self.names = list(channels)
         #: the channels that are angles: their differences are wrapped (a heading crossing +-pi)
         self._angle = np.array([name in angles for name in self.names])
@@ -310,14 +406,39 @@ class NoiseCheck:
         self.warmup = int(warmup)               # windows that only learn the fault-free level
         self.failed: dict[str, float] = {}      # channel -> the variance ratio it was named at
         self.status = AidStatus("noise")
+        self.spike, self.spike_clear = float(spike), float(spike_clear)
+        self._thresh = np.full(n, np.inf)       # an abnormal sample's first differences (none while learning)
+        self._spike = np.zeros(n)
+        self.spiked: dict[str, float] = {}      # channel -> when its last abnormal sample was seen
 
-    def step(self, values, valid) -> list:
-        """One frame: ``values`` in channel order (NaN where not read), ``valid`` their flags.
-        Returns the events (channels named, or cleared)."""
+    def step(self, values, valid, t: float = 0.0) -> list:
+        """One frame at time ``t``: ``values`` in channel order (NaN where not read), ``valid``
+        their flags. Returns the events (channels named, or cleared)."""
         top = kernels.noise_accumulate(np.asarray(values, float), np.asarray(valid, dtype=np.bool_), self._prev,
-                                       self._angle, self._sum, self._count)
+                                       self._angle, self._sum, self._count, self._thresh, self._spike)
+        events = self._spikes(t) if self.spiked or self._spike.any() else []
         if top < self.window:
-            return []
+            return events
+        return events + self._judge()
+
+    def _spikes(self, t: float) -> list:
+        """The abnormal samples of this frame reported, and those of channels quiet again cleared."""
+        events = []
+        for i in np.flatnonzero(self._spike):
+            name = self.names[i]
+            if name not in self.spiked and name not in self.failed:
+                events.append((True, name, f"noise: sensor fault detected: {name} (an abnormal sample, "
+                                           f"{self._spike[i]:.2f} off)"))
+            self.spiked[name] = t
+        for name, since in list(self.spiked.items()):
+            if t - since >= self.spike_clear:
+                del self.spiked[name]
+                events.append((False, name, f"noise: {name} without abnormal samples for {self.spike_clear:g} s; "
+                                            "fault cleared"))
+        return events
+
+    def _judge(self) -> list:
+        """A window full: each channel's variance against its level."""
         full = self._count >= self.window
         var = np.where(full, self._sum / np.maximum(self._count, 1), np.nan)
         self._sum[full] = 0.0
@@ -331,6 +452,8 @@ class NoiseCheck:
             ok = full & np.isfinite(var)
             self.base[ok] = np.maximum(self.floor[ok], (self.base[ok] if self._windows > 1 else 0.0) * (1 - w)
                                        + w * var[ok])
+            if self._windows == self.warmup:
+                self._thresh = self.spike * np.sqrt(self.base / 6.0)
             return []
         r = var / self.base
         events = []
@@ -347,6 +470,7 @@ class NoiseCheck:
                 if name not in self.failed:
                     # the fault-free level, learnt on (slowly: a gust's second does not move it far)
                     self.base[i] = max(self.floor[i], self.base[i] + 0.02 * (var[i] - self.base[i]))
+                    self._thresh[i] = self.spike * math.sqrt(self.base[i] / 6.0)
                 if r[i] < self.ratio / 2:
                     self._under[i] += 1
                     if name in self.failed and self._under[i] >= self.recover:
@@ -385,13 +509,17 @@ class AttitudeCheck:
 
     def __init__(self, sigma_att: float = 0.0087, sigma_vel: float = 0.05, tau_rho: float = 1.0,
                  tau_ins: float = 3.0, gate: float = 6.0, confirm: float = 0.5, decide: float = 8.0,
-                 quiet: float = 20.0, att_tau: float = 1.0):
+                 quiet: float = 20.0, att_tau: float = 1.0, tau_bias: float = 20.0):
         self.sigma_att, self.sigma_vel = float(sigma_att), float(sigma_vel)
         self.tau_rho, self.tau_ins, self.gate = float(tau_rho), float(tau_ins), float(gate)
         self.confirm, self.decide, self.quiet = float(confirm), float(decide), float(quiet)
         self.att_tau = float(att_tau)
         self.rho = [0.0, 0.0]
         self.ins = [0.0, 0.0, 0.0]                  # the inertial residual, body axes (m/s^2)
+        #: ... and its slow mean (time constant ``tau_bias``): an accelerometer's bias is steady,
+        #: and a mean over more fixes finds a smaller one than the ``tau_ins`` one does
+        self.ins_slow = [0.0, 0.0, 0.0]
+        self.tau_bias = float(tau_bias)
         self._ins_n = 0
         # the residual's own variance per fix, per axis: from the GPS velocity noise given (an
         # upper bound), then learnt from the fault-free fixes (receivers are better than their
@@ -417,11 +545,12 @@ class AttitudeCheck:
         complementary step (gain dt / att_tau) and the mean's time constant."""
         return self.sigma_att * math.sqrt(dt / (2.0 * self.tau_rho))
 
-    def ins_sigma(self, fix_dt: float, axis: int = 0) -> float:
-        """... and of the inertial residual's mean on ``axis`` (its variance per fix, learnt)."""
+    def ins_sigma(self, fix_dt: float, axis: int = 0, tau: float | None = None) -> float:
+        """... and of the inertial residual's mean on ``axis`` (its variance per fix, learnt), of
+        time constant ``tau`` (default ``tau_ins``)."""
         per = math.sqrt(self._var[axis]) if self._var is not None else (
             math.sqrt(2.0) * self.sigma_vel / fix_dt * (2.0 if axis == 2 else 1.0))
-        return per * math.sqrt(fix_dt / (2.0 * self.tau_ins))
+        return per * math.sqrt(fix_dt / (2.0 * (tau or self.tau_ins)))
 
     def frame(self, t: float, dt: float, rho_phi: float, rho_theta: float):
         """Every frame: the complementary step's disagreement on roll and pitch."""
@@ -464,8 +593,10 @@ class AttitudeCheck:
             self._var = [per ** 2, per ** 2, (2.0 * per) ** 2]
             self._var0 = list(self._var)
         quiet = not self.failed and self.suspect is None and not any(self._ins_over(i) for i in range(3))
+        k_slow = min(1.0, fix_dt / self.tau_bias)
         for i in range(3):
             self.ins[i] += k * (residual_body[i] - self.ins[i])
+            self.ins_slow[i] += k_slow * (residual_body[i] - self.ins_slow[i])
             if quiet:
                 # the mean of the fault-free fixes, the stated value weighing as 10 of them, with a
                 # memory of 300 (a minute), never below a tenth of the stated noise
@@ -480,6 +611,13 @@ class AttitudeCheck:
         if self._ins_n < 3 * self.tau_ins * 5:
             return False                            # (the first seconds: the mean is settling)
         return abs(self.ins[axis]) > (gate or self.gate) * self.ins_sigma(getattr(self, "_fix_dt", 0.2), axis)
+
+    def _bias_ratio(self, axis: int) -> float:
+        """The slow mean of the inertial residual on ``axis`` against its gate (above 1: over)."""
+        if self._ins_n < 3 * self.tau_ins * 5:
+            return 0.0                              # (the noise is being learnt; the mean starts at 0)
+        sigma = self.ins_sigma(getattr(self, "_fix_dt", 0.2), axis, self.tau_bias)
+        return abs(self.ins_slow[axis]) / (self.gate * sigma)
 
     def _judge(self, t: float):
         if self.failed:
@@ -510,6 +648,11 @@ class AttitudeCheck:
             if over:
                 i = max(over, key=lambda j: abs(self.ins[j]) / (2.0 if j == 2 else 1.0))
                 return self._name(self.ACCEL[i], f"{self.ins[i]:+.2f} m/s^2 against GPS velocity")
+            ratio = [self._bias_ratio(i) for i in range(3)]
+            i = int(np.argmax(ratio))
+            if ratio[i] > 1.0:
+                return self._name(self.ACCEL[i], f"{self.ins_slow[i]:+.2f} m/s^2 against GPS velocity over "
+                                                  f"{self.tau_bias:.0f} s")
         return None
 
     def _name(self, what: str, detail: str):

@@ -349,11 +349,15 @@ def augmented_update(xa, pa, ha, e, R, r_eff):
 
 
 @njit
-def noise_accumulate(y, valid, prev, angle, acc, count):
+def noise_accumulate(y, valid, prev, angle, acc, count, thresh, spike):
     """One frame of the noise check (:class:`.aid_checks.NoiseCheck`), in place: each channel's
     second difference (wrapped to +-pi where ``angle``; none where a reading is not ``valid`` or
     one of the last two was not) squared into ``acc`` and counted in ``count``; ``prev`` (2 x n)
-    the last two readings (NaN: not read). Returns the largest count."""
+    the last two readings (NaN: not read). ``spike`` gets, per channel, how far the last reading
+    was off if it was an abnormal sample -- it left the one before by more than ``thresh`` and
+    this one came back (two first differences beyond ``thresh``, of opposite sign, whose sum is
+    within half the smaller: a step or a fast motion does not come back) -- else 0. Returns the
+    largest count."""
     n = y.shape[0]
     top = 0.0
     for i in range(n):
@@ -366,9 +370,13 @@ def noise_accumulate(y, valid, prev, angle, acc, count):
         d2 = d1 - d0
         prev[0, i] = prev[1, i]
         prev[1, i] = v
+        spike[i] = 0.0
         if math.isfinite(d2):
             acc[i] += d2 * d2
             count[i] += 1.0
+            a0, a1 = abs(d0), abs(d1)
+            if a0 > thresh[i] and a1 > thresh[i] and d0 * d1 < 0.0 and abs(d0 + d1) < 0.5 * min(a0, a1):
+                spike[i] = 0.5 * (a0 + a1)
         if count[i] > top:
             top = count[i]
     return top
@@ -414,4 +422,4 @@ def warm_up(model=None, part: int | None = None) -> None:
                           z3)
         federated(np.zeros((3, 3)), np.array([i3, i3, i3]))
         noise_accumulate(np.zeros(3), np.ones(3, dtype=np.bool_), np.full((2, 3), np.nan), np.zeros(3, dtype=np.bool_),
-                         np.zeros(3), np.zeros(3))
+                         np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))

@@ -33,7 +33,7 @@ from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT, TAS_BITS
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 
 from ..estimation import AirDataFDI
-from ..estimation.aid_checks import AttitudeCheck, GpsPositionCheck, HeadingCheck, NoiseCheck
+from ..estimation.aid_checks import AttitudeCheck, GpsHeightCheck, GpsPositionCheck, HeadingCheck, NoiseCheck
 from ..estimation.airspeed_check import AirspeedCheck
 from .state import Measurements, NavState
 
@@ -123,6 +123,7 @@ class NavFilter:
         #: prediction, the heading sources against each other and GPS course; built by
         #: :meth:`enable_checks` (the estimator that names faults runs them)
         self.gps_check: GpsPositionCheck | None = None
+        self.gps_height_check: GpsHeightCheck | None = None
         self.heading_check: HeadingCheck | None = None
         self.attitude_check: AttitudeCheck | None = None
         self.noise_check: NoiseCheck | None = None
@@ -139,11 +140,13 @@ class NavFilter:
         its gate is not used; a heading source held faulty no longer steers psi; accelerometers
         held faulty no longer drive the inertial prediction)."""
         if not on:
-            self.gps_check = self.heading_check = self.attitude_check = self.noise_check = None
+            self.gps_check = self.gps_height_check = self.heading_check = self.attitude_check = self.noise_check = None
             return
         prm = self.params
         if self.gps_check is None:
             self.gps_check = GpsPositionCheck(prm["EST_GPS_GATE"])
+        if self.gps_height_check is None:
+            self.gps_height_check = GpsHeightCheck(prm["EST_GPS_HGT_GATE"])
         if self.heading_check is None:
             self.heading_check = HeadingCheck(sigma_att=prm["EST_ATTU_PSI_SD"], sigma_mag=prm["EST_MAG_PSI_SD"])
         if self.attitude_check is None:
@@ -196,7 +199,7 @@ class NavFilter:
               + tuple(bool(valid & (1 << (TAS_BIT + i))) for i in range(3))
               + tuple(bool(valid & (1 << (AOA_BIT + i))) for i in range(3))
               + tuple(bool(valid & (1 << (AOS_BIT + i))) for i in range(2)))
-        for failed, _, text in self.noise_check.step(values, ok):
+        for failed, _, text in self.noise_check.step(values, ok, m.t):
             self.events.append((SEV_CRITICAL if failed else SEV_NOTICE, text))
 
     def distrusted(self) -> set[str]:
@@ -409,7 +412,7 @@ class NavFilter:
                 self._gps_init = True
                 kn.x, ke.x, _ = geodesy.geodetic_to_ned(g["lat"], g["lon"], g["alt"], nav.home)
                 kn.v, ke.v, kd.v = g["vn"], g["ve"], g["vd"]
-            n, e, _ = geodesy.geodetic_to_ned(g["lat"], g["lon"], g["alt"], nav.home)
+            n, e, d = geodesy.geodetic_to_ned(g["lat"], g["lon"], g["alt"], nav.home)
             rp = prm["EST_GPS_POS_SD"] ** 2
             rv = prm["EST_GPS_VEL_SD"] ** 2
             use = True
@@ -424,6 +427,10 @@ class NavFilter:
             ke.update_vel(g["ve"], rv)
             kd.update_vel(g["vd"], rv)
             kdi.update_vel(g["vd"], rv)
+            if self.gps_height_check is not None:
+                event = self.gps_height_check.step(t, -d, -kdi.x)
+                if event is not None:
+                    self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
         if m.baro_ok and nav.home is not None:
             # height above home: pressure altitude (Eq. 3.15, standard sea-level setting) - home MSL
             alt_p = atmosphere.altitude_from_pressure(m.pressure)

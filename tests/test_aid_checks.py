@@ -1,0 +1,120 @@
+"""The heading check (autopilot.estimation.aid_checks.HeadingCheck) on a synthetic turning flight:
+three heading sources -- the attitude unit's psi, the magnetometer's, GPS velocity less the wind --
+and the gyros' heading change; one of them goes wrong and the check names that one."""
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.estimation.aid_checks import HeadingCheck
+
+WIND = (3.0, -2.0)
+AIRSPEED = 10.0
+RATE = 0.05          # rad/s: a slow turn, so GPS course sees every heading
+
+
+def fly(fault_source: str | None, offset: float = 0.3, t_fault: float = 60.0, duration: float = 120.0, seed: int = 0):
+    """The check's events over ``duration`` s at 10 Hz (GPS at 5 Hz); ``fault_source``'s reading
+    is ``offset`` rad off from ``t_fault``."""
+    rng = np.random.default_rng(seed)
+    hc = HeadingCheck()
+    events, psi = [], 0.4
+    for k in range(int(duration * 10)):
+        t = k * 0.1
+        dpsi = RATE * 0.1
+        psi += dpsi
+        bad = fault_source is not None and t >= t_fault
+        psi_att = psi + rng.normal(0.0, 0.0175) + (offset if bad and fault_source == "attitude psi" else 0.0)
+        psi_mag = psi + rng.normal(0.0, 0.015) + (offset if bad and fault_source == "magnetometer" else 0.0)
+        v_gps = None
+        if k % 2 == 0:
+            v_gps = (WIND[0] + AIRSPEED * math.cos(psi) + rng.normal(0.0, 0.2),
+                     WIND[1] + AIRSPEED * math.sin(psi) + rng.normal(0.0, 0.2))
+        ev = hc.step(t, dpsi + rng.normal(0.0, 1e-3), psi_att, psi_mag, v_gps, (AIRSPEED, 0.0), WIND)
+        if ev is not None:
+            events.append((t, ev))
+    return hc, events
+
+
+def test_three_agreeing_headings_raise_nothing():
+    for seed in range(3):
+        hc, events = fly(None, seed=seed)
+        assert events == [] and not hc.status.failed
+
+
+@pytest.mark.parametrize("source, channel", [("magnetometer", "magnetometer"), ("attitude psi", "psi")])
+def test_the_source_that_disagrees_is_named_as_its_own_channel(source, channel):
+    hc, events = fly(source)
+    assert events, "the fault was not reported"
+    t, (failed, text) = events[0]
+    assert failed and t >= 60.0 and t < 70.0
+    assert text.startswith(f"heading: sensor fault detected: {channel} (")
+    assert hc.status.culprit == source
+    # the heading flown on is the one without the faulty source
+    assert abs(math.remainder(hc.psi - (0.4 + RATE * 119.9), 2 * math.pi)) < 0.05
+
+
+def noise_flight(change, seconds: float = 40.0, seed: int = 0):
+    """The noise check's events on two white-noise channels at 100 Hz (sigma 0.01, a slow
+    sinusoidal motion on top); ``change(k, y)`` alters the readings of frame k."""
+    from autopilot.estimation.aid_checks import NoiseCheck
+    rng = np.random.default_rng(seed)
+    nc = NoiseCheck({"p": 0.01, "q": 0.01})
+    events = []
+    for k in range(int(seconds * 100)):
+        t = k * 0.01
+        y = [0.3 * math.sin(0.5 * t) + rng.normal(0.0, 0.01), 0.2 * math.cos(0.7 * t) + rng.normal(0.0, 0.01)]
+        change(k, y)
+        events += [(t, failed, text) for failed, _, text in nc.step(y, (True, True), t)]
+    return nc, events
+
+
+def test_one_abnormal_sample_is_reported_on_its_channel_and_cleared_and_a_step_is_not():
+    def spike(k, y):
+        if k == 2000:
+            y[1] += 0.5
+    nc, events = noise_flight(spike)
+    assert [(round(t, 2), failed) for t, failed, _ in events] == [(20.01, True), (22.01, False)]
+    assert events[0][2] == "noise: sensor fault detected: q (an abnormal sample, 0.50 off)"
+    assert not nc.failed                           # not held faulty for one sample
+    for seed in range(3):                          # nothing in fault-free readings, nor at a step
+        assert noise_flight(lambda k, y: None, seed=seed)[1] == []
+        assert noise_flight(lambda k, y: y.__setitem__(0, y[0] + (0.5 if k >= 2000 else 0.0)), seed=seed)[1] == []
+
+
+def gps_height_flight(fault, seconds: float = 120.0, seed: int = 0):
+    """The GPS height check's events at 5 Hz on a climb, a level leg and a descent: the GPS
+    height with a slow receiver error, the dead-reckoned height with a slow walk of its own;
+    ``fault(t, h)`` is what the GPS says instead of ``h``."""
+    from autopilot.estimation.aid_checks import GpsHeightCheck
+    rng = np.random.default_rng(seed)
+    hc = GpsHeightCheck()
+    gm = walk = 0.0
+    events = []
+    for k in range(int(seconds * 5)):
+        t = k * 0.2
+        h = 100.0 + 2.0 * min(t, 20.0) - 3.0 * max(0.0, t - 80.0)
+        gm = 0.9998 * gm + rng.normal(0.0, 0.05)
+        walk += rng.normal(0.0, 0.02)
+        ev = hc.step(t, fault(t, h + 3.0 + gm), h + walk - 40.0)
+        if ev is not None:
+            events.append((round(t, 1), ev))
+    return hc, events
+
+
+def test_gps_height_is_checked_against_the_dead_reckoned_height():
+    for seed in range(3):
+        assert gps_height_flight(lambda t, h: h, seed=seed)[1] == []
+    hc, events = gps_height_flight(lambda t, h: h + (20.0 if t >= 50.0 else 0.0))
+    (t, (failed, text)), = events
+    assert failed and 50.0 < t <= 50.6 and text.startswith("GPS: sensor fault detected: GPS position (height +")
+    # a drift of 1 m/s is named within a quarter of a minute; a height frozen once the descent starts
+    _, events = gps_height_flight(lambda t, h: h + (t - 50.0 if t >= 50.0 else 0.0))
+    assert events and events[0][1][0] and 50.0 < events[0][0] < 65.0
+    _, events = gps_height_flight(lambda t, h: 143.0 if t >= 70.0 else h)
+    assert events and events[0][1][0] and 80.0 < events[0][0] < 85.0
+    # one abnormal fix: reported when the next is back, cleared after five seconds without another
+    _, events = gps_height_flight(lambda t, h: h + (50.0 if abs(t - 60.0) < 0.05 else 0.0))
+    assert [(t, e[0]) for t, e in events] == [(60.2, True), (65.2, False)]
+    assert events[0][1][1] == "GPS: sensor fault detected: GPS position (an abnormal fix, 50 m off); not used"
