@@ -20,7 +20,7 @@ from zagi_airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 
 from .control import Command, Surfaces, make_controller
 from .battery import Battery
-from .control.mixer import ETA_AMPLIFY, allocate, to_channels
+from .control.mixer import ETA_AMPLIFY, allocate, lateral_trim, to_channels
 from .guidance.fence import fence_from_items, rally_from_items
 from .guidance.mission import MissionExecutor, Target
 from .guidance.reactions import Reactions
@@ -47,6 +47,8 @@ class FlightCore:
         self.est_type = int(params["EST_TYPE"])
         self.ctrl_type = int(params["CTRL_TYPE"])
         self.controller = make_controller(self.ctrl_type, params, self.model)
+        #: how aileron and rudder trim each other on the model (control.mixer.lateral_trim)
+        self.lateral = lateral_trim(self.model)
         self.mode = Mode.HOLD
         self.armed = False
         self.executor = MissionExecutor([], params)
@@ -370,11 +372,12 @@ class FlightCore:
         if self.setpoint is None and (not r.authority.healthy or r.degraded):
             # the limits scaled to what is left, the speed kept above a degraded estimate's margin
             cmd = replace(cmd, bank_limit=r.bank_limit(), pitch_limit=r.pitch_limit(),
+                          course_trim=not r.authority.healthy,
                           airspeed=max(cmd.airspeed, r.min_airspeed()) if cmd.airspeed > 0 else cmd.airspeed)
         self.command = cmd
         self.surfaces = self.controller.step(nav, cmd, dt, m)     # LQR/LQG feed back the sensors (Ch. 10)
         # the actuators the RAKF-bank has named failed: flown around (control.mixer.allocate)
-        self.surfaces = allocate(self.surfaces, actuators, p["CTRL_MAX_DEFL"])
+        self.surfaces = allocate(self.surfaces, actuators, p["CTRL_MAX_DEFL"], self.lateral)
         self.channels = to_channels(self.surfaces, p["CTRL_MAX_DEFL"])
         self.battery.step(self.surfaces.throttle, dt)
         return self.channels

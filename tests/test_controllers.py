@@ -69,6 +69,42 @@ def test_the_elevons_are_allocated_around_a_failed_one_roll_first():
     assert max(abs(big.elevator + big.aileron), abs(big.elevator - big.aileron)) <= 0.52 + 1e-12
 
 
+def test_with_a_working_rudder_a_stuck_elevon_is_flown_pitch_first_and_the_rudder_takes_the_roll():
+    """control.mixer.allocate with the book Zagi's lateral trim: the healthy elevon gives the
+    elevator exactly, the roll left over balanced by the rudder (A da + R dr = 0, the steady
+    moment balance of mixer.lateral_trim); what the rudder cannot reach goes back to the elevon;
+    a rudder stuck hard over is balanced by the aileron; a model without a rudder keeps roll first."""
+    from autopilot.control import Surfaces
+    from autopilot.control.mixer import allocate, lateral_trim
+    from contract.channels import unmix
+    from zagi_airframe import load_airframe
+    af = load_airframe("book")
+    lat = lateral_trim(af)
+    a_ = af.Cl_da * af.Cn_beta - af.Cn_da * af.Cl_beta
+    r_ = af.Cl_dr * af.Cn_beta - af.Cn_dr * af.Cl_beta
+    s = Surfaces(elevator=0.05, throttle=0.6, aileron=0.0, rudder=0.0)
+    for name, stuck in (("left elevon", 0.45), ("right elevon", 0.45), ("left elevon", -0.35)):
+        out = allocate(s, {name: (0.0, stuck)}, 0.52, lat)
+        left, right = out.elevator + out.aileron, out.elevator - out.aileron
+        actual = (stuck, right) if name == "left elevon" else (left, stuck)
+        de, da = unmix(*actual)
+        assert de == pytest.approx(0.05)                               # pitch first
+        assert abs(da) > 0.3 and a_ * da + r_ * out.rudder == pytest.approx(0.0, abs=1e-12)
+        assert abs(out.rudder) <= 0.52
+    # stuck at the limit with a nose-down elevator: the rudder saturates, the elevon takes the rest
+    out = allocate(Surfaces(elevator=-0.1), {"left elevon": (0.0, 0.52)}, 0.52, lat)
+    de, da = unmix(0.52, out.elevator - out.aileron)
+    assert out.rudder == pytest.approx(-0.52) and a_ * da + r_ * out.rudder == pytest.approx(0.0, abs=1e-12)
+    assert de > -0.1
+    # the rudder stuck hard over: the aileron balances it, the rudder is still asked for its share
+    out = allocate(Surfaces(elevator=0.05, aileron=0.02, rudder=0.01), {"rudder": (0.0, 0.45)}, 0.52, lat)
+    assert a_ * (out.aileron - 0.02) + r_ * (0.45 - 0.01) == pytest.approx(0.0, abs=1e-12)
+    assert out.rudder == pytest.approx(0.01) and out.elevator == pytest.approx(0.05)
+    # no rudder on the model: roll first, as without ``lateral``
+    assert lateral_trim(load_airframe("zagi-e1")) is None
+    assert allocate(s, {"left elevon": (0.0, 0.45)}, 0.52, None) == allocate(s, ("left elevon", 0.0, 0.45), 0.52)
+
+
 def test_with_the_elevator_lost_the_pid_throttle_flies_the_height():
     """Command.elevator_lost: the speed loop's error takes the total energy's height part, so a
     height error moves the throttle (with the elevator fixed the speed trims itself)."""

@@ -56,6 +56,7 @@ class PidFamily:
         self.i_theta = Integrator(0.2)
         self.i_v = Integrator(0.3)
         self.i_phi = Integrator(0.2)
+        self.i_chi = Integrator(0.4)    # rad of bank: a slip's straight flight (Command.course_trim)
         self.washout = Washout()
         self.last = Surfaces()
         self.theta_ref = 0.0
@@ -65,7 +66,7 @@ class PidFamily:
     def engage(self, nav, last: Surfaces | None) -> None:
         """Take over from the outputs in use (``last``): at the next step the integrators are
         set so the outputs equal ``last`` (bumpless transfer). ``None`` starts fresh at trim."""
-        self.i_h.value = self.i_phi.value = self.i_theta.value = self.i_v.value = 0.0
+        self.i_h.value = self.i_phi.value = self.i_theta.value = self.i_v.value = self.i_chi.value = 0.0
         self.washout.z = 0.0
         self._takeover = last
 
@@ -106,7 +107,15 @@ class PidFamily:
         # -- course -> roll -> aileron --
         bank = p["NAV_BANK_LIM"] if cmd.bank_limit is None else min(p["NAV_BANK_LIM"], cmd.bank_limit)
         if cmd.phi is None:
-            phi_ref = clamp(p["PID_PSI_P"] * _wrap(cmd.chi - nav.chi), -bank, bank)
+            e_chi = _wrap(cmd.chi - nav.chi)
+            raw = p["PID_PSI_P"] * e_chi
+            if cmd.course_trim:
+                # the bank straight flight needs, found by the course error's integral (ours)
+                raw += self.i_chi.value
+                self.i_chi.step(p["PID_PSI_I"] * e_chi * dt, raw > bank, raw < -bank)
+            else:
+                self.i_chi.value = 0.0
+            phi_ref = clamp(raw, -bank, bank)
         else:
             phi_ref = clamp(cmd.phi, -bank, bank)
         self.phi_ref = phi_ref

@@ -29,6 +29,10 @@ class Command:
     #: the parameters' (NAV_BANK_LIM, PID_THETA_LIM)
     bank_limit: float | None = None
     pitch_limit: float | None = None
+    #: an actuator is named failed (autopilot.guidance.reactions): the aircraft may fly straight
+    #: only banked -- a surface stuck hard over is flown in a steady slip (control.mixer.
+    #: allocate_elevon) -- so the PID family's course loop integrates its error (PID_PSI_I)
+    course_trim: bool = False
 
 
 @dataclass
