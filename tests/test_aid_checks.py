@@ -118,3 +118,36 @@ def test_gps_height_is_checked_against_the_dead_reckoned_height():
     _, events = gps_height_flight(lambda t, h: h + (50.0 if abs(t - 60.0) < 0.05 else 0.0))
     assert [(t, e[0]) for t, e in events] == [(60.2, True), (65.2, False)]
     assert events[0][1][1] == "GPS: sensor fault detected: GPS position (an abnormal fix, 50 m off); not used"
+
+
+def accel_flight(bias: float, axis: int = 0, seconds: float = 120.0, seed: int = 0):
+    """The attitude check's events on GPS fixes at 5 Hz whose inertial residual is white noise
+    (0.6 m/s^2 per fix, as a turbulent flight's) plus an accelerometer bias from 40 s; roll and
+    pitch agree with the gyros throughout."""
+    from autopilot.estimation.aid_checks import AttitudeCheck
+    rng = np.random.default_rng(seed)
+    ac = AttitudeCheck()
+    events = []
+    for k in range(int(seconds * 5)):
+        t = k * 0.2
+        for j in range(20):                       # the frames between fixes
+            ev = ac.frame(t + 0.01 * j, 0.01, rng.normal(0.0, 0.0087 * 0.1), rng.normal(0.0, 0.0087 * 0.1))
+            if ev is not None:
+                events.append((round(t, 1), ev))
+        res = rng.normal(0.0, 0.6, 3)
+        if t >= 40.0:
+            res[axis] -= bias                     # residual = GPS velocity's change less the accelerometers'
+        ev = ac.fix(t, 0.2, list(res))
+        if ev is not None:
+            events.append((round(t, 1), ev))
+    return events
+
+
+def test_an_accelerometer_bias_below_the_fast_gate_is_found_by_the_slow_mean():
+    for seed in range(3):
+        assert accel_flight(0.0, seed=seed) == []
+    for axis, name in ((0, "accelerometer x"), (1, "accelerometer y")):
+        events = accel_flight(0.3, axis)
+        assert events, f"{name}: not named"
+        t, (failed, what, text) = events[0]
+        assert failed and what == name and 40.0 < t < 100.0 and "over 20 s" in text

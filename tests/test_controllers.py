@@ -118,6 +118,27 @@ def test_with_the_elevator_lost_the_pid_throttle_flies_the_height():
     assert out[True] > out[False] + 0.1
 
 
+def test_with_an_actuator_named_failed_the_course_loop_integrates_its_error():
+    """Command.course_trim: a course error that the bank asked for does not remove (a slip's
+    straight flight needs a bank) is integrated (PID_PSI_I), within the bank limit; without the
+    flag there is no integral, and the integrator starts from nothing again."""
+    from autopilot.navigation import NavState
+    p = ParamStore()
+    pid = make_controller(0, p, None)
+    nav = NavState(h=100.0, airspeed=10.0, u=10.0, chi=0.0)
+    refs = {}
+    for trim in (False, True, False):
+        for _ in range(1000):                        # 10 s of a 0.1 rad course error
+            pid.step(nav, Command(chi=0.1, course_trim=trim, bank_limit=0.4), 0.01)
+        refs.setdefault(trim, []).append(pid.phi_ref)
+    assert refs[False][0] == pytest.approx(p["PID_PSI_P"] * 0.1)
+    assert refs[True][0] == pytest.approx(p["PID_PSI_P"] * 0.1 + p["PID_PSI_I"] * 0.1 * 10.0, rel=0.01)
+    assert refs[False][1] == refs[False][0]
+    for _ in range(10000):                           # held within the bank limit
+        pid.step(nav, Command(chi=0.1, course_trim=True, bank_limit=0.4), 0.01)
+    assert pid.phi_ref == pytest.approx(0.4)
+
+
 def test_lqr_gains_come_from_the_linearisation_and_stabilise_it():
     p = ParamStore()
     af = load_airframe("book")
