@@ -190,6 +190,9 @@ class BookFilter:
         self.events: list[tuple[int, str]] = []
         #: measured states a check outside this filter has named and reported (name_sensor)
         self.named_elsewhere: set[str] = set()
+        #: the accelerometers are held faulty elsewhere (the attitude or noise check): the
+        #: propulsion check, which reads the thrust from them, rests (its verdict stands)
+        self.accel_held = False
         self.inputs = (params["CTRL_TRIM_DE"], params["CTRL_TRIM_DT"], 0.0, 0.0)
         self.filter = None
         self.correction = np.zeros(9)
@@ -596,7 +599,7 @@ class BookFilter:
             self._acc_sum = [0.0, 0.0, 0]
         self._u_sum = [a + e for a, e in zip(self._u_sum, self._u_eff)]
         self._u_n += 1
-        if self.propulsion is not None and ready and m.acc_ok:
+        if self.propulsion is not None and ready and m.acc_ok and not self.accel_held:
             # the propulsion check's residual: the accelerometer's specific force along body x
             # less the model's (T + X_aero) / m at the measured air data, rates and surfaces
             va, al, be = nav.airspeed, nav.alpha, nav.beta

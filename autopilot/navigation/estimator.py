@@ -252,7 +252,7 @@ class FlightEstimator:
             g, h = nf.gps_check.status, nf.heading_check.status
             st.gps_ratio, st.heading_ratio = g.test_ratio, h.test_ratio
             st.gps_glitch = g.rejected or g.failed
-            st.accel_error = nf.accel_failed or any(n.startswith("accelerometer") for n in nf.noise_check.failed)
+            st.accel_error = nf.accel_error
         st.tas_ratio = nf.tas_ratio
         st.pos_horiz_accuracy, st.pos_vert_accuracy = nf.position_accuracy()
         fdi = nf.fdi
@@ -263,6 +263,7 @@ class FlightEstimator:
         """What the aid-source checks name among the nine states goes to the book filter: a
         sensor to estimate the fault of (a drifting attitude), a noise level to weigh it by."""
         ac = nf.attitude_check
+        book.accel_held = nf.accel_error
         if ac is not None and ac.failed in NAMES and ac.failed not in self._forwarded:
             if book.name_sensor(ac.failed):
                 self._forwarded.add(ac.failed)

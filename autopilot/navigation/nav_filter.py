@@ -223,6 +223,13 @@ class NavFilter:
         ac = self.attitude_check
         return ac is not None and ac.failed.startswith("accelerometer")
 
+    @property
+    def accel_error(self) -> bool:
+        """Whether an accelerometer is held faulty: by the attitude check, or for its noise
+        (ESTIMATOR_STATUS ACCEL_ERROR)."""
+        nc = self.noise_check
+        return self.accel_failed or (nc is not None and any(n.startswith("accelerometer") for n in nc.failed))
+
     def _check_event(self, event) -> None:
         if event is not None:
             self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[-1]))
