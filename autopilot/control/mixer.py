@@ -3,6 +3,8 @@ allocation around the actuators the estimator holds failed."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 from contract.channels import mix
 
 from .types import Surfaces
@@ -15,25 +17,16 @@ __all__ = ["ETA_AMPLIFY", "LateralTrim", "allocate", "allocate_elevon", "lateral
 ETA_AMPLIFY = 0.2
 
 
-class LateralTrim(tuple):
-    """``(dr_per_da, da_per_dr)``: the rudder that balances a change of aileron in steady
-    straight flight, and the aileron that balances a change of rudder (see :func:`lateral_trim`)."""
-
-    __slots__ = ()
-
-    @property
-    def dr_per_da(self) -> float:
-        return self[0]
-
-    @property
-    def da_per_dr(self) -> float:
-        return self[1]
+class LateralTrim(NamedTuple):
+    """How aileron and rudder trim each other in steady straight flight (:func:`lateral_trim`)."""
+    dr_per_da: float        # the rudder that balances a change of aileron
+    da_per_dr: float        # the aileron that balances a change of rudder
 
 
 def lateral_trim(af) -> LateralTrim | None:
-    """How aileron and rudder trim each other on airframe model ``af`` (ours, from the lateral
-    moment equations of Eq. 2.17 at p = r = 0): in steady straight flight the roll and yaw
-    moments balance,
+    """How aileron and rudder trim each other on airframe model ``af`` (ours): in steady
+    straight flight (p = q = r = 0) the rolling and yawing moments of Eq. 2.24 vanish, and with
+    the coefficients of Table 2.2 their aerodynamic parts balance,
 
         Cl_beta beta + Cl_da da + Cl_dr dr = 0,   Cn_beta beta + Cn_da da + Cn_dr dr = 0,
 
@@ -50,7 +43,7 @@ def lateral_trim(af) -> LateralTrim | None:
     r = af.Cl_dr * af.Cn_beta - af.Cn_dr * af.Cl_beta
     if abs(r) < 1e-3 * max(abs(a), 1e-9) or abs(a) < 1e-3 * abs(r):
         return None
-    return LateralTrim((-a / r, -r / a))
+    return LateralTrim(-a / r, -r / a)
 
 
 def allocate(s: Surfaces, actuators, limit: float, lateral: LateralTrim | None = None) -> Surfaces:
