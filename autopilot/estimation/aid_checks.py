@@ -414,9 +414,10 @@ class NoiseCheck:
     def step(self, values, valid, t: float = 0.0) -> list:
         """One frame at time ``t``: ``values`` in channel order (NaN where not read), ``valid``
         their flags. Returns the events (channels named, or cleared)."""
-        top = kernels.noise_accumulate(np.asarray(values, float), np.asarray(valid, dtype=np.bool_), self._prev,
-                                       self._angle, self._sum, self._count, self._thresh, self._spike)
-        events = self._spikes(t) if self.spiked or self._spike.any() else []
+        top, found = kernels.noise_accumulate(np.asarray(values, float), np.asarray(valid, dtype=np.bool_),
+                                              self._prev, self._angle, self._sum, self._count, self._thresh,
+                                              self._spike)
+        events = self._spikes(t) if found or self.spiked else []
         if top < self.window:
             return events
         return events + self._judge()

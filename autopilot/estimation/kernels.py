@@ -357,9 +357,10 @@ def noise_accumulate(y, valid, prev, angle, acc, count, thresh, spike):
     was off if it was an abnormal sample -- it left the one before by more than ``thresh`` and
     this one came back (two first differences beyond ``thresh``, of opposite sign, whose sum is
     within half the smaller: a step or a fast motion does not come back) -- else 0. Returns the
-    largest count."""
+    largest count and the number of abnormal samples."""
     n = y.shape[0]
     top = 0.0
+    found = 0
     for i in range(n):
         v = y[i] if valid[i] else np.nan
         d1 = v - prev[1, i]
@@ -377,9 +378,10 @@ def noise_accumulate(y, valid, prev, angle, acc, count, thresh, spike):
             a0, a1 = abs(d0), abs(d1)
             if a0 > thresh[i] and a1 > thresh[i] and d0 * d1 < 0.0 and abs(d0 + d1) < 0.5 * min(a0, a1):
                 spike[i] = 0.5 * (a0 + a1)
+                found += 1
         if count[i] > top:
             top = count[i]
-    return top
+    return top, found
 
 
 def warm_up(model=None, part: int | None = None) -> None:
