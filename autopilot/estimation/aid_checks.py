@@ -34,7 +34,8 @@ their inputs: no clocks, no I/O.
   a noise increment (Eq. 3.22) shows as a ratio of its square. The same differences show an
   abnormal sample (Ch. 5's "instantaneous abnormal measurement", a spike): one reading that
   leaves the one before by more than ``spike`` sigmas of that level and is followed by one that
-  comes back. It is reported, and cleared after ``spike_clear`` s without another; the channel
+  comes back (24: in moderate turbulence the accelerometer x shows such reversals of up to 16
+  sigmas without a fault, every other channel up to 7). It is reported, and cleared after ``spike_clear`` s without another; the channel
   is not held faulty for it (one sample is what the robust filters are for).
 """
 
@@ -389,7 +390,7 @@ class NoiseCheck:
     name the channel, ``recover`` windows below ``ratio / 2`` clear it."""
 
     def __init__(self, channels: dict, window: int = 100, ratio: float = 20.0, confirm: int = 2, recover: int = 5,
-                 angles=(), warmup: int = 10, spike: float = 12.0, spike_clear: float = 2.0):
+                 angles=(), warmup: int = 10, spike: float = 24.0, spike_clear: float = 2.0):
         self.names = list(channels)
         #: the channels that are angles: their differences are wrapped (a heading crossing +-pi)
         self._angle = np.array([name in angles for name in self.names])
