@@ -35,8 +35,9 @@ their inputs: no clocks, no I/O.
   abnormal sample (Ch. 5's "instantaneous abnormal measurement", a spike): one reading that
   leaves the one before by more than ``spike`` sigmas of that level and is followed by one that
   comes back (24: in moderate turbulence the accelerometer x shows such reversals of up to 16
-  sigmas without a fault, every other channel up to 7). It is reported, and cleared after ``spike_clear`` s without another; the channel
-  is not held faulty for it (one sample is what the robust filters are for).
+  sigmas without a fault, every other channel up to 7). It is reported, and cleared after
+  ``spike_clear`` s without another; the channel is not held faulty for it (one sample is what
+  the robust filters are for).
 """
 
 from __future__ import annotations
