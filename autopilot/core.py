@@ -20,7 +20,7 @@ from zagi_airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 
 from .control import Command, Surfaces, make_controller
 from .battery import Battery
-from .control.mixer import ETA_AMPLIFY, allocate, lateral_trim, to_channels
+from .control.mixer import ETA_AMPLIFY, allocate, lateral_trim, slip_bank, to_channels
 from .guidance.fence import fence_from_items, rally_from_items
 from .guidance.mission import MissionExecutor, Target
 from .guidance.reactions import Reactions
@@ -371,8 +371,10 @@ class FlightCore:
         r = self.reactions
         if self.setpoint is None and (not r.authority.healthy or r.degraded):
             # the limits scaled to what is left, the speed kept above a degraded estimate's margin
+            rudder = actuators.get("rudder")
             cmd = replace(cmd, bank_limit=r.bank_limit(), pitch_limit=r.pitch_limit(),
                           course_trim=not r.authority.healthy,
+                          bank_trim=0.0 if rudder is None else slip_bank(self.model, rudder[1], nav.airspeed),
                           airspeed=max(cmd.airspeed, r.min_airspeed()) if cmd.airspeed > 0 else cmd.airspeed)
         self.command = cmd
         self.surfaces = self.controller.step(nav, cmd, dt, m)     # LQR/LQG feed back the sensors (Ch. 10)
@@ -585,6 +587,13 @@ class FlightCore:
             if self._hold is None and math.hypot(nav.pn - dn, nav.pe - de) > p["NAV_LOITER_RAD"] * 1.5:
                 if self._rtl_start is None:
                     self._rtl_start = (nav.pn, nav.pe)
+                sn, se = self._rtl_start
+                qn, qe = dn - sn, de - se
+                # the line ends at the destination: passed wide of it (a turn the aircraft could
+                # not tighten), it orbits there rather than follow the line on, away
+                if (nav.pn - sn) * qn + (nav.pe - se) * qe >= qn * qn + qe * qe:
+                    self._hold = Target("orbit", dn, de, p["NAV_RTL_ALT"], radius=p["NAV_LOITER_RAD"])
+            if self._hold is None and math.hypot(nav.pn - dn, nav.pe - de) > p["NAV_LOITER_RAD"] * 1.5:
                 target = Target("line", dn, de, p["NAV_RTL_ALT"], start_n=self._rtl_start[0],
                                 start_e=self._rtl_start[1])
             else:

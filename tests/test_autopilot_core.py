@@ -276,6 +276,22 @@ def test_rtl_and_hold_orbit_where_they_should():
     assert math.hypot(t.pn - here[0], t.pe - here[1]) < 100
 
 
+def test_the_rtl_line_ends_at_home_when_the_aircraft_passes_it_wide():
+    """A return that passes home wider than the orbit (a turn it could not tighten: a rudder hard
+    over) orbits home from there; it does not follow the line on, away."""
+    bench = _flying_bench()
+    core = bench.core
+    assert core.set_mode(Mode.RTL)[0]
+    core._rtl_dest, core._rtl_start = (0.0, 0.0), (400.0, 0.0)
+    wide = 3.0 * core.params["NAV_LOITER_RAD"]
+    core._guidance(NavState(pn=100.0, pe=wide, h=60.0, chi=math.pi, airspeed=10.0), 0.0)
+    assert core.target.kind == "line"                     # short of home: the line
+    core._guidance(NavState(pn=-10.0, pe=wide, h=60.0, chi=math.pi, airspeed=10.0), 0.0)
+    assert core.target.kind == "orbit" and (core.target.n, core.target.e) == (0.0, 0.0)
+    core._guidance(NavState(pn=-300.0, pe=wide, h=60.0, chi=math.pi, airspeed=10.0), 0.0)
+    assert core.target.kind == "orbit"                    # and it stays so
+
+
 def test_hand_launch_takeoff_then_mission():
     items = [mi.MissionItem(0, mi.FRAME_GLOBAL_RELATIVE_ALT, mi.NAV_TAKEOFF, z=30.0), wp(1, 300, 0, h=50.0)]
     bench, reached, truth = _fly(items, 300, start="ground")

@@ -100,6 +100,10 @@ def test_with_a_working_rudder_a_stuck_elevon_is_flown_pitch_first_and_the_rudde
     out = allocate(Surfaces(elevator=0.05, aileron=0.02, rudder=0.01), {"rudder": (0.0, 0.45)}, 0.52, lat)
     assert a_ * (out.aileron - 0.02) + r_ * (0.45 - 0.01) == pytest.approx(0.0, abs=1e-12)
     assert out.rudder == pytest.approx(0.01) and out.elevator == pytest.approx(0.05)
+    # ... roll first where the elevons cannot give both: the elevator gets the travel left
+    out = allocate(Surfaces(elevator=0.3, aileron=-0.1, rudder=0.0), {"rudder": (0.0, 0.45)}, 0.52, lat)
+    assert a_ * (out.aileron + 0.1) + r_ * 0.45 == pytest.approx(0.0, abs=1e-12)
+    assert abs(out.elevator) + abs(out.aileron) == pytest.approx(0.52) and 0.0 < out.elevator < 0.3
     # no rudder on the model: roll first, as without ``lateral``
     assert lateral_trim(load_airframe("zagi-e1")) is None
     assert allocate(s, {"left elevon": (0.0, 0.45)}, 0.52, None) == allocate(s, ("left elevon", 0.0, 0.45), 0.52)
@@ -120,8 +124,10 @@ def test_with_the_elevator_lost_the_pid_throttle_flies_the_height():
 
 def test_with_an_actuator_named_failed_the_course_loop_integrates_its_error():
     """Command.course_trim: a course error that the bank asked for does not remove (a slip's
-    straight flight needs a bank) is integrated (PID_PSI_I), within the bank limit; without the
-    flag there is no integral, and the integrator starts from nothing again."""
+    straight flight needs a bank) is integrated (PID_PSI_I), and the bank limit is the turn's about
+    it (a rudder hard over flies straight at 20 deg of bank, and must still turn both ways from
+    there), within NAV_BANK_LIM; without the flag there is no integral, and the integrator starts
+    from nothing again."""
     from autopilot.navigation import NavState
     p = ParamStore()
     pid = make_controller(0, p, None)
@@ -134,9 +140,15 @@ def test_with_an_actuator_named_failed_the_course_loop_integrates_its_error():
     assert refs[False][0] == pytest.approx(p["PID_PSI_P"] * 0.1)
     assert refs[True][0] == pytest.approx(p["PID_PSI_P"] * 0.1 + p["PID_PSI_I"] * 0.1 * 10.0, rel=0.01)
     assert refs[False][1] == refs[False][0]
-    for _ in range(10000):                           # held within the bank limit
+    for _ in range(10000):                           # the integral at its own limit, the turn's about it
         pid.step(nav, Command(chi=0.1, course_trim=True, bank_limit=0.4), 0.01)
-    assert pid.phi_ref == pytest.approx(0.4)
+    assert pid.phi_ref == pytest.approx(p["PID_PSI_P"] * 0.1 + pid.i_chi.limit)
+    for _ in range(100):                             # a turn the other way from the trim
+        pid.step(nav, Command(chi=-0.5, course_trim=True, bank_limit=0.2), 0.01)
+    assert pid.phi_ref == pytest.approx(pid.i_chi.value - 0.2)
+    for _ in range(100):                             # never beyond NAV_BANK_LIM
+        pid.step(nav, Command(chi=1.5, course_trim=True, bank_limit=0.4), 0.01)
+    assert pid.phi_ref == pytest.approx(p["NAV_BANK_LIM"])
 
 
 def test_lqr_gains_come_from_the_linearisation_and_stabilise_it():
@@ -239,3 +251,29 @@ def test_every_family_flies_the_baseline_mission(family, instance, tmp_path):
     r = run_scenario(sc, tmp_path, instance, progress=False, report=False)
     assert r["error"] is None and r["complete_at"] is not None, r
     assert r["figures"]["crosstrack_rms"] < 10.0, r["figures"]
+
+
+def test_slip_bank_is_the_nonlinear_models_straight_flight_with_the_rudder_held():
+    """mixer.slip_bank (Eq. 2.24, Table 2.2) against the nonlinear model's steady straight level
+    flight with the rudder fixed hard over (the aileron, sideslip, bank, pitch, elevator, throttle
+    free); and the course loop turns about it (Command.bank_trim)."""
+    import math
+    from scipy.optimize import least_squares
+    from autopilot.control.mixer import slip_bank
+    from autopilot.navigation import NavState
+    from zagi_airframe.dynamics import euler_derivative
+    af = load_airframe("book")
+    for va in (10.0, 12.0, 14.0):
+        def fun(z):
+            alpha, beta, phi, theta, de, dt, da = z
+            u, v, w = va * math.cos(alpha) * math.cos(beta), va * math.sin(beta), va * math.sin(alpha) * math.cos(beta)
+            d = euler_derivative(af, [0.0, 0.0, 0.0, u, v, w, phi, theta, 0.0, 0.0, 0.0, 0.0], (de, dt, da, 0.45))
+            return [d[3], d[4], d[5], d[9], d[10], d[11], -d[2]]
+        sol = least_squares(fun, [0.1, 0.1, 0.3, 0.1, 0.1, 0.8, -0.37], method="lm", xtol=1e-14, ftol=1e-14)
+        assert max(abs(r) for r in sol.fun) < 1e-9
+        assert slip_bank(af, 0.45, va) == pytest.approx(sol.x[2], abs=math.radians(0.5))
+    assert slip_bank(load_airframe("zagi-e1"), 0.45, 12.0) == 0.0
+    pid = make_controller(0, ParamStore(), None)
+    nav = NavState(h=100.0, airspeed=12.0, u=12.0, chi=0.0)
+    pid.step(nav, Command(chi=-0.02, course_trim=True, bank_trim=0.35, bank_limit=0.3), 0.01)
+    assert pid.phi_ref == pytest.approx(0.35 + ParamStore()["PID_PSI_P"] * -0.02, abs=1e-3)

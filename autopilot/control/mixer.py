@@ -3,6 +3,7 @@ allocation around the actuators the estimator holds failed."""
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from contract.channels import mix
@@ -10,7 +11,7 @@ from contract.channels import mix
 from .types import Surfaces
 from .blocks import clamp
 
-__all__ = ["ETA_AMPLIFY", "LateralTrim", "allocate", "allocate_elevon", "lateral_trim", "to_channels"]
+__all__ = ["ETA_AMPLIFY", "LateralTrim", "allocate", "allocate_elevon", "lateral_trim", "slip_bank", "to_channels"]
 
 #: below this estimated effectiveness a failed elevon's command is not amplified (1 / eta): it is
 #: as good as stuck, and a gain past 1 / ETA_AMPLIFY amplifies the estimate's error more than it helps
@@ -46,6 +47,29 @@ def lateral_trim(af) -> LateralTrim | None:
     return LateralTrim(-a / r, -r / a)
 
 
+def slip_bank(af, rudder: float, airspeed: float) -> float:
+    """The bank (rad) straight level flight needs with the rudder held ``rudder`` rad away from
+    its trim and the aileron balancing it (ours, as :func:`lateral_trim`): the sideslip and
+    aileron from the steady rolling and yawing moments of Eq. 2.24,
+
+        Cl_beta beta + Cl_da da = -Cl_dr dr,   Cn_beta beta + Cn_da da = -Cn_dr dr,
+
+    and the side force they leave (Table 2.2's CY_beta, CY_da, CY_dr) held by the weight's
+    component, m g sin(phi) = -q S CY. On the book's Zagi a rudder hard over at 0.45 rad flies
+    straight at 20 deg of bank at 12 m/s (the nonlinear model's trim: 20.1 deg). 0 without a
+    rudder on the model."""
+    if not af.has_rudder or airspeed <= 0.0:
+        return 0.0
+    det = af.Cl_beta * af.Cn_da - af.Cl_da * af.Cn_beta
+    if abs(det) < 1e-9:
+        return 0.0
+    beta = (-af.Cl_dr * af.Cn_da + af.Cn_dr * af.Cl_da) * rudder / det
+    da = (-af.Cn_dr * af.Cl_beta + af.Cl_dr * af.Cn_beta) * rudder / det
+    cy = af.CY_beta * beta + af.CY_da * da + af.CY_dr * rudder
+    side = -0.5 * af.rho * airspeed ** 2 * af.S * cy / (af.mass * af.g)
+    return math.asin(max(-1.0, min(1.0, side)))
+
+
 def allocate(s: Surfaces, actuators, limit: float, lateral: LateralTrim | None = None) -> Surfaces:
     """The surfaces to command around the failed actuators (ours; the book's controllers assume
     every one works): ``actuators`` maps a name the RAKF-bank gives (:data:`autopilot.navigation.
@@ -59,7 +83,8 @@ def allocate(s: Surfaces, actuators, limit: float, lateral: LateralTrim | None =
       integrator takes (taking it off as well made it twice: the model-mismatch flight's 16 deg of
       "offset" -- the other model's trim -- put the aircraft into a dive);
     - "rudder": its command likewise, and the roll the rudder puts in where it is not where it
-      was asked to be (stuck, hard over) balanced by the aileron (``lateral.da_per_dr``);
+      was asked to be (stuck, hard over) balanced by the aileron (``lateral.da_per_dr``), roll
+      first where the elevons cannot give both elevator and aileron;
     - "left elevon" / "right elevon": :func:`allocate_elevon`, with the rudder when it works.
     """
     if actuators is None:
@@ -81,7 +106,11 @@ def allocate(s: Surfaces, actuators, limit: float, lateral: LateralTrim | None =
         if lateral is not None:
             # where the rudder will be, against where it was asked to be: its roll is the aileron's
             da = clamp(da + lateral.da_per_dr * (eta * dr + offset - s.rudder), -limit, limit)
-        s = Surfaces(s.elevator, s.throttle, da, dr)
+        # roll first where the elevons cannot give both: the aileron holds the balance, and the
+        # pitch loop's elevator gets the travel left (a nose that drops gains speed, whose trim
+        # needs less elevator; a roll lost to the elevons' clamp rolled the aircraft over)
+        room = max(0.0, limit - abs(da))
+        s = Surfaces(clamp(s.elevator, -room, room), s.throttle, da, dr)
     for name in ("left elevon", "right elevon"):
         if name in actuators:
             s = allocate_elevon(s, (name, *actuators[name]), limit, None if rudder is not None else lateral)

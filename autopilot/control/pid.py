@@ -109,13 +109,17 @@ class PidFamily:
         if cmd.phi is None:
             e_chi = _wrap(cmd.chi - nav.chi)
             raw = p["PID_PSI_P"] * e_chi
+            phi_ref = clamp(raw, -bank, bank)
             if cmd.course_trim:
-                # the bank straight flight needs, found by the course error's integral (ours)
-                raw += self.i_chi.value
+                # the bank straight flight needs: the model's (Command.bank_trim), the rest found
+                # by the course error's integral (ours); the limit is the turn's about it -- a
+                # rudder hard over flies straight at 20 deg of bank, and a limit about level held
+                # it there, away from home, unable to turn
                 self.i_chi.step(p["PID_PSI_I"] * e_chi * dt, raw > bank, raw < -bank)
+                most = p["NAV_BANK_LIM"] + abs(cmd.bank_trim)
+                phi_ref = clamp(cmd.bank_trim + phi_ref + self.i_chi.value, -most, most)
             else:
                 self.i_chi.value = 0.0
-            phi_ref = clamp(raw, -bank, bank)
         else:
             phi_ref = clamp(cmd.phi, -bank, bank)
         self.phi_ref = phi_ref

@@ -33,6 +33,9 @@ class Command:
     #: only banked -- a surface stuck hard over is flown in a steady slip (control.mixer.
     #: allocate_elevon) -- so the PID family's course loop integrates its error (PID_PSI_I)
     course_trim: bool = False
+    #: the bank straight flight needs in that slip, where the model gives it (a rudder stuck
+    #: away: control.mixer.slip_bank), rad; the course loop's turns are about it
+    bank_trim: float = 0.0
 
 
 @dataclass

@@ -48,24 +48,34 @@ class Authority:
     pitch: float = 1.0
     thrust: float = math.inf     # of what level flight at cruise needs (>= 1: it can hold height)
     surfaces: tuple = ()         # the failed actuators named: ((name, eta, offset), ...)
+    balance: float = 0.0         # the share of the elevons' travel a stuck rudder's balance holds
 
     @property
     def healthy(self) -> bool:
         return not self.surfaces
 
 
-def authority(actuators: dict, max_deflection: float, thrust_needed: float) -> Authority:
+def authority(actuators: dict, max_deflection: float, thrust_needed: float,
+              da_per_dr: float | None = None) -> Authority:
     """The authority left by the failed ``actuators`` (name -> (eta, offset), as the estimator
     names them: left/right/both elevons, rudder, throttle). An elevon gives half the roll and half
     the pitch; what it gives is its effectiveness, less the share of the other's range its offset
-    takes to balance (a surface stuck at 10 deg of 30 takes a third of the other's travel).
+    takes to balance (a surface stuck at 10 deg of 30 takes a third of the other's travel). A
+    rudder's offset is balanced by the aileron (``da_per_dr``, :func:`autopilot.control.mixer.
+    lateral_trim`), whose trim takes that share of both elevons' travel from the roll and the
+    pitch (a rudder hard over at 24 deg takes two thirds on the book's Zagi).
     ``thrust_needed``: the fraction of the motor's full thrust that level flight at cruise needs."""
     roll = pitch = 1.0
+    balance = 0.0
     thrust = math.inf                 # (no throttle named: as much as it ever had)
     for name, (eta, offset) in actuators.items():
         eta = max(0.0, min(1.0, eta))
         taken = min(1.0, abs(offset) / max(max_deflection, 1e-6))
-        if name in ("left elevon", "right elevon"):
+        if name == "rudder" and da_per_dr is not None:
+            balance = taken = min(1.0, abs(da_per_dr * offset) / max(max_deflection, 1e-6))
+            roll -= taken
+            pitch -= taken
+        elif name in ("left elevon", "right elevon"):
             roll -= 0.5 * (1.0 - eta) + 0.5 * taken
             pitch -= 0.5 * (1.0 - eta) + 0.5 * taken
         elif name == "both elevons":
@@ -74,7 +84,7 @@ def authority(actuators: dict, max_deflection: float, thrust_needed: float) -> A
         elif name == "throttle":
             thrust = eta / max(thrust_needed, 1e-6)
     return Authority(max(0.0, roll), max(0.0, pitch), max(0.0, thrust),
-                     tuple((n, e, d) for n, (e, d) in sorted(actuators.items())))
+                     tuple((n, e, d) for n, (e, d) in sorted(actuators.items())), balance)
 
 
 @dataclass(frozen=True)
@@ -225,6 +235,10 @@ class Reactions:
         self.state = "nominal"        # nominal, degraded, emergency (MAV_STATE: ACTIVE, CRITICAL, EMERGENCY)
         self._announced: set = set()
         self._thrust_needed = None
+        self._trims = None                # the model's level-trim elevator by airspeed (trim_airspeed)
+        from ..control.mixer import lateral_trim
+        lateral = lateral_trim(model)
+        self._da_per_dr = None if lateral is None else lateral.da_per_dr
         self._wanted, self._wanted_since, self._decided = "continue", 0.0, "continue"
         self._since: dict = {}            # sensor reaction -> when its families became unhealthy
 
@@ -259,10 +273,44 @@ class Reactions:
         return self._scaled(self.params["PID_THETA_LIM"], self.authority.pitch, self.table["limits"]["pitch_floor"])
 
     def min_airspeed(self) -> float:
-        """FW_AIRSPD_MIN, raised while an estimate the speed loop needs is degraded."""
+        """FW_AIRSPD_MIN, raised while an estimate the speed loop needs is degraded, and at least
+        :meth:`trim_airspeed` while the pitch left is short."""
         extra = sum(self.table["sensor"][d].get("speed_margin", 0.0) for d in self.degraded
                     if d in self.table["sensor"])
-        return self.params["FW_AIRSPD_MIN"] + extra
+        return max(self.params["FW_AIRSPD_MIN"] + extra, self.trim_airspeed())
+
+    def trim_airspeed(self) -> float:
+        """The slowest speed from FW_AIRSPD_MIN up whose level trim (the model's) takes no more
+        elevator than the table's ``trim_share`` of the elevons' travel a stuck rudder's balance
+        leaves (``Authority.balance``): the elevator's trim falls with the speed, and elevons that
+        spend their travel on the aileron's balance have too little left to hold the height at
+        cruise (a rudder hard over: the pitch loop saturated, the aircraft sank 1 m/s at 10 m/s).
+        A failed elevon is balanced by the rudder (pitch first, control.mixer), and takes no
+        speed. 0 with no balance held; the fastest when no speed up to FW_AIRSPD_MAX is enough."""
+        a = self.authority
+        if a.balance <= 0.0:
+            return 0.0
+        room = self.table["limits"]["trim_share"] * (1.0 - a.balance) * self.params["CTRL_MAX_DEFL"]
+        speeds = self._elevator_trims()
+        for v, de in speeds:
+            if abs(de) <= room:
+                return v
+        return speeds[-1][0] if speeds else 0.0
+
+    def _elevator_trims(self) -> list:
+        """(airspeed, the level trim's elevator) from FW_AIRSPD_MIN to FW_AIRSPD_MAX by 0.5 m/s,
+        of the model (computed once: a trim is a few ms)."""
+        if self._trims is None:
+            from zagi_airframe.trim import TrimError, trim
+            lo, hi = self.params["FW_AIRSPD_MIN"], self.params["FW_AIRSPD_MAX"]
+            self._trims = []
+            for k in range(int((hi - lo) / 0.5) + 1):
+                v = lo + 0.5 * k
+                try:
+                    self._trims.append((v, trim(v, 0.0, math.inf, self.model).elevator))
+                except TrimError:
+                    continue
+        return self._trims
 
     # -- the step ------------------------------------------------------------------------------
     def update(self, status, nav, healthy: dict, flying: bool) -> None:
@@ -281,14 +329,17 @@ class Reactions:
             self._say(("sensor", d), SEV_WARNING, f"fault reaction: {spec['what']} degraded: {spec['reaction']}")
         self.degraded = degraded
         if status.actuators or not self.authority.healthy:
-            self.authority = authority(status.actuators, self.params["CTRL_MAX_DEFL"], self.thrust_needed())
+            self.authority = authority(status.actuators, self.params["CTRL_MAX_DEFL"], self.thrust_needed(),
+                                       self._da_per_dr)
         a = self.authority
         for name, eta, offset in a.surfaces:
+            fast = self.trim_airspeed()
             self._say(("actuator", name), SEV_WARNING,
                       f"fault reaction: {name} at {max(0.0, eta):.0%}"
                       + (f", offset {math.degrees(offset):+.0f} deg" if name != "throttle" and abs(offset) > 0.02 else "")
                       + f": bank limit {math.degrees(self.bank_limit()):.0f} deg, pitch limit "
-                        f"{math.degrees(self.pitch_limit()):.0f} deg")
+                        f"{math.degrees(self.pitch_limit()):.0f} deg"
+                      + (f", airspeed at least {fast:.1f} m/s" if fast > self.params["FW_AIRSPD_MIN"] else ""))
         self.state = "degraded" if (degraded or not a.healthy) else "nominal"
         if self.landing is not None:
             self.state = "emergency"
