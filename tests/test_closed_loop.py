@@ -1,7 +1,8 @@
 """A short version of the closed-loop fault matrix (zagi_lab.closed_loop; the whole one is
-``python scripts/fault_matrix.py --closed-loop``): a sensor row, an actuator row and the motor off,
-flown on the SITL with the default estimator, each judged as the matrix judges it -- the mission
-completed or a safe landing where the autopilot chose, the fault named right, no report before it."""
+``python scripts/fault_matrix.py --closed-loop``): a sensor row, an actuator row (the rudder hard
+over, the hardest: named, then flown in a slip and brought home) and the motor off, flown on the
+SITL with the default estimator, each judged as the matrix judges it -- the mission completed, a
+return or a safe landing where the autopilot chose, the fault named right, no report before it."""
 
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import pytest
 from groundstation.campaign import fly_plan
 from zagi_lab import closed_loop as cl
 
-ROWS = ("gyro q bias", "right elevon stuck", "motor off")
+ROWS = ("gyro q bias", "rudder stuck hard over", "motor off")
 
 
 @pytest.fixture(scope="module")
