@@ -87,12 +87,17 @@ def rows() -> list[Row]:
     by its unit, where the health watcher reports the unit by the SITL's name
     (:data:`autopilot.core.HEALTH_REPORTED`: "gyro: no valid data", "baro: intermittent data"): the
     SITL's dropout and intermittent lose the whole unit, and a barometer reading zero is out of
-    range. The air-data sensors' own names are already their channels' ("TAS2: no valid data")."""
+    range. The air-data sensors' own names are already their channels' ("TAS2: no valid data").
+    A dropout or an intermittent unit is named by any of its channels (the attitude unit's theta
+    lost with its phi: "phi" names the unit that failed)."""
     from autopilot.core import HEALTH_REPORTED
     out = []
     for unit, inst, axis, name, named in CHANNELS:
+        unit_names = tuple(dict.fromkeys(n for u, i, _, _, ns in CHANNELS if (u, i) == (unit, inst) for n in ns))
         for kind in SENSOR_KINDS:
             names = named + ((unit,) if unit in HEALTH_REPORTED and unit not in named else ())
+            if kind in ("dropout", "intermittent"):
+                names = names + tuple(n for n in unit_names if n not in names)
             out.append(Row(unit, inst, axis, kind, math.nan, f"{name} {kind.replace('_', ' ')}", names))
     for group in ACTUATORS:
         for unit, inst, kind, mag, name, named in group:
