@@ -55,6 +55,27 @@ def test_the_source_that_disagrees_is_named_as_its_own_channel(source, channel):
     assert abs(math.remainder(hc.psi - (0.4 + RATE * 119.9), 2 * math.pi)) < 0.05
 
 
+def test_two_headings_apart_with_nothing_to_tell_them_apart_name_neither():
+    """GPS velocity that says nothing of the heading (no air velocity: the fixes are the wind
+    alone), and the attitude unit's psi and the magnetometer drifting apart (0.005 rad/s: slower
+    than the gyros' heading can tell): the heading sources disagree (the alarm), but doing
+    without either explains the window, so neither is named."""
+    rng = np.random.default_rng(1)
+    hc = HeadingCheck()
+    psi, events = 0.4, []
+    for k in range(1200):
+        t = k * 0.1
+        psi += RATE * 0.1
+        bad = 0.005 * max(0.0, t - 60.0)
+        v_gps = (WIND[0] + rng.normal(0.0, 0.2), WIND[1] + rng.normal(0.0, 0.2)) if k % 2 == 0 else None
+        ev = hc.step(t, RATE * 0.1 + rng.normal(0.0, 1e-3), psi + rng.normal(0.0, 0.0175),
+                     psi + bad + rng.normal(0.0, 0.015), v_gps, (0.0, 0.0), WIND)
+        if ev is not None:
+            events.append((t, ev))
+    assert hc.status.test_ratio > 1.0            # the disagreement is seen
+    assert events == [] and not hc.status.failed
+
+
 def noise_flight(change, seconds: float = 40.0, seed: int = 0):
     """The noise check's events on two white-noise channels at 100 Hz (sigma 0.01, a slow
     sinusoidal motion on top); ``change(k, y)`` alters the readings of frame k."""

@@ -243,14 +243,18 @@ class HeadingCheck:
     two heading readings (rad), ``sigma_vel`` of GPS velocity less the air velocity (m/s, the air
     data's error included), ``gyro_rate`` the heading rate's uncertainty (rad/s), ``wind_walk``
     the wind's (m/s per sqrt(s): gusts); ``window`` updates are judged together at ``alpha``;
-    ``confirm`` updates in a row must name the same source; ``recover`` s of agreement clear it."""
+    ``confirm`` updates in a row must name the same source, and no other source's removal may
+    explain the window at ``rival``; ``recover`` s of agreement clear it."""
 
     def __init__(self, sigma_att: float = 0.0175, sigma_mag: float = 0.015, sigma_vel: float = 0.4,
                  gyro_rate: float = 0.01, wind_walk: float = 1.5, window: int = 10, alpha: float = 1e-5,
-                 confirm: int = 3, recover: float = 20.0, confirm_gps: int = 15):
+                 confirm: int = 3, recover: float = 20.0, confirm_gps: int = 15, rival: float = 0.01):
         self.r = {"attitude psi": sigma_att ** 2, "magnetometer": sigma_mag ** 2, "GPS course": sigma_vel ** 2}
         self.gyro_rate, self.wind_walk = gyro_rate, wind_walk
         self.window, self.alpha, self.confirm, self.recover = int(window), float(alpha), int(confirm), float(recover)
+        #: a source is named only when the filter without any other source fails the window at
+        #: this level (the generalised likelihood ratio's margin: one explanation, not two)
+        self.rival = float(rival)
         # GPS course is the heading source turbulence moves most (the wind in it is gusty): it is
         # named only after ``confirm_gps`` updates in a row (3 s), the two headings after ``confirm``
         self.confirm_gps = int(confirm_gps)
@@ -356,7 +360,11 @@ class HeadingCheck:
                 self._named.clear()
                 return False, f"heading: {gone} consistent again; fault cleared"
             return None
-        if not alarm or p[best] < self.alpha:
+        rival = max((x for k, x in enumerate(p) if k != best), default=0.0)
+        if not alarm or p[best] < self.alpha or rival >= self.rival:
+            # (a rival that explains the window too: the evidence does not tell the two apart --
+            # a magnetometer's z bias shows in its heading only banked, and GPS course in light
+            # turbulence sided with neither: "psi" was named for it)
             self._named.clear()
             return None
         self._named.append(best)
