@@ -25,7 +25,8 @@ After every batch: both processes alive; a HEARTBEAT within 3 s; the parameter l
 unchanged; the mission downloads item for item as uploaded; the aircraft armed, in mission mode
 (or back to it once the mission completes) and at mission height. At the end the mission flown
 to completion, then both processes stopped and their logs searched for tracebacks and internal
-errors. Prints one table (per port and kind: datagrams sent) and the verdict; ``--json`` for scripts.
+errors. Prints the verdict and one table (per port and kind: datagrams sent) in Markdown (progress
+on standard error); ``--json`` for scripts.
 
 Two ways to run it:
 
@@ -351,6 +352,34 @@ def _summary(log: str) -> dict:
     return {}
 
 
+def markdown(result: dict, fuzzer, signing: bool) -> str:
+    """The run as the reliability page shows it: the verdict, datagrams per port and kind, and
+    what the processes counted."""
+    errors = result.get("log_errors", {})
+    lines = [f"**{'Signing' if signing else 'Open'} run**: {result.get('sent', 0):,} datagrams in "
+             f"{result.get('batches', 0)} batches, {result['wall_s']:.0f} s; "
+             + ("every check held after every batch" if result["ok"] else "FAILURES") + "; "
+             f"missions completed {result.get('missions_completed', 0)}; process exits "
+             f"{'none' if not result.get('exited_early') else result['exited_early']}; tracebacks or internal "
+             f"errors in the logs {sum(errors.values())}; "
+             + ("nothing left out" if signing else f"{result.get('skipped_writes', 0):,} mutations and replays "
+                "that decode to a well-formed write not sent") + "."]
+    lines += [f"- {f}" for f in result["failures"]]
+    if fuzzer:
+        lines += ["", "| port | " + " | ".join(KINDS) + " | all |", "|---|" + "---|" * (len(KINDS) + 1)]
+        for name in fuzzer.ports:
+            row = [fuzzer.sent[(name, k)] for k in KINDS]
+            lines.append(f"| {name} | " + " | ".join(str(v) for v in row) + f" | {sum(row)} |")
+    said = []
+    for name, counted in result["counted"].items():
+        flat = {k: v for k, v in (counted.get("link", counted) if isinstance(counted.get("link"), dict)
+                                 else counted).items() if isinstance(v, (int, float))}
+        said.append(f"{name} -- " + ", ".join(f"{k} {v}" for k, v in flat.items()))
+    if said:
+        lines += ["", "What the processes counted (their exit summaries): " + "; ".join(said) + "."]
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                  epilog="Example: python scripts/fuzz_links.py --packets 1000000")
@@ -366,7 +395,7 @@ def main(argv=None) -> int:
     ap.add_argument("--run-dir", type=Path, help="keep the stack's logs here (default: a temporary folder)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    say = lambda *a: print(*a, file=sys.stderr)        # progress: standard output is the result
     rng = random.Random(args.seed)
     items = read_mission(args.mission)
     tmp = None
@@ -468,23 +497,7 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        if fuzzer:
-            print("\n| port | " + " | ".join(KINDS) + " | all |")
-            print("|---|" + "---|" * (len(KINDS) + 1))
-            for name in fuzzer.ports:
-                row = [fuzzer.sent[(name, k)] for k in KINDS]
-                print(f"| {name} | " + " | ".join(str(v) for v in row) + f" | {sum(row)} |")
-        for name, counted in result["counted"].items():
-            flat = {k: v for k, v in (counted.get("link", counted) if isinstance(counted.get("link"), dict)
-                                     else counted).items() if isinstance(v, (int, float))}
-            print(f"{name} counted: " + ", ".join(f"{k} {v}" for k, v in flat.items()))
-        print(f"\nmutations and replays not sent because they decode to a well-formed write: "
-              f"{result.get('skipped_writes', 0)}" + (" (signing run: none left out)" if args.signing else ""))
-        print(f"\n{result.get('sent', 0)} datagrams in {result['batches'] if 'batches' in result else 0} batches, "
-              f"{result['wall_s']} s; missions completed {result.get('missions_completed', 0)}; "
-              f"log errors {errors}; " + ("ALL CHECKS HELD" if ok else "FAILURES:"))
-        for f in result["failures"]:
-            print(f"  - {f}")
+        print(markdown(result, fuzzer, args.signing))
     return 0 if ok else 1
 
 

@@ -6,7 +6,8 @@ proxy that drops ``loss`` of the datagrams *each way* between it and zagi-gcs's 
 a 20-item mission ``--uploads`` times per level, alternating two missions so that each success is
 visible. After every upload a direct client downloads the mission: a success must have replaced
 it item for item, a failure must have left the previous one intact. Prints, per level: uploads
-completed, mean and max time, failures, and whether every failure kept the previous mission.
+completed, mean and max time, failures, and whether every failure kept the previous mission: a
+Markdown table on standard output (progress on standard error).
 
 Targets: 100 % at 10 % loss within 15 s each, >= 95 % at 30 %, >= 50 % at 50 %.
 
@@ -96,9 +97,10 @@ def main(argv=None) -> int:
                         failures.append(why[:120])
                     if got != [it.z for it in on_vehicle]:
                         kept = False
-                    if not args.json:
+                    if not args.json:                # (progress on stderr: stdout is the table)
                         print(f"loss {level:.0%}: upload {k + 1}/{args.uploads}: "
-                              + (f"ok in {dt:.1f} s" if ok else f"FAILED after {dt:.1f} s: {why[:80]}"), flush=True)
+                              + (f"ok in {dt:.1f} s" if ok else f"FAILED after {dt:.1f} s: {why[:80]}"),
+                              file=sys.stderr, flush=True)
                 share, within = TARGETS.get(level, (None, None))
                 row = {"loss": level, "uploads": args.uploads, "completed": len(times),
                        "mean_s": round(statistics.mean(times), 2) if times else None,
@@ -114,7 +116,7 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
-        print("\n| loss each way | completed | mean s | max s | mission on the vehicle always right | target |")
+        print("| loss each way | completed | mean s | max s | mission on the vehicle always right | target |")
         print("|---|---|---|---|---|---|")
         for r in rows:
             share, within = TARGETS.get(r["loss"], (None, None))
