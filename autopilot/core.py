@@ -586,7 +586,8 @@ class FlightCore:
             if self._rtl_start is None:
                 self._rtl_dest = self._rtl_destination(nav)
             dn, de = self._rtl_dest
-            if self._hold is None and math.hypot(nav.pn - dn, nav.pe - de) > p["NAV_LOITER_RAD"] * 1.5:
+            far = math.hypot(nav.pn - dn, nav.pe - de) > p["NAV_LOITER_RAD"] * 1.5
+            if self._hold is None and far:
                 if self._rtl_start is None:
                     self._rtl_start = (nav.pn, nav.pe)
                 sn, se = self._rtl_start
@@ -595,7 +596,7 @@ class FlightCore:
                 # not tighten), it orbits there rather than follow the line on, away
                 if (nav.pn - sn) * qn + (nav.pe - se) * qe >= qn * qn + qe * qe:
                     self._hold = Target("orbit", dn, de, p["NAV_RTL_ALT"], radius=p["NAV_LOITER_RAD"])
-            if self._hold is None and math.hypot(nav.pn - dn, nav.pe - de) > p["NAV_LOITER_RAD"] * 1.5:
+            if self._hold is None and far:
                 target = Target("line", dn, de, p["NAV_RTL_ALT"], start_n=self._rtl_start[0],
                                 start_e=self._rtl_start[1])
             else:

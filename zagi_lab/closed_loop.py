@@ -11,10 +11,11 @@ run is a scenario flown by the batch engine on :func:`groundstation.campaign.fly
 worker processes or a Dask cluster), so a row is what a user's own scenario file would give.
 
 Per run (:func:`outcome`): *completed* (the mission), *returned* (the autopilot chose to return
-and circles home or the nearer rally point, within 150 m, where PX4's RTL goes), *landed* (a touchdown no harder than a belly landing -- 3 m/s sink, 20 deg
-bank -- where the autopilot chose to land, within 100 m), *flying* (in the air at the end, the
-mission not done) or *lost*; whether the first report after the fault names the fault's channel; its delay; reports
-before the fault (false alarms); the height lost; the cross-track RMS. :func:`table` gives the
+and circles home or the nearer rally point, where PX4's RTL goes, within 150 m), *landed* (a
+touchdown no harder than a belly landing -- 3 m/s sink, 20 deg bank -- where the autopilot chose
+to land, within 100 m), *flying* (in the air at the end, the mission not done) or *lost*; whether
+the first report after the fault names the fault's channel; its delay; reports before the fault
+(false alarms); the height lost; the cross-track RMS. :func:`table` gives the
 Markdown per row and estimator, :func:`scorecard` the share of rows that meet the targets.
 """
 
@@ -174,10 +175,11 @@ def outcome(row: Row, result: dict, run_dir: Path) -> dict:
             status = "landed"
     elif truth and truth[-1].get("state", 1) == 1:
         last = truth[-1]
-        # home, or the rally point PX4's RTL goes to when it is nearer (RTL_TYPE 0)
-        there = min(math.hypot(last["pn"] - n, last["pe"] - e) for n, e in [(0.0, 0.0)] + [(q[0], q[1]) for q in RALLY])
+        # brought home (or to the rally point PX4's RTL goes to when it is nearer) and circling
+        # it; or not done
+        there = min(math.hypot(last["pn"] - n, last["pe"] - e) for n, e, _ in [(0.0, 0.0, 0.0)] + RALLY)
         returned = any("returning to launch" in text for _, _, text in events)
-        status = "returned" if returned and there < 150.0 and -last["pd"] > 20.0 else "flying"   # brought home, circling it; or not done
+        status = "returned" if returned and there < 150.0 and -last["pd"] > 20.0 else "flying"
     fig = result.get("figures") or {}
     return {"row": row.name, "seed": result.get("seed"), "status": status, "named": named, "named_any": named_any,
             "delay": (first[0] - tf) if first else math.nan,
