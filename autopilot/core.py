@@ -181,6 +181,8 @@ class FlightCore:
         if math.hypot(n, e) > 20_000:
             return False, "reposition: target more than 20 km from home"
         h = self.nav.h if alt_rel is None or math.isnan(alt_rel) else alt_rel
+        if not h <= 500.0:                  # (as change_altitude: +inf and FLT_MAX refused too)
+            return False, f"reposition: {h:.0f} m above home is above 500 m"
         self._reposition = Target("orbit", n, e, max(h, self.params["NAV_MIN_ALT"]),
                                   radius=self.params["NAV_LOITER_RAD"])
         self.mode = Mode.REPOSITION

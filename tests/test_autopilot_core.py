@@ -276,6 +276,18 @@ def test_rtl_and_hold_orbit_where_they_should():
     assert math.hypot(t.pn - here[0], t.pe - here[1]) < 100
 
 
+def test_a_reposition_to_an_absurd_altitude_is_refused_and_changes_nothing():
+    """DO_REPOSITION's altitude is checked as change_altitude's is (a fuzzed FLT_MAX was flown)."""
+    bench = _flying_bench()
+    core = bench.core
+    mode = core.mode
+    lat, lon = HOME[0], HOME[1]
+    for alt in (3.4028235e38, math.inf, 501.0):
+        ok, why = core.reposition(lat, lon, alt)
+        assert not ok and "above 500 m" in why and core.mode == mode
+    assert core.reposition(lat, lon, 120.0)[0] and core.mode == Mode.REPOSITION
+
+
 def test_the_rtl_line_ends_at_home_when_the_aircraft_passes_it_wide():
     """A return that passes home wider than the orbit (a turn it could not tighten: a rudder hard
     over) orbits home from there; it does not follow the line on, away."""

@@ -185,6 +185,10 @@ def test_mavsdk_plugins_telemetry_param_geofence_missionraw_failure_mission_and_
                 time.sleep(0.3)
             return True
         _poll(lambda: circling(110.0), 60, "circling at 110 m")
+        # at the altitude asked: do_orbit's absolute_altitude_m arrives AMSL in a COMMAND_INT of
+        # frame GLOBAL_RELATIVE_ALT, and is read as PX4 reads it (AMSL), not as 578 m above home
+        time.sleep(3.0)
+        assert tel.position().relative_altitude_m == pytest.approx(90.0, abs=12.0)
         act.set_current_speed(13.5)                  # (no other command of this flight asks for 13.5)
         _poll(lambda: abs(tel.fixedwing_metrics().airspeed_m_s - 13.5) < 0.6, 60, "13.5 m/s flown")
         act.return_to_launch()

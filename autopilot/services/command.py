@@ -3,7 +3,7 @@
 Supported: COMPONENT_ARM_DISARM (400), DO_SET_MODE (176, PX4 encoding), MISSION_START (300),
 NAV_RETURN_TO_LAUNCH (20), NAV_LOITER_UNLIM (17, hold), NAV_TAKEOFF (22, param7 altitude AMSL),
 NAV_LAND (21, Land mode), DO_LAND_START (189), DO_REPOSITION (192; without a position: pause, or
-change altitude), DO_ORBIT (34), DO_CHANGE_SPEED (178), DO_SET_HOME (179), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL
+change altitude), DO_ORBIT (34, param7 AMSL in every frame, as PX4), DO_CHANGE_SPEED (178), DO_SET_HOME (179), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL
 (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512), REQUEST_AUTOPILOT_CAPABILITIES (520).
 Anything else: UNSUPPORTED. Refusals are DENIED with a STATUSTEXT that says why.
 """
@@ -67,7 +67,8 @@ class CommandService:
 
     def _relative_alt(self, alt, is_int, frame) -> float | None:
         """An altitude of a command as height above home: AMSL (MAV_FRAME_GLOBAL, and every
-        COMMAND_LONG) or relative (COMMAND_INT in a relative frame); None for NaN or no home."""
+        COMMAND_LONG) or relative (COMMAND_INT in a relative frame); None for NaN or no home.
+        ``frame=None`` reads it as AMSL whatever the message's frame (DO_ORBIT, below)."""
         home = self.core.nav.home
         if not math.isfinite(alt) or home is None:
             return None
@@ -133,7 +134,9 @@ class CommandService:
             radius = p[0] if math.isfinite(p[0]) and p[0] != 0 else None
             if math.isinf(p[4]) or math.isinf(p[5]):
                 return DENIED, "orbit: centre latitude/longitude must be numbers (NaN: here)"
-            ok, why = core.orbit(p[4], p[5], self._relative_alt(p[6], is_int, frame), radius)
+            # param7 is AMSL in every frame, as PX4 reads it: MAVSDK's do_orbit puts its
+            # absolute_altitude_m there in a COMMAND_INT of frame GLOBAL_RELATIVE_ALT
+            ok, why = core.orbit(p[4], p[5], self._relative_alt(p[6], is_int, None), radius)
             return (ACCEPTED if ok else DENIED), why
         if cmd == zagi.MAV_CMD_DO_CHANGE_SPEED:
             if p[1] == -1:                       # -1: speed unchanged (mavlink.io)
