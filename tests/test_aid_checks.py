@@ -172,3 +172,29 @@ def test_an_accelerometer_bias_below_the_fast_gate_is_found_by_the_slow_mean():
         assert events, f"{name}: not named"
         t, (failed, what, text) = events[0]
         assert failed and what == name and 40.0 < t < 100.0 and "over 20 s" in text
+
+
+@pytest.mark.parametrize("gyro", ["p", "q", "r"])
+def test_a_gyro_bias_is_named_by_the_euler_rate_column_that_explains_roll_pitch_and_heading(gyro):
+    """A rate-gyro bias b leaves the complementary pulls at rho = -att_tau E b (Eq. 2.26b's
+    Euler-rate matrix E): banked and pitched, a yaw-rate bias moves roll by tan(theta) only and
+    the heading at full size. The three pulls name the gyro, and its bias, whichever it is."""
+    from autopilot.estimation.aid_checks import AttitudeCheck
+    phi, theta, b = 0.35, 0.08, 0.05
+    sph, cph, tth, cth = math.sin(phi), math.cos(phi), math.tan(theta), math.cos(theta)
+    E = np.array([[1.0, sph * tth, cph * tth], [0.0, cph, -sph], [0.0, sph / cth, cph / cth]])
+    rho = -1.0 * E[:, "pqr".index(gyro)] * b
+    rng = np.random.default_rng(1)
+    ac = AttitudeCheck(att_tau=1.0)
+    events = []
+    for k in range(2000):
+        t = 0.01 * k
+        noise = rng.normal(0.0, 0.0087, 3)
+        on = t >= 5.0
+        ev = ac.frame(t, 0.01, rho[0] * on + noise[0], rho[1] * on + noise[1], rho[2] * on + noise[2],
+                      (phi, theta))
+        if ev is not None:
+            events.append(ev)
+    (failed, what, text), = events
+    assert failed and what == gyro, text
+    assert f"biased by about +{b:.3f} rad/s" in text

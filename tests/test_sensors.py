@@ -146,6 +146,23 @@ def test_gps_rate_position_and_velocity(default_run, tmp_path):
         check(ned[:, i], truth, stat[i])
 
 
+def test_gps_noise_increment_multiplies_the_receivers_error():
+    """Eq. 3.22 on the GPS: its noise is the receiver's Gauss-Markov error, and a noise increment
+    of 10 on the north axis makes that axis's error ten times the fault-free one (same seed, same
+    error), the other axes untouched."""
+    from sitl.faults import make_fault
+    fixes = []
+    for faults in (None, make_fault("gps", 1, "noise_increment", 10.0, axis=1)):
+        w, tr, frames = frozen_samples(n=500, seed=3, faults=faults)
+        fixes.append(np.array([geodesy.geodetic_to_ned(f.gps["lat"], f.gps["lon"], f.gps["alt"], w.home)
+                               for f in frames if f.gps is not None]))
+    clean, noisy = fixes
+    truth = np.array([tr.pn, tr.pe, tr.pd])
+    assert np.allclose(noisy[:, 0] - truth[0], 10.0 * (clean[:, 0] - truth[0]), atol=1e-3)
+    assert np.allclose(noisy[:, 1:], clean[:, 1:], atol=1e-6)
+    assert np.abs(clean[:, 0] - truth[0]).max() > 0.05        # an error there to multiply
+
+
 def test_gm_stationary_sigma_does_not_depend_on_rate():
     """The GPS error's Gauss-Markov process has the same stationary sigma at 1, 5 and 20 Hz: its
     driving noise is scaled to the rate (the sigma given is that of one gm_step)."""

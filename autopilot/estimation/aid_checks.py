@@ -160,6 +160,11 @@ class GpsHeightCheck:
         self._in = 0
         self._abnormal = _AbnormalFix("GPS position", recover)
 
+    @property
+    def agrees(self) -> bool:
+        """Past the warm-up, and the last fix within the gate."""
+        return self._fixes > self.warmup and not self.status.rejected
+
     def step(self, t: float, h_gps: float, h_dr: float):
         """One fix at ``t``: the GPS height and the dead-reckoned one (m, any common origin).
         Returns the event if the verdict changed, else None."""
@@ -510,18 +515,26 @@ class AttitudeCheck:
 
     A disagreement on an axis beyond ``gate`` sigmas of its mean (time constant ``tau_rho``)
     that holds for ``confirm`` s is judged within ``decide`` s: the attitude unit's axis if the
-    inertial residual on the axis it drives goes beyond its gate, else the gyro's. An inertial
-    residual beyond its gate with no disagreement in the last ``quiet`` s names that
+    inertial residual on the axis it drives goes beyond its gate, else a gyro's. Which gyro: the
+    heading's pull (``rho_psi``, the heading reference less the gyro-propagated heading) is the
+    third row of the same balance, ``rho = -att_tau E(phi, theta) b`` with E the Euler-rate matrix
+    of Eq. 2.26b, and the gyro whose column explains the three (weighted by their noise) is named:
+    a yaw-rate bias moves roll only through ``tan theta`` but the heading at its full size. An
+    inertial residual beyond its gate with no disagreement in the last ``quiet`` s names that
     accelerometer axis."""
 
     AXES = ("phi", "theta")
-    GYROS = ("p", "q")
+    GYROS = ("p", "q")            # the gyro of each axis (without a heading reference)
     ACCEL = ("accelerometer x", "accelerometer y", "accelerometer z")
 
     def __init__(self, sigma_att: float = 0.0087, sigma_vel: float = 0.05, tau_rho: float = 1.0,
                  tau_ins: float = 3.0, gate: float = 6.0, confirm: float = 0.5, decide: float = 8.0,
-                 quiet: float = 20.0, att_tau: float = 1.0, tau_bias: float = 20.0):
-        self.sigma_att, self.sigma_vel = float(sigma_att), float(sigma_vel)
+                 quiet: float = 20.0, att_tau: float = 1.0, tau_bias: float = 20.0, sigma_psi: float = 0.0175):
+        self.sigma_att, self.sigma_vel, self.sigma_psi = float(sigma_att), float(sigma_vel), float(sigma_psi)
+        #: the heading's pull (mean, as rho's) and the attitude it was read at; None: no heading
+        #: reference to judge by (then the gyro of the disagreeing axis is named)
+        self.rho_psi: float | None = None
+        self._euler = (0.0, 0.0)
         self.tau_rho, self.tau_ins, self.gate = float(tau_rho), float(tau_ins), float(gate)
         self.confirm, self.decide, self.quiet = float(confirm), float(decide), float(quiet)
         self.att_tau = float(att_tau)
@@ -563,11 +576,20 @@ class AttitudeCheck:
             math.sqrt(2.0) * self.sigma_vel / fix_dt * (2.0 if axis == 2 else 1.0))
         return per * math.sqrt(fix_dt / (2.0 * (tau or self.tau_ins)))
 
-    def frame(self, t: float, dt: float, rho_phi: float, rho_theta: float):
-        """Every frame: the complementary step's disagreement on roll and pitch."""
+    def frame(self, t: float, dt: float, rho_phi: float, rho_theta: float, rho_psi: float | None = None,
+              euler=(0.0, 0.0)):
+        """Every frame: the complementary step's disagreement on roll and pitch, and on the
+        heading (None: no heading reference this frame, or one in doubt) at roll and pitch
+        ``euler``."""
         k = min(1.0, dt / self.tau_rho)
         self.rho[0] += k * (rho_phi - self.rho[0])
         self.rho[1] += k * (rho_theta - self.rho[1])
+        if rho_psi is None:
+            self.rho_psi = None
+        else:
+            self.rho_psi = rho_psi if self.rho_psi is None else self.rho_psi + k * (rho_psi - self.rho_psi)
+        self._euler = (float(euler[0]), float(euler[1]))
+        self._dt = dt
         gate = self.gate * self.rho_sigma(dt)
         for i in range(2):
             if self.held[i]:                         # another filter holds this axis faulty
@@ -648,11 +670,11 @@ class AttitudeCheck:
                 if towards_attitude > 0:
                     return self._name(self.AXES[axis], f"{math.degrees(abs(self.rho[axis])):.1f} deg from the rate "
                                                        "gyros' integral, and the inertial prediction against GPS")
-                return self._name(self.GYROS[axis], f"biased by about {-self.rho[axis] / self.att_tau:+.3f} rad/s "
-                                                    "against the attitude unit and GPS")
+                gyro, bias = self.gyro_culprit(axis)
+                return self._name(gyro, f"biased by about {bias:+.3f} rad/s against the attitude unit and GPS")
             if t - since >= self.decide:
-                return self._name(self.GYROS[axis], f"biased by about {-self.rho[axis] / self.att_tau:+.3f} rad/s "
-                                                    "against the attitude unit")
+                gyro, bias = self.gyro_culprit(axis)
+                return self._name(gyro, f"biased by about {bias:+.3f} rad/s against the attitude unit")
             return None
         if t - self._last_alarm >= self.quiet:
             over = [i for i in range(3) if self._ins_over(i)]
@@ -665,6 +687,32 @@ class AttitudeCheck:
                 return self._name(self.ACCEL[i], f"{self.ins_slow[i]:+.2f} m/s^2 against GPS velocity over "
                                                   f"{self.tau_bias:.0f} s")
         return None
+
+    def gyro_culprit(self, axis: int) -> tuple[str, float]:
+        """The gyro that explains the disagreement, and its bias (rad/s): of ``rho = -att_tau E b``
+        on roll, pitch and heading (Eq. 2.26b's columns at this roll and pitch, each row weighted
+        by its mean's noise), the single gyro of least residual; without a heading reference, the
+        gyro of the disagreeing ``axis``."""
+        if self.rho_psi is None:
+            return self.GYROS[axis], -self.rho[axis] / self.att_tau
+        phi, theta = self._euler
+        sph, cph = math.sin(phi), math.cos(phi)
+        cth = max(1e-3, math.cos(theta))
+        tth = math.sin(theta) / cth
+        E = ((1.0, sph * tth, cph * tth), (0.0, cph, -sph), (0.0, sph / cth, cph / cth))
+        dt = getattr(self, "_dt", 0.01)
+        sig = (self.rho_sigma(dt), self.rho_sigma(dt), self.sigma_psi * math.sqrt(dt / (2.0 * self.tau_rho)))
+        rho = (self.rho[0], self.rho[1], self.rho_psi)
+        best = None
+        for j, name in enumerate(("p", "q", "r")):
+            a = [E[i][j] / sig[i] for i in range(3)]
+            y = [rho[i] / sig[i] for i in range(3)]
+            aa = sum(v * v for v in a)
+            ay = sum(u * v for u, v in zip(a, y))
+            resid = sum(v * v for v in y) - ay * ay / aa
+            if best is None or resid < best[0]:
+                best = (resid, name, -ay / aa / self.att_tau)
+        return best[1], best[2]
 
     def _name(self, what: str, detail: str):
         self.failed = what

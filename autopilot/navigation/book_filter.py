@@ -190,6 +190,8 @@ class BookFilter:
         self.events: list[tuple[int, str]] = []
         #: measured states a check outside this filter has named and reported (name_sensor)
         self.named_elsewhere: set[str] = set()
+        #: GPS height bears the barometer out (the navigation filter's witness): h is not named
+        self.baro_agrees = False
         #: the accelerometers are held faulty elsewhere (the attitude or noise check): the
         #: propulsion check, which reads the thrust from them, rests (its verdict stands)
         self.accel_held = False
@@ -294,6 +296,11 @@ class BookFilter:
         if not decisive and evidence is not None and r.channel_index is not None and not clear and r.beta < self._t_hi:
             return                                   # the named fault not (yet) clear enough (a spike is)
         named = self.channel()
+        if named == "h" and r.fault == "sensor" and self.baro_agrees and not decisive:
+            # GPS height bears the barometer out: what the bank's h hypothesis explains is the
+            # height's prediction, the accelerometers' climb rate (an accelerometer z bias; the
+            # attitude check names it against GPS velocity), not the barometer
+            return
         if named in self.named_elsewhere and r.fault == "sensor":
             self._reported = (r.fault, named)         # another check has reported it: one report a fault
             return

@@ -264,6 +264,7 @@ class FlightEstimator:
         sensor to estimate the fault of (a drifting attitude), a noise level to weigh it by."""
         ac = nf.attitude_check
         book.accel_held = nf.accel_error
+        book.baro_agrees = nf.baro_agrees()
         if ac is not None and ac.failed in NAMES and ac.failed not in self._forwarded:
             if book.name_sensor(ac.failed):
                 self._forwarded.add(ac.failed)

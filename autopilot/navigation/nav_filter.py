@@ -107,6 +107,8 @@ class NavFilter:
         self._baro_init = False
         self._baro_rejected = None      # t since when the barometer's height has been beyond its gate
         self._baro_h = 0.0              # the height it said then (m above home)
+        self._alt_p: float | None = None  # the barometer's last pressure altitude (m MSL)
+        self.baro_witness: GpsHeightCheck | None = None
         self.fdi = None                 # built at the first air-data frame (parameters may change before)
         self.fdi_result = None
         self._fdi_pending = None        # (m, c, dt, v_ned) of a step for finish()
@@ -140,18 +142,22 @@ class NavFilter:
         its gate is not used; a heading source held faulty no longer steers psi; accelerometers
         held faulty no longer drive the inertial prediction)."""
         if not on:
-            self.gps_check = self.gps_height_check = self.heading_check = self.attitude_check = self.noise_check = None
+            self.gps_check = self.gps_height_check = self.baro_witness = self.heading_check = self.attitude_check = self.noise_check = None
             return
         prm = self.params
         if self.gps_check is None:
             self.gps_check = GpsPositionCheck(prm["EST_GPS_GATE"])
         if self.gps_height_check is None:
             self.gps_height_check = GpsHeightCheck(prm["EST_GPS_HGT_GATE"])
+            # the same test of GPS height against the barometer's: the barometer's witness (the
+            # two share nothing), read by the book filter before it names h; its own verdicts
+            # name nothing
+            self.baro_witness = GpsHeightCheck(prm["EST_GPS_HGT_GATE"])
         if self.heading_check is None:
             self.heading_check = HeadingCheck(sigma_att=prm["EST_ATTU_PSI_SD"], sigma_mag=prm["EST_MAG_PSI_SD"])
         if self.attitude_check is None:
             self.attitude_check = AttitudeCheck(sigma_att=prm["EST_ATTU_SD"], sigma_vel=prm["EST_GPS_VEL_SD"],
-                                                att_tau=prm["EST_ATT_TAU"])
+                                                att_tau=prm["EST_ATT_TAU"], sigma_psi=prm["EST_ATTU_PSI_SD"])
         if self.noise_check is None:
             self.noise_check = NoiseCheck(self._noise_floors(), angles=("phi", "psi"))
 
@@ -201,6 +207,11 @@ class NavFilter:
               + tuple(bool(valid & (1 << (AOS_BIT + i))) for i in range(2)))
         for failed, _, text in self.noise_check.step(values, ok, m.t):
             self.events.append((SEV_CRITICAL if failed else SEV_NOTICE, text))
+
+    def baro_agrees(self) -> bool:
+        """Whether GPS height bears the barometer out: learnt (past its warm-up) and within its
+        gate now."""
+        return self.baro_witness is not None and self.baro_witness.agrees
 
     def distrusted(self) -> set[str]:
         """The sensor families the aid-source checks hold faulty now (SYS_STATUS health bits)."""
@@ -367,6 +378,9 @@ class NavFilter:
             nav.psi += dpsi
             self._dpsi += dpsi
             k = min(1.0, dt / prm["EST_ATT_TAU"])
+            psi_ref = self._heading_reference(m) if self.heading_check is not None else (
+                m.attitude[2] if m.attitude_ok else None)
+            rho_psi = None if psi_ref is None else _wrap(psi_ref - nav.psi)
             if m.attitude_ok:
                 rho_phi, rho_theta = _wrap(m.attitude[0] - nav.phi), m.attitude[1] - nav.theta
                 nav.phi += k * rho_phi
@@ -375,15 +389,15 @@ class NavFilter:
                         and self._euler_kf is None):
                     # the attitude unit as it reads against the gyros' propagation -- on the axes
                     # the book filter does not hold faulty (where it does, it has the fault); not
-                    # while the rates come from the unit itself
+                    # while the rates come from the unit itself. The heading's pull says which
+                    # gyro a disagreement is (not while psi is held faulty by the book filter)
                     ac = self.attitude_check
                     ac.held = ("phi" in self.held, "theta" in self.held)
                     self._check_event(ac.frame(m.t, dt, _wrap(raw.attitude[0] - nav.phi + k * rho_phi),
-                                               raw.attitude[1] - nav.theta + k * rho_theta))
-            psi_ref = self._heading_reference(m) if self.heading_check is not None else (
-                m.attitude[2] if m.attitude_ok else None)
-            if psi_ref is not None:
-                nav.psi += k * _wrap(psi_ref - nav.psi)
+                                               raw.attitude[1] - nav.theta + k * rho_theta,
+                                               None if "psi" in self.held else rho_psi, (nav.phi, nav.theta)))
+            if rho_psi is not None:
+                nav.psi += k * rho_psi
             nav.phi, nav.psi = _wrap(nav.phi), _wrap(nav.psi)
         # -- position / velocity --
         cph, sph = math.cos(nav.phi), math.sin(nav.phi)
@@ -438,9 +452,12 @@ class NavFilter:
                 event = self.gps_height_check.step(t, -d, -kdi.x)
                 if event is not None:
                     self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
+                if self._alt_p is not None:
+                    self.baro_witness.step(t, -d, self._alt_p - nav.home[2])
         if m.baro_ok and nav.home is not None:
             # height above home: pressure altitude (Eq. 3.15, standard sea-level setting) - home MSL
             alt_p = atmosphere.altitude_from_pressure(m.pressure)
+            self._alt_p = alt_p if math.isfinite(alt_p) else None
             if math.isfinite(alt_p):
                 if not self._baro_init:
                     self._baro_init = True

@@ -191,8 +191,8 @@ class SensorSuite:
         s = self._streams[(Unit.GPS, 1)]
         for i in range(3):
             self._gm[i] = self._gm_phi * self._gm[i] + self._gm_eta[i] * s.normal()
-        clean_pos = [tr.pn + self._gm[0], tr.pe + self._gm[1], tr.pd + self._gm[2]]
-        pos, ok = self.faults.apply_sensor(Unit.GPS, 1, t, clean_pos, [0.0, 0.0, 0.0])
+        # the receiver's error is its noise v of Eq. 3.22: a noise increment multiplies it
+        pos, ok = self.faults.apply_sensor(Unit.GPS, 1, t, [tr.pn, tr.pe, tr.pd], list(self._gm))
         vel = [v + sig * s.normal() for v, sig in zip((tr.vn, tr.ve, tr.vd), g["velocity_sigma"])]
         if not ok:
             return None
