@@ -3,6 +3,7 @@ three heading sources -- the attitude unit's psi, the magnetometer's, GPS veloci
 and the gyros' heading change; one of them goes wrong and the check names that one."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -198,3 +199,73 @@ def test_a_gyro_bias_is_named_by_the_euler_rate_column_that_explains_roll_pitch_
     (failed, what, text), = events
     assert failed and what == gyro, text
     assert f"biased by about +{b:.3f} rad/s" in text
+
+
+def turning_flight(dpsi: float = 0.0, bias: float = 0.0, seconds: float = 120.0, seed: int = 0):
+    """The attitude check on a flight of straight legs and turns (20 s straight, 8 s turning at
+    0.3 rad/s, 3.6 m/s^2 towards the centre), from 40 s with a heading error ``dpsi`` (rad: the prediction turns the
+    acceleration by it) or an accelerometer x bias ``bias``; GPS velocity noisy as a gusty fix."""
+    from autopilot.estimation.aid_checks import AttitudeCheck
+    rng = np.random.default_rng(seed)
+    ac = AttitudeCheck()
+    events = []
+    for k in range(int(seconds * 5)):
+        t = k * 0.2
+        for j in range(20):
+            ev = ac.frame(t + 0.01 * j, 0.01, rng.normal(0.0, 0.0087 * 0.1), rng.normal(0.0, 0.0087 * 0.1))
+            if ev is not None:
+                events.append((round(t, 1), ev))
+        turning = t % 28.0 < 8.0                   # a mission's legs: 20 s straight, 8 s turning
+        psi = 0.3 * (8.0 * (t // 28.0) + min(t % 28.0, 8.0))
+        a = 3.6 if turning else 0.0
+        a_n, a_e = -a * math.sin(psi), a * math.cos(psi)         # towards the centre: body y
+        c, s = math.cos(psi), math.sin(psi)
+        reg = [c * a_e + s * -a_n, -s * a_e + c * -a_n, 0.0]      # C^T (a_e, -a_n, 0), level flight
+        res = rng.normal(0.0, 0.3, 3)
+        if t >= 40.0:
+            res += dpsi * np.array(reg)
+            res[0] -= bias
+        ev = ac.fix(t, 0.2, list(res), reg)
+        if ev is not None:
+            events.append((round(t, 1), ev))
+    return events
+
+
+def test_an_inertial_residual_that_turns_with_the_acceleration_names_the_heading_not_an_accelerometer():
+    assert turning_flight() == []
+    events = turning_flight(dpsi=0.15)
+    assert events and events[0][1][1] == "psi", events
+    said = re.search(r"heading about ([+-]\d+) deg off", events[0][1][2])
+    assert said and 4 <= int(said[1]) <= 10            # 8.6 deg: named before the mean has settled
+    events = turning_flight(bias=0.5)
+    assert events and events[0][1][1] == "accelerometer x", events
+
+
+def gps_drift_flight(drift: float, seed: int = 0, seconds: float = 150.0):
+    """The GPS position check on 5 Hz fixes of a flight at 12 m/s north: the fix drifting by
+    ``drift`` m/s north from 50 s, which the inertial prediction follows (its innovations stay
+    small: a filter that fuses the fixes), GPS velocity true plus white noise."""
+    from autopilot.estimation.aid_checks import GpsPositionCheck
+    rng = np.random.default_rng(seed)
+    gc = GpsPositionCheck()
+    events, gm = [], np.zeros(2)
+    for k in range(int(seconds * 5)):
+        t = k * 0.2
+        gm = 0.9998 * gm + rng.normal(0.0, 0.03, 2)
+        pos = np.array([12.0 * t, 0.0]) + gm
+        if t >= 50.0:
+            pos[0] += drift * (t - 50.0)
+        vel = np.array([12.0, 0.0]) + rng.normal(0.0, 0.05, 2)
+        use, ev = gc.step(tuple(rng.normal(0.0, 1.0, 2)), (4.0, 4.0), t, tuple(pos), tuple(vel))
+        if ev is not None:
+            events.append((round(t, 1), ev))
+    return gc, events
+
+
+def test_a_gps_drift_the_inertial_prediction_follows_is_found_against_gps_velocity():
+    for seed in range(3):
+        assert gps_drift_flight(0.0, seed)[1] == []
+    gc, events = gps_drift_flight(1.0)
+    (t, (failed, text)), = events                       # named, and held while it drifts
+    assert failed and 50.0 < t < 65.0 and gc.status.failed
+    assert text.startswith("GPS: sensor fault detected: GPS position (north +")

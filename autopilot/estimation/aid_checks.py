@@ -16,7 +16,9 @@ their inputs: no clocks, no I/O.
   ``confirm`` in a row name the GPS position faulty (a step, a freeze, a drift once it is out of
   the gate, a zero or scaled output), and ``recover`` in a row inside the gate clear it -- while
   faulty the fixes go on being tested against the dead-reckoned position, which GPS velocity keeps
-  within metres for minutes.
+  within metres for minutes. A drift slow enough for the prediction to follow (it fuses the fixes
+  inside the gate) is found against the position dead-reckoned from GPS velocity alone, per axis,
+  as GPS height is.
 - :class:`HeadingCheck`: a bank of four heading filters on ``[psi, wind_n, wind_e]``, the heading
   propagated by the rate gyros (Euler rates, Eq. 2.26b), measured by the attitude unit's psi, the
   magnetometer's (tilt-compensated, Eq. 3.19) and GPS velocity less the wind (the air velocity
@@ -103,24 +105,49 @@ class _AbnormalFix:
 
 class GpsPositionCheck:
     """See the module docstring. ``gate`` in sigmas (PX4's EKF2_GPS_P_GATE is 5), ``confirm``
-    and ``recover`` in fixes."""
+    and ``recover`` in fixes. A drift the inertial prediction follows (it fuses the fixes while
+    they are inside the gate) is found against the position dead-reckoned from GPS velocity alone,
+    per axis as :class:`GpsHeightCheck` finds one in height (``drift_gate`` m): it names the GPS
+    position too, and holds it faulty while it lasts."""
 
-    def __init__(self, gate: float = 5.0, confirm: int = 3, recover: int = 10):
+    def __init__(self, gate: float = 5.0, confirm: int = 3, recover: int = 10, drift_gate: float = 8.0):
         self.gate, self.confirm, self.recover = float(gate), int(confirm), int(recover)
         self.status = AidStatus("GPS position")
         self._out = 0                 # fixes in a row beyond the gate
         self._in = 0                  # fixes in a row inside it (while faulty)
         self._abnormal = _AbnormalFix("GPS position", recover)
+        self.drift = (GpsHeightCheck(drift_gate, axis="north"), GpsHeightCheck(drift_gate, axis="east"))
+        self._dr = None               # (t, n, e, vn, ve): the dead reckoning from GPS velocity
 
-    def step(self, innovations, variances):
-        """One fix: ``innovations`` (m) and their ``variances`` (m^2) per horizontal axis.
-        Returns ``(use, event)``: whether to use the fix, and the event if the verdict changed."""
+    def _drift_step(self, t: float, position, velocity):
+        """The fix against the position dead-reckoned from GPS velocity (trapezoidal, from the
+        first fix): the axis whose check holds it faulty, or None."""
+        if self._dr is None:
+            self._dr = (t, position[0], position[1], velocity[0], velocity[1])
+        t0, n, e, vn, ve = self._dr
+        dt = max(0.0, t - t0)
+        n += 0.5 * (vn + velocity[0]) * dt
+        e += 0.5 * (ve + velocity[1]) * dt
+        self._dr = (t, n, e, velocity[0], velocity[1])
+        for check, z, dr in zip(self.drift, position, (n, e)):
+            check.step(t, z, dr)
+        return next((c for c in self.drift if c.status.failed), None)
+
+    def step(self, innovations, variances, t: float | None = None, position=None, velocity=None):
+        """One fix: ``innovations`` (m) and their ``variances`` (m^2) per horizontal axis; at
+        time ``t`` its ``position`` (n, e) and GPS ``velocity`` (vn, ve) for the drift test (None:
+        none). Returns ``(use, event)``: whether to use the fix, and the event if the verdict
+        changed."""
         st = self.status
+        drifting = None if position is None else self._drift_step(t, position, velocity)
         ratio = max(e * e / (self.gate ** 2 * max(s, 1e-9)) for e, s in zip(innovations, variances))
         st.test_ratio = ratio
         st.rejected = ratio > 1.0
         off = math.hypot(*innovations)
         event = self._abnormal.step(st.rejected, self._out, off, st.failed, ratio > 4.0)
+        if drifting is not None and not st.failed:
+            st.failed, st.culprit, st.detail = True, "GPS position", drifting.status.detail
+            event = (True, f"GPS: sensor fault detected: GPS position ({st.detail}); flying on the inertial position")
         if st.rejected:
             self._out += 1
             self._in = 0
@@ -133,7 +160,7 @@ class GpsPositionCheck:
         else:
             self._out = 0
             self._in += 1
-            if st.failed and self._in >= self.recover:
+            if st.failed and self._in >= self.recover and drifting is None:
                 st.failed = False
                 st.culprit = st.detail = ""
                 event = (False, "GPS: GPS position consistent again; fault cleared")
@@ -149,8 +176,12 @@ class GpsHeightCheck:
     m. ``confirm`` fixes in a row beyond it name the GPS; ``recover`` fixes within it clear it.
     Nothing flies on GPS height (the height is the barometer's), so nothing is done without."""
 
-    def __init__(self, gate: float = 8.0, tau: float = 30.0, confirm: int = 3, recover: int = 25, warmup: int = 25):
+    def __init__(self, gate: float = 8.0, tau: float = 30.0, confirm: int = 3, recover: int = 25, warmup: int = 25,
+                 axis: str = "height"):
         self.gate, self.tau, self.confirm, self.recover = float(gate), float(tau), int(confirm), int(recover)
+        #: what is compared: "height" (GPS height, the default), or a horizontal axis of the GPS
+        #: position ("north", "east": :class:`GpsPositionCheck`'s drift test)
+        self.axis = axis
         self.warmup = int(warmup)     # fixes that only learn
         self.status = AidStatus("GPS height")
         self._mean: float | None = None
@@ -188,7 +219,8 @@ class GpsHeightCheck:
             self._in = 0
             if not st.failed and self._out >= self.confirm:
                 st.failed, st.culprit = True, "GPS position"
-                st.detail = f"height {off:+.0f} m off the height dead-reckoned from GPS velocity"
+                st.detail = (f"{self.axis} {off:+.0f} m off the {'height' if self.axis == 'height' else 'position'} "
+                             "dead-reckoned from GPS velocity")
                 return True, f"GPS: sensor fault detected: GPS position ({st.detail}); GPS height not used"
         else:
             self._out = 0
@@ -521,7 +553,12 @@ class AttitudeCheck:
     of Eq. 2.26b, and the gyro whose column explains the three (weighted by their noise) is named:
     a yaw-rate bias moves roll only through ``tan theta`` but the heading at its full size. An
     inertial residual beyond its gate with no disagreement in the last ``quiet`` s names that
-    accelerometer axis."""
+    accelerometer axis -- unless it turns with the acceleration: a heading error ``dpsi`` turns
+    the horizontal acceleration ``a`` the inertial prediction integrates, and leaves
+    ``dpsi (a_e, -a_n)`` (``heading_regressor``, in body axes), nothing in straight flight and
+    across the acceleration in a turn. Where that explains more of the residual than a constant
+    on the axis would (for a bias it cannot: Cauchy-Schwarz), the heading the navigation filter
+    flies on is named, psi."""
 
     AXES = ("phi", "theta")
     GYROS = ("p", "q")            # the gyro of each axis (without a heading reference)
@@ -544,6 +581,10 @@ class AttitudeCheck:
         #: and a mean over more fixes finds a smaller one than the ``tau_ins`` one does
         self.ins_slow = [0.0, 0.0, 0.0]
         self.tau_bias = float(tau_bias)
+        #: the heading hypothesis's means (time constant ``tau_bias``, as ``ins_slow``): the
+        #: regressor's square, and its product with the residual
+        self._heading = [0.0, 0.0]
+        self._turning: tuple | None = None          # (axis, since): a heading error being judged
         self._ins_n = 0
         # the residual's own variance per fix, per axis: from the GPS velocity noise given (an
         # upper bound), then learnt from the fault-free fixes (receivers are better than their
@@ -617,16 +658,24 @@ class AttitudeCheck:
                         self._clear_since[i] = None
         return self._judge(t)
 
-    def fix(self, t: float, fix_dt: float, residual_body):
-        """At a GPS fix: the inertial residual (m/s^2, body axes) over the interval since the last."""
+    def fix(self, t: float, fix_dt: float, residual_body, heading_regressor=None):
+        """At a GPS fix: the inertial residual (m/s^2, body axes) over the interval since the
+        last, and what a heading error of one radian would leave in it (body axes; None: not
+        known, the heading not judged)."""
         k = min(1.0, fix_dt / self.tau_ins)
+        k_slow = min(1.0, fix_dt / self.tau_bias)
+        h = self._heading
+        if heading_regressor is None:
+            h[0] = h[1] = 0.0
+        else:
+            h[0] += k_slow * (sum(v * v for v in heading_regressor) - h[0])
+            h[1] += k_slow * (sum(u * v for u, v in zip(heading_regressor, residual_body)) - h[1])
         self._ins_n += 1
         if self._var is None:
             per = math.sqrt(2.0) * self.sigma_vel / fix_dt
             self._var = [per ** 2, per ** 2, (2.0 * per) ** 2]
             self._var0 = list(self._var)
         quiet = not self.failed and self.suspect is None and not any(self._ins_over(i) for i in range(3))
-        k_slow = min(1.0, fix_dt / self.tau_bias)
         for i in range(3):
             self.ins[i] += k * (residual_body[i] - self.ins[i])
             self.ins_slow[i] += k_slow * (residual_body[i] - self.ins_slow[i])
@@ -677,16 +726,56 @@ class AttitudeCheck:
                 return self._name(gyro, f"biased by about {bias:+.3f} rad/s against the attitude unit")
             return None
         if t - self._last_alarm >= self.quiet:
+            if self._turning is not None:
+                return self._judge_heading(t)
             over = [i for i in range(3) if self._ins_over(i)]
             if over:
                 i = max(over, key=lambda j: abs(self.ins[j]) / (2.0 if j == 2 else 1.0))
-                return self._name(self.ACCEL[i], f"{self.ins[i]:+.2f} m/s^2 against GPS velocity")
+                return self._heading_or(t, self.ACCEL[i], i, f"{self.ins[i]:+.2f} m/s^2 against GPS velocity")
             ratio = [self._bias_ratio(i) for i in range(3)]
             i = int(np.argmax(ratio))
             if ratio[i] > 1.0:
-                return self._name(self.ACCEL[i], f"{self.ins_slow[i]:+.2f} m/s^2 against GPS velocity over "
-                                                  f"{self.tau_bias:.0f} s")
+                return self._heading_or(t, self.ACCEL[i], i,
+                                        f"{self.ins_slow[i]:+.2f} m/s^2 against GPS velocity over {self.tau_bias:.0f} s")
         return None
+
+    #: how much more of the residual's slow mean a heading error must explain than a constant
+    #: on the axis: in a steady turn the two leave the same (the acceleration, turned a quarter,
+    #: lies along the body x axis), and only the turns' coming and going tells them apart -- over
+    #: a window a fraction f of it turning, a heading error explains 1/f times what a constant
+    #: does, a constant f times what a heading error does
+    HEADING_MARGIN = 2.0
+
+    def _heading_wins(self, axis: int) -> bool:
+        """Whether a heading error explains more of the residual's slow mean than a constant on
+        body ``axis`` does: its share ``gr^2 / gg`` against the constant's ``mean^2``, by
+        :attr:`HEADING_MARGIN`."""
+        gg, gr = self._heading
+        mean = self.ins_slow[axis]
+        return gg > 1e-6 and gr * gr / gg > self.HEADING_MARGIN * mean * mean
+
+    def _heading_or(self, t: float, accel: str, axis: int, detail: str):
+        """Name ``accel`` (body axis ``axis``) -- or, where a heading error explains the residual
+        better, judge that for ``decide`` s: an accelerometer fault that begins in a turn looks
+        like one until the turn ends (the means are of the whole window, the fault of its end)."""
+        if self._heading_wins(axis):
+            self._turning = (axis, t)
+            return None
+        return self._name(accel, detail)
+
+    def _judge_heading(self, t: float):
+        """A heading error being judged: named once it has explained the residual better for
+        ``decide`` s; dropped the moment a constant does (the next judgement names that)."""
+        axis, since = self._turning
+        if not self._heading_wins(axis):
+            self._turning = None
+            return None
+        if t - since < self.decide:
+            return None
+        gg, gr = self._heading
+        self._turning = None
+        return self._name("psi", f"the inertial residual turns with the acceleration: heading about "
+                                 f"{math.degrees(gr / gg):+.0f} deg off against GPS velocity")
 
     def gyro_culprit(self, axis: int) -> tuple[str, float]:
         """The gyro that explains the disagreement, and its bias (rad/s): of ``rho = -att_tau E b``

@@ -33,7 +33,8 @@ from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT, TAS_BITS
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 
 from ..estimation import AirDataFDI
-from ..estimation.aid_checks import AttitudeCheck, GpsHeightCheck, GpsPositionCheck, HeadingCheck, NoiseCheck
+from ..estimation.aid_checks import (HEADING_SOURCES, AttitudeCheck, GpsHeightCheck, GpsPositionCheck, HeadingCheck,
+                                     NoiseCheck)
 from ..estimation.airspeed_check import AirspeedCheck
 from .state import Measurements, NavState
 
@@ -146,7 +147,7 @@ class NavFilter:
             return
         prm = self.params
         if self.gps_check is None:
-            self.gps_check = GpsPositionCheck(prm["EST_GPS_GATE"])
+            self.gps_check = GpsPositionCheck(prm["EST_GPS_GATE"], drift_gate=prm["EST_GPS_DR_GATE"])
         if self.gps_height_check is None:
             self.gps_height_check = GpsHeightCheck(prm["EST_GPS_HGT_GATE"])
             # the same test of GPS height against the barometer's: the barometer's witness (the
@@ -257,7 +258,16 @@ class NavFilter:
         r = [(g["vn"] - last[1] - dv[0]) / fix_dt, (g["ve"] - last[2] - dv[1]) / fix_dt,
              (g["vd"] - last[3] - dv[2]) / fix_dt]
         body = [c[0][i] * r[0] + c[1][i] * r[1] + c[2][i] * r[2] for i in range(3)]     # C^T r
-        self._check_event(self.attitude_check.fix(m.t, fix_dt, body))
+        # a heading error dpsi turns the horizontal acceleration a (GPS velocity's change) the
+        # prediction integrates by dpsi: it leaves dpsi (a_e, -a_n) in the residual -- judged
+        # only while psi is the attitude unit's (else it is the heading check's, and its own)
+        hc = self.heading_check
+        if hc is None or not hc.status.failed:
+            an, ae = (g["vn"] - last[1]) / fix_dt, (g["ve"] - last[2]) / fix_dt
+            reg = [c[0][i] * ae - c[1][i] * an for i in range(3)]
+        else:
+            reg = None
+        self._check_event(self.attitude_check.fix(m.t, fix_dt, body, reg))
 
     def _heading_reference(self, m) -> float | None:
         """What psi is pulled towards: the attitude unit's, or -- while the heading check holds it
@@ -265,6 +275,11 @@ class NavFilter:
         hc = self.heading_check
         if hc is not None and hc.status.failed and hc.status.culprit == "attitude psi":
             return _wrap(hc.psi + self._dpsi)
+        ac = self.attitude_check
+        if hc is not None and hc.filters is not None and ac is not None and ac.failed == "psi":
+            # the attitude check names the attitude unit's heading: the heading check's filter
+            # without it (the magnetometer's and GPS course's heading)
+            return _wrap(hc.filters[1 + HEADING_SOURCES.index("attitude psi")].x[0] + self._dpsi)
         return m.attitude[2] if m.attitude_ok else None
 
     def _magnetic_heading(self, m) -> float | None:
@@ -438,7 +453,8 @@ class NavFilter:
             rv = prm["EST_GPS_VEL_SD"] ** 2
             use = True
             if self.gps_check is not None:
-                use, event = self.gps_check.step((n - kn.x, e - ke.x), (kn.p11 + rp, ke.p11 + rp))
+                use, event = self.gps_check.step((n - kn.x, e - ke.x), (kn.p11 + rp, ke.p11 + rp), t, (n, e),
+                                                 (g["vn"], g["ve"]))
                 if event is not None:
                     self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
             if use:
@@ -537,7 +553,8 @@ class NavFilter:
             # judged) the heading sources cannot be judged: the magnetometer's heading leans on
             # roll and pitch, every heading filter on the gyros between fixes
             ac = self.attitude_check
-            doubt = bool(self.held & {"phi", "theta", "p", "q", "r"}) or (ac is not None and (ac.doubtful or bool(ac.failed)))
+            doubt = bool(self.held & {"phi", "theta", "p", "q", "r"}) or (
+                ac is not None and (ac.doubtful or ac.failed not in ("", "psi")))
             self._mag_psi = None if doubt else self._magnetic_heading(raw)
             self.heading_check.doubt = doubt
             self._heading_check_step(raw)
