@@ -134,8 +134,11 @@ def test_gps_height_is_checked_against_the_dead_reckoned_height():
     # a drift of 1 m/s is named within a quarter of a minute; a height frozen once the descent starts
     _, events = gps_height_flight(lambda t, h: h + (t - 50.0 if t >= 50.0 else 0.0))
     assert events and events[0][1][0] and 50.0 < events[0][0] < 65.0
-    _, events = gps_height_flight(lambda t, h: 143.0 if t >= 70.0 else h)
-    assert events and events[0][1][0] and 80.0 < events[0][0] < 85.0
+    # a height frozen on the level leg: 26 fixes alike name it at once (the gate would wait for
+    # the descent), and it stays named through the descent
+    hc, events = gps_height_flight(lambda t, h: 143.0 if t >= 70.0 else h)
+    (t, (failed, text)), = events
+    assert failed and 74.9 < t < 75.3 and "height frozen: 26 fixes alike" in text and hc.status.failed
     # one abnormal fix: reported when the next is back, cleared after five seconds without another
     _, events = gps_height_flight(lambda t, h: h + (50.0 if abs(t - 60.0) < 0.05 else 0.0))
     assert [(t, e[0]) for t, e in events] == [(60.2, True), (65.2, False)]
@@ -269,3 +272,24 @@ def test_a_gps_drift_the_inertial_prediction_follows_is_found_against_gps_veloci
     (t, (failed, text)), = events                       # named, and held while it drifts
     assert failed and 50.0 < t < 65.0 and gc.status.failed
     assert text.startswith("GPS: sensor fault detected: GPS position (north +")
+
+
+def test_a_reading_that_does_not_move_is_named_frozen_and_cleared_when_it_moves_again():
+    """Noise never repeats a reading bit for bit: 2 windows of one value name the channel frozen
+    (not a quiet one: a channel ten times less noisy than its floor is not); moving again for 5
+    windows clears it."""
+    from autopilot.estimation.aid_checks import NoiseCheck
+    rng = np.random.default_rng(2)
+    nc = NoiseCheck({"a": 0.1, "b": 0.1})
+    events = []
+    for k in range(6000):
+        t = 0.01 * k
+        a = 1.0 + rng.normal(0.0, 0.1)
+        b = rng.normal(0.0, 0.01)                     # quiet, not frozen
+        if 20.0 <= t < 40.0:
+            a = 1.25
+        for failed, name, text in nc.step([a, b], [True, True], t):
+            events.append((round(t, 1), failed, name, text))
+    (t0, f0, n0, text), (t1, f1, n1, _) = events
+    assert (f0, n0, f1, n1) == (True, "a", False, "a") and 20.0 < t0 <= 22.1 and 40.0 < t1 <= 45.1
+    assert text == "noise: sensor fault detected: a (frozen: 200 readings alike)"

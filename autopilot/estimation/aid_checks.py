@@ -39,7 +39,10 @@ their inputs: no clocks, no I/O.
   comes back (24: in moderate turbulence the accelerometer x shows such reversals of up to 16
   sigmas without a fault, every other channel up to 7). It is reported, and cleared after
   ``spike_clear`` s without another; the channel is not held faulty for it (one sample is what
-  the robust filters are for).
+  the robust filters are for). A window whose second differences are all exactly zero is a
+  frozen reading (Ch. 5's frozen sensor; PX4's data validator calls it stale: the same value
+  many samples in a row, which noise never gives): ``confirm`` such windows name it frozen,
+  ``recover`` windows that move again clear it.
 """
 
 from __future__ import annotations
@@ -174,10 +177,12 @@ class GpsHeightCheck:
     moves only as slowly as the receiver's own error (a Gauss-Markov process of 1,100 s) and the
     dead reckoning's walk; its mean is learnt (time constant ``tau`` s) while it is within ``gate``
     m. ``confirm`` fixes in a row beyond it name the GPS; ``recover`` fixes within it clear it.
-    Nothing flies on GPS height (the height is the barometer's), so nothing is done without."""
+    ``frozen`` fixes in a row of the very same GPS height name it too (a receiver's error moves
+    from fix to fix: a frozen output, which level flight would hide from the gate). Nothing flies
+    on GPS height (the height is the barometer's), so nothing is done without."""
 
     def __init__(self, gate: float = 8.0, tau: float = 30.0, confirm: int = 3, recover: int = 25, warmup: int = 25,
-                 axis: str = "height"):
+                 axis: str = "height", frozen: int = 25):
         self.gate, self.tau, self.confirm, self.recover = float(gate), float(tau), int(confirm), int(recover)
         #: what is compared: "height" (GPS height, the default), or a horizontal axis of the GPS
         #: position ("north", "east": :class:`GpsPositionCheck`'s drift test)
@@ -190,6 +195,9 @@ class GpsHeightCheck:
         self._out = 0
         self._in = 0
         self._abnormal = _AbnormalFix("GPS position", recover)
+        self.frozen = int(frozen)
+        self._last: float | None = None
+        self._same = 0                # fixes in a row alike
 
     @property
     def agrees(self) -> bool:
@@ -200,6 +208,8 @@ class GpsHeightCheck:
         """One fix at ``t``: the GPS height and the dead-reckoned one (m, any common origin).
         Returns the event if the verdict changed, else None."""
         st = self.status
+        self._same = self._same + 1 if h_gps == self._last else 0
+        self._last = h_gps
         diff = h_gps - h_dr
         dt = 0.2 if self._t is None else max(0.0, t - self._t)
         self._t = t
@@ -214,6 +224,10 @@ class GpsHeightCheck:
         if self._fixes <= self.warmup:
             return None
         event = self._abnormal.step(st.rejected, self._out, abs(off), st.failed, abs(off) > 2.0 * self.gate)
+        if self._same >= self.frozen and not st.failed:
+            st.failed, st.culprit = True, "GPS position"
+            st.detail = f"{self.axis} frozen: {self._same + 1} fixes alike"
+            return True, f"GPS: sensor fault detected: GPS position ({st.detail}); GPS height not used"
         if st.rejected:
             self._out += 1
             self._in = 0
@@ -225,7 +239,7 @@ class GpsHeightCheck:
         else:
             self._out = 0
             self._in += 1
-            if st.failed and self._in >= self.recover:
+            if st.failed and self._in >= self.recover and self._same == 0:
                 st.failed, st.culprit, st.detail = False, "", ""
                 return False, "GPS: GPS height consistent again; fault cleared"
         return event
@@ -452,6 +466,9 @@ class NoiseCheck:
         self._windows = 0
         self.warmup = int(warmup)               # windows that only learn the fault-free level
         self.failed: dict[str, float] = {}      # channel -> the variance ratio it was named at
+        self.frozen: set[str] = set()           # channels whose reading does not move (named)
+        self._still = np.zeros(n, dtype=int)    # windows in a row without a change
+        self._moving = np.zeros(n, dtype=int)   # ... and with one, while frozen
         self.status = AidStatus("noise")
         self.spike, self.spike_clear = float(spike), float(spike_clear)
         self._thresh = np.full(n, np.inf)       # an abnormal sample's first differences (none while learning)
@@ -507,6 +524,21 @@ class NoiseCheck:
         events = []
         for i in np.flatnonzero(full):
             name = self.names[i]
+            if var[i] == 0.0:                   # not one reading moved: frozen, not quiet
+                self._still[i] += 1
+                self._moving[i] = 0
+                if name not in self.frozen and self._still[i] >= self.confirm:
+                    self.frozen.add(name)
+                    n_same = self.confirm * self.window
+                    events.append((True, name, f"noise: sensor fault detected: {name} (frozen: {n_same} readings "
+                                               "alike)"))
+                continue
+            self._still[i] = 0
+            if name in self.frozen:
+                self._moving[i] += 1
+                if self._moving[i] >= self.recover:
+                    self.frozen.discard(name)
+                    events.append((False, name, f"noise: {name} moving again; fault cleared"))
             if r[i] > self.ratio:
                 self._over[i] += 1
                 self._under[i] = 0
@@ -524,8 +556,8 @@ class NoiseCheck:
                     if name in self.failed and self._under[i] >= self.recover:
                         del self.failed[name]
                         events.append((False, name, f"noise: {name} as noisy as before; fault cleared"))
-        self.status.failed = bool(self.failed)
-        self.status.culprit = ", ".join(self.failed)
+        self.status.failed = bool(self.failed or self.frozen)
+        self.status.culprit = ", ".join([*self.failed, *sorted(self.frozen)])
         self.status.test_ratio = float(np.nanmax(r)) / self.ratio if np.isfinite(r).any() else 0.0
         return events
 

@@ -282,6 +282,9 @@ class FlightEstimator:
                     book.do_without(name, False)
         nc = nf.noise_check
         if nc is not None:
+            for name in nc.frozen:               # a frozen sensor: the bank estimates its fault
+                if name in NAMES and name not in self._forwarded and book.name_sensor(name):
+                    self._forwarded.add(name)
             scales = {name: nc.scale(name) for name in NAMES if name in nc.names}
             for name, scale in scales.items():
                 if scale != self._noise_scales.get(name, 1.0) and book.set_noise_scale(name, scale):

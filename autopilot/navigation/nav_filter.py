@@ -226,14 +226,16 @@ class NavFilter:
         if ac is not None and ac.failed:
             out.add(FAMILY_OF.get(ac.failed, "accel"))
         if self.noise_check is not None:
-            out.update(FAMILY_OF[name] for name in self.noise_check.failed)
+            out.update(FAMILY_OF[name] for name in (*self.noise_check.failed, *self.noise_check.frozen))
         return out
 
     @property
     def accel_failed(self) -> bool:
-        """Whether the accelerometers are held faulty (the inertial prediction does without them)."""
-        ac = self.attitude_check
-        return ac is not None and ac.failed.startswith("accelerometer")
+        """Whether the accelerometers are held faulty (the inertial prediction does without them):
+        named by the attitude check, or one frozen."""
+        ac, nc = self.attitude_check, self.noise_check
+        return (ac is not None and ac.failed.startswith("accelerometer")) or (
+            nc is not None and any(n.startswith("accelerometer") for n in nc.frozen))
 
     @property
     def accel_error(self) -> bool:
