@@ -293,3 +293,23 @@ def test_a_reading_that_does_not_move_is_named_frozen_and_cleared_when_it_moves_
     (t0, f0, n0, text), (t1, f1, n1, _) = events
     assert (f0, n0, f1, n1) == (True, "a", False, "a") and 20.0 < t0 <= 22.1 and 40.0 < t1 <= 45.1
     assert text == "noise: sensor fault detected: a (frozen: 200 readings alike)"
+
+
+def test_a_gps_outage_starts_the_dead_reckoning_again_and_names_nothing():
+    """30 s without fixes while the aircraft turns from north to east: the velocities either side
+    of the gap say nothing of the way between, and the first fixes after it are no drift."""
+    from autopilot.estimation.aid_checks import GpsPositionCheck
+    rng = np.random.default_rng(0)
+    gc = GpsPositionCheck()
+    events = []
+    for k in range(int(150 * 5)):
+        t = k * 0.2
+        if 60.0 <= t < 90.0:
+            continue                               # the outage
+        north = t < 75.0
+        pos = (12.0 * min(t, 75.0), 12.0 * max(0.0, t - 75.0)) + rng.normal(0.0, 0.1, 2)
+        vel = ((12.0, 0.0) if north else (0.0, 12.0)) + rng.normal(0.0, 0.05, 2)
+        _, ev = gc.step(tuple(rng.normal(0.0, 1.0, 2)), (4.0, 4.0), t, tuple(pos), tuple(vel))
+        if ev is not None:
+            events.append((round(t, 1), ev))
+    assert events == [] and not gc.status.failed

@@ -119,12 +119,23 @@ class GpsPositionCheck:
         self._out = 0                 # fixes in a row beyond the gate
         self._in = 0                  # fixes in a row inside it (while faulty)
         self._abnormal = _AbnormalFix("GPS position", recover)
-        self.drift = (GpsHeightCheck(drift_gate, axis="north"), GpsHeightCheck(drift_gate, axis="east"))
+        self.drift_gate = float(drift_gate)
+        self.drift = self._drift_checks()
         self._dr = None               # (t, n, e, vn, ve): the dead reckoning from GPS velocity
+
+    def _drift_checks(self) -> tuple:
+        return GpsHeightCheck(self.drift_gate, axis="north"), GpsHeightCheck(self.drift_gate, axis="east")
+
+    #: a gap between fixes longer than this (s) starts the dead reckoning again: across a GPS
+    #: outage the trapezoid of the two velocities is no dead reckoning (after 30 s, 174 m off)
+    MAX_GAP = 1.0
 
     def _drift_step(self, t: float, position, velocity):
         """The fix against the position dead-reckoned from GPS velocity (trapezoidal, from the
-        first fix): the axis whose check holds it faulty, or None."""
+        first fix after a gap): the axis whose check holds it faulty, or None."""
+        if self._dr is not None and t - self._dr[0] > self.MAX_GAP:
+            self._dr = None
+            self.drift = self._drift_checks()    # their means learnt again, from this fix
         if self._dr is None:
             self._dr = (t, position[0], position[1], velocity[0], velocity[1])
         t0, n, e, vn, ve = self._dr
