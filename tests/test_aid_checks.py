@@ -296,7 +296,7 @@ def test_a_reading_that_does_not_move_is_named_frozen_and_cleared_when_it_moves_
 
 
 def test_a_gps_outage_starts_the_dead_reckoning_again_and_names_nothing():
-    """30 s without fixes while the aircraft turns from north to east: the velocities either side
+    """30 s without fixes, the aircraft turning from north to east 2 s into them: the velocities either side
     of the gap say nothing of the way between, and the first fixes after it are no drift."""
     from autopilot.estimation.aid_checks import GpsPositionCheck
     rng = np.random.default_rng(0)
@@ -306,8 +306,8 @@ def test_a_gps_outage_starts_the_dead_reckoning_again_and_names_nothing():
         t = k * 0.2
         if 60.0 <= t < 90.0:
             continue                               # the outage
-        north = t < 75.0
-        pos = (12.0 * min(t, 75.0), 12.0 * max(0.0, t - 75.0)) + rng.normal(0.0, 0.1, 2)
+        north = t < 62.0                           # (early in the gap: no trapezoid gets it)
+        pos = (12.0 * min(t, 62.0), 12.0 * max(0.0, t - 62.0)) + rng.normal(0.0, 0.1, 2)
         vel = ((12.0, 0.0) if north else (0.0, 12.0)) + rng.normal(0.0, 0.05, 2)
         _, ev = gc.step(tuple(rng.normal(0.0, 1.0, 2)), (4.0, 4.0), t, tuple(pos), tuple(vel))
         if ev is not None:
