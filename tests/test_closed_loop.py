@@ -1,6 +1,8 @@
 """A short version of the closed-loop fault matrix (zagi_lab.closed_loop; the whole one is
-``python scripts/fault_matrix.py --closed-loop``): a sensor row, an actuator row (the rudder hard
-over, the hardest: named, then flown in a slip and brought home) and the motor off, flown on the
+``python scripts/fault_matrix.py --closed-loop``): two sensor rows whose coupled channels once took
+the name (a yaw-rate gyro bias, not p; an attitude-unit heading drift, not the accelerometer x),
+an actuator row (the rudder hard over, the hardest: named, then flown in a slip and brought home)
+and the motor off, flown on the
 SITL with the default estimator, each judged as the matrix judges it -- the mission completed, a
 return or a safe landing where the autopilot chose, the fault named right, no report before it."""
 
@@ -11,7 +13,7 @@ import pytest
 from groundstation.campaign import fly_plan
 from zagi_lab import closed_loop as cl
 
-ROWS = ("gyro q bias", "rudder stuck hard over", "motor off")
+ROWS = ("gyro r bias", "attitude psi drift", "rudder stuck hard over", "motor off")
 
 
 @pytest.fixture(scope="module")
