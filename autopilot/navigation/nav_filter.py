@@ -206,7 +206,9 @@ class NavFilter:
               + tuple(bool(valid & (1 << (TAS_BIT + i))) for i in range(3))
               + tuple(bool(valid & (1 << (AOA_BIT + i))) for i in range(3))
               + tuple(bool(valid & (1 << (AOS_BIT + i))) for i in range(2)))
-        for failed, _, text in self.noise_check.step(values, ok, m.t):
+        for failed, name, text in self.noise_check.step(values, ok, m.t):
+            if name in self.held and name in self.noise_check.frozen:
+                continue                 # the book filter has named it (its own freeze test): one report
             self.events.append((SEV_CRITICAL if failed else SEV_NOTICE, text))
 
     def baro_agrees(self) -> bool:
