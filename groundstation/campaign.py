@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import itertools
+import json
 import math
 import os
 import re
@@ -343,7 +344,7 @@ ENGINES = ("batch", "stack")
 def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out: Path | None = None,
                  cluster: str | None = None, instance_base: int = 0, progress: bool = True,
                  first_seed: int = 0, run_limit: float | None = None, engine: str = "batch",
-                 fetch_runs: bool = True, chunk: int | None = None) -> dict:
+                 fetch_runs: bool = True, chunk: int | None = None, resume: bool = False) -> dict:
     """Run every (variant, seed); write runs.csv and table.md into ``out``; return the summary.
 
     ``engine``: "batch" (default) flies each run in one process (:mod:`groundstation.batch`),
@@ -353,10 +354,13 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
     worker); ``fetch_runs``: the run folders come back to ``out`` (else only their rows).
     ``run_limit``: wall-clock seconds one run may take before it fails (a row with an error, not a
     campaign held up); default :func:`wall_limit_for` the scenario. A run whose worker dies is
-    flown again once, then reported as an error."""
+    flown again once, then reported as an error. ``resume``: runs ``out`` already holds are read
+    back (:func:`fly_plan`)."""
     vary = vary or []
     if seeds < 1 or jobs < 1:
         raise CampaignError("--seeds and --jobs must be at least 1")
+    if resume and out is None:
+        raise CampaignError("--resume needs --out: the campaign folder whose runs to read back")
     plan = []
     for variant in variants(vary):
         for seed in range(first_seed, first_seed + seeds):
@@ -372,7 +376,7 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
     t0 = time.monotonic()
     results, mode = fly_plan([(run_label(v, s), sc) for v, s, sc in plan], out, jobs=jobs, cluster=cluster,
                              engine=engine, instance_base=instance_base, progress=progress, run_limit=run_limit,
-                             fetch_runs=fetch_runs, chunk=chunk, label=f"campaign {name}:")
+                             fetch_runs=fetch_runs, chunk=chunk, label=f"campaign {name}:", resume=resume)
     wall = time.monotonic() - t0
     rows = [run_row(r, v, s, sc) for r, (v, s, sc) in zip(results, plan)]
     keys = [k.split(".")[-1] for k, _ in vary]
@@ -395,21 +399,65 @@ def run_campaign(scenario: Path, seeds: int = 10, jobs: int = 2, vary=None, out:
 
 def fly_plan(runs: list, out: Path, jobs: int = 2, cluster: str | None = None, engine: str = "batch",
              instance_base: int = 0, progress: bool = True, run_limit: float | None = None,
-             fetch_runs: bool = True, chunk: int | None = None, label: str = "runs:") -> tuple[list, str]:
+             fetch_runs: bool = True, chunk: int | None = None, label: str = "runs:",
+             resume: bool = False) -> tuple[list, str]:
     """Fly ``runs`` -- ``(folder name, scenario)`` -- into folders of ``out``: the machinery of
     :func:`run_campaign` (batch worker processes, real stacks, or Dask tasks), which the
     closed-loop fault matrix uses too. Returns the results in the order of ``runs`` and a line
-    saying how they were flown."""
+    saying how they were flown.
+
+    ``resume``: a run whose folder already holds the result of the same scenario, seed and
+    parameters, flown without an error (:func:`flown_result`), is read back instead of flown
+    again -- a campaign stopped part-way goes on where it stopped."""
     if engine not in ENGINES:
         raise CampaignError(f"--engine {engine!r}: choose from {', '.join(ENGINES)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    kept = {}
+    if resume:
+        for i, (name, sc) in enumerate(runs):
+            res = flown_result(sc, out / name)
+            if res is not None:
+                kept[i] = res
+    todo = [i for i in range(len(runs)) if i not in kept]
+    results, mode = _fly_plan([runs[i] for i in todo], out, jobs, cluster, engine, instance_base, progress,
+                              run_limit, fetch_runs, chunk, label)
+    merged = [None] * len(runs)
+    for i, res in kept.items():
+        merged[i] = res
+    for i, res in zip(todo, results):
+        merged[i] = res
+    if kept:
+        mode += f"; {len(kept)} of {len(runs)} runs read back from their folders (resumed)"
+    return merged, mode
+
+
+def flown_result(sc, run_dir: Path) -> dict | None:
+    """The result a run folder already holds for scenario ``sc`` (its result.json: same scenario
+    name, seed and parameters, no error), or None: such a run need not be flown again."""
+    try:
+        res = json.loads((Path(run_dir) / "result.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(res, dict) or (Path(run_dir) / STARTED).exists():
+        return None
+    same = (res.get("scenario") == sc.name and res.get("seed") == sc.seed
+            and res.get("params") == json.loads(json.dumps(sc.params, default=str)))
+    return res if same and res.get("error") is None else None
+
+
+def _fly_plan(runs, out, jobs, cluster, engine, instance_base, progress, run_limit, fetch_runs, chunk,
+              label) -> tuple[list, str]:
+    """:func:`fly_plan` on the runs still to fly."""
     plan = [(None, None, sc) for _, sc in runs]
     labels = [name for name, _ in runs]
     dirs = [str((out / name).resolve()) for name in labels]
     limits = [run_limit if run_limit is not None else wall_limit_for(sc) for _, sc in runs]
     from .progress import ProgressBar
     bar = ProgressBar(len(plan), label, "runs", enabled=progress)
+    if not plan:
+        bar.close()
+        return [], "nothing left to fly"
     if cluster:
         results, mode = _on_dask(cluster, jobs, plan, labels, dirs, limits, engine, instance_base, fetch_runs,
                                  chunk, bar)

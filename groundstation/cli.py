@@ -566,7 +566,7 @@ def cmd_campaign(args, s):
         summary = run_campaign(args.scenario, seeds=args.seeds, jobs=args.jobs, vary=vary, out=args.out,
                                cluster=args.cluster, instance_base=args.instance, progress=not args.json,
                                first_seed=args.first_seed, run_limit=args.run_limit, engine=args.engine,
-                               fetch_runs=not args.no_run_folders, chunk=args.chunk)
+                               fetch_runs=not args.no_run_folders, chunk=args.chunk, resume=args.resume)
     except CampaignError as exc:
         raise UsageError(str(exc)) from None
     if args.json:
@@ -732,6 +732,9 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--chunk", type=int, metavar="N", help="with --cluster: runs per Dask task (default: a few per worker)")
     ca.add_argument("--no-run-folders", action="store_true",
                     help="with --cluster: bring back only the runs' rows, not their folders")
+    ca.add_argument("--resume", action="store_true",
+                    help="with --out: runs whose folder already holds their result (same scenario, seed and "
+                         "parameters, no error) are read back, not flown again")
     ca.set_defaults(func=cmd_campaign)
     return ap
 

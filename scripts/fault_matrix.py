@@ -43,6 +43,9 @@ def closed_loop(args) -> int:
         print(f"fault_matrix: --rows {args.rows!r} matches no row of the closed-loop matrix "
               "(names look like 'gyro p bias', 'left elevon stuck', 'motor off')", file=sys.stderr)
         return 2
+    if args.resume and args.runs_dir is None:
+        print("fault_matrix: --resume needs --runs-dir, the folder of the runs to read back", file=sys.stderr)
+        return 2
     out = args.runs_dir or Path("runs") / f"closed-loop-{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}"
     plan, meta = [], []
     for r in rows:
@@ -52,7 +55,7 @@ def closed_loop(args) -> int:
                 plan.append((label, cl.scenario(r, seed, e)))
                 meta.append((r, e))
     results, mode = fly_plan(plan, out, jobs=args.jobs, cluster=args.cluster, label="closed-loop matrix:",
-                             progress=not args.json)
+                             progress=not args.json, resume=args.resume)
     outcomes = []
     for (label, _), (r, e), res in zip(plan, meta, results):
         o = cl.outcome(r, res, Path(res["run_dir"]))
@@ -92,6 +95,9 @@ def main(argv=None) -> int:
                     help="fly every fault kind on every channel of the SITL instead (batch engine; --seeds default 5)")
     ap.add_argument("--estimators", default="0,4,3,5", help="with --closed-loop: EST_TYPEs side by side (default 0,4,3,5)")
     ap.add_argument("--cluster", help="with --closed-loop: a Dask scheduler address, or 'local'")
+    ap.add_argument("--resume", action="store_true",
+                    help="with --closed-loop --runs-dir: runs already flown there (same scenario, seed and "
+                         "parameters, no error) are read back, not flown again")
     ap.add_argument("--runs-dir", type=Path, help="with --closed-loop: where the run folders go (default runs/closed-loop-<time>)")
     args = ap.parse_args(argv)
     if args.closed_loop:

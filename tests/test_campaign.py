@@ -200,3 +200,33 @@ def test_the_campaign_table_over_every_fault_scenario_groups_them_by_fault_famil
     assert by["elevons", 3]["crosstrack_rms_mean"] == 3.0 and by["elevons", 3]["runs"] == 4
     assert by["elevons", 3]["scenarios"] == 2 and by["elevons", 3]["isolation_accuracy"] == 0.5
     assert by["elevons", 4]["isolation_accuracy"] is None and by["GPS", 3]["crosstrack_rms_mean"] is None
+
+
+def test_a_resumed_campaign_reads_back_the_runs_it_has_and_flies_the_rest(tmp_path, capsys):
+    """``--resume``: the runs a stopped campaign left in its folder are read back, not flown
+    again (their result.json untouched); a run that ended in an error, or whose folder holds a
+    result of other parameters, is flown again."""
+    out = tmp_path / "camp"
+    base = ["--json", "campaign", str(SHORT), "--jobs", "1", "--out", str(out)]
+    assert cli.main(base + ["--seeds", "2"]) == 0
+    capsys.readouterr()
+    runs = sorted(p for p in out.iterdir() if p.is_dir())
+    assert len(runs) == 2
+    stamp = {p.name: (p / "result.json").stat().st_mtime_ns for p in runs}
+    broken = json.loads((runs[1] / "result.json").read_text())
+    broken["error"] = "its worker process died twice during the run"
+    (runs[1] / "result.json").write_text(json.dumps(broken))
+    assert cli.main(base + ["--seeds", "3", "--resume"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert "1 of 3 runs read back" in summary["mode"], summary["mode"]
+    assert (runs[0] / "result.json").stat().st_mtime_ns == stamp[runs[0].name]
+    assert json.loads((runs[1] / "result.json").read_text())["error"] is None
+    assert summary["runs"] == 3 and summary["errors"] == 0
+    # another parameter set in the same folders is not the same run
+    assert cli.main(base + ["--seeds", "1", "--resume", "--vary", "params.EST_TYPE=0"]) == 0
+    assert "read back" not in json.loads(capsys.readouterr().out)["mode"]
+
+
+def test_resume_without_a_campaign_folder_is_refused(capsys):
+    assert cli.main(["campaign", str(SHORT), "--resume"]) == 2
+    assert "--resume needs --out" in capsys.readouterr().err
