@@ -225,7 +225,9 @@ class FlightCore:
         if not lo <= abs(r) <= hi:
             return False, f"orbit: radius {abs(r):g} m not in {lo:g}..{hi:g} m"
         n = self.nav
-        if math.isnan(lat) or math.isnan(lon):
+        if math.isnan(lat) != math.isnan(lon):
+            return False, "orbit: give the centre's latitude and longitude, or both NaN (here)"
+        if math.isnan(lat):
             lat, lon = n.lat, n.lon
         ok, why = self.reposition(lat, lon, alt_rel)
         if ok:

@@ -20,7 +20,7 @@ echo peer (``python -m sitl.echo``, an autopilot that costs nothing) in the same
 the default against both.
 
 Usage: ``python scripts/bench_stack.py [--wind 0,4,0 --turbulence light] [--repeat 2] [--instance 8]
-[--one-shot-peers 1000] [--contention] [--compare-est 3 [--markdown]] [--json]``.
+[--one-shot-peers 1000 [--markdown]] [--contention] [--compare-est 3 [--markdown]] [--json]``.
 Targets: >= 50x on this 2-core machine; >= 40 % of it for each of two stacks at once and
 beside a CPU hog, no lost link.
 """
@@ -169,7 +169,8 @@ def main(argv=None) -> int:
     ap.add_argument("--compare-est", type=int, metavar="K",
                     help="also fly with EST_TYPE K, alternating, and the SITL against an echo peer; print the "
                          "default against both (targets: >= 95 %% of EST_TYPE 3's, >= 0.8 of the echo's)")
-    ap.add_argument("--markdown", action="store_true", help="with --compare-est: a Markdown table")
+    ap.add_argument("--markdown", action="store_true",
+                    help="with --compare-est or --one-shot-peers: a Markdown table")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.compare_est is not None:
@@ -215,6 +216,14 @@ def main(argv=None) -> int:
                "peer_runs": [r["realtime_factor"] for r in flooded]}
         if args.json:
             print(json.dumps(res, indent=2))
+        elif args.markdown:
+            print(f"| the 10-minute mission in lockstep | runs (sim s / wall s) | best of {args.repeat} |")
+            print("|---|---|---|")
+            print("| quiet | " + ", ".join(f"{v:.1f}" for v in res["quiet_runs"]) + f" | {quiet:.1f} |")
+            print(f"| with {args.one_shot_peers} one-shot peers | " + ", ".join(f"{v:.1f}" for v in res["peer_runs"])
+                  + f" | {loud:.1f} |")
+            print(f"\nSlowdown {100 * res['slowdown']:.1f} % (target: at most 10 %; a negative slowdown is the "
+                  "machine's wander between flights).")
         else:
             print(f"stack, 10-minute mission, best of {args.repeat}: quiet {quiet:.1f}x; with {args.one_shot_peers} "
                   f"one-shot peers {loud:.1f}x: slowdown {100 * res['slowdown']:.1f} % (target <= 10 %)")

@@ -35,7 +35,9 @@ Two ways to run it:
   MISSION_CLEAR_ALL clears the mission. So repaired bit flips and replays that decode to a
   message that writes (mission, mode, parameter, command, signing, HIL controls) are not sent
   (counted as ``skipped``), nor commands that take no parameter a value could be hostile in (RTL,
-  mission start, hold, takeoff). Hostile-value writes are sent: they must be refused.
+  mission start, hold, takeoff). Hostile-value writes are sent: they must be refused (their
+  position, where a command takes one, is never "not given": a pause or an orbit "here" with
+  every other field NaN is a well-formed command).
 - ``--signing``: every process and the script's own client sign with a key; nothing is left out,
   and every unsigned write must be refused (SETUP_SIGNING included: the first open run found that
   a stranger's SETUP_SIGNING turned signing on and locked every ground station out; it is now
@@ -165,6 +167,12 @@ class Fuzzer:
                 v = rng.choice(COMMANDS)
             elif fname == "mission_type":
                 v = rng.choice((0, 255))
+            elif self.open_run and ((name == "COMMAND_LONG" and fname in ("param5", "param6"))
+                                    or (name == "COMMAND_INT" and fname in ("x", "y"))):
+                # a position is never "not given" in an open run (NaN; 0 or INT32_MAX in
+                # COMMAND_INT): a pause or an orbit "here" is a well-formed command, obeyed
+                v = (rng.choice([f for f in HOSTILE_FLOATS if not math.isnan(f)]) if name == "COMMAND_LONG"
+                     else rng.choice((-2 ** 31, 2 ** 30)))
             elif fname == "param_id":
                 v = rng.choice((b"PID_H_P", b"EST_TYPE", b"CTRL_TYPE", b"FS_GCS_ENABLE", b"NAV_CRUISE_SPD",
                                 bytes(rng.randrange(1, 256) for _ in range(16))))

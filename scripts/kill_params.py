@@ -7,7 +7,7 @@ four parameters for a random 0.05-0.6 s, kills the process with SIGKILL (no clea
 and loads FILE the way the next start does. The first trial waits for its coalesced save before the
 kill, so every restart after it must find a file. Prints one line per trial and the verdict.
 
-Usage: ``python scripts/kill_params.py [--trials 25] [--seed 4] [--instance 32] [--json]``.
+Usage: ``python scripts/kill_params.py [--trials 25] [--seed 4] [--instance 32] [--json | --markdown]``.
 Exit status 0 when every restart found a complete file with an old or new value of each parameter.
 """
 
@@ -48,6 +48,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=4)
     ap.add_argument("--instance", type=int, default=32)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--markdown", action="store_true", help="the verdict as the reliability page shows it")
     args = ap.parse_args(argv)
     rng = random.Random(args.seed)
     defaults = ParamStore()
@@ -105,12 +106,21 @@ def main(argv=None) -> int:
                 if not problem and not any(abs(store[name] - v) < 1e-6 * max(1.0, abs(v)) for v in sent[name]):
                     problem = f"{name} = {store[name]} was never sent"
             results.append({"trial": trial, "param_sets": n_set, "file": params.exists(), "problem": problem})
-            if not args.json:
+            if not (args.json or args.markdown):
                 print(f"kill {trial + 1}/{args.trials}: {n_set} PARAM_SETs, "
                       + ("restart finds old or new values: ok" if not problem else f"FAILED: {problem}"), flush=True)
     ok = all(not r["problem"] for r in results)
     if args.json:
         print(json.dumps({"ok": ok, "trials": results}, indent=2))
+    elif args.markdown:
+        sets = [r["param_sets"] for r in results]
+        print(f"| SIGKILLs | restarts that found every parameter at an old or new value | PARAM_SETs (per burst) |")
+        print("|---|---|---|")
+        print(f"| {len(results)} | {sum(not r['problem'] for r in results)} | {sum(sets):,} "
+              f"({min(sets)}-{max(sets)}) |")
+        for r in results:
+            if r["problem"]:
+                print(f"\n- kill {r['trial'] + 1}: {r['problem']}")
     else:
         print(f"{sum(not r['problem'] for r in results)}/{len(results)} restarts found every parameter at an old or "
               f"new value" + ("" if ok else "; FAILURES above"))

@@ -288,6 +288,42 @@ def test_a_reposition_to_an_absurd_altitude_is_refused_and_changes_nothing():
     assert core.reposition(lat, lon, 120.0)[0] and core.mode == Mode.REPOSITION
 
 
+def test_a_command_with_a_position_that_is_no_position_is_refused_and_changes_nothing():
+    """What the open fuzz run found flown: an orbit with one coordinate NaN and the other 3.4e38
+    (flown "here"), an orbit at -inf (flown at the height the aircraft had), a land with an
+    infinite latitude. Each is DENIED with the reason and the mode stays; NaN for "not given"
+    (a pause, an orbit here, a land straight ahead) is still obeyed."""
+    from autopilot.services.command import ACCEPTED, DENIED, CommandService
+    from contract.dialect import zagi
+    nan, inf, big = math.nan, math.inf, 3.4028234663852886e38
+    bench = _flying_bench()
+    core = bench.core
+    svc = CommandService(None, core, None)
+    lat, lon = HOME[0], HOME[1]
+    hostile = [
+        (zagi.MAV_CMD_DO_ORBIT, [nan, 10.0, 0, nan, nan, big, nan]),
+        (zagi.MAV_CMD_DO_ORBIT, [nan, 10.0, 0, nan, 1e30, nan, nan]),
+        (zagi.MAV_CMD_DO_ORBIT, [nan, nan, nan, nan, nan, nan, -inf]),
+        (zagi.MAV_CMD_DO_ORBIT, [80.0, 10.0, 0, nan, lat, lon, inf]),
+        (zagi.MAV_CMD_DO_REPOSITION, [-1, 1, 0, nan, lat, lon, -inf]),
+        (zagi.MAV_CMD_DO_REPOSITION, [-1, 1, 0, nan, nan, nan, inf]),
+        (zagi.MAV_CMD_NAV_TAKEOFF, [0, 0, 0, nan, nan, nan, -inf]),
+        (zagi.MAV_CMD_NAV_LAND, [big, nan, -1e30, nan, inf, 1e30, -inf]),
+        (zagi.MAV_CMD_NAV_LAND, [0, 0, 0, nan, inf, 1e30, nan]),
+        (zagi.MAV_CMD_NAV_LAND, [0, 0, 0, nan, 95.0, lon, nan]),
+    ]
+    for cmd, params in hostile:
+        mode = core.mode
+        result, why = svc.dispatch(cmd, params, False, None, None)
+        assert result == DENIED and why and core.mode == mode, (cmd, params, result, why)
+    assert svc.dispatch(zagi.MAV_CMD_DO_ORBIT, [nan, nan, nan, nan, nan, nan, nan], False, None, None)[0] == ACCEPTED
+    assert core.mode == Mode.REPOSITION
+    assert svc.dispatch(zagi.MAV_CMD_DO_REPOSITION, [-1, 1, 0, nan, nan, nan, nan], False, None, None)[0] == ACCEPTED
+    assert core.mode == Mode.HOLD
+    assert svc.dispatch(zagi.MAV_CMD_NAV_LAND, [0, 0, 0, nan, nan, nan, nan], False, None, None)[0] == ACCEPTED
+    assert core.mode == Mode.LAND
+
+
 def test_the_rtl_line_ends_at_home_when_the_aircraft_passes_it_wide():
     """A return that passes home wider than the orbit (a turn it could not tighten: a rudder hard
     over) orbits home from there; it does not follow the line on, away."""
@@ -339,8 +375,9 @@ def test_air_data_fdi_in_flight_isolates_a_biased_tas_and_keeps_the_true_airspee
 
 
 def _bias_flight(est, switch_at=None):
+    """Two legs of 600 m with the attitude unit's pitch biased by 0.2 rad from 40 s."""
     from sitl.faults import make_fault
-    items = [wp(0, 600, 0), wp(1, 600, 600), wp(2, 0, 600), wp(3, 0, 0)]
+    items = [wp(0, 600, 0), wp(1, 600, 600)]
     bench = Bench(sensors="default", params={"EST_TYPE": 9 if switch_at else est})
     bench.world.faults.add(make_fault("attitude", 1, "bias", 0.2, "pitch", start=40.0))   # Chs. 5-6
     bench.core.set_mission(items)

@@ -75,8 +75,15 @@ class CommandService:
         relative = is_int and frame in (zagi.MAV_FRAME_GLOBAL_RELATIVE_ALT, zagi.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
         return alt if relative else alt - home[2]
 
+    #: the commands whose param7 is an altitude (NaN: unchanged; an infinity is refused, not read
+    #: as NaN -- a fuzzer's -inf orbit was flown at the height the aircraft had)
+    ALTITUDE_PARAM7 = (zagi.MAV_CMD_NAV_TAKEOFF, zagi.MAV_CMD_NAV_LAND, zagi.MAV_CMD_DO_REPOSITION,
+                       zagi.MAV_CMD_DO_ORBIT)
+
     def dispatch(self, cmd, p, is_int, frame, addr):
         core = self.core
+        if cmd in self.ALTITUDE_PARAM7 and math.isinf(p[6]):
+            return DENIED, f"command {cmd}: param7 must be an altitude in m (NaN: unchanged), got {p[6]:g}"
         if cmd == zagi.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] not in (0.0, 1.0):
                 return DENIED, f"arm/disarm: param1 must be 0 or 1, got {p[0]:g}"
@@ -114,6 +121,10 @@ class CommandService:
             ok, why = core.takeoff(rel)
             return (ACCEPTED if ok else DENIED), why
         if cmd == zagi.MAV_CMD_NAV_LAND:
+            # the glide is straight ahead (the Zagi lands where its glide ends): a position given
+            # is not flown to, but one that is no position is refused, not obeyed
+            if not ((math.isnan(p[4]) or -90 <= p[4] <= 90) and (math.isnan(p[5]) or -180 <= p[5] <= 180)):
+                return DENIED, "land: latitude/longitude out of range (NaN: here)"
             ok, why = core.set_mode(Mode.LAND)       # what PX4 does with it: Land mode
             return (ACCEPTED if ok else DENIED), why
         if cmd == zagi.MAV_CMD_DO_LAND_START:
