@@ -80,3 +80,21 @@ def test_estimator_campaign_short_run_compares_the_gate_and_the_bank_on_a_fault_
     bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "estimator_campaign.py"), "--types", "7"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--types" in bad.stderr
+
+
+def test_the_scenario_table_row_says_what_each_check_measured():
+    """scripts/scenario_table.py: a description's first sentence (not cut at "Ch. 5"), every
+    check with what it measured (a failing one marked), a ``|`` of the text escaped."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import scenario_table as st
+    from groundstation.scenario import parse_scenario
+    assert st.first_sentence("Ch. 5 noise: the TAS (Eq. 4.30). Then more.") == "Ch. 5 noise: the TAS (Eq. 4.30)."
+    sc = parse_scenario({"name": "x", "description": "A bias. More.", "params": {"EST_TYPE": 3},
+                         "mission": {"local": [[300, 0, 100]]}}, "x", Path("."))
+    result = {"passed": False, "error": None, "detections": [{"t": 0.25, "text": "TAS1|TAS2"}],
+              "checks": [{"label": "crosstrack_rms (max 6)", "measured": 1.714, "passed": True},
+                         {"label": "detected f as sensor (within 1)", "measured": None, "passed": False}]}
+    line = st.row(Path("x.toml"), sc, result)
+    assert line.startswith("| `x` | A bias. | RAKF (the book's) | **FAIL** | crosstrack_rms (max 6): 1.71; ")
+    assert "detected f as sensor (within 1): - **(fail)**" in line and "0.2 s: TAS1\\|TAS2 |" in line
+    assert line.count(" | ") == 5
