@@ -13,18 +13,29 @@ ROOT = Path(__file__).resolve().parents[1]
 RECORDS = ("truth.csv", "events.csv", "flight.ulg")
 
 
-@pytest.mark.parametrize("path", [ROOT / "scenarios" / "baseline.toml", ROOT / "scenarios" / "ch6_theta_bias.toml",
-                                  ROOT / "scenarios" / "rakf_right_elevon_stuck.toml",
-                                  ROOT / "tests" / "data" / "every_action.toml"], ids=lambda p: p.stem)
+#: the scenarios of scenarios/ flown here on both engines: their expectations are checked here
+#: (tests/test_scenarios.py does not fly them again), and ch6_theta_bias's report with its plots
+BOTH_ENGINES = ("baseline", "ch6_theta_bias", "rakf_right_elevon_stuck")
+
+
+@pytest.mark.parametrize("path", [ROOT / "scenarios" / f"{name}.toml" for name in BOTH_ENGINES]
+                         + [ROOT / "tests" / "data" / "every_action.toml"], ids=lambda p: p.stem)
 def test_batch_and_stack_write_the_same_records(path, instance, tmp_path):
     sc = load_scenario(path)
-    batch = run_scenario(sc, tmp_path / "batch", progress=False, report=False, engine="batch")
+    report = path.stem == "ch6_theta_bias"
+    batch = run_scenario(sc, tmp_path / "batch", progress=False, report=report, engine="batch")
     stack = run_scenario(sc, tmp_path / "stack", instance, progress=False, report=False, engine="stack")
     assert batch["error"] is None and stack["error"] is None, (batch["error"], stack["error"])
     for name in RECORDS:
         a, b = (tmp_path / "batch" / name).read_bytes(), (tmp_path / "stack" / name).read_bytes()
         assert len(a) > 50 and a == b, name
-    assert batch["checks"] == stack["checks"] and batch["passed"] and stack["passed"]
+    assert batch["checks"] == stack["checks"] and batch["passed"] and stack["passed"], \
+        [c for c in batch["checks"] if not c["passed"]]
+    if report:                                      # the report with its plots
+        text = (tmp_path / "batch" / "report.md").read_text()
+        assert "PASS" in text and "beta.png" in text
+        for png in ("track.png", "altitude_airspeed.png", "estimate.png", "beta.png"):
+            assert (tmp_path / "batch" / png).stat().st_size > 5000
     assert batch["engine"] == "batch" and not (tmp_path / "batch" / "gcs.tlog").exists()
     if path.stem == "every_action":                 # every action was applied, at its time
         applied = [e["what"] for e in batch["timeline"]]

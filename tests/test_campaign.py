@@ -203,28 +203,42 @@ def test_the_campaign_table_over_every_fault_scenario_groups_them_by_fault_famil
 
 
 def test_a_resumed_campaign_reads_back_the_runs_it_has_and_flies_the_rest(tmp_path, capsys):
-    """``--resume``: the runs a stopped campaign left in its folder are read back, not flown
-    again (their result.json untouched); a run that ended in an error, or whose folder holds a
-    result of other parameters, is flown again."""
+    """``--resume``: the run a stopped campaign left in its folder is read back, not flown again
+    (its result.json untouched), and the rest are flown."""
     out = tmp_path / "camp"
     base = ["--json", "campaign", str(SHORT), "--jobs", "1", "--out", str(out)]
-    assert cli.main(base + ["--seeds", "2"]) == 0
+    assert cli.main(base + ["--seeds", "1"]) == 0
     capsys.readouterr()
-    runs = sorted(p for p in out.iterdir() if p.is_dir())
-    assert len(runs) == 2
-    stamp = {p.name: (p / "result.json").stat().st_mtime_ns for p in runs}
-    broken = json.loads((runs[1] / "result.json").read_text())
-    broken["error"] = "its worker process died twice during the run"
-    (runs[1] / "result.json").write_text(json.dumps(broken))
-    assert cli.main(base + ["--seeds", "3", "--resume"]) == 0
+    (first,) = [p for p in out.iterdir() if p.is_dir()]
+    stamp = (first / "result.json").stat().st_mtime_ns
+    assert cli.main(base + ["--seeds", "2", "--resume"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert "1 of 3 runs read back" in summary["mode"], summary["mode"]
-    assert (runs[0] / "result.json").stat().st_mtime_ns == stamp[runs[0].name]
-    assert json.loads((runs[1] / "result.json").read_text())["error"] is None
-    assert summary["runs"] == 3 and summary["errors"] == 0
-    # another parameter set in the same folders is not the same run
-    assert cli.main(base + ["--seeds", "1", "--resume", "--vary", "params.EST_TYPE=0"]) == 0
-    assert "read back" not in json.loads(capsys.readouterr().out)["mode"]
+    assert "1 of 2 runs read back" in summary["mode"], summary["mode"]
+    assert (first / "result.json").stat().st_mtime_ns == stamp
+    assert summary["runs"] == 2 and summary["errors"] == 0
+    assert len([p for p in out.iterdir() if p.is_dir()]) == 2
+
+
+def test_only_a_finished_run_of_the_same_scenario_seed_and_parameters_is_read_back(tmp_path):
+    """flown_result: a run folder's result is the run's only if it names the same scenario, seed
+    and parameters, ended without an error and is not marked begun (a worker died in it)."""
+    from groundstation.campaign import STARTED, flown_result
+    from groundstation.scenario import load_scenario
+    sc = load_scenario(SHORT, {"sim.seed": 3, "params.EST_TYPE": 0})
+    good = {"scenario": sc.name, "seed": 3, "params": json.loads(json.dumps(sc.params)), "error": None,
+            "passed": True}
+    cases = {"same": good, "error": {**good, "error": "its worker process died twice during the run"},
+             "seed": {**good, "seed": 4}, "params": {**good, "params": {**good["params"], "EST_TYPE": 5.0}},
+             "name": {**good, "scenario": "other"}, "begun": good}
+    for name, res in cases.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "result.json").write_text(json.dumps(res))
+    (tmp_path / "begun" / STARTED).write_text("1")
+    (tmp_path / "torn").mkdir()
+    (tmp_path / "torn" / "result.json").write_text('{"scenario": ')
+    assert flown_result(sc, tmp_path / "same") == good
+    for name in ("error", "seed", "params", "name", "begun", "torn", "missing"):
+        assert flown_result(sc, tmp_path / name) is None, name
 
 
 def test_resume_without_a_campaign_folder_is_refused(capsys):

@@ -22,7 +22,7 @@ def outcomes(tmp_path_factory):
     rows = [r for r in cl.rows() if r.name in ROWS]
     assert len(rows) == len(ROWS)
     plan = [(r.name.replace(" ", "_"), cl.scenario(r, 0, 5)) for r in rows]
-    results, _ = fly_plan(plan, out, jobs=2, progress=False)
+    results, _ = fly_plan(plan, out, jobs=1, progress=False)      # (the suite keeps the other core busy)
     return {r.name: cl.outcome(r, res, Path(res["run_dir"])) for r, res in zip(rows, results)}
 
 

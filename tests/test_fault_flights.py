@@ -16,7 +16,7 @@ from closed_loop_faults import FAULTS, fly  # noqa: E402
 # that one worker flew every scenario, and the suite waited for it while the other was idle
 pytestmark = pytest.mark.xdist_group("fault_flights")
 #: the estimate each fault corrupts
-WATCH = {"pitch bias 0.2 rad": "pitch_estimate_rms", "TAS1 frozen": "airspeed_estimate_rms",
+WATCH = {"TAS1 frozen": "airspeed_estimate_rms",
          "AoA1 +5 deg": "pitch_estimate_rms", "elevator at 30 %": "pitch_estimate_rms"}
 
 
@@ -25,7 +25,9 @@ def fault_free(tmp_path_factory):
     return fly("none", 3, 0, tmp_path_factory.mktemp("none"), engine="batch")
 
 
-@pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
+# (the attitude pitch bias is flown with the same two filters in tests/test_autopilot_core.py,
+# test_rakf_in_flight_rejects_an_attitude_pitch_bias_the_okf_follows)
+@pytest.mark.parametrize("fault", [f for f in FAULTS if f not in ("none", "pitch bias 0.2 rad")])
 def test_rakf_keeps_the_path_and_the_okf_degrades(fault, fault_free, tmp_path):
     rakf = fly(fault, 3, 0, tmp_path / "rakf", engine="batch")
     okf = fly(fault, 0, 0, tmp_path / "okf", engine="batch")

@@ -1,6 +1,8 @@
 """A MAVLink client that is not ours: MAVSDK-Python 4.x (its C++ core) connects over UDP, lists
-the parameters, uploads a 5-waypoint mission (MISSION_ITEM_INT), arms, starts it, and the
-aircraft flies every item in lockstep; the autopilot's tlog shows MISSION_ITEM_REACHED for each."""
+the parameters (integers bytewise, as MAVSDK decodes them), uploads a mission (MISSION_ITEM_INT),
+arms, starts it, and the aircraft flies every item in lockstep (the autopilot's tlog shows
+MISSION_ITEM_REACHED for each); then every other plugin a user reaches for, each action's effect
+observed in the flight."""
 
 import math
 import time
@@ -35,49 +37,6 @@ def _stop_stack(log, *procs):
         p.terminate()
         p.wait(10)
     log.close()
-
-
-def test_mavsdk_flies_a_mission(instance, tmp_path):
-    from mavsdk import ComponentType, Configuration, Mavsdk
-    from mavsdk.plugins.action import Action
-    from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
-    from mavsdk.plugins.param import Param
-
-    log, ap, sitl = _start_stack(instance, tmp_path)
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    try:
-        m.add_any_connection(f"udpin://127.0.0.1:{port(GCS_API_PORT, instance)}")
-        system = m.first_autopilot(20.0)
-        assert system is not None and system.is_connected()
-        param = Param(system)
-        params = param.get_all_params()
-        names = {p.name for p in params.int_params} | {p.name for p in params.float_params}
-        assert names == set(ParamStore().names)
-        ints = {p.name: p.value for p in params.int_params}          # bytewise INT32, as MAVSDK decodes them
-        assert ints["EST_TYPE"] == 5 and ints["FDI_WINDOW"] == ParamStore()["FDI_WINDOW"]
-        param.set_param_int("FS_GCS_ENABLE", 1)
-        assert param.get_param_int("FS_GCS_ENABLE") == 1
-        assert param.get_param_float("PID_H_P") == pytest.approx(0.1794)
-        items = []
-        for n, e in [(300, 0), (300, 300), (0, 300), (0, 0), (300, 0)]:
-            lat, lon, _ = geodesy.ned_to_geodetic(n, e, 0, HOME)
-            items.append(MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=100.0,
-                                     is_fly_through=True))
-        mission = Mission(system)
-        mission.upload_mission(MissionPlan(items))
-        Action(system).arm()
-        mission.start_mission()
-        t_end = time.monotonic() + 120
-        while not mission.is_mission_finished():
-            assert time.monotonic() < t_end, "mission did not finish"
-            time.sleep(0.2)
-    finally:
-        m.destroy()
-        _stop_stack(log, sitl, ap)
-    reached = [msg.seq for _, msg in read_tlog(tmp_path / "gcs.tlog") if msg.get_type() == "MISSION_ITEM_REACHED"]
-    assert reached == [0, 1, 2, 3, 4]
-    uploads = [msg for _, msg in read_tlog(tmp_path / "gcs.tlog") if msg.get_type() == "MISSION_ITEM_INT"]
-    assert len(uploads) >= 5
 
 
 def _poll(predicate, timeout, what):
@@ -126,7 +85,17 @@ def test_mavsdk_plugins_telemetry_param_geofence_missionraw_failure_mission_and_
         pos = tel.position()
         assert abs(pos.latitude_deg - HOME[0]) < 1e-3 and pos.relative_altitude_m == pytest.approx(100, abs=5)
         assert tel.scaled_pressure().absolute_pressure_hpa > 900
-        # -- Param: PX4's names where MAVSDK reads them, one value with ours
+        # -- Param: the whole list (integers bytewise INT32, as MAVSDK decodes them, so EST_TYPE
+        # reads its default), a set read back, PX4's names where MAVSDK reads them
+        params = param.get_all_params()
+        names = {p.name for p in params.int_params} | {p.name for p in params.float_params}
+        assert names == set(ParamStore().names)
+        ints = {p.name: p.value for p in params.int_params}
+        assert ints["EST_TYPE"] == 5 and ints["FDI_WINDOW"] == ParamStore()["FDI_WINDOW"]
+        assert param.get_param_float("PID_H_P") == pytest.approx(0.1794)
+        param.set_param_int("FS_GCS_ENABLE", 2)
+        assert param.get_param_int("FS_GCS_ENABLE") == 2
+        param.set_param_int("FS_GCS_ENABLE", 1)
         act.set_takeoff_altitude(40.0)
         assert act.get_takeoff_altitude() == pytest.approx(40.0)
         assert param.get_param_float("NAV_TKO_ALT") == pytest.approx(40.0)
@@ -200,6 +169,10 @@ def test_mavsdk_plugins_telemetry_param_geofence_missionraw_failure_mission_and_
     finally:
         m.destroy()
         _stop_stack(log, sitl, ap)
-    texts = [msg.text for _, msg in read_tlog(tmp_path / "gcs.tlog") if msg.get_type() == "STATUSTEXT"]
+    msgs = [msg for _, msg in read_tlog(tmp_path / "gcs.tlog")]
+    reached = [msg.seq for msg in msgs if msg.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached[:3] == [0, 1, 2], reached                 # every item of the mission
+    assert sum(msg.get_type() == "MISSION_ITEM_INT" for msg in msgs) >= 3
+    texts = [msg.text for msg in msgs if msg.get_type() == "STATUSTEXT"]
     assert "landed" in texts and "disarmed" in texts, texts[-10:]
     assert any("SITL: " in t for t in texts)              # the SITL's word on the forwarded injection

@@ -1,19 +1,21 @@
 """Every scenario of scenarios/ meets its expectations -- flown by the batch engine, which flies
-them as the real stack does (byte-identical records: tests/test_batch.py), and model_mismatch on
-the real stack, whose two processes each say which airframe they fly; a failing expectation makes
-``zagi-gcs run`` exit 1 and name the row; runs repeat exactly."""
+them as the real stack does (byte-identical records: tests/test_batch.py, which checks the
+expectations of the scenarios it flies on both engines), and model_mismatch on the real stack,
+whose two processes each say which airframe they fly; a failing expectation makes ``zagi-gcs
+run`` exit 1 and name the row; runs repeat exactly."""
 
 import json
 from pathlib import Path
 
 import pytest
+from test_batch import BOTH_ENGINES
 
 from groundstation import cli
 from groundstation.runner import run_scenario
 from groundstation.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
+SCENARIOS = sorted(p for p in (ROOT / "scenarios").glob("*.toml") if p.stem not in BOTH_ENGINES)
 pytestmark = pytest.mark.xdist_group("stack")      # one stack at a time: lockstep wants the cores
 
 
@@ -21,8 +23,8 @@ pytestmark = pytest.mark.xdist_group("stack")      # one stack at a time: lockst
 def test_scenario_passes(path, request, tmp_path):
     on_stack = path.stem == "model_mismatch"
     instance = request.getfixturevalue("instance") if on_stack else 0
-    result = run_scenario(load_scenario(path), tmp_path, instance, progress=False,
-                          report=path.stem == "ch6_theta_bias", engine="stack" if on_stack else "batch")
+    result = run_scenario(load_scenario(path), tmp_path, instance, progress=False, report=False,
+                          engine="stack" if on_stack else "batch")
     failed = [c for c in result["checks"] if not c["passed"]]
     assert result["error"] is None, result["error"]
     assert not failed, failed
@@ -31,11 +33,6 @@ def test_scenario_passes(path, request, tmp_path):
         assert (tmp_path / "gcs.tlog").stat().st_size > 0
         assert "airframe book," in (tmp_path / "sitl.log").read_text()
         assert "airframe model zagi-e1;" in (tmp_path / "autopilot.log").read_text()
-    if path.stem == "ch6_theta_bias":               # the report with its plots
-        text = (tmp_path / "report.md").read_text()
-        assert "PASS" in text and "beta.png" in text
-        for png in ("track.png", "altitude_airspeed.png", "estimate.png", "beta.png"):
-            assert (tmp_path / png).stat().st_size > 5000
 
 
 def test_a_failing_expectation_exits_nonzero_and_names_the_row(instance, tmp_path, capsys):
