@@ -642,6 +642,8 @@ class AttitudeCheck:
         self.status = AidStatus("attitude")
         self.held = (False, False)                  # roll, pitch held faulty elsewhere (not judged here)
         self._t = None
+        self._dt = 0.01                             # the last attitude step (s)
+        self._fix_dt = 0.2                          # ... and the last GPS fix interval (s)
 
     @property
     def doubtful(self) -> bool:
@@ -735,13 +737,13 @@ class AttitudeCheck:
     def _ins_over(self, axis: int, gate: float | None = None) -> bool:
         if self._ins_n < 3 * self.tau_ins * 5:
             return False                            # (the first seconds: the mean is settling)
-        return abs(self.ins[axis]) > (gate or self.gate) * self.ins_sigma(getattr(self, "_fix_dt", 0.2), axis)
+        return abs(self.ins[axis]) > (gate or self.gate) * self.ins_sigma(self._fix_dt, axis)
 
     def _bias_ratio(self, axis: int) -> float:
         """The slow mean of the inertial residual on ``axis`` against its gate (above 1: over)."""
         if self._ins_n < 3 * self.tau_ins * 5:
             return 0.0                              # (the noise is being learnt; the mean starts at 0)
-        sigma = self.ins_sigma(getattr(self, "_fix_dt", 0.2), axis, self.tau_bias)
+        sigma = self.ins_sigma(self._fix_dt, axis, self.tau_bias)
         return abs(self.ins_slow[axis]) / (self.gate * sigma)
 
     def _judge(self, t: float):
@@ -832,7 +834,7 @@ class AttitudeCheck:
         cth = max(1e-3, math.cos(theta))
         tth = math.sin(theta) / cth
         E = ((1.0, sph * tth, cph * tth), (0.0, cph, -sph), (0.0, sph / cth, cph / cth))
-        dt = getattr(self, "_dt", 0.01)
+        dt = self._dt
         sig = (self.rho_sigma(dt), self.rho_sigma(dt), self.sigma_psi * math.sqrt(dt / (2.0 * self.tau_rho)))
         rho = (self.rho[0], self.rho[1], self.rho_psi)
         best = None
