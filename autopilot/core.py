@@ -287,6 +287,9 @@ class FlightCore:
     LAND_TURNS_DEG = (0, 30, -30, 60, -60, 90, -90, 120, -120, 150, -150, 180)
     #: exclusion circles are kept this far from the glide (m): the turn onto it and the tracking error
     LAND_FENCE_MARGIN_M = 20.0
+    #: the flare floats the aircraft past the glide's end, and it slides on: the path checked goes on
+    #: this long at the ground speed (s; 72 m past the end at 13 m/s was seen leave a fence)
+    LAND_FLOAT_S = 7.0
 
     def _landing_course(self, n, run: float) -> tuple[float, bool]:
         """The course of Land mode's glide: the present one, or the nearest change of it whose
@@ -295,9 +298,10 @@ class FlightCore:
         fence = self._geofence()
         if not fence:
             return n.chi, True
+        reach = run + self.LAND_FLOAT_S * max(math.hypot(n.vn, n.ve), self.params["FW_AIRSPD_MIN"])
         for turn in self.LAND_TURNS_DEG:
             c = n.chi + math.radians(turn)
-            if fence.path_breach(n.pn, n.pe, n.pn + run * math.cos(c), n.pe + run * math.sin(c),
+            if fence.path_breach(n.pn, n.pe, n.pn + reach * math.cos(c), n.pe + reach * math.sin(c),
                                  margin=self.LAND_FENCE_MARGIN_M) is None:
                 return c, True
         return n.chi, False

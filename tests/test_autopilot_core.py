@@ -825,6 +825,31 @@ def test_land_mode_turns_its_glide_away_from_an_exclusion_zone_on_the_present_co
     assert "landed" in texts and not any("geofence breached" in t for t in texts), texts
 
 
+def test_land_mode_keeps_the_flare_float_inside_an_inclusion_fence():
+    """The flare floats the aircraft past the glide's end (72 m in the QGC replay, which then came
+    to rest outside its inclusion polygon): a fence edge 30 m past the end on the present course
+    turns the glide, and the aircraft lands inside."""
+    bench = _flying_bench(NAV_LND_ANG=6.0, GF_ACTION=1)
+    core, n = bench.core, bench.core.nav
+    run = max(n.h, 0.0) / math.tan(math.radians(6.0))
+    c, s_ = math.cos(n.chi), math.sin(n.chi)
+    corners = [(-2000.0, -2000.0), (run + 30.0, -2000.0), (run + 30.0, 2000.0), (-2000.0, 2000.0)]
+    items = []
+    for k, (a, b) in enumerate(corners):                # along, across the present course
+        lat, lon, _ = geodesy.ned_to_geodetic(n.pn + a * c - b * s_, n.pe + a * s_ + b * c, 0, HOME)
+        items.append(mi.MissionItem(k, mi.FRAME_GLOBAL, mi.FENCE_POLYGON_INCLUSION, 4.0, x=int(round(lat * 1e7)),
+                                    y=int(round(lon * 1e7))))
+    core.set_fence(items)
+    assert core.set_mode(Mode.LAND) == (True, "")
+    assert any("turning" in t and "geofence" in t for _, t in core.events)
+    for _ in range(200):
+        bench.run(1.0)
+        if not bench.core.armed:
+            break
+    texts = [t for _, t in core.events]
+    assert "landed" in texts and not any("geofence breached" in t for t in texts), texts
+
+
 def test_pause_change_altitude_orbit_and_takeoff_altitude():
     bench = _flying_bench()
     core = bench.core

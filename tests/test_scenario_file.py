@@ -15,7 +15,7 @@ SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
 def test_the_scenarios_folder_covers_the_book_cases():
     names = {p.stem for p in SCENARIOS}
     for must in ("baseline", "ch5_theta_spike", "ch5_theta_bias", "ch5_u_noise", "ch5_h_zero", "ch6_theta_bias",
-                 "ch7_tas1_bias", "ch7_aoa3_bias", "ch7_aos1_bias", "gps_loss", "gyro_stuck", "elevon_stuck",
+                 "ch7_tas1_bias", "ch7_aoa3_bias", "ch7_aos1_bias", "gps_loss", "rakf_gyro_r_frozen", "elevon_stuck",
                  "motor_off"):
         assert must in names
 

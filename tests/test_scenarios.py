@@ -16,7 +16,8 @@ from groundstation.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted(p for p in (ROOT / "scenarios").glob("*.toml") if p.stem not in BOTH_ENGINES)
-pytestmark = pytest.mark.xdist_group("stack")      # one stack at a time: lockstep wants the cores
+# no xdist group: the batch engine's flights are one process each and share the cores as any test
+# does (pinned to the "stack" group's worker, they made it the suite's longest by minutes)
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
