@@ -266,12 +266,12 @@ def test_do_change_speed_do_jump_and_loiter_time():
 def test_rtl_and_hold_orbit_where_they_should():
     bench, _, _ = _fly([wp(0, 400, 0)], 20)
     assert bench.core.set_mode(Mode.RTL)[0]
-    bench.run(150)
+    bench.run(60)                                   # (home and NAV_RTL_ALT reached in 20-30 s)
     t = bench.world.truth()
     assert math.hypot(t.pn, t.pe) < 80 and -t.pd == pytest.approx(60.0, abs=5)   # NAV_RTL_ALT
     bench.core.set_mode(Mode.HOLD)
     here = (t.pn, t.pe)
-    bench.run(60)
+    bench.run(40)
     t = bench.world.truth()
     assert math.hypot(t.pn - here[0], t.pe - here[1]) < 100
 

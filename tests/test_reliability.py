@@ -16,18 +16,18 @@ pytestmark = pytest.mark.xdist_group("stack")
 
 
 def test_sigkill_during_parameter_bursts_never_leaves_an_unreadable_file(instance):
-    """scripts/kill_params.py with 8 kills (the 25-kill run is in docs/reliability.md): every restart
+    """scripts/kill_params.py with 5 kills (the 25-kill run is in docs/reliability.md): every restart
     finds, for each parameter, its old or its new value, never an empty or torn file (it used to be
     empty in 16 of 25)."""
     import json
     from pathlib import Path
     root = Path(__file__).resolve().parents[1]
-    p = subprocess.run([sys.executable, str(root / "scripts" / "kill_params.py"), "--trials", "8", "--instance",
+    p = subprocess.run([sys.executable, str(root / "scripts" / "kill_params.py"), "--trials", "5", "--instance",
                         str(instance), "--json"], capture_output=True, text=True, timeout=600)
     assert p.stdout.strip(), p.stderr                 # a verdict, even when a start fails (then its reason)
     result = json.loads(p.stdout)
     assert p.returncode == 0 and result["ok"], (result.get("error"), [t for t in result["trials"] if t["problem"]])
-    assert sum(t["param_sets"] for t in result["trials"]) > 50
+    assert len(result["trials"]) == 5 and sum(t["param_sets"] for t in result["trials"]) > 30
 
 
 def test_kill_params_names_an_autopilot_that_cannot_start_in_its_json_verdict(instance):

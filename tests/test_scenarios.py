@@ -1,6 +1,7 @@
 """Every scenario of scenarios/ meets its expectations -- flown by the batch engine, which flies
 them as the real stack does (byte-identical records: tests/test_batch.py, which checks the
-expectations of the scenarios it flies on both engines), and model_mismatch on the real stack,
+expectations of the scenarios it flies on both engines; the ten-minute fault-free flight is
+scripts/fault_free_campaign.py's, 80 times), and model_mismatch on the real stack,
 whose two processes each say which airframe they fly; a failing expectation makes ``zagi-gcs
 run`` exit 1 and name the row; runs repeat exactly."""
 
@@ -15,7 +16,15 @@ from groundstation.runner import run_scenario
 from groundstation.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = sorted(p for p in (ROOT / "scenarios").glob("*.toml") if p.stem not in BOTH_ENGINES)
+#: flown by a script, not the suite: the scenario and what flies it
+LONG = {"fault_free_ten_minutes": "fault_free_campaign.py"}     # 700 s of flight, 80 times there
+SCENARIOS = sorted(p for p in (ROOT / "scenarios").glob("*.toml") if p.stem not in BOTH_ENGINES + tuple(LONG))
+
+
+def test_a_long_scenario_the_suite_leaves_out_is_flown_by_its_script():
+    for name, script in LONG.items():
+        assert (ROOT / "scenarios" / f"{name}.toml").exists()
+        assert f'"{name}.toml"' in (ROOT / "scripts" / script).read_text(), (name, script)
 # no xdist group: the batch engine's flights are one process each and share the cores as any test
 # does (pinned to the "stack" group's worker, they made it the suite's longest by minutes)
 
