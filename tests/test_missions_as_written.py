@@ -138,6 +138,13 @@ def _laps(run_dir, home):
     return flown, passed[passed.index(0):] if 0 in passed else passed
 
 
+def _two_laps(flown) -> bool:
+    """Items 0-3 twice, in order; then the jump (4), current once the mission is complete, if the
+    record still has a row after completion (zagi-run stops the stack when it reads "complete",
+    which a 25 Hz row may or may not follow: a matter of wall-clock timing, not of the mission)."""
+    return flown[:8] == [0, 1, 2, 3, 0, 1, 2, 3] and flown[8:] in ([], [4])
+
+
 def _rms_to_flown_legs(run_dir):
     """Cross-track RMS computed here from truth.csv alone: the distance of every true position,
     from the mission start to its completion, to the nearest of the legs a looped square flies
@@ -164,7 +171,7 @@ def test_a_looped_waypoints_file_flies_every_corner_in_order_on_every_lap(instan
     (tmp_path / "loop.waypoints").write_text(looped_wpl())
     out = _zagi_run(tmp_path / "loop.waypoints", instance, tmp_path / "run", "--wind", "-3,0,0")
     flown, passed = _laps(tmp_path / "run", DEFAULT_HOME)
-    assert flown == [0, 1, 2, 3, 0, 1, 2, 3, 4], flown          # (4: the jump, current once complete)
+    assert _two_laps(flown), flown
     assert passed[:8] == [0, 1, 2, 3, 0, 1, 2, 3], passed
     assert out["figures"]["crosstrack_rms"] == pytest.approx(_rms_to_flown_legs(tmp_path / "run"), abs=1.0)
     assert out["figures"]["crosstrack_rms"] < 10.0
@@ -177,7 +184,7 @@ def test_a_looped_plan_flies_its_laps_at_a_south_western_home(instance, tmp_path
     out = _zagi_run(tmp_path / "loop.plan", instance, tmp_path / "run", "--home", "-34.6,-58.4,25")
     assert out["result"] == "complete"
     flown, passed = _laps(tmp_path / "run", SOUTH_WEST_HOME)
-    assert flown == [0, 1, 2, 3, 0, 1, 2, 3, 4] and passed[:8] == [0, 1, 2, 3, 0, 1, 2, 3], (flown, passed)
+    assert _two_laps(flown) and passed[:8] == [0, 1, 2, 3, 0, 1, 2, 3], (flown, passed)
 
 
 def test_a_scenario_with_a_negative_wind_and_a_south_western_home_flies_and_reports(instance, tmp_path):
