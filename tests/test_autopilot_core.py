@@ -800,6 +800,15 @@ def test_land_mode_glides_flares_and_rests_disarmed_and_refuses_on_the_ground():
     assert not ok and "not flying" in why
 
 
+def _events_until_disarmed(bench, limit: float = 200.0) -> list:
+    """Fly on (at most ``limit`` s) until the autopilot disarms; the texts of its events."""
+    for _ in range(int(limit)):
+        bench.run(1.0)
+        if not bench.core.armed:
+            break
+    return [t for _, t in bench.core.events]
+
+
 def test_land_mode_turns_its_glide_away_from_an_exclusion_zone_on_the_present_course():
     """The glide of Land mode goes along the present course unless that crosses the geofence:
     then along the nearest course that does not (the QGC replay once glided through an
@@ -817,11 +826,7 @@ def test_land_mode_turns_its_glide_away_from_an_exclusion_zone_on_the_present_co
     course = math.atan2(glide.e - glide.start_e, glide.n - glide.start_n)
     assert abs(math.degrees(math.remainder(course - chi0, 2 * math.pi))) == pytest.approx(30.0, abs=0.5)
     assert any("turning" in t and "geofence" in t for _, t in core.events)
-    for _ in range(200):
-        bench.run(1.0)
-        if not bench.core.armed:
-            break
-    texts = [t for _, t in core.events]
+    texts = _events_until_disarmed(bench)
     assert "landed" in texts and not any("geofence breached" in t for t in texts), texts
 
 
@@ -842,11 +847,7 @@ def test_land_mode_keeps_the_flare_float_inside_an_inclusion_fence():
     core.set_fence(items)
     assert core.set_mode(Mode.LAND) == (True, "")
     assert any("turning" in t and "geofence" in t for _, t in core.events)
-    for _ in range(200):
-        bench.run(1.0)
-        if not bench.core.armed:
-            break
-    texts = [t for _, t in core.events]
+    texts = _events_until_disarmed(bench)
     assert "landed" in texts and not any("geofence breached" in t for t in texts), texts
 
 
