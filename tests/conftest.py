@@ -11,12 +11,26 @@ os.environ.setdefault("ZAGI_SPIN_S", "0")
 sys.path.insert(0, str(ROOT / "tests"))
 
 
+#: the project's packages, which every process the suite starts imports from this checkout
+PACKAGES = ("contract", "zagi_airframe", "sitl", "autopilot", "groundstation", "zagi_lab")
+
+
 def pytest_configure(config):
-    """Compile numba's kernels once, here in the controller, before the xdist workers and the
-    processes they start: each would otherwise compile them at the same time on a fresh clone
-    (zagi_airframe/jit.py; the cache is written next to the sources)."""
+    """Compile the project's bytecode and numba's kernels once, here in the controller, before the
+    xdist workers and the processes they start.
+
+    The suite starts several hundred processes (stacks, batch flights, scripts), each importing the
+    packages from this checkout. Where ``PYTHONDONTWRITEBYTECODE`` is set, Python writes no
+    ``__pycache__`` on import, and each of them would compile every module again (the generated
+    dialect alone, 25,000 lines, takes 0.4 s): ``compileall`` writes the bytecode whatever the
+    variable says, and every process then loads it. numba's kernels would likewise compile in
+    every process at once on a fresh clone (zagi_airframe/jit.py; the cache is written next to
+    the sources)."""
     if hasattr(config, "workerinput"):
         return
+    import compileall
+    for package in PACKAGES:
+        compileall.compile_dir(str(ROOT / package), quiet=1)
     from groundstation.stack import compile_kernels
     compile_kernels()
 
