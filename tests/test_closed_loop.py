@@ -13,6 +13,9 @@ import pytest
 from groundstation.campaign import fly_plan
 from zagi_lab import closed_loop as cl
 
+#: one worker flies the module's four flights (each worker would otherwise fly them again)
+pytestmark = pytest.mark.xdist_group("closed_loop")
+
 ROWS = ("gyro r bias", "attitude psi drift", "rudder stuck hard over", "motor off")
 
 

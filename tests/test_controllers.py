@@ -242,13 +242,13 @@ def test_lqg_holds_altitude_and_airspeed_better_than_lqr_in_noise():
     assert lqg["altitude_rms"] < lqr["altitude_rms"] and lqg["airspeed_rms"] < lqr["airspeed_rms"], (lqr, lqg)
 
 
-@pytest.mark.xdist_group("stack")
 @pytest.mark.parametrize("family", [1, 2, 3], ids=["lqr", "lqg", "fuzzy"])
-def test_every_family_flies_the_baseline_mission(family, instance, tmp_path):
+def test_every_family_flies_the_baseline_mission(family, tmp_path):
+    """By the batch engine: the flight the stack flies, record for record (tests/test_batch.py)."""
     from groundstation.runner import run_scenario
     from groundstation.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "baseline.toml", {"params.CTRL_TYPE": family, "timeout": 200})
-    r = run_scenario(sc, tmp_path, instance, progress=False, report=False)
+    r = run_scenario(sc, tmp_path, progress=False, report=False, engine="batch")
     assert r["error"] is None and r["complete_at"] is not None, r
     assert r["figures"]["crosstrack_rms"] < 10.0, r["figures"]
 

@@ -11,6 +11,9 @@ import pytest
 from reference_model import linear_blocks
 from zagi_airframe import linearize, load_airframe
 
+#: one worker computes the module's shared linearisation (each worker would otherwise do it again)
+pytestmark = pytest.mark.xdist_group("linearize")
+
 
 @pytest.fixture(scope="module")
 def book_10():

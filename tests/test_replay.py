@@ -16,6 +16,9 @@ from groundstation.replay import ReplayError, compare, parse_inject, read_stream
 from groundstation.runner import run_scenario
 from groundstation.scenario import load_scenario
 
+#: one worker flies the module's shared recorded flight (each worker would otherwise fly it again)
+pytestmark = pytest.mark.xdist_group("replay")
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = """
 name = "replay_flight"
