@@ -520,6 +520,26 @@ def _on_processes(jobs: int, plan, dirs, limits, base: int, bar) -> list:
     return results
 
 
+def dask_chunks(n: int, workers: int, chunk: int | None = None) -> list[list[int]]:
+    """The run indices ``0..n-1`` as Dask tasks, in order: ``chunk`` runs each if given, else a
+    multiple of ``workers`` tasks -- at least three a worker, at most four runs a task -- whose
+    sizes differ by one at most, so that every worker gets as many runs (20 runs on 2 workers:
+    4, 4, 3, 3, 3, 3, ten a worker; tasks of 4 gave one worker 12 and the other 8)."""
+    if chunk:
+        return [list(range(k, min(k + chunk, n))) for k in range(0, n, chunk)]
+    workers = max(1, workers)
+    count = min(n, workers * max(3, math.ceil(n / (4 * workers))))
+    if count <= 0:
+        return []
+    size, extra = divmod(n, count)
+    chunks, start = [], 0
+    for k in range(count):
+        end = start + size + (1 if k < extra else 0)
+        chunks.append(list(range(start, end)))
+        start = end
+    return chunks
+
+
 def _on_dask(cluster: str, jobs: int, plan, labels, dirs, limits, engine: str, base: int, fetch: bool,
              chunk: int | None, bar) -> tuple[list, str]:
     """The runs as Dask tasks of ``chunk`` runs each; results (and the run folders, with
@@ -550,8 +570,7 @@ def _on_dask(cluster: str, jobs: int, plan, labels, dirs, limits, engine: str, b
     results: list = [None] * len(plan)
     try:
         workers = max(1, len(client.scheduler_info().get("workers", {})) or jobs)
-        size = chunk or max(1, min(4, math.ceil(len(plan) / (3 * workers))))
-        chunks = [list(range(k, min(k + size, len(plan)))) for k in range(0, len(plan), size)]
+        chunks = dask_chunks(len(plan), workers, chunk)
         submit = lambda idx: client.submit(fly_chunk, [(labels[i], plan[i][2], limits[i]) for i in idx], engine,
                                            base, fetch, pure=False)
         futures = {submit(idx): (idx, 0) for idx in chunks}

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from groundstation import cli
-from groundstation.campaign import CampaignError, parse_vary, variants
+from groundstation.campaign import CampaignError, dask_chunks, parse_vary, variants
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "tests" / "data" / "short_fault.toml"
@@ -32,6 +32,21 @@ def test_parse_vary_and_variants():
            "detected": 0, "detection_delay": None, "isolation_correct": None, "false_alarms": 0, "error": ""}
     groups = aggregate([row, dict(row)], ["sim.wind"])
     assert len(groups) == 1 and groups[0]["runs"] == 2
+
+
+def test_dask_tasks_give_every_worker_as_many_runs():
+    """Every run once, in order; a multiple of the workers' count of tasks whose sizes differ by
+    one at most (so no worker waits on the other's extra task); --chunk as given."""
+    for n in range(0, 60):
+        for workers in (1, 2, 3, 8):
+            chunks = dask_chunks(n, workers)
+            assert [i for c in chunks for i in c] == list(range(n))
+            sizes = [len(c) for c in chunks]
+            assert all(sizes) and (not sizes or max(sizes) - min(sizes) <= 1), (n, workers, sizes)
+            if n >= 3 * workers:
+                assert len(chunks) % workers == 0 and len(chunks) >= 3 * workers and max(sizes) <= 4, (n, workers, sizes)
+    assert [len(c) for c in dask_chunks(20, 2)] == [4, 4, 3, 3, 3, 3]
+    assert [len(c) for c in dask_chunks(10, 2, chunk=3)] == [3, 3, 3, 1]
 
 
 def test_bad_vary_key_is_refused(capsys):
