@@ -25,6 +25,8 @@ __all__ = ["flight_figures", "mission_polyline", "segment_distance"]
 _PLACED = (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME, mi.NAV_LOITER_TURNS, mi.NAV_LOITER_UNLIM)
 _LOITERS = (mi.NAV_LOITER_TIME, mi.NAV_LOITER_TURNS, mi.NAV_LOITER_UNLIM)
 _MISSION = MODE_CODES["mission"]
+#: a first leg begun this far (m) from its height is a climb or a descent, not a level leg
+LEVEL_START_M = 5.0
 
 
 def _local(item, home) -> tuple[float, float, float]:
@@ -89,7 +91,10 @@ def flight_figures(truth, items, home, flown, cruise: float = 10.0, t_from: floa
             cur, item = seq, items[seq]
             if seq in where:
                 b = where[seq]
-                a = last if last is not None else (r["pn"], r["pe"], b[2])
+                # from where the aircraft is: at the leg's height (an air start) the leg is level;
+                # far below it (a hand launch's climb to the first waypoint) it is not
+                h = -r["pd"] if abs(-r["pd"] - b[2]) > LEVEL_START_M else b[2]
+                a = last if last is not None else (r["pn"], r["pe"], h)
             elif item.command == mi.NAV_RETURN_TO_LAUNCH:
                 b = (0.0, 0.0, None)
                 a = last if last is not None else (r["pn"], r["pe"], None)

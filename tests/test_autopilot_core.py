@@ -253,6 +253,25 @@ def test_flies_a_square_mission_in_process():
     assert f["crosstrack_rms"] < 5.0 and f["altitude_rms"] < 3.0 and f["airspeed_err_max"] < 1.0
 
 
+def test_a_climb_to_the_first_waypoint_is_not_a_level_leg():
+    """A hand launch's climb from the ground to the first waypoint is judged for its track, not
+    for its height; an air start at the waypoint's height flies a level first leg."""
+    items = [wp(0, 300, 0), wp(1, 300, 300)]
+    for start in (0.0, 100.0):
+        truth, flown = [], {"t": [], "mode": [], "mission_seq": []}
+        for k in range(601):                        # 300 m north in 30 s, then 300 m east at 100 m
+            t, first = k * 0.1, k <= 300
+            n, e = (10.0 * t, 0.0) if first else (300.0, 10.0 * (t - 30.0))
+            h = start + (100.0 - start) * t / 30.0 if first else 100.0
+            truth.append({"t": t, "pn": n, "pe": e, "pd": -h, "airspeed": 10.0})
+            flown["t"].append(t)
+            flown["mode"].append(MODE_CODES["mission"])
+            flown["mission_seq"].append(0 if first else 1)
+        f = flight_figures(truth, items, HOME, flown)
+        assert f["altitude_rms"] == pytest.approx(0.0, abs=1e-9), (start, f)
+        assert f["crosstrack_rms"] < 0.05 and f["legs"] == 2          # (the items hold 1e-7 deg)
+
+
 def test_do_change_speed_do_jump_and_loiter_time():
     items = [wp(0, 200, 0), mi.MissionItem(1, mi.FRAME_MISSION, mi.DO_CHANGE_SPEED, param1=0, param2=12.0),
              wp(2, 200, 200), mi.MissionItem(3, mi.FRAME_MISSION, mi.DO_JUMP, param1=0, param2=1),
