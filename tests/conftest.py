@@ -11,10 +11,6 @@ os.environ.setdefault("ZAGI_SPIN_S", "0")
 sys.path.insert(0, str(ROOT / "tests"))
 
 
-#: the project's packages, which every process the suite starts imports from this checkout
-PACKAGES = ("contract", "zagi_airframe", "sitl", "autopilot", "groundstation", "zagi_lab")
-
-
 def pytest_configure(config):
     """Compile the project's bytecode and numba's kernels once, here in the controller, before the
     xdist workers and the processes they start.
@@ -29,8 +25,8 @@ def pytest_configure(config):
     if hasattr(config, "workerinput"):
         return
     import compileall
-    for package in PACKAGES:
-        compileall.compile_dir(str(ROOT / package), quiet=1)
+    for package in sorted(p for p in ROOT.iterdir() if (p / "__init__.py").exists()):
+        compileall.compile_dir(str(package), quiet=1)
     from groundstation.stack import compile_kernels
     compile_kernels()
 
