@@ -629,6 +629,9 @@ class AttitudeCheck:
         self._heading = [0.0, 0.0]
         self._turning: tuple | None = None          # (axis, since): a heading error being judged
         self._ins_n = 0
+        #: the fix (``_ins_n``) whose inertial residual the accelerometer test last found nothing
+        #: in: what it reads changes only at a fix, so the frames until the next need not look again
+        self._ins_clear = -1
         # the residual's own variance per fix, per axis: from the GPS velocity noise given (an
         # upper bound), then learnt from the fault-free fixes (receivers are better than their
         # stated figures; the vertical axis is twice as noisy)
@@ -773,6 +776,8 @@ class AttitudeCheck:
         if t - self._last_alarm >= self.quiet:
             if self._turning is not None:
                 return self._judge_heading(t)
+            if self._ins_clear == self._ins_n:
+                return None
             over = [i for i in range(3) if self._ins_over(i)]
             if over:
                 i = max(over, key=lambda j: abs(self.ins[j]) / (2.0 if j == 2 else 1.0))
@@ -782,6 +787,7 @@ class AttitudeCheck:
             if ratio[i] > 1.0:
                 return self._heading_or(t, self.ACCEL[i], i,
                                         f"{self.ins_slow[i]:+.2f} m/s^2 against GPS velocity over {self.tau_bias:.0f} s")
+            self._ins_clear = self._ins_n
         return None
 
     #: how much more of the residual's slow mean a heading error must explain than a constant

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.special import chdtri, gammaincinv
@@ -31,10 +32,12 @@ def chi2_threshold(alpha: float, m: int) -> float:
     return float(2.0 * gammaincinv(m / 2, 1.0 - alpha))     # scipy.stats.chi2.ppf(1 - alpha, m), exactly
 
 
+@lru_cache(maxsize=256)
 def chi2_isf(q: float, dof: int) -> float:
     """The chi^2 value exceeded with probability ``q`` at ``dof`` degrees of freedom
     (scipy.stats.chi2.isf, exactly: both are ``scipy.special``'s functions, and importing
-    scipy.stats would add most of a second to every autopilot start)."""
+    scipy.stats would add most of a second to every autopilot start). Kept for the
+    arguments asked last: the checks ask for the same few at every update."""
     return float(chdtri(dof, q))
 
 

@@ -285,6 +285,8 @@ class FlightEstimator:
             for name in nc.frozen:               # a frozen sensor: the bank estimates its fault
                 if name in NAMES and name not in self._forwarded and book.name_sensor(name):
                     self._forwarded.add(name)
+            if not nc.failed and all(v == 1.0 for v in self._noise_scales.values()):
+                return                           # (every scale 1, as given: nothing to change)
             scales = {name: nc.scale(name) for name in NAMES if name in nc.names}
             for name, scale in scales.items():
                 if scale != self._noise_scales.get(name, 1.0) and book.set_noise_scale(name, scale):

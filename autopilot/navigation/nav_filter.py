@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numpy.linalg import LinAlgError
 
 from contract import atmosphere, geodesy
@@ -130,6 +131,7 @@ class NavFilter:
         self.heading_check: HeadingCheck | None = None
         self.attitude_check: AttitudeCheck | None = None
         self.noise_check: NoiseCheck | None = None
+        self._noise_masks: dict = {}    # the noise check's validity masks, by the frame's flags
         self._dpsi = 0.0                # the gyros' heading change since the heading check's last update
         self._mag_psi = None            # the magnetometer's heading this frame (None: not valid)
         self._dv_ins = [0.0, 0.0, 0.0]  # the accelerometers' velocity change since the last GPS fix
@@ -198,14 +200,24 @@ class NavFilter:
                 "h": prm["EST_BARO_SD"], **{f"TAS{i}": prm["FDI_TAS_SD"] for i in (1, 2, 3)},
                 **{f"AoA{i}": prm["FDI_AOA_SD"] for i in (1, 2, 3)}, **{f"AoS{i}": prm["FDI_AOS_SD"] for i in (1, 2)}}
 
-    def _noise_step(self, m) -> None:
-        valid = m.airdata_valid
-        alt = atmosphere.altitude_from_pressure(m.pressure) if m.baro_ok else math.nan
-        values = (*m.gyro, *m.acc, *m.attitude, *m.mag, alt, *m.tas, *m.aoa, *m.aos)
-        ok = ((m.gyro_ok,) * 3 + (m.acc_ok,) * 3 + (m.attitude_ok,) * 3 + (m.mag_ok,) * 3 + (m.baro_ok,)
+    def _noise_ok(self, key) -> np.ndarray:
+        """The noise check's validity flags, channel by channel, for the frame's flags ``key``
+        (gyro, accelerometer, attitude, magnetometer, barometer ok; the air-data valid bits)."""
+        gyro, acc, att, mag, baro, valid = key
+        ok = ((gyro,) * 3 + (acc,) * 3 + (att,) * 3 + (mag,) * 3 + (baro,)
               + tuple(bool(valid & (1 << (TAS_BIT + i))) for i in range(3))
               + tuple(bool(valid & (1 << (AOA_BIT + i))) for i in range(3))
               + tuple(bool(valid & (1 << (AOS_BIT + i))) for i in range(2)))
+        return np.array(ok, dtype=np.bool_)
+
+    def _noise_step(self, m) -> None:
+        alt = atmosphere.altitude_from_pressure(m.pressure) if m.baro_ok else math.nan
+        values = np.array((*m.gyro, *m.acc, *m.attitude, *m.mag, alt, *m.tas, *m.aoa, *m.aos), dtype=float)
+        # (a frame's flags are one of a few combinations: their mask is built once each)
+        key = (m.gyro_ok, m.acc_ok, m.attitude_ok, m.mag_ok, m.baro_ok, m.airdata_valid)
+        ok = self._noise_masks.get(key)
+        if ok is None:
+            ok = self._noise_masks[key] = self._noise_ok(key)
         for failed, name, text in self.noise_check.step(values, ok, m.t):
             if name in self.held and name in self.noise_check.frozen:
                 continue                 # the book filter has named it (its own freeze test): one report
@@ -237,14 +249,15 @@ class NavFilter:
         named by the attitude check, or one frozen."""
         ac, nc = self.attitude_check, self.noise_check
         return (ac is not None and ac.failed.startswith("accelerometer")) or (
-            nc is not None and any(n.startswith("accelerometer") for n in nc.frozen))
+            nc is not None and bool(nc.frozen) and any(n.startswith("accelerometer") for n in nc.frozen))
 
     @property
     def accel_error(self) -> bool:
         """Whether an accelerometer is held faulty: by the attitude check, or for its noise
         (ESTIMATOR_STATUS ACCEL_ERROR)."""
         nc = self.noise_check
-        return self.accel_failed or (nc is not None and any(n.startswith("accelerometer") for n in nc.failed))
+        return self.accel_failed or (nc is not None and bool(nc.failed)
+                                     and any(n.startswith("accelerometer") for n in nc.failed))
 
     def _check_event(self, event) -> None:
         if event is not None:
