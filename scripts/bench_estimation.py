@@ -9,10 +9,19 @@ estimates. Prints microseconds per step and the default's cost over the book RAK
 most 2, fault-free), and our OKF against filterpy's ``KalmanFilter`` on the same model when
 filterpy is installed (``pip install .[bench]``; target: no slower).
 
-Usage: ``python scripts/bench_estimation.py [--steps 3000] [--json]``.
+On the linear model at the book's alpha the bank's chance alarms open fault episodes (its fault
+estimator, rivals and shadow filters run while one lasts) on about a third of the fault-free
+steps. With ``--flight`` it also flies the 10-minute fault-free mission
+(``scenarios/fault_free_ten_minutes.toml``, the batch engine, recorded for replay) and replays it
+with EST_TYPE 3 and 5: the book filter's 10 Hz step in flight (its Jacobians, the filter, the
+reports) and the whole flight estimator per 100 Hz frame (the navigation filter, the aid-source
+checks, the book filter).
+
+Usage: ``python scripts/bench_estimation.py [--steps 3000] [--flight] [--json | --markdown]``.
 """
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -20,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from autopilot.estimation import AirDataFDI, make_filter  # noqa: E402
 from zagi_lab import book_model as bm  # noqa: E402
@@ -64,11 +74,58 @@ def trajectory(F, B, steps: int, rng, loss: float | None = None):
     return us, zs
 
 
+def in_flight() -> dict:
+    """The book filter's 10 Hz step and the flight estimator's 100 Hz frame, us, replaying a
+    fault-free 10-minute flight with EST_TYPE 3 and 5 (see the module docstring)."""
+    import tempfile
+    from groundstation import cli, replay
+    from autopilot.navigation.book_filter import BookFilter
+    with tempfile.TemporaryDirectory(prefix="bench-estimation-") as d:
+        tmp = Path(d)
+        scenario = tmp / "fault_free_ten_minutes.toml"
+        scenario.write_text((ROOT / "scenarios" / "fault_free_ten_minutes.toml").read_text()
+                            + "\n[params]\nSDLOG_PROFILE = 3\n")
+        with contextlib.redirect_stdout(sys.stderr):     # (the flight's own report: not this table)
+            flown = cli.main(["run", "--engine", "batch", "--no-report", "--quiet", "--run-dir",
+                              str(tmp / "run"), str(scenario)])
+        if flown != 0:
+            raise SystemExit("bench_estimation: the fault-free flight failed its checks")
+        stream = replay.read_stream(tmp / "run")
+    finish, spent = BookFilter.finish, {}
+
+    def timed(self, *a, **kw):                    # the book filter's 10 Hz work, timed
+        t0 = time.perf_counter()
+        ran = finish(self, *a, **kw)
+        if ran:
+            acc = spent.setdefault("book", [0.0, 0])
+            acc[0] += time.perf_counter() - t0
+            acc[1] += not self._staged            # (the RAKF's step in two calls: one step)
+        return ran
+
+    out = {}
+    BookFilter.finish = timed
+    try:
+        for k in (3, 5):
+            spent.clear()
+            t0 = time.perf_counter()
+            replay.replay(stream, k)
+            whole = time.perf_counter() - t0
+            book, steps = spent["book"]
+            out[f"flight_book_step_est{k}"] = book / steps * 1e6
+            out[f"flight_frame_est{k}"] = whole / len(stream.frames) * 1e6
+    finally:
+        BookFilter.finish = finish
+    out["flight_book_step_ratio"] = out["flight_book_step_est5"] / out["flight_book_step_est3"]
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--markdown", action="store_true", help="a Markdown table (what docs/estimation.md shows)")
+    ap.add_argument("--flight", action="store_true",
+                    help="also the cost in flight: a fault-free 10-minute flight replayed with EST_TYPE 3 and 5")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
     F, B = bm.discrete()
@@ -106,6 +163,8 @@ def main(argv=None) -> int:
     results["filterpy_kf"] = filterpy_step(F, B, R, args.steps, rng)
     if results["filterpy_kf"] is not None:
         results["okf_over_filterpy"] = results["okf"] / results["filterpy_kf"]
+    if args.flight:
+        results.update(in_flight())
     if args.json:
         print(json.dumps(results, indent=2))
     elif args.markdown:
@@ -120,10 +179,20 @@ def main(argv=None) -> int:
                 print(f"| {label} | {results[k]:.0f} |")
         print(f"\nThe default's step over the book RAKF's: {results['default_over_rakf']:.1f}x fault-free, "
               f"{results['default_over_rakf_in_fault']:.1f}x in a fault (target 2x).")
+        if args.flight:
+            print("\n| in a fault-free 10-minute flight | EST_TYPE 3 (the book's RAKF) | EST_TYPE 5 (the default) |")
+            print("|---|---|---|")
+            print(f"| the book filter's 10 Hz step, us | {results['flight_book_step_est3']:.0f} "
+                  f"| {results['flight_book_step_est5']:.0f} |")
+            print(f"| the flight estimator's 100 Hz frame, us | {results['flight_frame_est3']:.0f} "
+                  f"| {results['flight_frame_est5']:.0f} |")
+            print(f"\nIn flight the default's 10 Hz step is {results['flight_book_step_ratio']:.2f}x the book RAKF's.")
     else:
         for k, v in results.items():
             if k == "okf_over_filterpy":
                 print(f"{'okf / filterpy':22s} {v:8.2f}        (target <= 1)")
+            elif k == "flight_book_step_ratio":
+                print(f"{'in flight: default / book rakf':22s} {v:8.2f}        (the 10 Hz step; target <= 2)")
             elif k.startswith("default_over_rakf"):
                 what = "the default (rakf_bank) / the book's rakf" + (", in a fault" if k.endswith("fault") else "")
                 print(f"{what:22s} {v:8.2f}        (target <= 2)")

@@ -170,6 +170,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._mu = None                               # per hypothesis: its fault-free mean (baseline)
         self._mu_n = 0                                # healthy steps the baseline has learnt from
         self._lin = None                              # this step's linearisation (shared)
+        self._lin_fresh = False                       # ... made from the estimate this step starts at
         self._t_half = chi2_isf(self.alpha / 2, self.m)
         self._healthy_betas: deque = deque(maxlen=self.window)   # the healthy model's betas while faults are known
         self._steps = 0                               # steps taken
@@ -273,6 +274,19 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         p_new = ikh @ p_pred @ np.swapaxes(ikh, 1, 2) + K @ r @ np.swapaxes(K, 1, 2)
         self._hp = 0.5 * (p_new + np.swapaxes(p_new, 1, 2))
         return stats
+
+    def innovate(self, z, u, x=None, P=None, gqg=None):
+        """:meth:`KalmanFilter.innovate`; the step's own (from the filter's estimate) takes the
+        prediction, Jacobians and predicted measurement the bank has just made from the same
+        estimate and input (:meth:`_bank_step`) -- the same values, not computed twice."""
+        lin, self._lin_fresh = self._lin if self._lin_fresh else None, False
+        if lin is None or x is not None or P is not None:
+            return super().innovate(z, u, x, P, gqg)
+        _, F, _, H, x_pred, zn, q = lin
+        F, H = np.asarray(F, dtype=float), np.asarray(H, dtype=float)
+        fpf, hph, e, beta = kernels.innovate(F, self.P, q if gqg is None else gqg, H, self.R,
+                                             np.asarray(z, dtype=float), zn)
+        return x_pred, F, fpf, H, e, hph, beta
 
     def _shadow_step(self, z) -> None:
         """The test that the known faults have gone, or never were: healthy filters started from
@@ -621,6 +635,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         if self.freeze_steps >= 1:
             self._frozen = np.flatnonzero(self._same >= self.freeze_steps - 1)
         stats = self._bank_step(z, u)
+        self._lin_fresh = True
         if not (np.isfinite(self._hx).all() and np.isfinite(self._hp).all()):
             # a measurement far outside anything modelled (a gyro at its full range) blew a
             # hypothesis filter up: the bank starts again from the nominal estimate
