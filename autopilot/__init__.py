@@ -15,19 +15,20 @@ process that flies the core itself (the batch engine of :mod:`groundstation.batc
 and parameters (:class:`CommandService`, :class:`ParamService`) and :func:`item_from_message`
 (a mission item as the mission protocol reads it). For a replay of a recorded flight
 (:mod:`groundstation.replay`): :func:`make_estimator` (the flight estimator alone),
-:class:`Measurements` (a sensor frame) and :class:`EstimateRecord` (the estimator's topics of the
+:class:`EstimatorGroup` (several on one stream), :class:`Measurements` (a sensor frame) and :class:`EstimateRecord` (the estimator's topics of the
 flight record).
 """
 
 from .params import ParamError, ParamStore
 from .params import load_table as load_param_table
 
-__all__ = ["CommandService", "EstimateRecord", "FlightCore", "Measurements", "ParamError", "ParamService",
+__all__ = ["CommandService", "EstimateRecord", "EstimatorGroup", "FlightCore", "Measurements", "ParamError", "ParamService",
            "ParamStore", "RunLog", "item_from_message", "make_estimator", "kernels_cached", "load_param_table", "measurements_from_messages",
            "warm_up_kernels"]
 
 _LAZY = {"FlightCore": ".core", "RunLog": ".logs", "measurements_from_messages": ".hil_decode",
-         "EstimateRecord": ".logs", "make_estimator": ".navigation.estimator", "Measurements": ".navigation.state",
+         "EstimateRecord": ".logs", "make_estimator": ".navigation.estimator",
+         "EstimatorGroup": ".navigation.group", "Measurements": ".navigation.state",
          "CommandService": ".services.command", "ParamService": ".services.params",
          "item_from_message": ".services.mission"}
 

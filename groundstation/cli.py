@@ -690,7 +690,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", type=Path, help="write each replay's flight record (EST_TYPE<k>.ulg) here, with replay.json "
                                               "and replay.png (default: only those two, in RUN_DIR/replay)")
     rp.add_argument("--jobs", type=int, help="worker processes (default: one more than the cores, at most one per "
-                                             "estimator: the short replays fill the cores while the long one runs)")
+                                             "pass: the estimators that share a navigation filter replay in one, "
+                                             "the RAKF-bank in its own)")
     rp.add_argument("--no-plot", action="store_true", help="skip replay.png")
     rp.set_defaults(func=cmd_replay)
 

@@ -23,6 +23,7 @@ false alarms (reports before the first fault); :func:`plot` draws them.
 from __future__ import annotations
 
 import math
+import operator
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +35,7 @@ from contract.faults import SENSOR_KINDS, Kind, Unit
 from contract.flightlog import EVENTS, MODE_CODES, VALID_BITS, load_topics
 from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT
 
-__all__ = ["ReplayError", "Stream", "compare", "parse_inject", "plot", "read_stream", "replay"]
+__all__ = ["ReplayError", "Stream", "compare", "parse_inject", "plot", "read_stream", "replay", "replay_many"]
 
 _F1 = struct.Struct("<f")
 #: the states compared with the truth: (name, the estimate's attribute, truth column, angle)
@@ -286,79 +287,111 @@ def replay(stream: Stream, est_type: int | None = None, params: dict | None = No
     Writes the estimator's topics to ``out`` (a ``.ulg``) if given. Returns the estimates per
     frame (``t`` and the :data:`STATES` attributes), the fault reports ``(t, severity, text)``
     and the EST_TYPE."""
+    return replay_many(stream, [est_type], params, inject, [out], progress)[0]
+
+
+class _Lane:
+    """One estimator of a replay: its parameters, its faults, its record, what it estimated."""
+
+    def __init__(self, stream: Stream, est_type, params, inject, out, model):
+        import autopilot
+        from contract.ulog import ULogWriter
+        store = autopilot.ParamStore()
+        overrides = dict(params or {})
+        if est_type is not None:
+            overrides["EST_TYPE"] = est_type
+        try:
+            for name, v in stream.initial.items():
+                if name in store.specs:
+                    store.set(name, v)
+            for name, v in overrides.items():
+                store.set(name, v)
+        except autopilot.ParamError as exc:
+            raise ReplayError(str(exc)) from None
+        self.store, self.est_type = store, est_type
+        self.overridden = {store.canonical(n) for n in overrides}
+        self.est = autopilot.make_estimator(store, model)
+        self.table = None
+        if inject:
+            import sitl
+            self.table = sitl.FaultTable(np.random.default_rng(0))
+            self.table.add(inject)
+        self.log = self.rec = None
+        if out is not None:
+            self.log = ULogWriter(out)
+            self.log.info("sys_name", "zagi-gcs replay")
+            self.log.info("ver_data_format", 2)
+            self.rec = autopilot.EstimateRecord(self.log)
+        self.rows = []                           # per frame: t and the STATES attributes
+        self.reports = []
+
+    def apply(self, entry) -> None:
+        """What was done to the flight's estimator before a frame, done to this one (a home: the
+        caller's, for every lane at once)."""
+        kind, est = entry[0], self.est
+        if kind == "param":
+            if self.store.canonical(entry[1]) not in self.overridden and entry[1] in self.store.specs:
+                self.store.set(entry[1], entry[2])
+        elif kind == "restart":
+            est.restart(entry[1], entry[2])
+        elif kind == "kind":
+            if self.est_type is None:
+                est.set_kind(entry[1], entry[2])
+        elif kind == "hold":
+            est.hold()
+
+    def result(self) -> dict:
+        if self.log is not None:
+            for rt, sev, text in self.reports:
+                self.log.log(int(round(rt * 1e6)), sev, text)
+            self.log.close()
+        cols = np.array(self.rows, dtype=float).reshape(-1, 1 + len(STATES)).T
+        return {"est_type": int(self.store["EST_TYPE"]), "estimator": self.est.name, "t": cols[0] * 1e-6,
+                "series": {a: cols[1 + i] for i, (_, a, _, _) in enumerate(STATES)}, "reports": self.reports}
+
+
+def replay_many(stream: Stream, est_types: list, params: dict | None = None, inject: list | None = None,
+                outs: list | None = None, progress=None) -> list[dict]:
+    """:func:`replay` with each of ``est_types`` (and its record ``outs[i]``) in one pass over the
+    stream: the estimators share their navigation filter while they agree
+    (:class:`autopilot.EstimatorGroup`), each one's estimates bit for bit its replay alone's."""
     import copy
 
     import autopilot
-    from contract.ulog import ULogWriter
     from zagi_airframe import load_airframe
-    store = autopilot.ParamStore()
-    overrides = dict(params or {})
-    if est_type is not None:
-        overrides["EST_TYPE"] = est_type
-    try:
-        for name, v in stream.initial.items():
-            if name in store.specs:
-                store.set(name, v)
-        for name, v in overrides.items():
-            store.set(name, v)
-    except autopilot.ParamError as exc:
-        raise ReplayError(str(exc)) from None
-    overridden = {store.canonical(n) for n in overrides}
     model = load_airframe(stream.model)
-    est = autopilot.make_estimator(store, model)
-    table = None
-    if inject:
-        import sitl
-        table = sitl.FaultTable(np.random.default_rng(0))
-        table.add(inject)
-    log = rec = None
-    if out is not None:
-        log = ULogWriter(out)
-        log.info("sys_name", "zagi-gcs replay")
-        log.info("ver_data_format", 2)
-        rec = autopilot.EstimateRecord(log)
-    names = [a for _, a, _, _ in STATES]
-    series = {a: np.empty(len(stream.frames)) for a in names}
-    t = np.empty(len(stream.frames))
-    reports = []
+    outs = list(outs) if outs is not None else [None] * len(est_types)
+    lanes = [_Lane(stream, k, params, inject, o, model) for k, o in zip(est_types, outs)]
+    group = autopilot.EstimatorGroup([lane.est for lane in lanes],
+                                     alone={i for i, k in enumerate(est_types) if k is None})
+    # (a fault's reading depends on the frame, the table's draws and home alone -- which every
+    # estimator has alike, its first GPS fix's or the one given: one table for all)
+    table = lanes[0].table
+    states = operator.attrgetter(*(a for _, a, _, _ in STATES))
     armed = stream.armed
     every = max(1, len(stream.frames) // 50)
     for k, (us, m, inputs) in enumerate(stream.frames):
         for entry in stream.events.get(k, ()):
-            kind = entry[0]
-            if kind == "param":
-                if store.canonical(entry[1]) not in overridden and entry[1] in store.specs:
-                    store.set(entry[1], entry[2])
-            elif kind == "restart":
-                est.restart(entry[1], entry[2])
-            elif kind == "kind":
-                if est_type is None:
-                    est.set_kind(entry[1], entry[2])
-            elif kind == "home":
-                est.set_home(entry[1:])
-            elif kind == "hold":
-                est.hold()
+            if entry[0] == "home":
+                group.set_home(entry[1:])
+            else:
+                for lane in lanes:
+                    lane.apply(entry)
         if table is not None:
             m = copy.copy(m)
-            _break(table, m, est.nav.home or stream.home)
-        nav = est.step(m, inputs)
-        est.finish()
-        for sev, text in est.take_events():
-            reports.append((nav.t, sev, text))
-        if rec is not None:
-            rec.write(est, us, bool(armed[k]))
-        t[k] = us * 1e-6
-        for a in names:
-            series[a][k] = getattr(nav, a)
-        est.journal.clear()
+            _break(table, m, lanes[0].est.nav.home or stream.home)
+        navs = group.step(m, inputs)
+        group.finish()
+        for lane, nav, events in zip(lanes, navs, group.take_events()):
+            for sev, text in events:
+                lane.reports.append((nav.t, sev, text))
+            if lane.rec is not None:
+                lane.rec.write(lane.est, us, bool(armed[k]))
+            lane.rows.append((us, *states(nav)))
+            lane.est.journal.clear()
         if progress is not None and k % every == 0:
             progress(k / len(stream.frames))
-    if log is not None:
-        for rt, sev, text in reports:
-            log.log(int(round(rt * 1e6)), sev, text)
-        log.close()
-    return {"est_type": int(store["EST_TYPE"]), "estimator": est.name, "t": t, "series": series,
-            "reports": reports}
+    return [lane.result() for lane in lanes]
 
 
 # -- comparison -----------------------------------------------------------------------------------------
@@ -394,13 +427,24 @@ _SHARED: dict = {}      # the stream and its faults, for the forked workers of c
 
 
 def _one(job):
-    """One EST_TYPE's replay in a worker process forked from :func:`compare` (which read the
-    stream): (est_type, params, out)."""
-    est_type, params, out = job
-    return replay(_SHARED["stream"], est_type, params, _SHARED["faults"], out)
+    """Some EST_TYPEs' replay in a worker process forked from :func:`compare` (which read the
+    stream): (est_types, params, outs)."""
+    est_types, params, outs = job
+    return replay_many(_SHARED["stream"], est_types, params, _SHARED["faults"], outs)
 
 
-#: the replays' order on the workers: the costliest first, so that two workers finish together
+def _tasks(kinds: list) -> list[list[int]]:
+    """The replays of ``kinds`` in passes: the EST_TYPEs that share a navigation filter in one
+    (:class:`autopilot.EstimatorGroup`), each other one (the RAKF-bank's, with its aid-source
+    checks; the flight's own, which may change) alone -- the costliest first."""
+    import autopilot
+    group = [i for i, k in enumerate(kinds) if k is not None and autopilot.EstimatorGroup.shares(k)]
+    tasks = ([group] if group else []) + [[i] for i in range(len(kinds)) if i not in group]
+    # (a group of several costs about what the RAKF-bank alone does; then the rest)
+    return sorted(tasks, key=lambda t: (-len(t), _COST.get(kinds[t[0]], 9)))
+
+
+#: the single replays' order on the workers: the costliest first, so that two workers finish together
 _COST = {5: 0, 3: 1, 4: 2, 2: 3, 1: 4, 0: 5, 9: 6}
 
 
@@ -421,19 +465,22 @@ def compare(run_dir, est_types=None, params=None, inject=(), out=None, jobs: int
     out = Path(out) if out is not None else run_dir / "replay"
     out.mkdir(parents=True, exist_ok=True)
     label = [f"EST_TYPE{k}" if k is not None else "flown" for k in kinds]
-    todo = [(k, params or {}, out / f"{lab}.ulg" if records else None) for k, lab in zip(kinds, label)]
-    if len(todo) == 1 or jobs <= 1:
-        results = [replay(stream, k, p, faults, o, progress=progress) for k, p, o in todo]
+    outs = [out / f"{lab}.ulg" if records else None for lab in label]
+    p = params or {}
+    tasks = _tasks(kinds)
+    if len(tasks) == 1 or jobs <= 1:
+        results = replay_many(stream, kinds, p, faults, outs, progress=progress)
     else:
         # forked workers share the stream read here (a spawned one would read the file again)
         import multiprocessing as mp
         _SHARED.update(stream=stream, faults=faults)
-        order = sorted(range(len(todo)), key=lambda i: _COST.get(todo[i][0], 9))
-        results = [None] * len(todo)
+        results = [None] * len(kinds)
         try:
-            with ProcessPoolExecutor(min(jobs, len(todo)), mp_context=mp.get_context("fork")) as ex:
-                for i, res in zip(order, ex.map(_one, [todo[i] for i in order])):
-                    results[i] = res
+            with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=mp.get_context("fork")) as ex:
+                jobs_ = [([kinds[i] for i in t], p, [outs[i] for i in t]) for t in tasks]
+                for t, res in zip(tasks, ex.map(_one, jobs_)):
+                    for i, r in zip(t, res):
+                        results[i] = r
                     if progress is not None:
                         progress(sum(r is not None for r in results) / len(results))
         finally:

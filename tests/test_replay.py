@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from contract.flightlog import ESTIMATE_TOPICS, load_topics
-from groundstation.replay import ReplayError, compare, parse_inject, read_stream, replay
+from autopilot.navigation import group
+from groundstation.replay import ReplayError, compare, parse_inject, read_stream, replay, replay_many
 from groundstation.runner import run_scenario
 from groundstation.scenario import load_scenario
 
@@ -81,6 +82,24 @@ def test_a_fault_put_into_the_stream_is_named_after_its_onset_and_not_before(flo
     assert 0 <= delay < 1.0, row["reports"]
     assert "theta" in row["reports"][0][1]
     assert set(row["rms"]) >= {"roll", "pitch", "h", "airspeed"}
+
+
+def test_estimators_replayed_together_give_each_its_own_estimates_bit_for_bit(flown, monkeypatch):
+    # one pass shares the navigation filter among the estimators that feed it alike; one that
+    # substitutes an isolated pitch (the book's RAKF, the gate) goes on with a copy of its own
+    left = []
+    leave = group.EstimatorGroup._leave
+    monkeypatch.setattr(group.EstimatorGroup, "_leave", lambda self, est: (left.append(est.name), leave(self, est)))
+    stream = read_stream(flown)
+    faults = parse_inject("unit=attitude,kind=bias,axis=pitch,magnitude=0.2,at=20", stream.mission_start)
+    kinds = [0, 3, 4, 9, 5]
+    together = replay_many(stream, kinds, inject=faults)
+    assert {"rakf", "gating"} <= set(left) and "okf" not in left
+    for k, res in zip(kinds, together):
+        alone = replay(stream, k, inject=faults)
+        assert alone["reports"] == res["reports"], k
+        assert all(np.array_equal(alone["series"][a], res["series"][a], equal_nan=True) for a in res["series"]), k
+    assert any("theta" in text for _, _, text in together[1]["reports"])
 
 
 def test_what_a_replay_cannot_do_is_refused_with_the_reason(flown, tmp_path):

@@ -198,22 +198,34 @@ class FlightEstimator:
 
     def step(self, m: Measurements, inputs) -> NavState:
         """One sensor frame; ``inputs`` are the surfaces commanded last (Eq. 4.31 order)."""
-        self._note_params()
-        self.last_frame, self.last_inputs = m, inputs
-        m = self.sample_hold.frame(m)
-        book = self.book
-        # the book filter's slow step of the last frame, if the caller did not run it (a
-        # deferred one runs at this frame's finish), before its verdict substitutes the frame;
-        # the navigation filter catches its own up
-        if book is not None and not book.deferred:
-            book.finish(split=False)
-        nav = self.nav
-        raw = m
-        if book is not None:
-            self._restore_raw()                 # the navigation filter integrates its own values
-            m = book.substitute(m)
+        self.begin(m, inputs)
+        raw = self.sample_hold.frame(m)
+        m = self.prepare(raw)
         self.nav_filter.held = self._held
         self.nav_filter.step(m, raw)
+        return self.conclude(m, raw, inputs)
+
+    def begin(self, m: Measurements, inputs) -> None:
+        """A frame arrives: what was changed before it goes into the journal."""
+        self._note_params()
+        self.last_frame, self.last_inputs = m, inputs
+
+    def prepare(self, raw: Measurements) -> Measurements:
+        """Before the navigation filter's step: the book filter's slow step of the last frame, if
+        the caller did not run it (a deferred one runs at this frame's finish), before its verdict
+        substitutes the frame; the navigation filter's own values back. Returns the frame the
+        navigation filter flies on (``raw`` itself unless the book filter substitutes one)."""
+        book = self.book
+        if book is not None and not book.deferred:
+            book.finish(split=False)
+        if book is None:
+            return raw
+        self._restore_raw()                 # the navigation filter integrates its own values
+        return book.substitute(raw)
+
+    def conclude(self, m: Measurements, raw: Measurements, inputs) -> NavState:
+        """After the navigation filter's step on ``m``: the book filter's correction, the status."""
+        book, nav = self.book, self.nav
         if book is not None and book.measures_raw:
             # the RAKF-bank measures the sensors themselves: fed its own substitute for an
             # isolated sensor, it would see the fault vanish, drop its estimate, see it again --
@@ -298,7 +310,10 @@ class FlightEstimator:
         """The filters' slow steps of the last frame (the air-data FDI's, the book filter's at
         10 Hz), run after its reply; they apply from the next frame (:meth:`FlightCore.finish`).
         True if one ran."""
-        slow = self.nav_filter.finish()
+        return self.finish_book(self.nav_filter.finish())
+
+    def finish_book(self, slow: bool) -> bool:
+        """The book filter's part of :meth:`finish`, ``slow`` whether the navigation filter's ran."""
         book = self.book
         if book is not None:
             if slow and book.pending:
@@ -310,14 +325,20 @@ class FlightEstimator:
                 slow = book.finish() or slow
         return slow
 
-    def take_events(self) -> list[tuple[int, str]]:
-        """(severity, text) of what both filters reported since the last call, in order."""
-        out = self.nav_filter.events
-        if out:
-            self.nav_filter.events = []
-        if self.sample_hold.events:
-            out = self.sample_hold.events + out
-            self.sample_hold.events = []
+    def take_events(self, shared: tuple | None = None) -> list[tuple[int, str]]:
+        """(severity, text) of what both filters reported since the last call, in order;
+        ``shared`` the sample hold's and the navigation filter's events where those are another's
+        (:class:`~autopilot.navigation.group.EstimatorGroup`)."""
+        if shared is None:
+            held, out = self.sample_hold.events, self.nav_filter.events
+            if out:
+                self.nav_filter.events = []
+            if held:
+                self.sample_hold.events = []
+        else:
+            held, out = shared
+        if held:
+            out = held + out
         if self.book is not None and self.book.events:
             out = out + self.book.events
             self.book.events = []
