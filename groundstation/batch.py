@@ -1,9 +1,11 @@
 """The batch engine: a scenario flown in one process, the SITL's world and the autopilot's flight
 core stepped frame by frame exactly as the lockstep steps them, without the sockets.
 
-What crosses a link crosses here as it would on it. Each HIL frame is packed into the bytes the
-SITL sends (:func:`sitl.sensor_fields`) and read back as the autopilot reads them (float32
-fields, integer GPS: :func:`autopilot.measurements_from_messages`); the actuator reply likewise.
+What crosses a link crosses here as it would on it. Each HIL frame's messages
+(:func:`sitl.sensor_fields`) go through the wire's struct and back, the values the link carries
+(float32 fields, integer GPS), and are read as the autopilot reads them
+(:func:`autopilot.measurements_from_messages`); the actuator reply likewise
+(:func:`contract.dialect.lean.carry`: the header and CRC around them carry no value).
 Commands, parameter sets and mission items are MAVLink messages, packed and parsed, handed to the
 autopilot's own services (:class:`autopilot.CommandService`, :class:`autopilot.ParamService`,
 :func:`autopilot.item_from_message`) and to the SITL's own handlers
@@ -108,6 +110,12 @@ class BatchStack:
         data = lean.pack_args(mav, cls, args) or cls(*args).pack(mav)
         return lean.records(data) or parse_datagram(self._rx, data)
 
+    def _carry(self, mav, cls, args) -> list:
+        """:meth:`_wire` for the lockstep's own messages, which carry values only: through the
+        wire's struct without the packet around it (:func:`contract.dialect.lean.carry`)."""
+        rec = lean.carry(mav, cls, args)
+        return [rec] if rec is not None else self._wire(mav, cls, args)
+
     def frame(self) -> None:
         """One lockstep frame: the SITL's sample and truth row, the autopilot's step, its reply
         applied and the world stepped (sitl/server.py, autopilot/server.py)."""
@@ -115,7 +123,7 @@ class BatchStack:
         frame = w.sample()
         msgs = []
         for cls, args in self._fields(frame):
-            msgs += self._wire(self._sitl_mav, cls, args)
+            msgs += self._carry(self._sitl_mav, cls, args)
         if self.truth.due(w.time_usec):
             self.truth.write(w.truth_row())
         meas, usec, _, _ = self._measure(msgs)
@@ -124,7 +132,7 @@ class BatchStack:
         except Exception:                 # as the autopilot: answer with the last outputs
             self.errors += 1
             channels = list(core.channels)
-        reply = self._wire(self._ap_mav, zagi.MAVLink_hil_actuator_controls_message,
+        reply = self._carry(self._ap_mav, zagi.MAVLink_hil_actuator_controls_message,
                            (usec, list(channels) + [0.0] * 12, base_mode(core.armed), HIL_ACTUATOR_LOCKSTEP_FLAG))[0]
         try:
             core.finish()

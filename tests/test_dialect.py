@@ -120,6 +120,29 @@ def _random_message(cls, rng, zero_tail: bool):
     return cls(*args)
 
 
+def test_carried_values_are_what_the_wire_gives():
+    """lean.carry (the batch engine's link) gives the values a packet gives: doubles rounded to
+    float32, arrays cut to their length, zeros where MAVLink 2 cut them."""
+    import numpy as np
+
+    from contract.dialect import lean, new_mavlink
+    rng = np.random.default_rng(3)
+    mav = new_mavlink(1, 1)
+    for cls in (zagi.MAVLink_hil_sensor_message, zagi.MAVLink_hil_actuator_controls_message,
+                zagi.MAVLink_hil_gps_message):
+        for _ in range(20):
+            args = []
+            for name, ftype, alen in zip(cls.fieldnames, cls.fieldtypes,
+                                         [dict(zip(cls.ordered_fieldnames, cls.array_lengths))[n] for n in cls.fieldnames]):
+                draw = (lambda: float(rng.normal() * 100)) if ftype in ("float", "double") else (lambda: int(rng.integers(0, 200)))
+                args.append([draw() for _ in range(alen)] if alen else draw())
+            (wire,) = lean.records(lean.pack_args(mav, cls, args))
+            assert lean.carry(mav, cls, args)[:-1] == wire[:-1], cls.msgname
+        args[-1] = 0 if not isinstance(args[-1], list) else [0] * len(args[-1])
+        (wire,) = lean.records(lean.pack_args(mav, cls, args))
+        assert lean.carry(mav, cls, args)[:-1] == wire[:-1]
+
+
 def test_lean_pack_and_decode_are_pymavlinks_over_every_message_type():
     """contract.dialect.lean packs the bytes pymavlink packs (from the message or from its
     constructor's arguments) and decodes the object pymavlink
@@ -154,6 +177,8 @@ def test_lean_pack_and_decode_are_pymavlinks_over_every_message_type():
                 n: getattr(ref, n) for n in cls.fieldnames}, cls.msgname
             assert (rec.get_msgId(), rec.get_type(), rec.get_srcSystem(), rec.get_srcComponent(), rec.get_msgbuf()) == (
                 ref.get_msgId(), ref.get_type(), ref.get_srcSystem(), ref.get_srcComponent(), bytes(ref.get_msgbuf()))
+            carried = lean.carry(b, cls, [getattr(msg, n) for n in cls.fieldnames])     # without the packet
+            assert carried[:-1] == rec[:-1] and carried.get_msgId() == rec.get_msgId(), cls.msgname
             bad = bytearray(ours)
             bad[-1] ^= 0xFF
             assert lean.decode(bytes(bad), 0, len(bad)) is None

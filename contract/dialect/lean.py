@@ -27,7 +27,7 @@ from operator import attrgetter, itemgetter
 
 from . import zagi
 
-__all__ = ["cut", "decode", "pack", "pack_args", "records"]
+__all__ = ["carry", "cut", "decode", "pack", "pack_args", "records"]
 
 if zagi.mcrf4xx is not None:             # fastcrc, as the generated module uses it when installed
     def _crc(body: bytes, extra: bytes) -> int:
@@ -218,6 +218,26 @@ def pack_args(mav, cls, args):
         return _packet(mav, lay, lay.pack(*lay.pick(args)))
     values = _wire_values(lay.from_args, args.__getitem__)
     return None if values is None else _packet(mav, lay, lay.pack(*values))
+
+
+def carry(mav, cls, args):
+    """The record (:func:`records`) a receiver reads of ``cls(*args)`` sent from ``mav``'s
+    endpoint, without the packet: the arguments through the wire's ``struct`` and back -- the
+    values the link carries (float32, integer widths; the trailing zeros MAVLink 2 cuts are
+    zeros again), without the header and CRC, which carry no value (an in-process link:
+    :mod:`groundstation.batch`). ``msgbuf__`` is None. ``None`` where :func:`pack_args` is; raises
+    ``struct.error`` as it does."""
+    lay = _BY_CLASS.get(cls)
+    if lay is None or mav.signing.sign_outgoing:
+        return None
+    if lay.pick is not None:
+        t = lay.unpack(lay.pack(*lay.pick(args)))
+    else:
+        values = _wire_values(lay.from_args, args.__getitem__)
+        if values is None:
+            return None
+        t = lay.unpack(lay.pack(*values))
+    return lay.record._make((*(t if lay.build is None else lay.build(t)), mav.srcSystem, mav.srcComponent, None))
 
 
 def _packet(mav, lay: _Layout, payload: bytes) -> bytes:
