@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from contract.cmdline import parse_args
+from contract.faults import MAGNITUDE_UNITS
 from contract.modes import MODE_NAMES
 from contract.ports import GCS_API_PORT, HOST, WORLD_PORT, port
 from contract.signing import key_file_arg
@@ -650,7 +651,10 @@ def build_parser() -> argparse.ArgumentParser:
     fi.add_argument("unit")
     fi.add_argument("type")
     fi.add_argument("--instance", dest="instance_no", type=int, default=1, help="1-based; 0 = all (default 1)")
-    fi.add_argument("--magnitude", type=float, help="SI units of the reading (default: the kind's default)")
+    fi.add_argument("--magnitude", type=float,
+                    help="in the SI unit of the reading: " + ", ".join(
+                        f"{u.name.lower()} {MAGNITUDE_UNITS[u] if MAGNITUDE_UNITS[u] != '1' else '(a fraction)'}" for u in MAGNITUDE_UNITS)
+                    + " (a barometer's 12 Pa is about 1 m of height near sea level; default: the kind's default)")
     fi.add_argument("--axis", help="x y z, roll pitch yaw, n e d or 0..3 (default all)")
     fi.add_argument("--duration", type=float, default=0.0, help="s of simulation time (default until cleared)")
     fc = fsub.add_parser("clear", help="clear the faults of UNIT (default every unit)")
