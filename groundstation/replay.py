@@ -293,7 +293,7 @@ def replay(stream: Stream, est_type: int | None = None, params: dict | None = No
 class _Lane:
     """One estimator of a replay: its parameters, its faults, its record, what it estimated."""
 
-    def __init__(self, stream: Stream, est_type, params, inject, out, model):
+    def __init__(self, stream: Stream, est_type, params, out, model):
         import autopilot
         from contract.ulog import ULogWriter
         store = autopilot.ParamStore()
@@ -311,11 +311,6 @@ class _Lane:
         self.store, self.est_type = store, est_type
         self.overridden = {store.canonical(n) for n in overrides}
         self.est = autopilot.make_estimator(store, model)
-        self.table = None
-        if inject:
-            import sitl
-            self.table = sitl.FaultTable(np.random.default_rng(0))
-            self.table.add(inject)
         self.log = self.rec = None
         if out is not None:
             self.log = ULogWriter(out)
@@ -361,12 +356,16 @@ def replay_many(stream: Stream, est_types: list, params: dict | None = None, inj
     from zagi_airframe import load_airframe
     model = load_airframe(stream.model)
     outs = list(outs) if outs is not None else [None] * len(est_types)
-    lanes = [_Lane(stream, k, params, inject, o, model) for k, o in zip(est_types, outs)]
+    lanes = [_Lane(stream, k, params, o, model) for k, o in zip(est_types, outs)]
     group = autopilot.EstimatorGroup([lane.est for lane in lanes],
                                      alone={i for i, k in enumerate(est_types) if k is None})
     # (a fault's reading depends on the frame, the table's draws and home alone -- which every
     # estimator has alike, its first GPS fix's or the one given: one table for all)
-    table = lanes[0].table
+    table = None
+    if inject:
+        import sitl
+        table = sitl.FaultTable(np.random.default_rng(0))
+        table.add(inject)
     states = operator.attrgetter(*(a for _, a, _, _ in STATES))
     armed = stream.armed
     every = max(1, len(stream.frames) // 50)
