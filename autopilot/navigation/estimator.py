@@ -122,6 +122,12 @@ class FlightEstimator:
                          if name in specs and v != specs[name].default]
 
     @property
+    def held(self) -> set[str]:
+        """The measured states the book filter holds faulty (the navigation filter's checks leave
+        those to it)."""
+        return self._held
+
+    @property
     def name(self) -> str:
         return self.book.kind if self.book is not None else "nav"
 

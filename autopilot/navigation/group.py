@@ -88,9 +88,9 @@ class EstimatorGroup:
             frames = {}
             for est in list(shared):
                 mn = est.prepare(raw)
-                if est._held or (mn is not raw and mn != raw):
+                if est.held or (mn is not raw and mn != raw):
                     self._leave(est)
-                    est.nav_filter.held = est._held
+                    est.nav_filter.held = est.held
                     est.nav_filter.step(mn, raw)
                     est.conclude(mn, raw, inputs)
                 else:
