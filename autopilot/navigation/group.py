@@ -33,10 +33,8 @@ class EstimatorGroup:
 
     def __init__(self, estimators: list[FlightEstimator], alone=()):
         self.members = list(estimators)
-        self._shared = [est for i, est in enumerate(self.members)
-                        if i not in alone and est.nav_filter.heading_check is None]
+        self._shared = [est for i, est in enumerate(self.members) if i not in alone and self.shares(est.est_type)]
         self.nav_filter = self.sample_hold = None
-        self._front: set[int] = set()            # id() of the members that shared this frame's start
         if len(self._shared) < 2:
             self._shared = []
         self._ids = {id(est) for est in self._shared}
@@ -72,14 +70,13 @@ class EstimatorGroup:
         nf.nav = est.nav
         est.nav.healthy = healthy
         est.nav_filter = nf
-        est.sample_hold = copy.deepcopy(self.sample_hold)
-        est.sample_hold.events = []              # (this frame's: given with the shared ones)
+        est.sample_hold = copy.deepcopy(self.sample_hold)   # (with this frame's events, its own now)
         self._shared = [e for e in self._shared if e is not est]
         self._ids.discard(id(est))
 
     def step(self, m: Measurements, inputs) -> list[NavState]:
         """One sensor frame for every member: their states, in order."""
-        front = self._front = set()
+        front = set()                            # the members that shared at this frame's start
         shared = self._shared
         if shared:
             for est in shared:
@@ -125,17 +122,8 @@ class EstimatorGroup:
         held = []
         if self.sample_hold is not None:
             held, self.sample_hold.events = self.sample_hold.events, []
-        out = []
-        for est in self.members:
-            if id(est) not in self._front:
-                out.append(est.take_events())
-            elif self.sharing(est):
-                out.append(est.take_events((list(held), list(nav_events))))
-            else:                                # left this frame: the frame's held events were shared
-                own = est.nav_filter.events
-                est.nav_filter.events = []
-                out.append(est.take_events((list(held), own)))
-        return out
+        return [est.take_events((list(held), list(nav_events))) if self.sharing(est) else est.take_events()
+                for est in self.members]
 
     def set_home(self, home) -> None:
         """A home given from outside, for every member (:meth:`FlightEstimator.set_home`)."""

@@ -214,10 +214,14 @@ def pack_args(mav, cls, args):
     lay = _BY_CLASS.get(cls)
     if lay is None or mav.signing.sign_outgoing:
         return None
-    if lay.pick is not None:
-        return _packet(mav, lay, lay.pack(*lay.pick(args)))
-    values = _wire_values(lay.from_args, args.__getitem__)
+    values = _args_on_wire(lay, args)
     return None if values is None else _packet(mav, lay, lay.pack(*values))
+
+
+def _args_on_wire(lay: _Layout, args):
+    """The constructor's arguments ``args`` as the wire's flat values, in its order; None if an
+    array is short."""
+    return lay.pick(args) if lay.pick is not None else _wire_values(lay.from_args, args.__getitem__)
 
 
 def carry(mav, cls, args):
@@ -230,13 +234,10 @@ def carry(mav, cls, args):
     lay = _BY_CLASS.get(cls)
     if lay is None or mav.signing.sign_outgoing:
         return None
-    if lay.pick is not None:
-        t = lay.unpack(lay.pack(*lay.pick(args)))
-    else:
-        values = _wire_values(lay.from_args, args.__getitem__)
-        if values is None:
-            return None
-        t = lay.unpack(lay.pack(*values))
+    values = _args_on_wire(lay, args)
+    if values is None:
+        return None
+    t = lay.unpack(lay.pack(*values))
     return lay.record._make((*(t if lay.build is None else lay.build(t)), mav.srcSystem, mav.srcComponent, None))
 
 
