@@ -5,6 +5,7 @@ WGS-84 meridian and prime-vertical radii at home, which is exact to millimetres 
 kilometres a Zagi mission covers.
 """
 
+import functools
 import math
 
 #: Where a stack starts unless told (``--home``): PX4 SITL's default home (Zurich, 488 m MSL), so
@@ -16,6 +17,7 @@ WGS84_F = 1.0 / 298.257223563
 WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 
 
+@functools.lru_cache(maxsize=64)      # (the navigation filter converts about one home 100 times a second)
 def radii(lat_deg: float) -> tuple[float, float]:
     """Meridian (north) and prime-vertical (east) radii of curvature (m) at ``lat_deg``."""
     s = math.sin(math.radians(lat_deg))
@@ -28,10 +30,15 @@ def radii(lat_deg: float) -> tuple[float, float]:
 def ned_to_geodetic(north: float, east: float, down: float, home) -> tuple[float, float, float]:
     """NED offset (m) from ``home = (lat, lon, alt)`` -> (lat deg, lon deg, alt m MSL)."""
     lat0, lon0, alt0 = home
-    rm, rn = radii(lat0)
-    lat = lat0 + math.degrees(north / rm)
-    lon = lon0 + math.degrees(east / (rn * math.cos(math.radians(lat0))))
+    lat = lat0 + math.degrees(north / radii(lat0)[0])
+    lon = lon0 + math.degrees(east / _parallel_radius(lat0))
     return lat, lon, alt0 - down
+
+
+@functools.lru_cache(maxsize=64)
+def _parallel_radius(lat_deg: float) -> float:
+    """The radius of the parallel at ``lat_deg`` (m): east metres per radian of longitude."""
+    return radii(lat_deg)[1] * math.cos(math.radians(lat_deg))
 
 
 def geodetic_to_ned(lat: float, lon: float, alt: float, home) -> tuple[float, float, float]:

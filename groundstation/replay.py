@@ -78,21 +78,42 @@ def _s(v) -> str:
 REPLAY_CONTEXT = ("vehicle_gps_position", "zagi_estimator_event", "vehicle_status", "zagi_control", "home_position")
 
 
-def read_stream(path) -> Stream:
-    """The estimator's frames of the record ``path`` (a run folder or its ``flight.ulg``)."""
-    from pyulog import ULog
-    from autopilot import Measurements
+#: the sensor frames' topics, every one on every frame
+_FRAME_TOPICS = ("zagi_estimator_input", "sensor_combined", "vehicle_magnetometer", "vehicle_air_data",
+                 "differential_pressure", "zagi_air_data", "zagi_attitude_unit")
+
+
+def _record(path) -> Path:
+    """The flight record of ``path`` (a run folder or its ``flight.ulg``), or a refusal."""
     p = Path(path)
     p = p / "flight.ulg" if p.is_dir() else p
     if not p.exists():
         raise ReplayError(f"{p}: no flight record here (zagi-autopilot writes flight.ulg in its --run-dir)")
-    need = ("zagi_estimator_input", "sensor_combined", "vehicle_magnetometer", "vehicle_air_data",
-            "differential_pressure", "zagi_air_data", "zagi_attitude_unit")
+    return p
+
+
+def _read_topics(p: Path) -> tuple[dict, str, dict]:
+    """pyulog's reading of the topics a replay needs (most of :func:`read_stream`'s time): each
+    topic's columns, the airframe model, the parameters at the start."""
+    from pyulog import ULog
     try:                                        # (the topics replay reads only: half the record's messages)
-        ulog = ULog(str(p), message_name_filter_list=[*need, *REPLAY_CONTEXT])
+        ulog = ULog(str(p), message_name_filter_list=[*_FRAME_TOPICS, *REPLAY_CONTEXT])
     except Exception as exc:                    # pyulog's own errors on a file that is not a ULog
         raise ReplayError(f"{p}: not a readable flight record ({exc})") from None
-    data = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
+    return ({d.name: d.data for d in ulog.data_list if d.multi_id == 0}, ulog.msg_info_dict.get("zagi_model", "zagi"),
+            dict(ulog.initial_parameters))
+
+
+def read_stream(path) -> Stream:
+    """The estimator's frames of the record ``path`` (a run folder or its ``flight.ulg``)."""
+    p = _record(path)
+    return _stream(p, *_read_topics(p))
+
+
+def _stream(p: Path, data: dict, model: str, parameters: dict) -> Stream:
+    """The :class:`Stream` of the record ``p`` from its topics (:func:`_read_topics`)."""
+    from autopilot import Measurements
+    need = _FRAME_TOPICS
     if any(n not in data for n in need):
         raise ReplayError(f"{p}: the record has no estimator-replay topics: fly with SDLOG_PROFILE 3 "
                           f"(zagi-gcs param set SDLOG_PROFILE 3, or params = {{SDLOG_PROFILE = 3}} in a scenario)")
@@ -121,18 +142,16 @@ def read_stream(path) -> Stream:
     valid, airv = inp["valid"].tolist(), inp["airdata_valid"].tolist()
     inputs = [col(inp, f"inputs[{i}]") for i in range(4)]
     bit = {name: 1 << i for i, name in enumerate(VALID_BITS)}
+    b_gyro, b_acc, b_mag, b_baro, b_diff, b_att, b_gps = (bit[k] for k in ("gyro_ok", "acc_ok", "mag_ok", "baro_ok",
+                                                                           "diff_ok", "attitude_ok", "gps"))
     frames = []
-    for k in range(n):
-        v = valid[k]
-        us = int(t_us[k])
-        m = Measurements(t=us * 1e-6, gyro=(gyro[0][k], gyro[1][k], gyro[2][k]), acc=(acc[0][k], acc[1][k], acc[2][k]),
-                         mag=(mag[0][k], mag[1][k], mag[2][k]), pressure=press[k], temperature=temp[k],
-                         gyro_ok=bool(v & bit["gyro_ok"]), acc_ok=bool(v & bit["acc_ok"]),
-                         mag_ok=bool(v & bit["mag_ok"]), baro_ok=bool(v & bit["baro_ok"]), diff_pressure=diff[k],
-                         diff_ok=bool(v & bit["diff_ok"]), aoa=(aoa[0][k], aoa[1][k], aoa[2][k]),
-                         aos=(aos[0][k], aos[1][k]), tas=(tas[0][k], tas[1][k], tas[2][k]), airdata_valid=airv[k],
-                         attitude=(atts[0][k], atts[1][k], atts[2][k]), attitude_ok=bool(v & bit["attitude_ok"]))
-        if v & bit["gps"]:
+    # (a frame's values as tuples of the columns zipped: a tenth of the time of indexing each)
+    for us, v, g, a, mg_, pr, tp, df, aa, ss, tt, at, av, u in zip(
+            t_us.tolist(), valid, zip(*gyro), zip(*acc), zip(*mag), press, temp, diff, zip(*aoa), zip(*aos),
+            zip(*tas), zip(*atts), airv, zip(*inputs)):
+        m = Measurements(us * 1e-6, g, a, mg_, pr, tp, bool(v & b_gyro), bool(v & b_acc), bool(v & b_mag),
+                         bool(v & b_baro), df, bool(v & b_diff), aa, ss, tt, av, at, bool(v & b_att))
+        if v & b_gps:
             j = gps_at.get(us)
             if j is None:
                 raise ReplayError(f"{p}: a GPS fix of the frame at {us * 1e-6:.2f} s is missing")
@@ -140,7 +159,7 @@ def read_stream(path) -> Stream:
                      "alt": float(gps["altitude_msl_m"][j]), "vn": float(gps["vel_n_m_s"][j]),
                      "ve": float(gps["vel_e_m_s"][j]), "vd": float(gps["vel_d_m_s"][j]),
                      "fix_type": int(gps["fix_type"][j])}
-        frames.append((us, m, (inputs[0][k], inputs[1][k], inputs[2][k], inputs[3][k])))
+        frames.append((us, m, u))
     # what was done to the estimator, by the frame it came before
     events: dict[int, list] = {}
     initial: dict[str, float] = {}
@@ -183,8 +202,7 @@ def read_stream(path) -> Stream:
     home = data.get("home_position")
     home = None if home is None or not len(home["timestamp"]) else (
         float(home["lat"][0]), float(home["lon"][0]), float(home["alt"][0]))
-    return Stream(frames, events, initial, armed, ulog.msg_info_dict.get("zagi_model", "zagi"), mission_start,
-                  home, str(p), {k: v for k, v in ulog.initial_parameters.items()})
+    return Stream(frames, events, initial, armed, model, mission_start, home, str(p), parameters)
 
 
 # -- faults in the stream ---------------------------------------------------------------------------------
@@ -450,41 +468,49 @@ _COST = {5: 0, 3: 1, 4: 2, 2: 3, 1: 4, 0: 5, 9: 6}
 def compare(run_dir, est_types=None, params=None, inject=(), out=None, jobs: int = 2, progress=None) -> dict:
     """Replay the run ``run_dir`` with each of ``est_types`` (default: the flight's own), on
     ``jobs`` worker processes; measure each against the run's ``truth.csv``. Returns the table
-    (per EST_TYPE: estimator, rms, reports, false alarms, first report after the fault); with
+    (per EST_TYPE: estimator, rms, reports, false alarms, first report after the fault), each
+    one's estimates and the truth's rows (for :func:`plot`); with
     ``out``, writes each one's record there (``EST_TYPE<k>.ulg``, ``flown.ulg``)."""
+    import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
     run_dir = Path(run_dir)
-    stream = read_stream(run_dir)              # (refused here, with its reason, before any worker starts)
+    kinds = list(est_types) if est_types else [None]
+    tasks = _tasks(kinds)
+    parallel = len(tasks) > 1 and jobs > 1
+    # (refused here, with its reason, before any worker starts)
+    stream = _read_warm(run_dir) if parallel else read_stream(run_dir)
     start = _result(run_dir).get("mission_start")
     if start is not None:                      # (the runner's own, to the frame; the record's is to 40 ms)
         stream.mission_start = float(start)
     faults = [f for text in inject for f in parse_inject(text, stream.mission_start or 0.0)]
-    kinds = list(est_types) if est_types else [None]
     records = out is not None                  # (the estimators' records only where asked for)
     out = Path(out) if out is not None else run_dir / "replay"
     out.mkdir(parents=True, exist_ok=True)
     label = [f"EST_TYPE{k}" if k is not None else "flown" for k in kinds]
     outs = [out / f"{lab}.ulg" if records else None for lab in label]
     p = params or {}
-    tasks = _tasks(kinds)
-    if len(tasks) == 1 or jobs <= 1:
+    truth = None
+    if not parallel:
         results = replay_many(stream, kinds, p, faults, outs, progress=progress)
     else:
         # forked workers share the stream read here (a spawned one would read the file again)
-        import multiprocessing as mp
+        # and the kernels loaded (_read_warm)
         _SHARED.update(stream=stream, faults=faults)
         results = [None] * len(kinds)
         try:
             with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=mp.get_context("fork")) as ex:
                 jobs_ = [([kinds[i] for i in t], p, [outs[i] for i in t]) for t in tasks]
-                for t, res in zip(tasks, ex.map(_one, jobs_)):
+                passes = ex.map(_one, jobs_)
+                truth = _truth(run_dir)        # (while the workers replay)
+                for t, res in zip(tasks, passes):
                     for i, r in zip(t, res):
                         results[i] = r
                     if progress is not None:
                         progress(sum(r is not None for r in results) / len(results))
         finally:
             _SHARED.clear()
-    truth = _truth(run_dir)
+    if truth is None:
+        truth = _truth(run_dir)
     fault_at = min((f.start for f in faults), default=None)
     if fault_at is None:
         fault_at = _flown_fault_onset(run_dir)
@@ -497,7 +523,36 @@ def compare(run_dir, est_types=None, params=None, inject=(), out=None, jobs: int
     return {"run_dir": str(run_dir), "out": str(out), "inject": list(inject), "fault_at": fault_at,
             "mission_start": stream.mission_start, "frames": len(stream.frames), "sim_time":
             (stream.frames[-1][0] - stream.frames[0][0]) * 1e-6 if stream.frames else 0.0, "table": table,
-            "results": dict(zip(label, results))}
+            "results": dict(zip(label, results)), "truth": truth}
+
+
+def _read_warm(run_dir) -> Stream:
+    """:func:`read_stream`, with pyulog's reading in a child process while this one loads the
+    compiled kernels that the workers it forks then inherit (each would load them, a second, after
+    the reading)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    import autopilot
+    from zagi_airframe import load_airframe
+    p = _record(run_dir)
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as ex:
+        topics = ex.submit(_read_topics, p)
+        try:                # (the kernels' types are every model's: the default's if the record's is unknown here)
+            model = load_airframe(_model_of(p))
+        except (ValueError, OSError):
+            model = load_airframe()
+        autopilot.warm_up_kernels(model)
+        return _stream(p, *topics.result())
+
+
+def _model_of(p: Path) -> str:
+    """The airframe model a record was flown with (its header alone)."""
+    from pyulog import ULog
+    try:
+        return ULog(str(p), parse_header_only=True).msg_info_dict.get("zagi_model", "zagi")
+    except Exception:                # (the full read says what is wrong with the file)
+        return "zagi"
 
 
 def _result(run_dir: Path) -> dict:
@@ -525,9 +580,11 @@ def plot(cmp: dict, path: Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    truth = _truth(Path(cmp["run_dir"]))
+    truth = cmp["truth"] if "truth" in cmp else _truth(Path(cmp["run_dir"]))
     rows = [r for r in truth if r.get("state", 1) == 1]
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    # (fixed margins: tight_layout draws the figure once more to measure it, a third of the time)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True,
+                             gridspec_kw=dict(left=0.09, right=0.98, top=0.96, bottom=0.06, hspace=0.12))
     if rows:
         tt = np.array([r["t"] for r in rows])
         for ax, (name, attr, col, angle) in zip(axes, [STATES[0], STATES[1], STATES[3], STATES[4]]):
@@ -547,7 +604,6 @@ def plot(cmp: dict, path: Path) -> Path:
         axes[0].legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("simulation time, s")
     axes[0].set_title(f"replay of {Path(cmp['run_dir']).name}" + (f" with {', '.join(cmp['inject'])}" if cmp["inject"] else ""))
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

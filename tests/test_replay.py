@@ -108,6 +108,12 @@ def test_what_a_replay_cannot_do_is_refused_with_the_reason(flown, tmp_path):
         read_stream(default)
     with pytest.raises(ReplayError, match="no flight record"):
         read_stream(tmp_path / "nowhere")
+    (tmp_path / "junk.ulg").write_bytes(b"not a ULog at all")
+    for kinds in ([0], [0, 5]):                  # (alone; and read in a child process, the kernels loading)
+        with pytest.raises(ReplayError, match="not a readable flight record"):
+            compare(tmp_path / "junk.ulg", kinds, jobs=2)
+        with pytest.raises(ReplayError, match="SDLOG_PROFILE 3"):
+            compare(default, kinds, jobs=2)
     for spec, why in (("unit=servo,kind=stuck,instance=1", "sensors only"),
                       ("unit=gyro,kind=noise_increment,magnitude=10", "noise"),
                       ("unit=attitude,kind=bias,axis=sideways", "axis"),

@@ -75,7 +75,10 @@ class AirspeedCheck:
         predicted = self.synthetic(v_ground, wind)
         st.innovation = (sum(readings) / len(readings) - predicted) if readings else 0.0
         excess = abs(st.innovation) - self.innov_limit
-        st.integral = max(0.0, st.integral + excess * self._dt(t))
+        if excess > 0.0 or st.integral > 0.0:     # (else it stays 0: the common case, no work)
+            st.integral = max(0.0, st.integral + excess * self._dt(t))
+        else:
+            self._t = t
         innov_failed = st.integral > self.integ_limit
         event = None
         if not st.failed and (st.stuck or innov_failed):

@@ -247,12 +247,13 @@ class FlightEstimator:
             corr = book.step(nav, m, inputs, nav_x)
             if corr is not None:
                 nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi = (nav_x + corr).tolist()
-                st.attitude_isolated = book.attitude_isolated()
+                bad = book.distrusted()
+                st.attitude_isolated = book.attitude_isolated(bad)
                 # held faulty, not lost: the book filter's own (confirmed) report names it; the
                 # health watcher's "no valid data" is for data that stopped (it said so of every
                 # unconfirmed verdict on a gyro: 3 of 8 reports in five fault-free gusty flights)
-                nav.distrusted = nav.distrusted | frozenset(book.unhealthy_sensors())
-                bad = book.distrusted()
+                if bad is not None:
+                    nav.distrusted = nav.distrusted | frozenset(book.unhealthy_sensors(bad))
                 self._held = set() if bad is None else {NAMES[i] for i in np.flatnonzero(bad)}
             r = book.result
             if r is not None and r is not self._seen:     # a new 10 Hz filter step
