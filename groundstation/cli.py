@@ -459,7 +459,7 @@ def cmd_replay(args, s):
     import time
 
     from .progress import ProgressBar
-    from .replay import ReplayError, compare, plot
+    from .replay import ReplayError, compare, plot, plot_ready
     kinds = None
     if args.est_type:
         try:
@@ -480,7 +480,7 @@ def cmd_replay(args, s):
     try:
         jobs = args.jobs or min(len(kinds or [0]), (os.cpu_count() or 2) + 1)
         cmp = compare(args.run_dir, kinds, params, args.inject, args.out, jobs=jobs,
-                      progress=lambda f: bar.update(100 * f))
+                      progress=lambda f: bar.update(100 * f), meanwhile=None if args.no_plot else plot_ready)
     except ReplayError as exc:
         raise UsageError(str(exc)) from None
     wall = time.monotonic() - t0

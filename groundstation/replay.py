@@ -35,7 +35,8 @@ from contract.faults import SENSOR_KINDS, Kind, Unit
 from contract.flightlog import EVENTS, MODE_CODES, VALID_BITS, load_topics
 from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT
 
-__all__ = ["ReplayError", "Stream", "compare", "parse_inject", "plot", "read_stream", "replay", "replay_many"]
+__all__ = ["ReplayError", "Stream", "compare", "parse_inject", "plot", "plot_ready", "read_stream", "replay",
+           "replay_many"]
 
 _F1 = struct.Struct("<f")
 #: the states compared with the truth: (name, the estimate's attribute, truth column, angle)
@@ -465,20 +466,21 @@ def _tasks(kinds: list) -> list[list[int]]:
 _COST = {5: 0, 3: 1, 4: 2, 2: 3, 1: 4, 0: 5, 9: 6}
 
 
-def compare(run_dir, est_types=None, params=None, inject=(), out=None, jobs: int = 2, progress=None) -> dict:
+def compare(run_dir, est_types=None, params=None, inject=(), out=None, jobs: int = 2, progress=None,
+            meanwhile=None) -> dict:
     """Replay the run ``run_dir`` with each of ``est_types`` (default: the flight's own), on
     ``jobs`` worker processes; measure each against the run's ``truth.csv``. Returns the table
     (per EST_TYPE: estimator, rms, reports, false alarms, first report after the fault), each
-    one's estimates and the truth's rows (for :func:`plot`); with
-    ``out``, writes each one's record there (``EST_TYPE<k>.ulg``, ``flown.ulg``)."""
+    one's estimates and the truth's rows (for :func:`plot`); with ``out``, writes each one's
+    record there (``EST_TYPE<k>.ulg``, ``flown.ulg``). ``meanwhile``: the caller's work to do while
+    the workers replay (:func:`plot_ready`)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
     run_dir = Path(run_dir)
+    stream = _read_warm(run_dir)               # (refused here, with its reason, before any worker starts)
     kinds = list(est_types) if est_types else [None]
     tasks = _tasks(kinds)
     parallel = len(tasks) > 1 and jobs > 1
-    # (refused here, with its reason, before any worker starts)
-    stream = _read_warm(run_dir) if parallel else read_stream(run_dir)
     start = _result(run_dir).get("mission_start")
     if start is not None:                      # (the runner's own, to the frame; the record's is to 40 ms)
         stream.mission_start = float(start)
@@ -502,6 +504,8 @@ def compare(run_dir, est_types=None, params=None, inject=(), out=None, jobs: int
                 jobs_ = [([kinds[i] for i in t], p, [outs[i] for i in t]) for t in tasks]
                 passes = ex.map(_one, jobs_)
                 truth = _truth(run_dir)        # (while the workers replay)
+                if meanwhile is not None:
+                    meanwhile()
                 for t, res in zip(tasks, passes):
                     for i, r in zip(t, res):
                         results[i] = r
@@ -527,17 +531,18 @@ def compare(run_dir, est_types=None, params=None, inject=(), out=None, jobs: int
 
 
 def _read_warm(run_dir) -> Stream:
-    """:func:`read_stream`, with pyulog's reading in a child process while this one loads the
-    compiled kernels that the workers it forks then inherit (each would load them, a second, after
-    the reading)."""
+    """:func:`read_stream`, with pyulog's reading in a child process while this one imports the
+    flight code and loads its compiled kernels, which the replay here and the workers it forks
+    then have (else a second each, after the reading)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
-
-    import autopilot
-    from zagi_airframe import load_airframe
     p = _record(run_dir)
+    if mp.current_process().daemon:         # (a daemon has no children: read here)
+        return read_stream(p)
     with ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as ex:
-        topics = ex.submit(_read_topics, p)
+        topics = ex.submit(_read_topics, p)     # (forked before numba is imported: the child reads only)
+        import autopilot
+        from zagi_airframe import load_airframe
         try:                # (the kernels' types are every model's: the default's if the record's is unknown here)
             model = load_airframe(_model_of(p))
         except (ValueError, OSError):
@@ -574,12 +579,19 @@ def _flown_fault_onset(run_dir: Path) -> float | None:
     return float(r.get("mission_start") or 0.0) + min(float(v) for v in faults.values())
 
 
-def plot(cmp: dict, path: Path) -> Path:
-    """Each estimator's error against the truth over time (roll, pitch, height, airspeed), the
-    fault reports marked: ``path`` (a PNG)."""
+def plot_ready():
+    """The plotting library imported, for :func:`plot` (half a second: ``compare`` does it while
+    its workers replay)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    return plt
+
+
+def plot(cmp: dict, path: Path) -> Path:
+    """Each estimator's error against the truth over time (roll, pitch, height, airspeed), the
+    fault reports marked: ``path`` (a PNG)."""
+    plt = plot_ready()
     truth = cmp["truth"] if "truth" in cmp else _truth(Path(cmp["run_dir"]))
     rows = [r for r in truth if r.get("state", 1) == 1]
     # (fixed margins: tight_layout draws the figure once more to measure it, a third of the time)
