@@ -79,6 +79,24 @@ MAGNITUDE_UNITS = {Unit.GYRO: "rad/s", Unit.ACCEL: "m/s^2", Unit.MAG: "gauss", U
                    Unit.GPS: "m", Unit.AIRSPEED: "m/s", Unit.AOA: "rad", Unit.AOS: "rad",
                    Unit.ATTITUDE: "rad", Unit.MOTOR: "1", Unit.SERVO: "rad"}
 
+
+
+def magnitude_text(unit: Unit, kind: Kind, magnitude: float) -> str:
+    """A fault's magnitude as a person reads it: with its unit (:data:`MAGNITUDE_UNITS`; per second
+    for a drift, a factor for a scale, a probability for an intermittent sensor), or nothing for
+    the kinds that have none (a freeze, a zero output, a dropout, the motor off)."""
+    if kind in (Kind.FREEZE, Kind.ZERO, Kind.DROPOUT, Kind.MOTOR_OFF) or magnitude != magnitude:
+        return ""
+    if kind in (Kind.CALIBRATION, Kind.NOISE_INCREMENT, Kind.LOSS_OF_EFFECTIVENESS):
+        return f" x{magnitude:g}"
+    if kind == Kind.INTERMITTENT:
+        return f" p={magnitude:g}"
+    u = MAGNITUDE_UNITS.get(unit, "")
+    if kind == Kind.DRIFT:
+        u = f"({u})/s" if "/" in u else f"{u}/s"
+    return f" {magnitude:g} {u}"
+
+
 #: What each sensor can physically output, +- this, in MAGNITUDE_UNITS: a bias, spike or loss of
 #: accuracy larger than the range is not a reading any sensor gives (MEMS gyro 2000 deg/s,
 #: accelerometer 16 g, magnetometer 16 gauss, barometer 300-1100 hPa, a GPS fix within 100 km,

@@ -36,7 +36,7 @@ import numpy as np
 
 from contract.faults import (ACTUATOR_KINDS, ACTUATOR_UNITS, AXES, AXIS_NAMES, DEFAULT_MAGNITUDE, INSTANCES,
                              MAGNITUDE_UNITS, SENSOR_KINDS, SENSOR_RANGE, Kind, Unit, kind_from_name,
-                             unit_from_name)
+                             magnitude_text, unit_from_name)
 
 
 class FaultError(ValueError):
@@ -68,8 +68,8 @@ class Fault:
     def describe(self) -> str:
         axis = "" if self.axis == 0 else f" axis {self.axis}"
         window = "" if math.isinf(self.duration) else f" for {self.duration:g} s"
-        return (f"{self.unit.name.lower()}{self.instance}{axis} {self.kind.name.lower()} "
-                f"{self.magnitude:g} from t={self.start:g} s{window}")
+        return (f"{self.unit.name.lower()}{self.instance}{axis} {self.kind.name.lower()}"
+                f"{magnitude_text(self.unit, self.kind, self.magnitude)} from t={self.start:g} s{window}")
 
 
 def default_magnitude(unit: Unit, kind: Kind) -> float:

@@ -206,3 +206,19 @@ def test_fault_file(tmp_path):
     p.write_text('[[fault]\n')
     with pytest.raises(FaultError, match=str(p)):
         load_fault_file(p)
+
+
+def test_the_announcement_gives_each_magnitude_its_unit(world):
+    """What the SITL says of an injected fault (its STATUSTEXT) carries the magnitude's unit: a
+    barometer's bias is in pascals, not the metres one might think."""
+    cases = [((Unit.BARO, FailureType.WRONG, 1, math.nan, encode_kind_axis(Kind.BIAS, 0), 8.0, 0.0), "baro1 bias 8 Pa"),
+             ((Unit.GYRO, FailureType.WRONG, 1, math.nan, encode_kind_axis(Kind.DRIFT, 1), 0.01, 0.0),
+              "gyro1 axis 1 drift 0.01 (rad/s)/s"),
+             ((Unit.GYRO, FailureType.WRONG, 1, math.nan, encode_kind_axis(Kind.NOISE_INCREMENT, 0), 10.0, 0.0),
+              "gyro1 noise_increment x10"),
+             ((Unit.ATTITUDE, FailureType.STUCK, 1, math.nan, 0.0, math.nan, 5.0), "attitude1 freeze from"),
+             ((Unit.MOTOR, FailureType.WRONG, 1, math.nan, encode_kind_axis(Kind.LOSS_OF_EFFECTIVENESS, 0), 0.4, 0.0),
+              "motor1 loss_of_effectiveness x0.4")]
+    for params, text in cases:
+        result, message, _, _ = interpret_inject_failure(world, params)
+        assert result == ACCEPTED and text in message, message
