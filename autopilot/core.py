@@ -21,6 +21,7 @@ from zagi_airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 from .control import Command, Surfaces, make_controller
 from .battery import Battery
 from .control.mixer import ETA_AMPLIFY, allocate, lateral_trim, slip_bank, to_channels
+from .estimation.aid_checks import AlignmentCheck
 from .guidance.fence import fence_from_items, rally_from_items
 from .guidance.mission import MissionExecutor, Target
 from .guidance.reactions import Reactions
@@ -83,6 +84,7 @@ class FlightCore:
         self._t = None
         self.time_usec = 0
         self.last_meas: Measurements | None = None     # the sensor frame of the last step (telemetry)
+        self.alignment = AlignmentCheck()      # the pre-arm check of attitude against accelerometers
         self.battery = Battery(params["BAT_CAPACITY"], int(params["BAT_N_CELLS"]), params["BAT_MAX_CURRENT"])
         #: what the named faults leave and what the autopilot does about it (guidance.reactions)
         self.reactions = Reactions(params, self.model)
@@ -104,6 +106,10 @@ class FlightCore:
         """Whether arming would be accepted now (the pre-arm check of SYS_STATUS), and why not."""
         if self.nav.home is None:
             return False, "arming refused: no GPS fix yet (home unknown)"
+        limit, d = self.params["COM_ARM_ATT_ACC"], self.alignment.disagreement
+        if limit > 0 and d is not None and abs(math.degrees(d[1])) > limit:
+            return False, (f"arming refused: attitude unit and accelerometers disagree on {d[0]} by "
+                           f"{math.degrees(d[1]):+.1f} deg (COM_ARM_ATT_ACC {limit:g}): one of them is faulty")
         return True, ""
 
     def arm(self, arm: bool, force: bool = False) -> tuple[bool, str]:
@@ -116,6 +122,7 @@ class FlightCore:
             if not ok:
                 return False, why
             self.armed = True
+            self.alignment.reset()              # (judged afresh once disarmed again)
             self.controller.engage(self.nav, None)
             self.estimator.restart(self.nav.t)
             self._judging_held = False
@@ -343,6 +350,8 @@ class FlightCore:
         # the model is driven by the surfaces, as the HIL_ACTUATOR_CONTROLS' float32 carries them
         # (what the flight record holds, so that a replay gives the estimator the same inputs)
         nav = self.estimator.step(m, self.surfaces.as_float32())
+        if not self.armed and m.attitude_ok and m.acc_ok and m.gyro_ok:
+            self.alignment.step(dt, m.attitude, m.acc, m.gyro)
         self._watch_health(nav)
         self.events.extend(self.estimator.take_events())
         if self.on_ground is None and m.airdata_valid:

@@ -573,6 +573,24 @@ def test_a_plain_disarm_in_flight_is_refused_the_forced_one_works():
     assert any("disarmed in flight (forced)" in t for _, t in bench.core.events)
 
 
+@pytest.mark.parametrize("start", ["ground", "air"])
+def test_arming_is_refused_while_the_attitude_unit_and_the_accelerometers_disagree(start):
+    """The pre-arm check (COM_ARM_ATT_ACC): a pitch bias of the attitude unit present before
+    arming is refused with the disagreement's size, not flown into; a fault-free aircraft arms; the
+    check can be turned off."""
+    from sitl.faults import make_fault
+    for bias, limit, armable in ((0.0, 5.0, True), (0.1, 5.0, False), (-0.1, 5.0, False), (0.1, 0.0, True)):
+        bench = Bench(sensors="default", start=start, params={"COM_ARM_ATT_ACC": limit})
+        if bias:
+            bench.world.faults.add(make_fault("attitude", 1, "bias", bias, "pitch", start=0.0))
+        bench.run(2.0)
+        ok, why = bench.core.arm(True)
+        assert ok == armable and bench.core.armed == armable, (bias, limit, why)
+        if not armable:
+            said = float(why.split("disagree on pitch by ")[1].split(" deg")[0])
+            assert abs(said - math.degrees(bias)) < 0.3, why
+
+
 def test_the_telemetry_mavsdk_and_qgc_subscribe_to_is_built_and_sane():
     """ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY, HIGHRES_IMU, SCALED_PRESSURE, SYSTEM_TIME
     streamed by default; WIND_COV says "unknown" (NaN) before arming instead of the held start's -10 m/s."""

@@ -43,6 +43,10 @@ their inputs: no clocks, no I/O.
   frozen reading (Ch. 5's frozen sensor; PX4's data validator calls it stale: the same value
   many samples in a row, which noise never gives): ``confirm`` such windows name it frozen,
   ``recover`` windows that move again clear it.
+- :class:`AlignmentCheck`: before arming, while the aircraft is held still, the attitude unit's
+  roll and pitch against the tilt the accelerometers give (at rest they measure gravity alone):
+  the pre-arm check that refuses arming on a disagreement, as PX4's preflight checks refuse an
+  inconsistent sensor. Two sources cannot say which of them is wrong; the refusal says so.
 """
 
 from __future__ import annotations
@@ -56,7 +60,8 @@ import numpy as np
 from . import kernels
 from .kalman import chi2_isf
 
-__all__ = ["AidStatus", "AttitudeCheck", "GpsHeightCheck", "GpsPositionCheck", "HeadingCheck", "NoiseCheck"]
+__all__ = ["AidStatus", "AlignmentCheck", "AttitudeCheck", "GpsHeightCheck", "GpsPositionCheck", "HeadingCheck",
+           "NoiseCheck"]
 
 
 @dataclass
@@ -860,3 +865,41 @@ class AttitudeCheck:
         st = self.status
         st.failed, st.culprit, st.detail = True, what, detail
         return True, what, f"attitude check: sensor fault detected: {what} ({detail})"
+
+
+class AlignmentCheck:
+    """The attitude unit's roll and pitch against the accelerometers' tilt, low-passed with time
+    constant ``tau`` (s) over the frames the aircraft is still: rates below ``still_rate`` rad/s
+    and the specific force within ``still_g`` of gravity's 9.81 m/s^2. At rest the accelerometers
+    read ``f = (g sin theta, -g sin phi cos theta, -g cos phi cos theta)`` (Eq. 3.4 with no
+    motion), so ``theta = atan2(f_x, |f_yz|)``, ``phi = atan2(-f_y, -f_z)``. ``disagreement``
+    is the larger of the two filtered differences (axis, rad), None before a still frame."""
+
+    def __init__(self, tau: float = 1.0, still_rate: float = 0.1, still_g: float = 0.1):
+        self.tau, self.still_rate, self.still_g = tau, still_rate, still_g
+        self._d = None                  # filtered (roll, pitch) differences, rad
+
+    def reset(self) -> None:
+        self._d = None
+
+    def step(self, dt: float, attitude, acc, gyro) -> None:
+        """One frame of valid attitude, accelerometer and gyro readings."""
+        fx, fy, fz = acc
+        f = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if abs(f - 9.81) > self.still_g * 9.81 or max(abs(w) for w in gyro) > self.still_rate:
+            return                      # moved: not a frame to compare on
+        d_phi = attitude[0] - math.atan2(-fy, -fz)
+        d_phi = (d_phi + math.pi) % (2 * math.pi) - math.pi
+        d_theta = attitude[1] - math.atan2(fx, math.hypot(fy, fz))
+        if self._d is None:
+            self._d = [d_phi, d_theta]
+        else:
+            k = min(1.0, dt / self.tau)
+            self._d[0] += k * (d_phi - self._d[0])
+            self._d[1] += k * (d_theta - self._d[1])
+
+    @property
+    def disagreement(self) -> tuple[str, float] | None:
+        if self._d is None:
+            return None
+        return ("roll", self._d[0]) if abs(self._d[0]) >= abs(self._d[1]) else ("pitch", self._d[1])
