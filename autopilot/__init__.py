@@ -44,10 +44,10 @@ def __getattr__(name):
 
 def warm_up_kernels(model=None, part: int | None = None) -> None:
     """Load (or, the first time on a machine, compile) every compiled kernel of the flight code:
-    the estimation library's (:func:`autopilot.estimation.kernels.warm_up`) and, with the
+    the estimation library's (:func:`autopilot.estimation.warm_up`) and, with the
     airframe ``model``, the book filter's model Jacobians. ``part`` 0 or 1: only that half, for
     two processes compiling at once (the book filter's kernels are in half 1)."""
-    from .estimation.kernels import warm_up
+    from .estimation import warm_up
     warm_up(model, part)
     if model is not None and part != 0:
         from .navigation.book_filter import warm_up as warm_up_book_filter
@@ -58,4 +58,4 @@ def kernels_cached() -> bool:
     """Whether numba's cache holds the estimation kernels (the first run on a machine finds none)."""
     from zagi_airframe import jit
     from .estimation import kernels
-    return jit.cached(kernels.warm_up)
+    return jit.cached(kernels.innovate)

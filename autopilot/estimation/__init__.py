@@ -25,6 +25,9 @@ filter, default 5), ``G`` (process-noise input matrix), and ``f``/``h`` for the 
 may also be callables returning Jacobians).
 """
 
+import numpy as np
+
+from . import kernels
 from .airdata import AirDataFDI, AirDataResult
 from .gating import GatingKalmanFilter
 from .adaptive import FadingKalmanFilter, InnovationAdaptiveFilter, ResidualAdaptiveFilter, fading_factors
@@ -65,4 +68,46 @@ __all__ = ["AirDataFDI", "AirDataResult", "KINDS", "make_filter", "StepResult", 
            "FadingKalmanFilter", "GatingKalmanFilter", "RobustAdaptiveKalmanFilter", "BankRobustAdaptiveKalmanFilter",
            "FaultEstimator", "InnovationAdaptiveFilter",
            "ResidualAdaptiveFilter", "chi2_isf", "chi2_threshold", "guard_covariance", "single_scale_factor",
-           "multiple_scale_factors", "fading_factors", "filter_poles", "is_stable"]
+           "multiple_scale_factors", "fading_factors", "filter_poles", "is_stable", "warm_up"]
+
+
+def warm_up(model=None, part: int | None = None) -> None:
+    """Call every kernel once with the argument types the flight uses, so numba loads (or, the
+    first time on a machine, compiles) them now -- at start-up, not in the middle of the first
+    flight, where a second's stall would hold a ground station's command past its timeout.
+    ``model``: the airframe model, whose derivative the book filter's model uses. ``part`` 0 or 1:
+    only that half (the model's kernels are in half 0), so that two processes compile them at
+    once on a fresh machine -- each kernel takes numba 2-11 s (``groundstation.stack.compile_kernels``)."""
+    if model is not None and part != 1:
+        from zagi_airframe.aerodynamics import coefficients
+        from zagi_airframe.dynamics import derivative, euler_derivative_c, euler_rk4_c
+        derivative(model, (0.0, 0.0, -100.0, 10.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.5, 0.0, 0.0)
+        s = (0.0, 0.0, -100.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        euler_rk4_c(coefficients(model), s, 0.1, 0.0, 0.5, 0.0, 0.0)
+        euler_derivative_c(coefficients(model), s, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0)
+    n = 9
+    eye = np.eye(n)
+    x = np.zeros(n)
+    i3, z3 = np.eye(3), np.array([10.0, 0.0, 0.5])
+    if part != 1:
+        kernels.guard(eye, 1e-12)
+        kernels.nis(x, eye)
+        kernels.innovate(eye, eye, eye, eye, eye, x, x)
+        fading_factors(eye, eye, eye, eye, eye)
+        kernels.airdata_local_step(np.zeros(3), i3, i3, i3, i3, i3, i3, i3, z3, z3)
+    if part != 0:
+        kernels.joseph_update(x, eye, eye, x, eye, 1e-12)
+        kernels.bank_step(x, eye, np.zeros((n, 5)), eye, x, x, eye, np.zeros((14, n)), np.array([eye] * 14),
+                          np.array([eye] * 14), x, 9, 1.0)
+        kernels.bank_step_direct(x, eye, np.zeros((n, 5)), x, eye, np.zeros((14, n)), np.array([eye] * 14),
+                                 np.ones((14, n)), x, 9, 1.0)
+        xa, pa, ha, _ = kernels.augmented_predict(np.zeros(n + 2), np.eye(n + 2), eye, np.zeros((n, 5)), eye, x, x, x,
+                                                  eye, eye, np.zeros(5), np.array([0]), np.array([0]),
+                                                  np.zeros((1, 2)))
+        kernels.augmented_update(xa, pa, ha, x, eye, eye)
+        multiple_scale_factors(eye, eye, eye)
+        kernels.airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3,
+                                  np.array([z3, z3, z3]), z3)
+        kernels.federated(np.zeros((3, 3)), np.array([i3, i3, i3]))
+        kernels.noise_accumulate(np.zeros(3), np.ones(3, dtype=np.bool_), np.full((2, 3), np.nan),
+                                 np.zeros(3, dtype=np.bool_), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))

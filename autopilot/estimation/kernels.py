@@ -30,7 +30,7 @@ import numpy as np
 from zagi_airframe.jit import njit
 
 __all__ = ["airdata_local_step", "augmented_predict", "augmented_update", "bank_step", "bank_step_direct", "federated", "guard",
-           "innovate", "joseph_update", "nis", "noise_accumulate", "warm_up"]
+           "innovate", "joseph_update", "nis", "noise_accumulate"]
 
 
 @njit
@@ -382,46 +382,3 @@ def noise_accumulate(y, valid, prev, angle, acc, count, thresh, spike):
         if count[i] > top:
             top = count[i]
     return top, found
-
-
-def warm_up(model=None, part: int | None = None) -> None:
-    """Call every kernel once with the argument types the flight uses, so numba loads (or, the
-    first time on a machine, compiles) them now -- at start-up, not in the middle of the first
-    flight, where a second's stall would hold a ground station's command past its timeout.
-    ``model``: the airframe model, whose derivative the book filter's model uses. ``part`` 0 or 1:
-    only that half (the model's kernels are in half 0), so that two processes compile them at
-    once on a fresh machine -- each kernel takes numba 2-11 s (``groundstation.stack.compile_kernels``)."""
-    if model is not None and part != 1:
-        from zagi_airframe.aerodynamics import coefficients
-        from zagi_airframe.dynamics import derivative, euler_derivative_c, euler_rk4_c
-        derivative(model, (0.0, 0.0, -100.0, 10.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.5, 0.0, 0.0)
-        s = (0.0, 0.0, -100.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        euler_rk4_c(coefficients(model), s, 0.1, 0.0, 0.5, 0.0, 0.0)
-        euler_derivative_c(coefficients(model), s, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0)
-    from .adaptive import fading_factors
-    from .robust import multiple_scale_factors
-    n = 9
-    eye = np.eye(n)
-    x = np.zeros(n)
-    i3, z3 = np.eye(3), np.array([10.0, 0.0, 0.5])
-    if part != 1:
-        guard(eye, 1e-12)
-        nis(x, eye)
-        innovate(eye, eye, eye, eye, eye, x, x)
-        fading_factors(eye, eye, eye, eye, eye)
-        airdata_local_step(np.zeros(3), i3, i3, i3, i3, i3, i3, i3, z3, z3)
-    if part != 0:
-        joseph_update(x, eye, eye, x, eye, 1e-12)
-        bank_step(x, eye, np.zeros((n, 5)), eye, x, x, eye, np.zeros((14, n)), np.array([eye] * 14),
-                  np.array([eye] * 14), x, 9, 1.0)
-        bank_step_direct(x, eye, np.zeros((n, 5)), x, eye, np.zeros((14, n)), np.array([eye] * 14),
-                         np.ones((14, n)), x, 9, 1.0)
-        xa, pa, ha, _ = augmented_predict(np.zeros(n + 2), np.eye(n + 2), eye, np.zeros((n, 5)), eye, x, x, x, eye,
-                                          eye, np.zeros(5), np.array([0]), np.array([0]), np.zeros((1, 2)))
-        augmented_update(xa, pa, ha, x, eye, eye)
-        multiple_scale_factors(eye, eye, eye)
-        airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3, np.array([z3, z3, z3]),
-                          z3)
-        federated(np.zeros((3, 3)), np.array([i3, i3, i3]))
-        noise_accumulate(np.zeros(3), np.ones(3, dtype=np.bool_), np.full((2, 3), np.nan), np.zeros(3, dtype=np.bool_),
-                         np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
