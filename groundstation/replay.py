@@ -536,6 +536,7 @@ def _read_warm(run_dir) -> Stream:
     then have (else a second each, after the reading)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
     p = _record(run_dir)
     if mp.current_process().daemon:         # (a daemon has no children: read here)
         return read_stream(p)
@@ -548,7 +549,11 @@ def _read_warm(run_dir) -> Stream:
         except (ValueError, OSError):
             model = load_airframe()
         autopilot.warm_up_kernels(model)
-        return _stream(p, *topics.result())
+        try:
+            read = topics.result()
+        except BrokenProcessPool:               # (the child died: read here)
+            read = _read_topics(p)
+        return _stream(p, *read)
 
 
 def _model_of(p: Path) -> str:

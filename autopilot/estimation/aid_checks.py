@@ -871,8 +871,8 @@ class AlignmentCheck:
     """The attitude unit's roll and pitch against the accelerometers' tilt, low-passed with time
     constant ``tau`` (s) over the frames the aircraft is still: rates below ``still_rate`` rad/s
     and the specific force within ``still_g`` of gravity's 9.81 m/s^2. At rest the accelerometers
-    read ``f = (g sin theta, -g sin phi cos theta, -g cos phi cos theta)`` (Eq. 3.4 with no
-    motion), so ``theta = atan2(f_x, |f_yz|)``, ``phi = atan2(-f_y, -f_z)``. ``disagreement``
+    read ``f = (g sin theta, -g sin phi cos theta, -g cos phi cos theta)`` (Eq. 3.2 with no
+    inertial acceleration, gravity turned to body axes by Eq. 2.25), so ``theta = atan2(f_x, |f_yz|)``, ``phi = atan2(-f_y, -f_z)``. ``disagreement``
     is the larger of the two filtered differences (axis, rad), None before a still frame."""
 
     def __init__(self, tau: float = 1.0, still_rate: float = 0.1, still_g: float = 0.1):
