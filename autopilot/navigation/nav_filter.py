@@ -88,6 +88,16 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def _air_selected(valid: int) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
+    """The TAS, AoA and AoS sensors (indices) the air-data valid bits ``valid`` say are valid."""
+    return (tuple(i for i in range(3) if valid & (1 << (TAS_BIT + i))),
+            tuple(i for i in range(3) if valid & (1 << (AOA_BIT + i))),
+            tuple(i for i in range(2) if valid & (1 << (AOS_BIT + i))))
+
+
+_AIR_SELECTED: dict = {}        # valid bits -> _air_selected(valid): a frame's bits are one of a few
+
+
 class NavFilter:
     """See the module docstring. ``step(meas)`` returns the updated :class:`NavState`.
 
@@ -440,7 +450,9 @@ class NavFilter:
              (-sth, sph * cth, cph * cth))
         if m.acc_ok:
             f = m.acc
-            a_ned = [c[i][0] * f[0] + c[i][1] * f[1] + c[i][2] * f[2] for i in range(3)]
+            c0, c1, c2 = c
+            a_ned = [c0[0] * f[0] + c0[1] * f[1] + c0[2] * f[2], c1[0] * f[0] + c1[1] * f[1] + c1[2] * f[2],
+                     c2[0] * f[0] + c2[1] * f[1] + c2[2] * f[2]]
             a_ned[2] += G
             dv = self._dv_ins
             dv[0] += a_ned[0] * dt
@@ -526,12 +538,15 @@ class NavFilter:
         nav.chi = math.atan2(nav.ve, nav.vn) if nav.groundspeed > 1.0 else nav.psi
         # -- air data (Eq. 3.7) and wind --
         valid = m.airdata_valid
-        tas = [m.tas[i] for i in range(3) if valid & (1 << (TAS_BIT + i))]
+        sel = _AIR_SELECTED.get(valid)
+        if sel is None:
+            sel = _AIR_SELECTED[valid] = _air_selected(valid)
+        tas = [m.tas[i] for i in sel[0]]
         if int(prm["ASPD_CHECK"]) and self._airspeed_failed(m.t, tas):
             tas = []                    # all TAS isolated together: fly on the synthetic airspeed
             nav.healthy["airspeed"] = False
-        aoa = [m.aoa[i] for i in range(3) if valid & (1 << (AOA_BIT + i))]
-        aos = [m.aos[i] for i in range(2) if valid & (1 << (AOS_BIT + i))]
+        aoa = [m.aoa[i] for i in sel[1]]
+        aos = [m.aos[i] for i in sel[2]]
         fused = False
         if (tas and aoa and aos and prm["FDI_ENABLE"] and nav.healthy.get("gps") and self._gps_init
                 and m.t >= self._fdi_hold):
