@@ -22,6 +22,8 @@ false alarms (reports before the first fault); :func:`plot` draws them.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import operator
 import struct
@@ -68,6 +70,20 @@ class Stream:
     home: tuple | None = None
     source: str = ""
     params: dict = field(default_factory=dict)
+
+
+@contextlib.contextmanager
+def _no_gc():
+    """Python's cycle collector paused: building a stream's frames (hundreds of thousands of
+    objects, none of them in a cycle) it would scan them again and again as they grow -- half the
+    build's time."""
+    on = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if on:
+            gc.enable()
 
 
 def _s(v) -> str:
@@ -146,21 +162,22 @@ def _stream(p: Path, data: dict, model: str, parameters: dict) -> Stream:
     b_gyro, b_acc, b_mag, b_baro, b_diff, b_att, b_gps = (bit[k] for k in ("gyro_ok", "acc_ok", "mag_ok", "baro_ok",
                                                                            "diff_ok", "attitude_ok", "gps"))
     frames = []
-    # (a frame's values as tuples of the columns zipped: a tenth of the time of indexing each)
-    for us, v, g, a, mg_, pr, tp, df, aa, ss, tt, at, av, u in zip(
-            t_us.tolist(), valid, zip(*gyro), zip(*acc), zip(*mag), press, temp, diff, zip(*aoa), zip(*aos),
-            zip(*tas), zip(*atts), airv, zip(*inputs)):
-        m = Measurements(us * 1e-6, g, a, mg_, pr, tp, bool(v & b_gyro), bool(v & b_acc), bool(v & b_mag),
-                         bool(v & b_baro), df, bool(v & b_diff), aa, ss, tt, av, at, bool(v & b_att))
-        if v & b_gps:
-            j = gps_at.get(us)
-            if j is None:
-                raise ReplayError(f"{p}: a GPS fix of the frame at {us * 1e-6:.2f} s is missing")
-            m.gps = {"lat": float(gps["latitude_deg"][j]), "lon": float(gps["longitude_deg"][j]),
-                     "alt": float(gps["altitude_msl_m"][j]), "vn": float(gps["vel_n_m_s"][j]),
-                     "ve": float(gps["vel_e_m_s"][j]), "vd": float(gps["vel_d_m_s"][j]),
-                     "fix_type": int(gps["fix_type"][j])}
-        frames.append((us, m, u))
+    with _no_gc():
+        # (a frame's values as tuples of the columns zipped: a tenth of the time of indexing each)
+        for us, v, g, a, mg_, pr, tp, df, aa, ss, tt, at, av, u in zip(
+                t_us.tolist(), valid, zip(*gyro), zip(*acc), zip(*mag), press, temp, diff, zip(*aoa), zip(*aos),
+                zip(*tas), zip(*atts), airv, zip(*inputs)):
+            m = Measurements(us * 1e-6, g, a, mg_, pr, tp, bool(v & b_gyro), bool(v & b_acc), bool(v & b_mag),
+                             bool(v & b_baro), df, bool(v & b_diff), aa, ss, tt, av, at, bool(v & b_att))
+            if v & b_gps:
+                j = gps_at.get(us)
+                if j is None:
+                    raise ReplayError(f"{p}: a GPS fix of the frame at {us * 1e-6:.2f} s is missing")
+                m.gps = {"lat": float(gps["latitude_deg"][j]), "lon": float(gps["longitude_deg"][j]),
+                         "alt": float(gps["altitude_msl_m"][j]), "vn": float(gps["vel_n_m_s"][j]),
+                         "ve": float(gps["vel_e_m_s"][j]), "vd": float(gps["vel_d_m_s"][j]),
+                         "fix_type": int(gps["fix_type"][j])}
+            frames.append((us, m, u))
     # what was done to the estimator, by the frame it came before
     events: dict[int, list] = {}
     initial: dict[str, float] = {}
