@@ -650,7 +650,9 @@ def build_parser() -> argparse.ArgumentParser:
                                      "calibration noise zero spike dropout intermittent loe stuck motor_off).")
     fi.add_argument("unit")
     fi.add_argument("type")
-    fi.add_argument("--instance", dest="instance_no", type=int, default=1, help="1-based; 0 = all (default 1)")
+    fi.add_argument("--instance", dest="instance_no", type=int, default=1,
+                    help="the unit's instance, 1-based; 0 = all (default 1). (The vehicle's is zagi-gcs --instance N, "
+                         "before the command.)")
     fi.add_argument("--magnitude", type=float,
                     help="in the SI unit of the reading: " + ", ".join(
                         f"{u.name.lower()} {MAGNITUDE_UNITS[u] if MAGNITUDE_UNITS[u] != '1' else '(a fraction)'}" for u in MAGNITUDE_UNITS)
@@ -659,7 +661,8 @@ def build_parser() -> argparse.ArgumentParser:
     fi.add_argument("--duration", type=float, default=0.0, help="s of simulation time (default until cleared)")
     fc = fsub.add_parser("clear", help="clear the faults of UNIT (default every unit)")
     fc.add_argument("unit", nargs="?")
-    fc.add_argument("--instance", dest="instance_no", type=int, default=0, help="1-based; 0 = all (default)")
+    fc.add_argument("--instance", dest="instance_no", type=int, default=0,
+                    help="the unit's instance, 1-based; 0 = all (default)")
     fsub.add_parser("list", help="the active faults")
     fa.set_defaults(func=cmd_fault)
 
