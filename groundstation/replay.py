@@ -561,25 +561,13 @@ def _read_warm(run_dir) -> Stream:
         topics = ex.submit(_read_topics, p)     # (forked before numba is imported: the child reads only)
         import autopilot
         from zagi_airframe import load_airframe
-        try:                # (the kernels' types are every model's: the default's if the record's is unknown here)
-            model = load_airframe(_model_of(p))
-        except (ValueError, OSError):
-            model = load_airframe()
-        autopilot.warm_up_kernels(model)
+        # (any airframe's: every model's coefficients have the same types, the kernels' only input)
+        autopilot.warm_up_kernels(load_airframe())
         try:
             read = topics.result()
         except BrokenProcessPool:               # (the child died: read here)
             read = _read_topics(p)
         return _stream(p, *read)
-
-
-def _model_of(p: Path) -> str:
-    """The airframe model a record was flown with (its header alone)."""
-    from pyulog import ULog
-    try:
-        return ULog(str(p), parse_header_only=True).msg_info_dict.get("zagi_model", "zagi")
-    except Exception:                # (the full read says what is wrong with the file)
-        return "zagi"
 
 
 def _result(run_dir: Path) -> dict:

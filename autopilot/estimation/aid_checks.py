@@ -888,8 +888,7 @@ class AlignmentCheck:
         f = math.sqrt(fx * fx + fy * fy + fz * fz)
         if abs(f - 9.81) > self.still_g * 9.81 or max(abs(w) for w in gyro) > self.still_rate:
             return                      # moved: not a frame to compare on
-        d_phi = attitude[0] - math.atan2(-fy, -fz)
-        d_phi = (d_phi + math.pi) % (2 * math.pi) - math.pi
+        d_phi = _wrap(attitude[0] - math.atan2(-fy, -fz))
         d_theta = attitude[1] - math.atan2(fx, math.hypot(fy, fz))
         if self._d is None:
             self._d = [d_phi, d_theta]

@@ -418,12 +418,10 @@ class BookFilter:
             return np.array([bool(r.rejected >> i & 1) for i in range(9)])
         return np.diag(r.scale) > 10
 
-    def unhealthy_sensors(self, bad=False) -> set[str]:
-        """The sensor families (:data:`SENSOR_OF`) the last sensor verdict holds faulty: their
-        SYS_STATUS health bits are cleared while it does. (``bad``: :meth:`distrusted`, if the
-        caller has it.)"""
-        if bad is False:
-            bad = self.distrusted()
+    @staticmethod
+    def unhealthy_sensors(bad) -> set[str]:
+        """The sensor families (:data:`SENSOR_OF`) the sensor verdict ``bad`` (:meth:`distrusted`)
+        holds faulty: their SYS_STATUS health bits are cleared while it does."""
         return set() if bad is None else {SENSOR_OF[NAMES[i]] for i in np.flatnonzero(bad)}
 
     def substitute(self, m):
@@ -526,11 +524,10 @@ class BookFilter:
             if self._reported == ("actuator", "throttle"):
                 self._reported = ("none", None)
 
-    def attitude_isolated(self, bad=False) -> bool:
-        """True while the filter holds the attitude unit's theta or phi faulty. (``bad``:
-        :meth:`distrusted`, if the caller has it.)"""
-        if bad is False:
-            bad = self.distrusted()
+    @staticmethod
+    def attitude_isolated(bad) -> bool:
+        """Whether the sensor verdict ``bad`` (:meth:`distrusted`) holds the attitude unit's theta
+        or phi faulty."""
         return bad is not None and bool(bad[3] or bad[8])
 
     def _numerical_failure(self, exc, count) -> None:

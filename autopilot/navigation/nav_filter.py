@@ -24,6 +24,7 @@ This is the navigation core the fault-tolerant filters of Chs. 4-7 (EST_TYPE 0-3
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -88,14 +89,12 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+@functools.lru_cache(maxsize=256)       # (a frame's valid bits are one of a few patterns)
 def _air_selected(valid: int) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
     """The TAS, AoA and AoS sensors (indices) the air-data valid bits ``valid`` say are valid."""
     return (tuple(i for i in range(3) if valid & (1 << (TAS_BIT + i))),
             tuple(i for i in range(3) if valid & (1 << (AOA_BIT + i))),
             tuple(i for i in range(2) if valid & (1 << (AOS_BIT + i))))
-
-
-_AIR_SELECTED: dict = {}        # valid bits -> _air_selected(valid): a frame's bits are one of a few
 
 
 class NavFilter:
@@ -538,9 +537,7 @@ class NavFilter:
         nav.chi = math.atan2(nav.ve, nav.vn) if nav.groundspeed > 1.0 else nav.psi
         # -- air data (Eq. 3.7) and wind --
         valid = m.airdata_valid
-        sel = _AIR_SELECTED.get(valid)
-        if sel is None:
-            sel = _AIR_SELECTED[valid] = _air_selected(valid)
+        sel = _air_selected(valid)
         tas = [m.tas[i] for i in sel[0]]
         if int(prm["ASPD_CHECK"]) and self._airspeed_failed(m.t, tas):
             tas = []                    # all TAS isolated together: fly on the synthetic airspeed
