@@ -50,6 +50,18 @@ out["jacobians"] = f.ravel().tolist() + g.ravel().tolist()
 from autopilot.navigation.book_filter import rk4_step9
 out["book_model"] = rk4_step9(coefficients(w.af), np.array([17.0, 1.0, 0.1, 0.05, 100.0, 0.02, 0.1, -0.1, 0.2]),
                               np.array([-0.05, 0.5, 0.02, 0.0]), 0.1, 0.3).tolist()
+from autopilot.estimation.aid_checks import HeadingCheck, NoiseCheck
+hc = NoiseCheck({"a": 0.01, "b": 0.01, "psi": 0.02}, window=20, warmup=2, angles=("psi",))
+for i in range(200):
+    y = 0.01 * rng.standard_normal(3) * (5.0 if i > 120 else 1.0)
+    hc.step((float(y[0]), float(y[1]), float(3.1 + y[2])), np.ones(3, dtype=np.bool_), 0.01 * i)
+out["noise"] = hc.base.tolist() + hc._state.ravel().tolist()
+hk = HeadingCheck()
+for i in range(60):
+    psi = 0.02 * i
+    hk.step(0.2 * i, 0.02, psi + 0.01 * rng.standard_normal() + (0.3 if i > 40 else 0.0), psi - 0.01,
+            (15.0 * np.cos(psi) + 1.0, 15.0 * np.sin(psi)), (15.0, 0.2))
+out["heading"] = hk.x.ravel().tolist() + hk.P.ravel().tolist() + hk._totals.ravel().tolist() + hk._scale.tolist()
 print(json.dumps(out))
 """
 
@@ -66,5 +78,14 @@ def _run(jit_on: bool) -> dict:
 def test_compiled_and_python_kernels_give_the_same_numbers():
     compiled, python = _run(True), _run(False)
     assert compiled["jit"] and not python["jit"]
-    for key in ("x", "okf", "rkf_multiple", "rakf", "fdi", "jacobians", "book_model"):
+    for key in ("x", "okf", "rkf_multiple", "rakf", "fdi", "jacobians", "book_model", "noise", "heading"):
         np.testing.assert_allclose(compiled[key], python[key], rtol=1e-9, atol=1e-12, err_msg=key)
+
+
+def test_the_warm_up_loads_the_noise_check_for_the_navigation_filters_channels():
+    """The noise check's frame is a tuple of the navigation filter's channels: a type of its own
+    to the compiled kernel, which the warm-up loads before the first flight needs it."""
+    from autopilot.estimation import NOISE_CHANNELS
+    from autopilot.navigation.nav_filter import NavFilter
+    from autopilot.params import ParamStore
+    assert len(NavFilter(ParamStore())._noise_floors()) == NOISE_CHANNELS

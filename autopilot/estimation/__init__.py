@@ -71,6 +71,11 @@ __all__ = ["AirDataFDI", "AirDataResult", "KINDS", "make_filter", "StepResult", 
            "multiple_scale_factors", "fading_factors", "filter_poles", "is_stable", "warm_up"]
 
 
+#: the channels of the navigation filter's noise check (its frame is a tuple of this many floats,
+#: a type of its own to the compiled kernel)
+NOISE_CHANNELS = 21
+
+
 def warm_up(model=None, part: int | None = None) -> None:
     """Call every kernel once with the argument types the flight uses, so numba loads (or, the
     first time on a machine, compiles) them now -- at start-up, not in the middle of the first
@@ -109,5 +114,12 @@ def warm_up(model=None, part: int | None = None) -> None:
         kernels.airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3,
                                   np.array([z3, z3, z3]), z3)
         kernels.federated(np.zeros((3, 3)), np.array([i3, i3, i3]))
-        kernels.noise_accumulate(np.zeros(3), np.ones(3, dtype=np.bool_), np.full((2, 3), np.nan),
-                                 np.zeros(3, dtype=np.bool_), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+        # the noise check's frame: the navigation filter's channels as a tuple of floats
+        kernels.noise_accumulate((0.0,) * NOISE_CHANNELS, np.ones(NOISE_CHANNELS, dtype=np.bool_),
+                                 np.zeros((7, NOISE_CHANNELS)))
+        x3, p3 = np.zeros((4, 3)), np.array([np.eye(3)] * 4)
+        kernels.heading_bank_step(x3, p3, np.ones((4, 3), dtype=np.bool_), 0.0, 0.0, 0.0, 0.0, 0.0,
+                                  (True, True, True), (0.0, 0.0), (0.0, 0.0), np.ones(3), np.zeros(4),
+                                  np.zeros(4, dtype=np.int64))
+        kernels.heading_window(np.zeros((10, 4, 2)), 0, np.zeros(4), np.zeros(4, dtype=np.int64), np.ones(4),
+                               np.zeros((4, 2)))

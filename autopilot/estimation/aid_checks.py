@@ -56,6 +56,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import chdtrc
 
 from . import kernels
 from .kalman import chi2_isf
@@ -268,43 +269,6 @@ HEADING_SOURCES = ("attitude psi", "magnetometer", "GPS course")
 HEADING_CHANNELS = {"attitude psi": "psi", "magnetometer": "magnetometer", "GPS course": "GPS course"}
 
 
-class _HeadingFilter:
-    """One filter of the heading bank on x = [psi, wind_n, wind_e], using the sources ``uses``."""
-
-    __slots__ = ("x", "P", "uses", "nis", "dof")
-
-    def __init__(self, psi: float, wind, uses: tuple, p_psi: float, p_wind: float):
-        self.x = [float(psi), float(wind[0]), float(wind[1])]
-        self.P = [[p_psi, 0.0, 0.0], [0.0, p_wind, 0.0], [0.0, 0.0, p_wind]]
-        self.uses = uses
-        self.nis = 0.0
-        self.dof = 0
-
-    def predict(self, dpsi: float, q_psi: float, q_wind: float) -> None:
-        self.x[0] = _wrap(self.x[0] + dpsi)
-        P = self.P
-        P[0][0] += q_psi
-        P[1][1] += q_wind
-        P[2][2] += q_wind
-
-    def update(self, e: float, h, r: float) -> None:
-        """A scalar measurement: innovation ``e``, row ``h`` (3), variance ``r`` (Joseph-free:
-        the scalar update keeps P symmetric to rounding, and P is re-symmetrised)."""
-        P = self.P
-        ph = [P[i][0] * h[0] + P[i][1] * h[1] + P[i][2] * h[2] for i in range(3)]
-        s = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + r
-        k = [v / s for v in ph]
-        self.x[0] = _wrap(self.x[0] + k[0] * e)
-        self.x[1] += k[1] * e
-        self.x[2] += k[2] * e
-        for i in range(3):
-            for j in range(i, 3):
-                v = P[i][j] - k[i] * ph[j]
-                P[i][j] = P[j][i] = v
-        self.nis += e * e / s
-        self.dof += 1
-
-
 class HeadingCheck:
     """See the module docstring. Noise figures (1 sigma): ``sigma_att`` and ``sigma_mag`` of the
     two heading readings (rad), ``sigma_vel`` of GPS velocity less the air velocity (m/s, the air
@@ -326,12 +290,20 @@ class HeadingCheck:
         # named only after ``confirm_gps`` updates in a row (3 s), the two headings after ``confirm``
         self.confirm_gps = int(confirm_gps)
         self.status = AidStatus("heading")
-        self.filters: list[_HeadingFilter] | None = None
-        self._sums: deque = deque(maxlen=self.window)      # per update: [(nis, dof) per filter]
+        #: the four filters on [psi, wind_n, wind_e]: all three sources, and each with one left out
+        #: (:data:`HEADING_SOURCES` order; their estimates and covariances, None before the start)
+        self.x: np.ndarray | None = None
+        self.P: np.ndarray | None = None
+        self._uses = np.array([[True] * 3] + [[k != out for k in range(3)] for out in range(3)])
+        self._r = np.array([self.r[src] for src in HEADING_SOURCES])
+        self._nis, self._dof = np.zeros(4), np.zeros(4, dtype=np.int64)
+        self._ring = np.zeros((self.window, 4, 2))         # per update: (nis, dof) per filter, oldest first
+        self._count = 0                                     # ... how many it holds
+        self._totals = np.zeros((4, 2))
         self._named: deque = deque(maxlen=max(self.confirm, self.confirm_gps))
         self._agree_since: float | None = None
         self._t = None
-        self._scale = [1.0] * 4           # per filter: its fault-free NIS per dof (learnt)
+        self._scale = np.ones(4)          # per filter: its fault-free NIS per dof (learnt)
         self._last_readings = (None, None)
         #: the heading's propagation is in doubt (a rate gyro or roll and pitch held faulty
         #: elsewhere): the filters run on, nothing is judged
@@ -340,16 +312,21 @@ class HeadingCheck:
     @property
     def psi(self) -> float | None:
         """The heading of the filter that does without the source held faulty (else the full one)."""
-        if self.filters is None:
+        if self.x is None:
             return None
         st = self.status
-        k = 1 + HEADING_SOURCES.index(st.culprit) if st.failed else 0
-        return self.filters[k].x[0]
+        return self.heading_without(st.culprit if st.failed else None)
+
+    def heading_without(self, source: str | None) -> float | None:
+        """The heading of the filter that does without ``source`` (None: the one with all three)."""
+        if self.x is None:
+            return None
+        return float(self.x[0 if source is None else 1 + HEADING_SOURCES.index(source), 0])
 
     def _start(self, psi: float, wind) -> None:
-        uses = (HEADING_SOURCES,) + tuple(tuple(s for s in HEADING_SOURCES if s != out) for out in HEADING_SOURCES)
-        self.filters = [_HeadingFilter(psi, wind, u, 0.05 ** 2, 2.0 ** 2) for u in uses]
-        self._sums.clear()
+        self.x = np.array([[float(psi), float(wind[0]), float(wind[1])]] * 4)
+        self.P = np.array([np.diag([0.05 ** 2, 2.0 ** 2, 2.0 ** 2])] * 4)
+        self._count = 0
 
     def step(self, t: float, dpsi: float, psi_att, psi_mag, v_gps, air_level, wind0=(0.0, 0.0)):
         """One update at time ``t``: ``dpsi`` the gyros' heading change since the last (rad),
@@ -360,41 +337,31 @@ class HeadingCheck:
         st = self.status
         dt = 0.2 if self._t is None else max(1e-3, t - self._t)
         self._t = t
-        if self.filters is None:
+        if self.x is None:
             start = psi_att if psi_att is not None else psi_mag
             if start is None:
                 return None
             self._start(start, wind0)
         q_psi, q_wind = (self.gyro_rate * dt) ** 2, self.wind_walk ** 2 * dt
-        readings = {"attitude psi": psi_att, "magnetometer": psi_mag}
         self._last_readings = (psi_att, psi_mag)
-        for f in self.filters:
-            f.predict(dpsi, q_psi, q_wind)
-            f.nis, f.dof = 0.0, 0
-            for src in ("attitude psi", "magnetometer"):
-                z = readings[src]
-                if z is not None and src in f.uses:
-                    f.update(_wrap(z - f.x[0]), (1.0, 0.0, 0.0), self.r[src])
-            if v_gps is not None and "GPS course" in f.uses:
-                ax, ay = air_level
-                c, s = math.cos(f.x[0]), math.sin(f.x[0])
-                # v = wind + R(psi) a: d/dpsi of the north and east components
-                for comp in range(2):
-                    pred_n, pred_e = f.x[1] + c * ax - s * ay, f.x[2] + s * ax + c * ay
-                    e = (v_gps[0] - pred_n) if comp == 0 else (v_gps[1] - pred_e)
-                    h = (-s * ax - c * ay, 1.0, 0.0) if comp == 0 else (c * ax - s * ay, 0.0, 1.0)
-                    f.update(e, h, self.r["GPS course"])
-                    c, s = math.cos(f.x[0]), math.sin(f.x[0])
+        # each filter predicted by the gyros, updated by the headings it uses and by GPS velocity
+        # as v = wind + R(psi) a (linearised in psi at each component; Joseph-free scalar updates)
+        kernels.heading_bank_step(self.x, self.P, self._uses, dpsi, q_psi, q_wind,
+                                  0.0 if psi_att is None else psi_att, 0.0 if psi_mag is None else psi_mag,
+                                  (psi_att is not None, psi_mag is not None, v_gps is not None),
+                                  (0.0, 0.0) if v_gps is None else (float(v_gps[0]), float(v_gps[1])),
+                                  (float(air_level[0]), float(air_level[1])), self._r, self._nis, self._dof)
         if v_gps is None:
             return None                   # judged at the fixes: every source has had its say
         if self.doubt:
-            self._sums.clear()
+            self._count = 0
             self._named.clear()
             return None
-        self._sums.append([(f.nis / self._scale[k], f.dof) for k, f in enumerate(self.filters)])
-        if len(self._sums) < self.window:
+        self._count = kernels.heading_window(self._ring, self._count, self._nis, self._dof, self._scale,
+                                             self._totals)
+        if self._count < self.window:
             return None
-        total = [(sum(u[k][0] for u in self._sums), sum(u[k][1] for u in self._sums)) for k in range(4)]
+        total = [(float(a), int(b)) for a, b in self._totals]
         nis0, dof0 = total[0]
         alarm = dof0 > 0 and nis0 > chi2_isf(self.alpha, dof0)
         st.test_ratio = nis0 / chi2_isf(self.alpha, dof0) if dof0 else 0.0
@@ -405,16 +372,15 @@ class HeadingCheck:
     def _learn(self) -> None:
         """A healthy window moves each filter's fault-free NIS per dof towards its own (model
         errors in flight -- the air data's calibration, sideslip -- make GPS's larger than 1)."""
-        u = self._sums[-1]
-        for k, (nis, dof) in enumerate(u):
+        for k, (nis, dof) in enumerate(self._ring[self._count - 1].tolist()):
             if dof:
-                self._scale[k] = max(1.0, min(4.0, self._scale[k] + 0.01 * (nis * self._scale[k] / dof - self._scale[k])))
+                sc = float(self._scale[k])
+                self._scale[k] = max(1.0, min(4.0, sc + 0.01 * (nis * sc / dof - sc)))
 
     def _decide(self, t: float, alarm: bool, total):
-        from scipy.special import chdtrc
         st = self.status
         p = [float(chdtrc(dof, nis)) if dof else 0.0 for nis, dof in total[1:]]
-        best = int(np.argmax(p))
+        best = max(range(len(p)), key=p.__getitem__)       # (the first of equals, as argmax)
         if st.failed:
             # the source held faulty agrees again (the full filter passes its test) for ``recover`` s
             if alarm:
@@ -442,21 +408,21 @@ class HeadingCheck:
         st.failed = True
         st.culprit = HEADING_SOURCES[best]
         self._agree_since = None
-        good = self.filters[1 + best]
         off = {"attitude psi": 0, "magnetometer": 1}.get(st.culprit)
         st.detail = ""
         if off is not None:
-            st.detail = f"{math.degrees(abs(self._reading_offset(good, off))):.0f} deg off"
+            st.detail = f"{math.degrees(abs(self._reading_offset(best, off))):.0f} deg off"
         others = " and ".join(s for s in HEADING_SOURCES if s != st.culprit)
         what = "attitude unit" if st.culprit == "attitude psi" else ""
         said = ", ".join(x for x in (what, st.detail) if x)
         return True, (f"heading: sensor fault detected: {HEADING_CHANNELS[st.culprit]} "
                       f"({said + '; ' if said else ''}heading from the {others})")
 
-    def _reading_offset(self, good: _HeadingFilter, which: int) -> float:
-        """How far the faulty reading was from the good filter's heading at the last update."""
+    def _reading_offset(self, culprit: int, which: int) -> float:
+        """How far the faulty reading was from the heading of the filter without the culprit
+        (its index in :data:`HEADING_SOURCES`) at the last update."""
         z = self._last_readings[which]
-        return 0.0 if z is None else _wrap(z - good.x[0])
+        return 0.0 if z is None else _wrap(z - float(self.x[1 + culprit, 0]))
 
 
 class NoiseCheck:
@@ -468,15 +434,17 @@ class NoiseCheck:
     def __init__(self, channels: dict, window: int = 100, ratio: float = 20.0, confirm: int = 2, recover: int = 5,
                  angles=(), warmup: int = 10, spike: float = 24.0, spike_clear: float = 2.0):
         self.names = list(channels)
-        #: the channels that are angles: their differences are wrapped (a heading crossing +-pi)
-        self._angle = np.array([name in angles for name in self.names])
         self.floor = np.array([6.0 * s * s for s in channels.values()])
         self.window, self.ratio, self.confirm, self.recover = int(window), float(ratio), int(confirm), int(recover)
         n = len(self.names)
         self.base = self.floor.copy()           # the learnt fault-free level of each channel
-        self._prev = np.full((2, n), np.nan)    # the last two readings
-        self._sum = np.zeros(n)
-        self._count = np.zeros(n)
+        #: the per-frame state, one array (:func:`.kernels.noise_accumulate`), and its rows by name
+        self._state = np.zeros((7, n))
+        self._prev = self._state[0:2]           # the last two readings
+        self._prev[:] = np.nan
+        #: the channels that are angles: their differences are wrapped (a heading crossing +-pi)
+        self._state[2] = [name in angles for name in self.names]
+        self._sum, self._count = self._state[3], self._state[4]
         self._over = np.zeros(n, dtype=int)
         self._under = np.zeros(n, dtype=int)
         self._windows = 0
@@ -487,16 +455,17 @@ class NoiseCheck:
         self._moving = np.zeros(n, dtype=int)   # ... and with one, while frozen
         self.status = AidStatus("noise")
         self.spike, self.spike_clear = float(spike), float(spike_clear)
-        self._thresh = np.full(n, np.inf)       # an abnormal sample's first differences (none while learning)
-        self._spike = np.zeros(n)
+        self._thresh = self._state[5]           # an abnormal sample's first differences (none while learning)
+        self._thresh[:] = np.inf
+        self._spike = self._state[6]
         self.spiked: dict[str, float] = {}      # channel -> when its last abnormal sample was seen
 
     def step(self, values, valid, t: float = 0.0) -> list:
-        """One frame at time ``t``: ``values`` in channel order (NaN where not read), ``valid``
-        their flags. Returns the events (channels named, or cleared)."""
-        top, found = kernels.noise_accumulate(np.asarray(values, float), np.asarray(valid, dtype=np.bool_),
-                                              self._prev, self._angle, self._sum, self._count, self._thresh,
-                                              self._spike)
+        """One frame at time ``t``: ``values`` in channel order (NaN where not read; a tuple of
+        floats as a frame's readings come, or an array), ``valid`` their flags (a bool array).
+        Returns the events (channels named, or cleared)."""
+        top, found = kernels.noise_accumulate(values if type(values) is tuple else np.asarray(values, float),
+                                              np.asarray(valid, dtype=np.bool_), self._state)
         events = self._spikes(t) if found or self.spiked else []
         if top < self.window:
             return events
@@ -534,7 +503,7 @@ class NoiseCheck:
             self.base[ok] = np.maximum(self.floor[ok], (self.base[ok] if self._windows > 1 else 0.0) * (1 - w)
                                        + w * var[ok])
             if self._windows == self.warmup:
-                self._thresh = self.spike * np.sqrt(self.base / 6.0)
+                self._thresh[:] = self.spike * np.sqrt(self.base / 6.0)
             return []
         r = var / self.base
         events = []

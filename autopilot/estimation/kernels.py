@@ -16,7 +16,9 @@ they are written once, compiled by numba where it is installed (plain numpy othe
   :func:`bank_step_direct`, the same where H = I and R is diagonal, in loops);
 - :func:`augmented_predict`, :func:`augmented_update` -- the fault estimator's step (the states
   augmented with each named fault's two parameters);
-- :func:`noise_accumulate` -- a frame of the noise check's second differences.
+- :func:`noise_accumulate` -- a frame of the noise check's second differences;
+- :func:`heading_bank_step` -- an update of the heading check's four filters, and
+  :func:`heading_window` -- their windowed statistics.
 
 Arguments are float64 numpy arrays (C-contiguous); results are new arrays.
 """
@@ -30,7 +32,7 @@ import numpy as np
 from zagi_airframe.jit import njit
 
 __all__ = ["airdata_local_step", "augmented_predict", "augmented_update", "bank_step", "bank_step_direct", "federated", "guard",
-           "innovate", "joseph_update", "nis", "noise_accumulate"]
+           "heading_bank_step", "heading_window", "innovate", "joseph_update", "nis", "noise_accumulate"]
 
 
 @njit
@@ -349,36 +351,129 @@ def augmented_update(xa, pa, ha, e, R, r_eff):
 
 
 @njit
-def noise_accumulate(y, valid, prev, angle, acc, count, thresh, spike):
-    """One frame of the noise check (:class:`.aid_checks.NoiseCheck`), in place: each channel's
-    second difference (wrapped to +-pi where ``angle``; none where a reading is not ``valid`` or
-    one of the last two was not) squared into ``acc`` and counted in ``count``; ``prev`` (2 x n)
-    the last two readings (NaN: not read). ``spike`` gets, per channel, how far the last reading
-    was off if it was an abnormal sample -- it left the one before by more than ``thresh`` and
-    this one came back (two first differences beyond ``thresh``, of opposite sign, whose sum is
-    within half the smaller: a step or a fast motion does not come back) -- else 0. Returns the
-    largest count and the number of abnormal samples."""
-    n = y.shape[0]
+def noise_accumulate(y, valid, st):
+    """One frame of the noise check (:class:`.aid_checks.NoiseCheck`), in place on its state
+    ``st`` (7 x n, per channel: rows 0-1 the last two readings, NaN where not read; 2 whether it
+    is an angle, 1 or 0; 3 the sum of squares; 4 their count; 5 the abnormal sample's threshold;
+    6 the abnormal sample's offset): each channel's second difference (wrapped to +-pi for an
+    angle; none where a reading of ``y`` is not ``valid`` or one of the last two was not)
+    squared into the sum and counted. Row 6 gets, per channel, how far the last reading was off
+    if it was an abnormal sample -- it left the one before by more than the threshold and this
+    one came back (two first differences beyond it, of opposite sign, whose sum is within half
+    the smaller: a step or a fast motion does not come back) -- else 0. ``y`` an array or a
+    tuple of floats (a frame's readings as they come). Returns the largest count and the number
+    of abnormal samples."""
+    n = st.shape[1]
     top = 0.0
     found = 0
     for i in range(n):
         v = y[i] if valid[i] else np.nan
-        d1 = v - prev[1, i]
-        d0 = prev[1, i] - prev[0, i]
-        if angle[i]:
+        d1 = v - st[1, i]
+        d0 = st[1, i] - st[0, i]
+        if st[2, i] != 0.0:
             d1 = (d1 + math.pi) % (2.0 * math.pi) - math.pi
             d0 = (d0 + math.pi) % (2.0 * math.pi) - math.pi
         d2 = d1 - d0
-        prev[0, i] = prev[1, i]
-        prev[1, i] = v
-        spike[i] = 0.0
+        st[0, i] = st[1, i]
+        st[1, i] = v
+        st[6, i] = 0.0
         if math.isfinite(d2):
-            acc[i] += d2 * d2
-            count[i] += 1.0
+            st[3, i] += d2 * d2
+            st[4, i] += 1.0
             a0, a1 = abs(d0), abs(d1)
-            if a0 > thresh[i] and a1 > thresh[i] and d0 * d1 < 0.0 and abs(d0 + d1) < 0.5 * min(a0, a1):
-                spike[i] = 0.5 * (a0 + a1)
+            if a0 > st[5, i] and a1 > st[5, i] and d0 * d1 < 0.0 and abs(d0 + d1) < 0.5 * min(a0, a1):
+                st[6, i] = 0.5 * (a0 + a1)
                 found += 1
-        if count[i] > top:
-            top = count[i]
+        if st[4, i] > top:
+            top = st[4, i]
     return top, found
+
+
+@njit
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit
+def _scalar_update(x, P, e, h0, h1, h2, r):
+    """A scalar measurement on one heading filter, in place: innovation ``e``, row ``h``,
+    variance ``r`` (the scalar update keeps P symmetric to rounding; P is re-symmetrised).
+    Returns e^2 / s."""
+    ph0 = P[0, 0] * h0 + P[0, 1] * h1 + P[0, 2] * h2
+    ph1 = P[1, 0] * h0 + P[1, 1] * h1 + P[1, 2] * h2
+    ph2 = P[2, 0] * h0 + P[2, 1] * h1 + P[2, 2] * h2
+    s = h0 * ph0 + h1 * ph1 + h2 * ph2 + r
+    k0, k1, k2 = ph0 / s, ph1 / s, ph2 / s
+    x[0] = _wrap(x[0] + k0 * e)
+    x[1] += k1 * e
+    x[2] += k2 * e
+    ph = (ph0, ph1, ph2)
+    k = (k0, k1, k2)
+    for i in range(3):
+        for j in range(i, 3):
+            v = P[i, j] - k[i] * ph[j]
+            P[i, j] = v
+            P[j, i] = v
+    return e * e / s
+
+
+@njit
+def heading_bank_step(x, P, uses, dpsi, q_psi, q_wind, psi_att, psi_mag, readings, v_gps, air, r, nis, dof):
+    """One update of the heading check's filters (:class:`.aid_checks.HeadingCheck`), in place:
+    ``x`` (k x 3: psi, wind north, wind east) and ``P`` (k x 3 x 3) predicted by the gyros'
+    heading change ``dpsi`` (process noise ``q_psi``, ``q_wind``), then updated by each source a
+    filter ``uses`` (k x 3 flags: attitude psi, magnetometer, GPS course) that has a reading
+    (``readings`` flags of the same three): the two headings directly, GPS velocity ``v_gps``
+    (north, east) as wind + R(psi) ``air`` (the air velocity in the level frame), linearised
+    at each component. ``r`` the three sources' variances; ``nis``, ``dof`` get each filter's
+    normalised innovation squares and their count."""
+    for f in range(x.shape[0]):
+        xf, pf = x[f], P[f]
+        xf[0] = _wrap(xf[0] + dpsi)
+        pf[0, 0] += q_psi
+        pf[1, 1] += q_wind
+        pf[2, 2] += q_wind
+        nf, df = 0.0, 0
+        if readings[0] and uses[f, 0]:
+            nf += _scalar_update(xf, pf, _wrap(psi_att - xf[0]), 1.0, 0.0, 0.0, r[0])
+            df += 1
+        if readings[1] and uses[f, 1]:
+            nf += _scalar_update(xf, pf, _wrap(psi_mag - xf[0]), 1.0, 0.0, 0.0, r[1])
+            df += 1
+        if readings[2] and uses[f, 2]:
+            ax, ay = air[0], air[1]
+            c, s = math.cos(xf[0]), math.sin(xf[0])
+            pred_n = xf[1] + c * ax - s * ay
+            nf += _scalar_update(xf, pf, v_gps[0] - pred_n, -s * ax - c * ay, 1.0, 0.0, r[2])
+            c, s = math.cos(xf[0]), math.sin(xf[0])
+            pred_e = xf[2] + s * ax + c * ay
+            nf += _scalar_update(xf, pf, v_gps[1] - pred_e, c * ax - s * ay, 0.0, 1.0, r[2])
+            df += 2
+        nis[f] = nf
+        dof[f] = df
+
+
+@njit
+def heading_window(ring, count, nis, dof, scale, totals):
+    """The heading check's window (:class:`.aid_checks.HeadingCheck`): this update's statistics
+    (``nis`` over each filter's learnt ``scale``, ``dof``) appended to ``ring`` (window x k x 2,
+    the oldest first once full: rolled), and, once it is full, the sums over it, oldest first,
+    into ``totals`` (k x 2). Returns the number of updates it holds."""
+    n = ring.shape[0]
+    if count == n:
+        for i in range(n - 1):
+            ring[i, :, :] = ring[i + 1, :, :]
+        count -= 1
+    for f in range(nis.shape[0]):
+        ring[count, f, 0] = nis[f] / scale[f]
+        ring[count, f, 1] = dof[f]
+    count += 1
+    if count == n:
+        for f in range(nis.shape[0]):
+            a, b = 0.0, 0.0
+            for i in range(n):
+                a += ring[i, f, 0]
+                b += ring[i, f, 1]
+            totals[f, 0] = a
+            totals[f, 1] = b
+    return count

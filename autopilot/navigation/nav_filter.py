@@ -35,7 +35,7 @@ from contract.hil import AOA_BIT, AOS_BIT, TAS_BIT, TAS_BITS
 from contract.severity import SEV_CRITICAL, SEV_NOTICE
 
 from ..estimation import AirDataFDI
-from ..estimation.aid_checks import (HEADING_SOURCES, AttitudeCheck, GpsHeightCheck, GpsPositionCheck, HeadingCheck,
+from ..estimation.aid_checks import (AttitudeCheck, GpsHeightCheck, GpsPositionCheck, HeadingCheck,
                                      NoiseCheck)
 from ..estimation.airspeed_check import AirspeedCheck
 from .state import Measurements, NavState
@@ -221,7 +221,7 @@ class NavFilter:
 
     def _noise_step(self, m) -> None:
         alt = atmosphere.altitude_from_pressure(m.pressure) if m.baro_ok else math.nan
-        values = np.array((*m.gyro, *m.acc, *m.attitude, *m.mag, alt, *m.tas, *m.aoa, *m.aos), dtype=float)
+        values = (*m.gyro, *m.acc, *m.attitude, *m.mag, alt, *m.tas, *m.aoa, *m.aos)
         # (a frame's flags are one of a few combinations: their mask is built once each)
         key = (m.gyro_ok, m.acc_ok, m.attitude_ok, m.mag_ok, m.baro_ok, m.airdata_valid)
         ok = self._noise_masks.get(key)
@@ -302,10 +302,10 @@ class NavFilter:
         if hc is not None and hc.status.failed and hc.status.culprit == "attitude psi":
             return _wrap(hc.psi + self._dpsi)
         ac = self.attitude_check
-        if hc is not None and hc.filters is not None and ac is not None and ac.failed == "psi":
+        if hc is not None and hc.x is not None and ac is not None and ac.failed == "psi":
             # the attitude check names the attitude unit's heading: the heading check's filter
             # without it (the magnetometer's and GPS course's heading)
-            return _wrap(hc.filters[1 + HEADING_SOURCES.index("attitude psi")].x[0] + self._dpsi)
+            return _wrap(hc.heading_without("attitude psi") + self._dpsi)
         return m.attitude[2] if m.attitude_ok else None
 
     def _magnetic_heading(self, m) -> float | None:
