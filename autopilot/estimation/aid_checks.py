@@ -651,9 +651,9 @@ class AttitudeCheck:
             self.rho_psi = None
         else:
             self.rho_psi = rho_psi if self.rho_psi is None else self.rho_psi + k * (rho_psi - self.rho_psi)
-        self._euler = (float(euler[0]), float(euler[1]))
+        self._euler = euler
         self._dt = dt
-        gate = self.gate * self.rho_sigma(dt)
+        gate = self.gate * (self.sigma_att * math.sqrt(dt / (2.0 * self.tau_rho)))     # (rho_sigma)
         for i in range(2):
             if self.held[i]:                         # another filter holds this axis faulty
                 self._since[i] = None
@@ -678,6 +678,9 @@ class AttitudeCheck:
                     elif t - self._clear_since[i] >= 2.0 * self.confirm:
                         self.suspect = None
                         self._clear_since[i] = None
+        if (self._ins_clear == self._ins_n and self.suspect is None and not self.failed and self._turning is None
+                and t - self._last_alarm >= self.quiet):
+            return None                 # (what _judge finds of a quiet frame: nothing, at once)
         return self._judge(t)
 
     def fix(self, t: float, fix_dt: float, residual_body, heading_regressor=None):

@@ -150,12 +150,24 @@ def rk4_jacobians(c, x, u, eps_x, eps_u, dt):
     return f, g
 
 
+@njit
+def propulsion_terms(c, va, alpha, beta, p, q, r, de, dth, da, dr):
+    """The propulsion check's model terms of a frame (:class:`PropulsionCheck`): the specific
+    force along body x from thrust and aerodynamics at the measured air data (Eq. 3.7's body
+    velocity), rates and surfaces, and the thrust alone -- both per unit mass, times the mass."""
+    ca, cb = math.cos(alpha), math.cos(beta)
+    fx = forces_moments_c(c, va * ca * cb, va * math.sin(beta), va * math.sin(alpha) * cb, p, q, r, de, dth, da, dr,
+                          1.0)[0]
+    return fx, thrust_c(c, va, dth)
+
+
 def warm_up(model: Airframe) -> None:
-    """Load (or compile) :func:`rk4_jacobians` with the types the flight uses."""
+    """Load (or compile) the kernels of this module with the types the flight uses."""
     x = np.array([17.0, 1.0, 0.0, 0.05, 100.0, 0.0, 0.0, 0.0, 0.0])
     u = np.array([0.0, 0.5, 0.0, 0.0])
     rk4_jacobians(coefficients(model), x, u, np.full(9, 1e-4), _EPS_U, 0.1)
     rk4_step9(coefficients(model), x, u, 0.1, 0.0)
+    propulsion_terms(coefficients(model), 17.0, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0)
 
 
 def effective_throttle(c, va: float, throttle: float, effectiveness: float) -> float:
@@ -610,14 +622,11 @@ class BookFilter:
         if self.propulsion is not None and ready and m.acc_ok and not self.accel_held:
             # the propulsion check's residual: the accelerometer's specific force along body x
             # less the model's (T + X_aero) / m at the measured air data, rates and surfaces
-            va, al, be = nav.airspeed, nav.alpha, nav.beta
-            ca, cb = math.cos(al), math.cos(be)
-            de, dth, da, dr = self._u_eff
-            fx = forces_moments_c(self._coef, va * ca * cb, va * math.sin(be), va * math.sin(al) * cb,
-                                  m.gyro[0], m.gyro[1], m.gyro[2], de, dth, da, dr, 1.0)[0]
-            a = self._acc_sum
-            a[0] += m.acc[0] - fx / self.af.mass
-            a[1] += thrust_c(self._coef, va, dth) / self.af.mass
+            g = m.gyro
+            fx, thrust = propulsion_terms(self._coef, nav.airspeed, nav.alpha, nav.beta, g[0], g[1], g[2], *self._u_eff)
+            a, mass = self._acc_sum, self.af.mass
+            a[0] += m.acc[0] - fx / mass
+            a[1] += thrust / mass
             a[2] += 1
         self._count += 1
         if ready and self._count % DIV == 0:

@@ -240,7 +240,7 @@ class FlightEstimator:
             # worse, altitude RMS 0.59 m instead of below half the OKF's 0.63 m.)
             m = raw
         st = self.status
-        nav.distrusted = frozenset(self.nav_filter.distrusted())
+        nav.distrusted = self.nav_filter.distrusted()
         if book is not None:
             nav_x = np.array([nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi])
             self._raw = nav_x
@@ -304,7 +304,7 @@ class FlightEstimator:
             for name in nc.frozen:               # a frozen sensor: the bank estimates its fault
                 if name in NAMES and name not in self._forwarded and book.name_sensor(name):
                     self._forwarded.add(name)
-            if not nc.failed and all(v == 1.0 for v in self._noise_scales.values()):
+            if not nc.failed and (not self._noise_scales or all(v == 1.0 for v in self._noise_scales.values())):
                 return                           # (every scale 1, as given: nothing to change)
             scales = {name: nc.scale(name) for name in NAMES if name in nc.names}
             for name, scale in scales.items():

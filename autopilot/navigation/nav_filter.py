@@ -43,6 +43,7 @@ from .state import Measurements, NavState
 __all__ = ["AxisKF", "NavFilter"]
 
 G = 9.81
+_NONE: frozenset = frozenset()
 #: the sensor family (SYS_STATUS health bit) of each channel the checks name
 FAMILY_OF = {"p": "gyro", "q": "gyro", "r": "gyro", "phi": "attitude", "theta": "attitude", "psi": "attitude",
              "h": "baro", "accelerometer x": "accel", "accelerometer y": "accel", "accelerometer z": "accel",
@@ -237,8 +238,12 @@ class NavFilter:
         gate now."""
         return self.baro_witness is not None and self.baro_witness.agrees
 
-    def distrusted(self) -> set[str]:
+    def distrusted(self) -> frozenset[str]:
         """The sensor families the aid-source checks hold faulty now (SYS_STATUS health bits)."""
+        nc, ac = self.noise_check, self.attitude_check
+        if nc is None or not (nc.failed or nc.frozen or ac.failed or self.gps_check.status.failed
+                              or self.heading_check.status.failed):
+            return _NONE                # (the checks are built together, or not at all)
         out = set()
         if self.gps_check is not None and self.gps_check.status.failed:
             out.add("gps")
@@ -248,9 +253,8 @@ class NavFilter:
         ac = self.attitude_check
         if ac is not None and ac.failed:
             out.add(FAMILY_OF.get(ac.failed, "accel"))
-        if self.noise_check is not None:
-            out.update(FAMILY_OF[name] for name in (*self.noise_check.failed, *self.noise_check.frozen))
-        return out
+        out.update(FAMILY_OF[name] for name in (*nc.failed, *nc.frozen))
+        return frozenset(out)
 
     @property
     def accel_failed(self) -> bool:
@@ -265,8 +269,9 @@ class NavFilter:
         """Whether an accelerometer is held faulty: by the attitude check, or for its noise
         (ESTIMATOR_STATUS ACCEL_ERROR)."""
         nc = self.noise_check
-        return self.accel_failed or (nc is not None and bool(nc.failed)
-                                     and any(n.startswith("accelerometer") for n in nc.failed))
+        if nc is None or not (nc.failed or nc.frozen or self.attitude_check.failed):
+            return False
+        return self.accel_failed or (bool(nc.failed) and any(n.startswith("accelerometer") for n in nc.failed))
 
     def _check_event(self, event) -> None:
         if event is not None:
