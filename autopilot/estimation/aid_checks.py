@@ -654,6 +654,20 @@ class AttitudeCheck:
         self._euler = euler
         self._dt = dt
         gate = self.gate * (self.sigma_att * math.sqrt(dt / (2.0 * self.tau_rho)))     # (rho_sigma)
+        rho = self.rho
+        if (self.suspect is None and not self.held[0] and not self.held[1] and abs(rho[0]) <= gate
+                and abs(rho[1]) <= gate):
+            self._since[0] = self._since[1] = None    # (the loop below on a quiet frame)
+        else:
+            self._judge_axes(t, gate)
+        if (self._ins_clear == self._ins_n and self.suspect is None and not self.failed and self._turning is None
+                and t - self._last_alarm >= self.quiet):
+            return None                 # (what _judge finds of a quiet frame: nothing, at once)
+        return self._judge(t)
+
+    def _judge_axes(self, t: float, gate: float) -> None:
+        """Each axis's disagreement against ``gate``: a suspicion opens after ``confirm`` s
+        outside, and ends after twice that back inside."""
         for i in range(2):
             if self.held[i]:                         # another filter holds this axis faulty
                 self._since[i] = None
@@ -678,10 +692,6 @@ class AttitudeCheck:
                     elif t - self._clear_since[i] >= 2.0 * self.confirm:
                         self.suspect = None
                         self._clear_since[i] = None
-        if (self._ins_clear == self._ins_n and self.suspect is None and not self.failed and self._turning is None
-                and t - self._last_alarm >= self.quiet):
-            return None                 # (what _judge finds of a quiet frame: nothing, at once)
-        return self._judge(t)
 
     def fix(self, t: float, fix_dt: float, residual_body, heading_regressor=None):
         """At a GPS fix: the inertial residual (m/s^2, body axes) over the interval since the

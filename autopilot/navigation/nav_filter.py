@@ -120,6 +120,7 @@ class NavFilter:
         self._baro_rejected = None      # t since when the barometer's height has been beyond its gate
         self._baro_h = 0.0              # the height it said then (m above home)
         self._alt_p: float | None = None  # the barometer's last pressure altitude (m MSL)
+        self._alt_of = (math.nan, math.nan)  # (pressure, its altitude) of this frame's barometer
         self.baro_witness: GpsHeightCheck | None = None
         self.fdi = None                 # built at the first air-data frame (parameters may change before)
         self.fdi_result = None
@@ -221,7 +222,12 @@ class NavFilter:
         return np.array(ok, dtype=np.bool_)
 
     def _noise_step(self, m) -> None:
-        alt = atmosphere.altitude_from_pressure(m.pressure) if m.baro_ok else math.nan
+        if not m.baro_ok:
+            alt = math.nan
+        elif m.pressure == self._alt_of[0]:
+            alt = self._alt_of[1]           # (the frame the navigation filter flew on had the same)
+        else:
+            alt = atmosphere.altitude_from_pressure(m.pressure)
         values = (*m.gyro, *m.acc, *m.attitude, *m.mag, alt, *m.tas, *m.aoa, *m.aos)
         # (a frame's flags are one of a few combinations: their mask is built once each)
         key = (m.gyro_ok, m.acc_ok, m.attitude_ok, m.mag_ok, m.baro_ok, m.airdata_valid)
@@ -506,6 +512,7 @@ class NavFilter:
         if m.baro_ok and nav.home is not None:
             # height above home: pressure altitude (Eq. 3.15, standard sea-level setting) - home MSL
             alt_p = atmosphere.altitude_from_pressure(m.pressure)
+            self._alt_of = (m.pressure, alt_p)
             self._alt_p = alt_p if math.isfinite(alt_p) else None
             if math.isfinite(alt_p):
                 if not self._baro_init:
