@@ -107,6 +107,7 @@ class FlightEstimator:
         self._forwarded: set[str] = set()          # states the attitude check named to the book filter
         self._held: set[str] = set()               # measured states the book filter holds faulty
         self._noise_scales: dict[str, float] = {}  # noise scales given to it
+        self._book_unhealthy: frozenset = frozenset()  # the sensors the book filter holds faulty now
         #: what was done to the estimator besides its frames, in order, for the flight record's
         #: replay profile (:mod:`autopilot.logs`, ``zagi-gcs replay``): ("param0", name, value) for
         #: each parameter off its default at the start, ("param", name, value) for a change,
@@ -222,6 +223,8 @@ class FlightEstimator:
         substitutes the frame; the navigation filter's own values back. Returns the frame the
         navigation filter flies on (``raw`` itself unless the book filter substitutes one)."""
         book = self.book
+        if self.nav_filter.pending_checks:
+            self._run_checks()              # the last frame's, if the caller did not finish it
         if book is not None and not book.deferred:
             book.finish(split=False)
         if book is None:
@@ -240,6 +243,7 @@ class FlightEstimator:
             # worse, altitude RMS 0.59 m instead of below half the OKF's 0.63 m.)
             m = raw
         st = self.status
+        self._book_unhealthy = frozenset()
         nav.distrusted = self.nav_filter.distrusted()
         if book is not None:
             nav_x = np.array([nav.u, nav.w, nav.q, nav.theta, nav.h, nav.beta, nav.p, nav.r, nav.phi])
@@ -253,7 +257,8 @@ class FlightEstimator:
                 # health watcher's "no valid data" is for data that stopped (it said so of every
                 # unconfirmed verdict on a gyro: 3 of 8 reports in five fault-free gusty flights)
                 if bad is not None:
-                    nav.distrusted = nav.distrusted | frozenset(book.unhealthy_sensors(bad))
+                    self._book_unhealthy = frozenset(book.unhealthy_sensors(bad))
+                    nav.distrusted = nav.distrusted | self._book_unhealthy
                 self._held = set() if bad is None else {NAMES[i] for i in np.flatnonzero(bad)}
             r = book.result
             if r is not None and r is not self._seen:     # a new 10 Hz filter step
@@ -265,6 +270,24 @@ class FlightEstimator:
                 st.elevon = book.failed_elevon()
                 st.vel_ratio = book.vel_ratio
         nf = self.nav_filter
+        if not nf.pending_checks:
+            self._checked()
+        st.tas_ratio = nf.tas_ratio
+        st.pos_horiz_accuracy, st.pos_vert_accuracy = nf.position_accuracy()
+        fdi = nf.fdi
+        st.airdata_isolated = tuple(fdi.replaced) if fdi is not None else ()
+        return nav
+
+    def _run_checks(self) -> None:
+        """The aid-source checks' steps of the last frame (:meth:`NavFilter.run_checks`), and
+        what they found passed on."""
+        self.nav_filter.run_checks()
+        self.nav.distrusted = frozenset(self.nav_filter.distrusted()) | self._book_unhealthy
+        self._checked()
+
+    def _checked(self) -> None:
+        """What the aid-source checks found: to the book filter (:meth:`_forward_checks`), to the status."""
+        nf, book, st = self.nav_filter, self.book, self.status
         if book is not None:
             self._forward_checks(book, nf)
         if nf.gps_check is not None:
@@ -272,11 +295,6 @@ class FlightEstimator:
             st.gps_ratio, st.heading_ratio = g.test_ratio, h.test_ratio
             st.gps_glitch = g.rejected or g.failed
             st.accel_error = nf.accel_error
-        st.tas_ratio = nf.tas_ratio
-        st.pos_horiz_accuracy, st.pos_vert_accuracy = nf.position_accuracy()
-        fdi = nf.fdi
-        st.airdata_isolated = tuple(fdi.replaced) if fdi is not None else ()
-        return nav
 
     def _forward_checks(self, book, nf) -> None:
         """What the aid-source checks name among the nine states goes to the book filter: a
@@ -314,9 +332,11 @@ class FlightEstimator:
                         book.named_elsewhere.add(name)
 
     def finish(self) -> bool:
-        """The filters' slow steps of the last frame (the air-data FDI's, the book filter's at
-        10 Hz), run after its reply; they apply from the next frame (:meth:`FlightCore.finish`).
-        True if one ran."""
+        """The filters' slow steps of the last frame (the aid-source checks', the air-data FDI's,
+        the book filter's at 10 Hz), run after its reply; they apply from the next frame
+        (:meth:`FlightCore.finish`). True if one of the two last ran."""
+        if self.nav_filter.pending_checks:
+            self._run_checks()
         return self.finish_book(self.nav_filter.finish())
 
     def finish_book(self, slow: bool) -> bool:

@@ -143,8 +143,10 @@ class NavFilter:
         self.attitude_check: AttitudeCheck | None = None
         self.noise_check: NoiseCheck | None = None
         self._noise_masks: dict = {}    # the noise check's validity masks, by the frame's flags
+        #: the checks' steps of this frame, run after its reply (:meth:`run_checks`): lockstep is
+        #: serial, and a check's verdict (seconds in the making) can wait 10 ms
+        self.pending_checks: list = []
         self._dpsi = 0.0                # the gyros' heading change since the heading check's last update
-        self._mag_psi = None            # the magnetometer's heading this frame (None: not valid)
         self._dv_ins = [0.0, 0.0, 0.0]  # the accelerometers' velocity change since the last GPS fix
         self._fix = None                # (t, vn, ve, vd) of the last GPS fix
         #: measured states the book filter holds faulty this frame (set by the flight estimator):
@@ -221,7 +223,7 @@ class NavFilter:
               + tuple(bool(valid & (1 << (AOS_BIT + i))) for i in range(2)))
         return np.array(ok, dtype=np.bool_)
 
-    def _noise_step(self, m) -> None:
+    def _noise_step(self, m, held) -> None:
         if not m.baro_ok:
             alt = math.nan
         elif m.pressure == self._alt_of[0]:
@@ -235,7 +237,7 @@ class NavFilter:
         if ok is None:
             ok = self._noise_masks[key] = self._noise_ok(key)
         for failed, name, text in self.noise_check.step(values, ok, m.t):
-            if name in self.held and name in self.noise_check.frozen:
+            if name in held and name in self.noise_check.frozen:
                 continue                 # the book filter has named it (its own freeze test): one report
             self.events.append((SEV_CRITICAL if failed else SEV_NOTICE, text))
 
@@ -304,7 +306,14 @@ class NavFilter:
             reg = [c[0][i] * ae - c[1][i] * an for i in range(3)]
         else:
             reg = None
-        self._check_event(self.attitude_check.fix(m.t, fix_dt, body, reg))
+        self.pending_checks.append((self._attitude_fix, (self.attitude_check, m.t, fix_dt, body, reg)))
+
+    def _attitude_fix(self, ac, t, fix_dt, body, reg) -> None:
+        self._check_event(ac.fix(t, fix_dt, body, reg))
+
+    def _attitude_frame(self, ac, held, *args) -> None:
+        ac.held = held
+        self._check_event(ac.frame(*args))
 
     def _heading_reference(self, m) -> float | None:
         """What psi is pulled towards: the attitude unit's, or -- while the heading check holds it
@@ -334,7 +343,11 @@ class NavFilter:
         return _wrap(math.atan2(-y_l, x_l) + math.radians(self.params["EST_MAG_DECL"]))
 
     def _heading_check_step(self, m) -> None:
-        """At a GPS fix: the heading check's update (its sources at this frame)."""
+        """At a GPS fix: the heading check's update (its sources at this frame), run after the
+        frame's reply with the attitude check's verdict of this frame: while the rate gyros or
+        roll and pitch are in doubt (a fault held on them, or being judged) the heading sources
+        cannot be judged -- the magnetometer's heading leans on roll and pitch, every heading
+        filter on the gyros between fixes."""
         hc, nav = self.heading_check, self.nav
         g = m.gps
         sph, cph, sth, cth = math.sin(nav.phi), math.cos(nav.phi), math.sin(nav.theta), math.cos(nav.theta)
@@ -344,10 +357,24 @@ class NavFilter:
         x_l = cth * u + sth * (sph * v + cph * w)
         att = m.attitude[2] if m.attitude_ok else None
         v_gps = (g["vn"], g["ve"]) if nav.airspeed > 3.0 else None
-        event = hc.step(m.t, self._dpsi, att, self._mag_psi, v_gps, (x_l, y_l), (nav.wind_n, nav.wind_e))
+        self.pending_checks.append((self._heading_update, (
+            hc, self.held & {"phi", "theta", "p", "q", "r"}, self._magnetic_heading(m),
+            (m.t, self._dpsi, att, None, v_gps, (x_l, y_l), (nav.wind_n, nav.wind_e)))))
         self._dpsi = 0.0
+
+    def _heading_update(self, hc, held, mag_psi, args) -> None:
+        ac = self.attitude_check
+        doubt = bool(held) or (ac is not None and (ac.doubtful or ac.failed not in ("", "psi")))
+        hc.doubt = doubt
+        event = hc.step(*args[:3], None if doubt else mag_psi, *args[4:])
         if event is not None:
             self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
+
+    def run_checks(self) -> None:
+        """The aid-source checks' steps of the last frame (:attr:`pending_checks`), in their order."""
+        pending, self.pending_checks = self.pending_checks, []
+        for check, args in pending:
+            check(*args)
 
     def _fdi_step(self, m, c, dt, v_ned, half=None) -> None:
         r = self._airdata_fdi(m, c, dt, v_ned, half)
@@ -365,6 +392,8 @@ class NavFilter:
         decisions (:meth:`AirDataFDI.decide`) -- the whole step outlasted the SITL's step; its
         isolations and wind apply 10 ms later."""
         self.deferred = False
+        if self.pending_checks:
+            self.run_checks()
         if self._fdi_pending is None:
             return False
         pending = self._fdi_pending
@@ -386,6 +415,8 @@ class NavFilter:
         for an isolated attitude); ``raw`` the sensors as they read (default ``m``), which the
         aid-source checks judge."""
         raw = m if raw is None else raw
+        if self.pending_checks:
+            self.run_checks()           # the last frame's, if the caller did not finish it
         if not self.deferred:
             self.finish(split=False)    # if the caller did not (a test stepping the filter alone)
         self.deferred = False           # (a deferred half: at this frame's finish)
@@ -443,11 +474,10 @@ class NavFilter:
                     # the book filter does not hold faulty (where it does, it has the fault); not
                     # while the rates come from the unit itself. The heading's pull says which
                     # gyro a disagreement is (not while psi is held faulty by the book filter)
-                    ac = self.attitude_check
-                    ac.held = ("phi" in self.held, "theta" in self.held)
-                    self._check_event(ac.frame(m.t, dt, _wrap(raw.attitude[0] - nav.phi + k * rho_phi),
-                                               raw.attitude[1] - nav.theta + k * rho_theta,
-                                               None if "psi" in self.held else rho_psi, (nav.phi, nav.theta)))
+                    self.pending_checks.append((self._attitude_frame, (
+                        self.attitude_check, ("phi" in self.held, "theta" in self.held), m.t, dt,
+                        _wrap(raw.attitude[0] - nav.phi + k * rho_phi), raw.attitude[1] - nav.theta + k * rho_theta,
+                        None if "psi" in self.held else rho_psi, (nav.phi, nav.theta))))
             if rho_psi is not None:
                 nav.psi += k * rho_psi
             nav.phi, nav.psi = _wrap(nav.phi), _wrap(nav.psi)
@@ -589,18 +619,9 @@ class NavFilter:
         nav.u, nav.v, nav.w = va * ca * cb, va * math.sin(nav.beta), va * math.sin(nav.alpha) * cb
         if (self.heading_check is not None and m.gps is not None and m.gps.get("fix_type", 0) >= 3
                 and m.t >= self._fdi_hold):
-            # (the magnetometer's heading leans on roll and pitch: not while either is held faulty)
-            # while the rate gyros or roll and pitch are in doubt (a fault held on them, or being
-            # judged) the heading sources cannot be judged: the magnetometer's heading leans on
-            # roll and pitch, every heading filter on the gyros between fixes
-            ac = self.attitude_check
-            doubt = bool(self.held & {"phi", "theta", "p", "q", "r"}) or (
-                ac is not None and (ac.doubtful or ac.failed not in ("", "psi")))
-            self._mag_psi = None if doubt else self._magnetic_heading(raw)
-            self.heading_check.doubt = doubt
             self._heading_check_step(raw)
         if self.noise_check is not None and m.t >= self._fdi_hold:
-            self._noise_step(raw)
+            self.pending_checks.append((self._noise_step, (raw, set(self.held))))
         if tas and not fused:
             k = min(1.0, dt / prm["EST_WIND_TAU"])
             air = [c[i][0] * nav.u + c[i][1] * nav.v + c[i][2] * nav.w for i in range(3)]
