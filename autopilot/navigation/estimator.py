@@ -282,7 +282,7 @@ class FlightEstimator:
         """The aid-source checks' steps of the last frame (:meth:`NavFilter.run_checks`), and
         what they found passed on."""
         self.nav_filter.run_checks()
-        self.nav.distrusted = frozenset(self.nav_filter.distrusted()) | self._book_unhealthy
+        self.nav.distrusted = self.nav_filter.distrusted() | self._book_unhealthy
         self._checked()
 
     def _checked(self) -> None:

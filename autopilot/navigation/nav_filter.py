@@ -358,15 +358,15 @@ class NavFilter:
         att = m.attitude[2] if m.attitude_ok else None
         v_gps = (g["vn"], g["ve"]) if nav.airspeed > 3.0 else None
         self.pending_checks.append((self._heading_update, (
-            hc, self.held & {"phi", "theta", "p", "q", "r"}, self._magnetic_heading(m),
-            (m.t, self._dpsi, att, None, v_gps, (x_l, y_l), (nav.wind_n, nav.wind_e)))))
+            hc, bool(self.held & {"phi", "theta", "p", "q", "r"}), m.t, self._dpsi, att, self._magnetic_heading(m),
+            v_gps, (x_l, y_l), (nav.wind_n, nav.wind_e))))
         self._dpsi = 0.0
 
-    def _heading_update(self, hc, held, mag_psi, args) -> None:
+    def _heading_update(self, hc, held, t, dpsi, att, mag_psi, v_gps, air, wind) -> None:
         ac = self.attitude_check
-        doubt = bool(held) or (ac is not None and (ac.doubtful or ac.failed not in ("", "psi")))
+        doubt = held or (ac is not None and (ac.doubtful or ac.failed not in ("", "psi")))
         hc.doubt = doubt
-        event = hc.step(*args[:3], None if doubt else mag_psi, *args[4:])
+        event = hc.step(t, dpsi, att, None if doubt else mag_psi, v_gps, air, wind)
         if event is not None:
             self.events.append((SEV_CRITICAL if event[0] else SEV_NOTICE, event[1]))
 
@@ -386,9 +386,9 @@ class NavFilter:
         self.fdi, self.fdi_result, self._fdi_pending, self._fdi_half = None, None, None, None
 
     def finish(self, split: bool = True) -> bool:
-        """The work of the last frame that its reply need not wait for: the air-data FDI's step
-        at its FDI_DIV rate (lockstep is serial; after the reply it overlaps the SITL's step).
-        True if there was one. With ``split``, in two frames' gaps: its filters, then its
+        """The work of the last frame that its reply need not wait for: the aid-source checks'
+        steps (:meth:`run_checks`) and the air-data FDI's at its FDI_DIV rate (lockstep is
+        serial; after the reply they overlap the SITL's step). True if the FDI's ran. With ``split``, in two frames' gaps: its filters, then its
         decisions (:meth:`AirDataFDI.decide`) -- the whole step outlasted the SITL's step; its
         isolations and wind apply 10 ms later."""
         self.deferred = False
@@ -621,7 +621,8 @@ class NavFilter:
                 and m.t >= self._fdi_hold):
             self._heading_check_step(raw)
         if self.noise_check is not None and m.t >= self._fdi_hold:
-            self.pending_checks.append((self._noise_step, (raw, set(self.held))))
+            # (the set of held states: the estimator gives a new one each frame, changes none)
+            self.pending_checks.append((self._noise_step, (raw, self.held)))
         if tas and not fused:
             k = min(1.0, dt / prm["EST_WIND_TAU"])
             air = [c[i][0] * nav.u + c[i][1] * nav.v + c[i][2] * nav.w for i in range(3)]
