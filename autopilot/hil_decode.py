@@ -28,6 +28,7 @@ _TAS, _ANGLE = SENSOR_RANGE[Unit.AIRSPEED] * _MARGIN, SENSOR_RANGE[Unit.AOA] * _
 _YAW = 2 * math.pi * _MARGIN           # attitude units report yaw in 0..2 pi or -pi..pi
 _PRESSURE_HPA = (10.0, 1200.0)         # 30 km up to a deep mine
 _GPS_ALT_MM = (-1_000_000, 100_000_000)
+_AIR_LIMITS = (_ANGLE,) * 5 + (_TAS,) * 3    # ZAGI_AIR_DATA's valid bits in order: AoA 1-3, AoS 1-2, TAS 1-3
 
 
 _F1 = struct.Struct("<f")
@@ -68,9 +69,10 @@ def measurements_from_messages(msgs):
     if sensor is None:
         return None, None, False, None
     s, f = sensor, sensor.fields_updated
-    gyro_ok = bool(f & GYRO_BITS) and _within(_GYRO, s.xgyro, s.ygyro, s.zgyro)
-    acc_ok = bool(f & ACC_BITS) and _within(_ACC, s.xacc, s.yacc, s.zacc)
-    mag_ok = bool(f & MAG_BITS) and _within(_MAG, s.xmag, s.ymag, s.zmag)
+    # (_within written out: three a frame, 100 times a second)
+    gyro_ok = bool(f & GYRO_BITS) and abs(s.xgyro) <= _GYRO and abs(s.ygyro) <= _GYRO and abs(s.zgyro) <= _GYRO
+    acc_ok = bool(f & ACC_BITS) and abs(s.xacc) <= _ACC and abs(s.yacc) <= _ACC and abs(s.zacc) <= _ACC
+    mag_ok = bool(f & MAG_BITS) and abs(s.xmag) <= _MAG and abs(s.ymag) <= _MAG and abs(s.zmag) <= _MAG
     baro_ok = (bool(f & ABS_PRESSURE) and _finite(s.abs_pressure, s.temperature)
                and _PRESSURE_HPA[0] <= s.abs_pressure <= _PRESSURE_HPA[1])
     nan = ((bool(f & GYRO_BITS) and not gyro_ok) or (bool(f & ACC_BITS) and not acc_ok)
@@ -82,12 +84,16 @@ def measurements_from_messages(msgs):
                         baro_ok=baro_ok, diff_pressure=_f32(s.diff_pressure * 100.0), diff_ok=bool(f & DIFF_PRESSURE))
     if air is not None and air.time_usec == s.time_usec:
         valid = air.valid
-        limits = (_ANGLE,) * 5 + (_TAS,) * 3
-        for bit, v in enumerate(list(air.aoa) + list(air.aos) + list(air.tas)):   # AOA_BIT 0, AOS_BIT 3, TAS_BIT 5: the valid bits in order
-            if valid & (1 << bit) and not _within(limits[bit], v):
-                valid &= ~(1 << bit)
-                nan = True
-        meas.aoa, meas.aos, meas.tas, meas.airdata_valid = tuple(air.aoa), tuple(air.aos), tuple(air.tas), valid
+        aoa, aos, tas = tuple(air.aoa), tuple(air.aos), tuple(air.tas)
+        (a0, a1, a2), (b0, b1), (v0, v1, v2) = aoa, aos, tas
+        if not (abs(a0) <= _ANGLE and abs(a1) <= _ANGLE and abs(a2) <= _ANGLE and abs(b0) <= _ANGLE
+                and abs(b1) <= _ANGLE and abs(v0) <= _TAS and abs(v1) <= _TAS and abs(v2) <= _TAS):
+            # (every reading within its range, the usual frame: nothing to clear)
+            for bit, v in enumerate(aoa + aos + tas):   # AOA_BIT 0, AOS_BIT 3, TAS_BIT 5: the valid bits in order
+                if valid & (1 << bit) and not _within(_AIR_LIMITS[bit], v):
+                    valid &= ~(1 << bit)
+                    nan = True
+        meas.aoa, meas.aos, meas.tas, meas.airdata_valid = aoa, aos, tas, valid
     if att is not None and att.time_usec == s.time_usec:
         ok = bool(att.valid) and _within(_ANGLE, att.roll, att.pitch) and _within(_YAW, att.yaw)
         nan = nan or (bool(att.valid) and not ok)
