@@ -114,6 +114,8 @@ def main(argv=None) -> int:
         stats = server.run(args.duration)
     finally:
         server.close()
+    if server.frame_time.frames:
+        log(f"zagi-autopilot: {server.frame_time.summary()}")
     if args.json:
         print(json.dumps(stats))
     return 0

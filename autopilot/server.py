@@ -78,6 +78,42 @@ class GcsLink(MavEndpoint):
             self.send(self.mission_current())
 
 
+class FrameTime:
+    """Where the lockstep frames' time goes in this process, summed over the frames: reading the
+    datagram (the receive and the MAVLink parsing), decoding it into measurements, the step to the
+    reply (estimation, control, the reply sent), and after the reply -- the filters' slow steps,
+    telemetry and the record -- which overlaps the SITL's step. Wall-clock time."""
+
+    PHASES = ("read", "decode", "step", "slow_steps", "telemetry_record")
+
+    def __init__(self):
+        self.frames = 0
+        self.sums = [0.0] * len(self.PHASES)
+
+    def add(self, t_read: float, t_decode: float, t_step: float, t_reply: float, t_slow: float, t_end: float) -> float:
+        """One frame's times (``time.perf_counter``) at the start of each phase and its end;
+        returns the end (the next frame's reading starts there)."""
+        s = self.sums
+        s[0] += t_decode - t_read
+        s[1] += t_step - t_decode
+        s[2] += t_reply - t_step
+        s[3] += t_slow - t_reply
+        s[4] += t_end - t_slow
+        self.frames += 1
+        return t_end
+
+    def figures(self) -> dict:
+        """Per frame, in microseconds, by phase (and ``frames``)."""
+        n = max(1, self.frames)
+        return {"frames": self.frames, **{f"{k}_us": 1e6 * v / n for k, v in zip(self.PHASES, self.sums)}}
+
+    def summary(self) -> str:
+        f = self.figures()
+        return (f"{f['frames']} frames; per frame: reading {f['read_us']:.0f} us, decoding {f['decode_us']:.0f} us, "
+                f"the step to the reply {f['step_us']:.0f} us; after the reply the filters' slow steps "
+                f"{f['slow_steps_us']:.0f} us, telemetry and the record {f['telemetry_record_us']:.0f} us")
+
+
 class AutopilotServer:
     def __init__(self, core: FlightCore, params, instance: int = 0, autopilot_type: int = zagi.MAV_AUTOPILOT_GENERIC,
                  run_dir: Path | None = None, params_file: Path | None = None, record: bool = True, log=print,
@@ -117,6 +153,8 @@ class AutopilotServer:
         # link id: one stream each (mavlink.io), or a packet of one link replayed on another would
         # advance the other's timestamp and stall it (the fuzzer found that)
         self.hil.set_signing(signing_key, link_id=LINK_ID_HIL)
+        #: where the frames' time goes (:class:`FrameTime`): the summary line at exit
+        self.frame_time = FrameTime()
         self.stats = {"steps": 0, "hil_bad": 0, "hil_foreign": 0, "hil_nan": 0, "repeats": 0, "errors": 0,
                       "hil_stranger": 0, "hil_replayed": 0,
                       "hil_unsigned": 0}
@@ -211,7 +249,10 @@ class AutopilotServer:
         """Process every waiting HIL datagram; True if something arrived."""
         got = False
         bad = self.hil.bad
+        clock = time.perf_counter
+        t_read = clock()
         for msgs, addr in self.hil.receive_datagrams():
+            t0 = clock()
             got = True
             if self._hil_peer is not None and addr != self._hil_peer and not self._sitl_lost:
                 self.stats["hil_stranger"] += 1     # only the SITL that holds the lockstep is flown
@@ -240,6 +281,7 @@ class AutopilotServer:
             self._last_usec = usec
             if self._resume is not None:
                 self._try_resume(usec)
+            t1 = clock()
             try:
                 channels = self.core.step(meas)
             except Exception as exc:     # answer anyway (last outputs), or the SITL waits forever
@@ -251,15 +293,18 @@ class AutopilotServer:
             self.hil.send_bytes(reply, addr)
             self._last_reply = reply
             self.stats["steps"] += 1
+            t2 = clock()
             slow = False
             try:
                 slow = self.core.finish()           # the filters' slow steps, after the reply
             except Exception as exc:
                 self._internal_error("the filters' slow steps", exc)
+            t3 = clock()
             try:
                 self._after_step(usec, stream=not slow)
             except Exception as exc:
                 self._internal_error("telemetry and logs", exc)
+            t_read = self.frame_time.add(t_read, t0, t1, t2, t3, clock())
         self.stats["hil_bad"] += self.hil.bad - bad
         if self.hil.key is not None:
             self.hil.take_refused()                 # unsigned HIL frames are not flown, not answered
@@ -413,4 +458,4 @@ class AutopilotServer:
                 spin_until = time.monotonic() + policy.begin()
             elif now >= spin_until:
                 select.select(socks, [], [], 0.05)
-        return dict(self.stats, gcs_bad=self.gcs.bad, gcs_unsigned=self.gcs.unsigned)
+        return dict(self.stats, gcs_bad=self.gcs.bad, gcs_unsigned=self.gcs.unsigned, frame_time=self.frame_time.figures())

@@ -97,6 +97,14 @@ def _budget(run_dir: Path, result: dict) -> dict:
         frames = sim * 100.0
         out.update(frame_us=1e6 * wall / frames, sitl_work_us=1e6 * (wall - waited) / frames,
                    wait_for_autopilot_us=1e6 * waited / frames, sitl_waits_spun=int(spun), sitl_waits_slept=int(slept))
+    # the autopilot's own account of its frames (its summary line at exit: autopilot.server.FrameTime)
+    text = (run_dir / "autopilot.log").read_text() if (run_dir / "autopilot.log").exists() else ""
+    m = re.search(r"(\d+) frames; per frame: reading ([0-9.]+) us, decoding ([0-9.]+) us, the step to the reply "
+                  r"([0-9.]+) us; after the reply the filters' slow steps ([0-9.]+) us, telemetry and the record "
+                  r"([0-9.]+) us", text)
+    if m:
+        out["autopilot_us"] = dict(zip(("read", "decode", "step", "slow_steps", "telemetry_record"),
+                                       (float(v) for v in m.groups()[1:])))
     tlog = run_dir / "gcs.tlog"
     if tlog.exists():
         out["lost_link_reports"] = sum(1 for _, msg in read_tlog(tlog) if msg.get_type() == "STATUSTEXT"
@@ -145,12 +153,29 @@ def _compare(args) -> dict:
     echo-lockstep figure in the same run; each the best of ``--repeat``."""
     default, other, echo = [], [], []
     for _ in range(args.repeat):
-        default.append(_fly(args, 0)["realtime_factor"])
-        other.append(_fly(args, 0, args.compare_est)["realtime_factor"])
+        default.append(_fly(args, 0))
+        other.append(_fly(args, 0, args.compare_est))
         echo.append(_echo(args))
-    return {"default": max(default), "other": max(other), "echo": max(echo), "other_est_type": args.compare_est,
-            "default_runs": default, "other_runs": other, "echo_runs": echo,
-            "default_over_other": max(default) / max(other), "default_over_echo": max(default) / max(echo)}
+    best_d = max(default, key=lambda r: r["realtime_factor"])
+    best_o = max(other, key=lambda r: r["realtime_factor"])
+    return {"default": best_d["realtime_factor"], "other": best_o["realtime_factor"], "echo": max(echo),
+            "other_est_type": args.compare_est, "default_runs": [r["realtime_factor"] for r in default],
+            "other_runs": [r["realtime_factor"] for r in other], "echo_runs": echo,
+            "default_over_other": best_d["realtime_factor"] / best_o["realtime_factor"],
+            "default_over_echo": best_d["realtime_factor"] / max(echo),
+            # where the best flights' frames went: the SITL's work, and the autopilot's by phase
+            "default_frame": {k: best_d.get(k) for k in ("frame_us", "sitl_work_us", "autopilot_us")},
+            "other_frame": {k: best_o.get(k) for k in ("frame_us", "sitl_work_us", "autopilot_us")}}
+
+
+def _frame_line(name: str, f: dict) -> str:
+    """One flight's frame: its length, the SITL's work, the autopilot's phases."""
+    ap = f.get("autopilot_us") or {}
+    if f.get("frame_us") is None or not ap:
+        return f"  {name}: (no frame figures)"
+    return (f"  {name}: frame {f['frame_us']:.0f} us = SITL {f['sitl_work_us']:.0f} us + the rest; autopilot: "
+            f"reading {ap['read']:.0f}, decoding {ap['decode']:.0f}, step to the reply {ap['step']:.0f}, after "
+            f"it: slow steps {ap['slow_steps']:.0f}, telemetry and record {ap['telemetry_record']:.0f} us")
 
 
 def main(argv=None) -> int:
@@ -184,6 +209,19 @@ def main(argv=None) -> int:
             print(f"| EST_TYPE {args.compare_est} | {res['other']:.1f} | {res['other'] / res['default']:.2f} |")
             print(f"| the SITL against an echo peer (an autopilot that costs nothing) | {res['echo']:.1f} | "
                   f"{res['echo'] / res['default']:.2f} |")
+            rows = [(n, f) for n, f in (("the default", res["default_frame"]),
+                                        (f"EST_TYPE {args.compare_est}", res["other_frame"]))
+                    if f.get("frame_us") is not None and f.get("autopilot_us")]
+            if rows:
+                print("\nWhere a frame goes (us; the best flights): the SITL's work, and the autopilot's reading "
+                      "and decoding of the frame, its step to the reply, and after the reply -- while the SITL "
+                      "steps -- the filters' slow steps and the telemetry and record.\n")
+                print("| flight | frame | SITL | reading | decoding | step to the reply | slow steps | telemetry and record |")
+                print("|---|---|---|---|---|---|---|---|")
+                for n, f in rows:
+                    ap = f["autopilot_us"]
+                    print(f"| {n} | {f['frame_us']:.0f} | {f['sitl_work_us']:.0f} | {ap['read']:.0f} | {ap['decode']:.0f} | "
+                          f"{ap['step']:.0f} | {ap['slow_steps']:.0f} | {ap['telemetry_record']:.0f} |")
         else:
             print(f"10-minute mission, best of {args.repeat}: default {res['default']:.1f}x, EST_TYPE "
                   f"{args.compare_est} {res['other']:.1f}x -> {100 * res['default_over_other']:.0f} % (target >= 95 %); "
@@ -191,6 +229,8 @@ def main(argv=None) -> int:
             print("  runs: default " + ", ".join(f"{v:.1f}" for v in res["default_runs"]) + f"; EST_TYPE "
                   f"{args.compare_est} " + ", ".join(f"{v:.1f}" for v in res["other_runs"]) + "; echo "
                   + ", ".join(f"{v:.1f}" for v in res["echo_runs"]))
+            print(_frame_line("default", res["default_frame"]))
+            print(_frame_line(f"EST_TYPE {args.compare_est}", res["other_frame"]))
         return 0
     if args.contention:
         res = _contention(args)
@@ -244,6 +284,7 @@ def main(argv=None) -> int:
         print(f"per 100 Hz frame: {fastest['frame_us']:.0f} us = SITL {fastest['sitl_work_us']:.0f} us + waiting for the "
               f"autopilot {fastest['wait_for_autopilot_us']:.0f} us (its step and two loopback crossings); "
               f"lost-link reports {fastest['lost_link_reports']}")
+        print(_frame_line("where it goes", fastest))
     print(f"on ground truth: cross-track RMS {f['crosstrack_rms']:.2f} m (max {f['crosstrack_max']:.1f}), "
           f"altitude RMS {f['altitude_rms']:.2f} m, airspeed error max {f['airspeed_err_max']:.2f} m/s "
           f"(RMS {f['airspeed_err_rms']:.2f}) on level legs")

@@ -3,6 +3,7 @@ capabilities, parameters, the mission protocol and its refusals, commands, a mis
 lockstep, link loss, bad input, logs."""
 
 import math
+import re
 import socket
 import time
 
@@ -213,6 +214,14 @@ def test_flies_a_five_waypoint_mission_in_lockstep(stack):
                  "NAV_CONTROLLER_OUTPUT", "HOME_POSITION", "EXTENDED_SYS_STATE", "ALTITUDE", "GPS_RAW_INT"):
         assert name in c.last, name
     assert c.last["VFR_HUD"].airspeed == pytest.approx(10.0, abs=1.0)
+    # at exit the autopilot says where its frames' time went (scripts/bench_stack.py reads it)
+    stack.close()
+    line = re.search(r"zagi-autopilot: (\d+) frames; per frame: reading ([\d.]+) us, decoding ([\d.]+) us, the step "
+                     r"to the reply ([\d.]+) us; after the reply the filters' slow steps ([\d.]+) us, telemetry and "
+                     r"the record ([\d.]+) us", stack.log())
+    assert line is not None, stack.log()[-2000:]
+    frames, *phases = (float(v) for v in line.groups())
+    assert frames > 1000 and all(v > 0 for v in phases)
 
 
 def test_sitl_loss_marks_sensors_unhealthy_and_the_gcs_side_keeps_serving(stack):
