@@ -20,7 +20,7 @@ echo peer (``python -m sitl.echo``, an autopilot that costs nothing) in the same
 the default against both.
 
 Usage: ``python scripts/bench_stack.py [--wind 0,4,0 --turbulence light] [--repeat 2] [--instance 8]
-[--one-shot-peers 1000 [--markdown]] [--contention] [--compare-est 3 [--markdown]] [--json]``.
+[--one-shot-peers 1000 [--markdown]] [--contention] [--compare-est 3 [--markdown [--frames]]] [--json]``.
 Targets: >= 50x on this 2-core machine; >= 40 % of it for each of two stacks at once and
 beside a CPU hog, no lost link.
 """
@@ -168,6 +168,21 @@ def _compare(args) -> dict:
             "other_frame": {k: best_o.get(k) for k in ("frame_us", "sitl_work_us", "autopilot_us")}}
 
 
+def _frame_table(args, res: dict) -> None:
+    """Where the best flights' frames went, as a Markdown table (``--frames``)."""
+    print(f"| the 10-minute mission in lockstep, best of {args.repeat}, us a frame | frame | SITL | "
+          "reading | decoding | step to the reply | slow steps | telemetry and record |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n, f in ((f"the default ({res['default']:.1f}x)", res["default_frame"]),
+                 (f"EST_TYPE {args.compare_est} ({res['other']:.1f}x)", res["other_frame"])):
+        ap = f.get("autopilot_us")
+        if f.get("frame_us") is None or not ap:
+            print(f"| {n} | (no figures) | | | | | | |")
+            continue
+        print(f"| {n} | {f['frame_us']:.0f} | {f['sitl_work_us']:.0f} | {ap['read']:.0f} | {ap['decode']:.0f} | "
+              f"{ap['step']:.0f} | {ap['slow_steps']:.0f} | {ap['telemetry_record']:.0f} |")
+
+
 def _frame_line(name: str, f: dict) -> str:
     """One flight's frame: its length, the SITL's work, the autopilot's phases."""
     ap = f.get("autopilot_us") or {}
@@ -196,12 +211,17 @@ def main(argv=None) -> int:
                          "default against both (targets: >= 95 %% of EST_TYPE 3's, >= 0.8 of the echo's)")
     ap.add_argument("--markdown", action="store_true",
                     help="with --compare-est or --one-shot-peers: a Markdown table")
+    ap.add_argument("--frames", action="store_true",
+                    help="with --compare-est and --markdown: where the best flights' frames went (the SITL's work, the "
+                         "autopilot's phases), instead of the speeds")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.compare_est is not None:
         res = _compare(args)
         if args.json:
             print(json.dumps(res, indent=2))
+        elif args.markdown and args.frames:
+            _frame_table(args, res)
         elif args.markdown:
             print(f"| the 10-minute mission in lockstep, best of {args.repeat} | sim s / wall s | against the default |")
             print("|---|---|---|")
@@ -209,19 +229,6 @@ def main(argv=None) -> int:
             print(f"| EST_TYPE {args.compare_est} | {res['other']:.1f} | {res['other'] / res['default']:.2f} |")
             print(f"| the SITL against an echo peer (an autopilot that costs nothing) | {res['echo']:.1f} | "
                   f"{res['echo'] / res['default']:.2f} |")
-            rows = [(n, f) for n, f in (("the default", res["default_frame"]),
-                                        (f"EST_TYPE {args.compare_est}", res["other_frame"]))
-                    if f.get("frame_us") is not None and f.get("autopilot_us")]
-            if rows:
-                print("\nWhere a frame goes (us; the best flights): the SITL's work, and the autopilot's reading "
-                      "and decoding of the frame, its step to the reply, and after the reply -- while the SITL "
-                      "steps -- the filters' slow steps and the telemetry and record.\n")
-                print("| flight | frame | SITL | reading | decoding | step to the reply | slow steps | telemetry and record |")
-                print("|---|---|---|---|---|---|---|---|")
-                for n, f in rows:
-                    ap = f["autopilot_us"]
-                    print(f"| {n} | {f['frame_us']:.0f} | {f['sitl_work_us']:.0f} | {ap['read']:.0f} | {ap['decode']:.0f} | "
-                          f"{ap['step']:.0f} | {ap['slow_steps']:.0f} | {ap['telemetry_record']:.0f} |")
         else:
             print(f"10-minute mission, best of {args.repeat}: default {res['default']:.1f}x, EST_TYPE "
                   f"{args.compare_est} {res['other']:.1f}x -> {100 * res['default_over_other']:.0f} % (target >= 95 %); "
