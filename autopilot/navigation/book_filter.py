@@ -152,9 +152,9 @@ def rk4_jacobians(c, x, u, eps_x, eps_u, dt):
 
 @njit
 def propulsion_terms(c, va, alpha, beta, p, q, r, de, dth, da, dr):
-    """The propulsion check's model terms of a frame (:class:`PropulsionCheck`): the specific
-    force along body x from thrust and aerodynamics at the measured air data (Eq. 3.7's body
-    velocity), rates and surfaces, and the thrust alone -- both per unit mass, times the mass."""
+    """The propulsion check's model terms of a frame (:class:`PropulsionCheck`): the force along
+    body x from thrust and aerodynamics at the measured air data (Eq. 3.7's body velocity), rates
+    and surfaces, and the thrust alone (N; the specific forces are these over the mass)."""
     ca, cb = math.cos(alpha), math.cos(beta)
     fx = forces_moments_c(c, va * ca * cb, va * math.sin(beta), va * math.sin(alpha) * cb, p, q, r, de, dth, da, dr,
                           1.0)[0]
