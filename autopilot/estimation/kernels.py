@@ -351,6 +351,12 @@ def augmented_update(xa, pa, ha, e, R, r_eff):
 
 
 @njit
+def _wrap(a):
+    """``a`` wrapped to [-pi, pi) (an angle's difference across +-pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit
 def noise_accumulate(y, valid, st):
     """One frame of the noise check (:class:`.aid_checks.NoiseCheck`), in place on its state
     ``st`` (7 x n, per channel: rows 0-1 the last two readings, NaN where not read; 2 whether it
@@ -371,8 +377,8 @@ def noise_accumulate(y, valid, st):
         d1 = v - st[1, i]
         d0 = st[1, i] - st[0, i]
         if st[2, i] != 0.0:
-            d1 = (d1 + math.pi) % (2.0 * math.pi) - math.pi
-            d0 = (d0 + math.pi) % (2.0 * math.pi) - math.pi
+            d1 = _wrap(d1)
+            d0 = _wrap(d0)
         d2 = d1 - d0
         st[0, i] = st[1, i]
         st[1, i] = v
@@ -387,11 +393,6 @@ def noise_accumulate(y, valid, st):
         if st[4, i] > top:
             top = st[4, i]
     return top, found
-
-
-@njit
-def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @njit
