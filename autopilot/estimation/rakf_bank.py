@@ -186,6 +186,8 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._scale_out = float(chi2_isf(self.alpha, self.window) / self.window)
         self._external: int | None = None             # a sensor named by a check outside the bank
         self._r0 = None                               # the nominal R (set_noise_scale)
+        self._isolated = None                         # (z, u, the bank's statistics) of a step half done (isolate)
+        self._held_calls: list = []                   # checks' calls that came between its halves
 
     # -- the bank -------------------------------------------------------------------------------
     def _bank_init(self, p: int, F, H) -> None:
@@ -379,6 +381,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         estimated from now on (bias, drift, noise: :class:`.FaultEstimator`), and while that
         estimator lasts the bank's evidence does not name another sensor in its place (it is
         the weaker witness of what the other check saw)."""
+        if self._isolated is not None:
+            self._held_calls.append((self.name_sensor, (i,)))
+            return
         est = self.estimator
         if est is not None and (est.kind, est.index) == ("sensor", int(i)):
             self._external = int(i)
@@ -395,6 +400,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         """Measurement ``i``'s noise variance ``factor`` times its nominal (a noise level measured
         outside the bank, :class:`.aid_checks.NoiseCheck`; 1 restores it): the nominal filter,
         the hypothesis filters and the fault estimator use it from the next step."""
+        if self._isolated is not None:
+            self._held_calls.append((self.set_noise_scale, (i, factor)))
+            return
         if self._r0 is None:
             self._r0 = self.R.copy()
         R = self.R.copy()
@@ -624,7 +632,29 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), self.I_n
         return "actuator", self.I_m, fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
 
+    def isolate(self, z, u=None) -> None:
+        """The bank's half of the next :meth:`step` on ``(z, u)``, ahead of it (the hypothesis
+        filters, the named fault's estimator, its rivals): a caller short of time in one place
+        (the autopilot, between two lockstep frames) splits the step in two, as the book RAKF's
+        (:meth:`.RobustAdaptiveKalmanFilter.isolate`). The result is the same: a check's
+        :meth:`name_sensor` or :meth:`set_noise_scale` between the halves applies after the step,
+        where it would have without the split."""
+        self._isolated = (z, u, self._isolation_half(z, u))
+
     def step(self, z, u=None) -> StepResult:
+        done, self._isolated = self._isolated, None
+        if done is None or done[0] is not z or done[1] is not u:
+            stats = self._isolation_half(z, u)
+        else:
+            stats = done[2]
+        try:
+            return self._filter_half(z, u, stats)
+        finally:
+            calls, self._held_calls = self._held_calls, []
+            for call, args in calls:
+                call(*args)
+
+    def _isolation_half(self, z, u) -> np.ndarray:
         self._steps += 1
         zf = np.array(z, dtype=float)
         if self._last_z is None:
@@ -681,6 +711,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 self._shadow_step(z)
             if not (np.isfinite(self.estimator.x).all() and np.isfinite(self.estimator.P).all()):
                 self.estimator = self.channel = None
+        return stats
+
+    def _filter_half(self, z, u, stats) -> StepResult:
         result = super().step(z, u)
         if self.estimator is None:
             self._rivals = {}
