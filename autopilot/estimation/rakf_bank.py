@@ -104,6 +104,9 @@ def sole_observation(F, H, i: int) -> bool:
     return bool(null.size and np.linalg.norm(null, axis=0).max() > 0.5)
 
 
+_NONE_FROZEN = np.zeros(0, dtype=np.intp)     # no sensor frozen (shared, never written)
+
+
 class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     """RAKF with the hypothesis-bank isolation and fault estimation (see the module docstring).
 
@@ -149,7 +152,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self.freeze_steps = int(freeze_steps)
         self._last_z = None                           # the previous reading, and per channel how many
         self._same = None                             # readings in a row have repeated it exactly
-        self._frozen = np.zeros(0, dtype=int)         # this step's frozen sensors (:meth:`frozen`)
+        self._frozen = _NONE_FROZEN                   # this step's frozen sensors (:meth:`frozen`)
         self.linger = int(linger)
         self.shadow = int(shadow)
         self._shadows: list = []                      # healthy filters started from the estimate (_shadow_step)
@@ -194,6 +197,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         k = self.m + p
         # which sensors are the only observation of a state (structure, not operating point)
         self._sole = [sole_observation(F, H, i) for i in range(self.m)]
+        self._sole_idx = [i for i, sole in enumerate(self._sole) if sole]
         self._hx = np.repeat(self.x[None, :], k, axis=0)
         self._hp = np.repeat(self.P[None, :, :], k, axis=0)
         r = np.repeat(self.R[None, :, :], k, axis=0)
@@ -224,7 +228,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             H = self.model.H(xn)
             zn = self.model.measure(xn)
             self._lin = (self.x.copy(), F, b, H, xn, zn, q)
-            F, b, H = (np.ascontiguousarray(v, dtype=float) for v in (F, b, H))
+            F, b, H = np.ascontiguousarray(F, dtype=float), np.ascontiguousarray(b, dtype=float), np.ascontiguousarray(H, dtype=float)
             if self._direct is None:
                 # every sensor measures its state (H = I, no nonlinear h) and R is diagonal: the
                 # loops' kernel
@@ -329,9 +333,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         hypothesis's baseline towards its statistic: the mean of the last ``BASELINE_MEMORY``
         healthy steps, starting at chi^2(m - 1)'s mean m - 1 weighted as ``BASELINE_PRIOR``
         steps (the linear model's hypotheses, right in the mean, keep it)."""
-        ok = np.isfinite(self._raw) & (self._raw < STAT_CAP)
+        ok = self._raw < STAT_CAP                 # (finite: _isolation_half caps them)
         w = 1.0 / min(BASELINE_PRIOR + self._mu_n + 1, BASELINE_MEMORY)
-        self._mu[ok] += w * (self._raw[ok] - self._mu[ok])
+        np.add(self._mu, w * (self._raw - self._mu), out=self._mu, where=ok)
         self._mu_n += 1
 
     def baseline(self) -> np.ndarray:
@@ -657,13 +661,17 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     def _isolation_half(self, z, u) -> np.ndarray:
         self._steps += 1
         zf = np.array(z, dtype=float)
+        # (nine readings: Python's floats compare as numpy's, for a tenth of the calls' cost)
+        zl = zf.tolist()
         if self._last_z is None:
-            self._same = np.zeros(zf.size, dtype=int)
+            self._same = [0] * len(zl)
         else:
-            self._same = np.where(zf == self._last_z, self._same + 1, 0)
-        self._last_z = zf
+            self._same = [n + 1 if a == b else 0 for a, b, n in zip(zl, self._last_z, self._same)]
+        self._last_z = zl
         if self.freeze_steps >= 1:
-            self._frozen = np.flatnonzero(self._same >= self.freeze_steps - 1)
+            k = self.freeze_steps - 1
+            frozen = [i for i, n in enumerate(self._same) if n >= k]
+            self._frozen = np.array(frozen, dtype=np.intp) if frozen else _NONE_FROZEN
         stats = self._bank_step(z, u)
         self._lin_fresh = True
         if not (np.isfinite(self._hx).all() and np.isfinite(self._hp).all()):
@@ -718,7 +726,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         if self.estimator is None:
             self._rivals = {}
             self._external = None
-        result.beta_robust = float(stats[self.m:].min())
+        result.beta_robust = min(stats[self.m:].tolist())     # (no NaN: _isolation_half)
         result.channel_index = self.channel if result.fault != "none" else None
         if (self.estimator is None and result.fault == "none" and not self._healthy_alarm
                 and self._hx is not None):            # (not a step the bank started again at)
@@ -728,7 +736,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             # known, the nominal innovation passing its test -- not the step a new fault ended
             # an old one) it takes the nominal estimate, so at a fault it has done without the
             # sensor since the last healthy step
-            for i in np.flatnonzero(self._sole):
+            for i in self._sole_idx:
                 self._hx[i], self._hp[i] = self.x, self.P
         if self.estimator is not None and self.estimator.faults:
             # while a fault is known the estimate is the fault estimator's: estimated with the
