@@ -627,17 +627,22 @@ def test_the_telemetry_mavsdk_and_qgc_subscribe_to_is_built_and_sane():
 
 def test_finish_says_which_frames_had_a_slow_step():
     """The server defers a frame's telemetry when its slow steps ran (both together outlasted
-    the SITL's step): in flight the RAKF's (the book's and the RAKF-bank's) and the air-data
-    FDI's 10 Hz steps, each in two halves, are four frames of ten, apart, and finish says so on
-    those and only those."""
-    for est_type in (3, 5):
-        bench = _flying_bench(EST_TYPE=est_type)
-        marks = []
-        for _ in range(100):
-            bench.step()
-            marks.append(bench.slow)
-        assert sum(marks) == 40, (est_type, marks)
-        assert [k for k, v in enumerate(marks[:10]) if v] == [k for k, v in enumerate(marks[10:20]) if v]
+    the SITL's step): in flight the RAKF's and the air-data FDI's 10 Hz steps, each in two
+    halves, are four frames of ten, apart, and finish says so on those and only those (the book's
+    RAKF: the RAKF-bank's step is one call, three frames of ten)."""
+    bench = _flying_bench(EST_TYPE=3)
+    marks = []
+    for _ in range(100):
+        bench.step()
+        marks.append(bench.slow)
+    assert sum(marks) == 40, marks
+    assert [k for k, v in enumerate(marks[:10]) if v] == [k for k, v in enumerate(marks[10:20]) if v]
+    bench = _flying_bench()
+    marks = []
+    for _ in range(100):
+        bench.step()
+        marks.append(bench.slow)
+    assert sum(marks) == 30, marks
 
 
 def test_the_streams_keep_their_rates_and_are_spread_over_the_frames():

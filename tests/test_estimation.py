@@ -444,45 +444,6 @@ def _linear_run(kind, faults, steps=1000, seed=0, **options):
     return out
 
 
-def test_rakf_bank_split_in_two_halves_gives_the_same_steps():
-    """The autopilot splits the bank's step over two lockstep frames (isolate, then step): the
-    same estimates, verdicts and channels as whole steps, with a check's noise scale and
-    external naming between the halves applied after the step, as they would be without the
-    split -- through a sensor fault and an actuator fault, where the bank's episodes run."""
-    from zagi_lab import fault_matrix as fm
-    from zagi_lab.bookcases import Q_BOOK, WINDOW
-    F, Bd = bm.discrete(fm.DT)
-    whole, split = (make_filter("rakf_bank", F, Bd, np.eye(9), Q_BOOK, np.diag(bm.SIGMA ** 2), np.zeros(9),
-                                np.eye(9), alpha=0.01, window=WINDOW) for _ in range(2))
-    rng = np.random.default_rng(4)
-    x = np.zeros(9)
-    named = set()
-    for i in range(1, 700):
-        t = i * fm.DT
-        u = fm.input_signal(t - fm.DT, "varying")
-        b = Bd.copy()
-        if 45 <= t < 60:
-            b[:, 0] *= 0.2                          # the elevator at 20 %
-        x = F @ x + b @ u
-        z = x + rng.standard_normal(9) * bm.SIGMA
-        if 15 <= t < 30:
-            z[2] += 8 * bm.SIGMA[2]                 # a q bias
-        r1 = whole.step(z, u)
-        split.isolate(z, u)
-        if i % 50 == 0:                             # a check's calls between the halves
-            split.set_noise_scale(6, 1.0 + i / 100)
-            split.name_sensor(8) if i == 300 else None
-        r2 = split.step(z, u)
-        if i % 50 == 0:
-            whole.set_noise_scale(6, 1.0 + i / 100)
-            whole.name_sensor(8) if i == 300 else None
-        assert np.array_equal(r1.x, r2.x) and np.array_equal(r1.P, r2.P), i
-        assert (r1.fault, r1.channel_index, r1.beta) == (r2.fault, r2.channel_index, r2.beta), i
-        named.add((r1.fault, r1.channel_index))
-    assert np.array_equal(whole.R, split.R)
-    assert ("sensor", 2) in named and ("actuator", 0) in named       # the episodes ran
-
-
 def test_rakf_bank_keeps_a_lasting_bias_verdict_and_decides_again_when_the_fault_changes():
     """A pitch bias from 30 to 50 s, then the elevator at 10 % from 60 to 80 s: every alarm of the
     bias names theta (a lasting verdict does not flip), the bias is forgotten when it ends, the

@@ -189,8 +189,6 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._scale_out = float(chi2_isf(self.alpha, self.window) / self.window)
         self._external: int | None = None             # a sensor named by a check outside the bank
         self._r0 = None                               # the nominal R (set_noise_scale)
-        self._isolated = None                         # (z, u, the bank's statistics) of a step half done (isolate)
-        self._held_calls: list = []                   # checks' calls that came between its halves
 
     # -- the bank -------------------------------------------------------------------------------
     def _bank_init(self, p: int, F, H) -> None:
@@ -333,7 +331,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         hypothesis's baseline towards its statistic: the mean of the last ``BASELINE_MEMORY``
         healthy steps, starting at chi^2(m - 1)'s mean m - 1 weighted as ``BASELINE_PRIOR``
         steps (the linear model's hypotheses, right in the mean, keep it)."""
-        ok = self._raw < STAT_CAP                 # (finite: _isolation_half caps them)
+        ok = self._raw < STAT_CAP                 # (finite: step caps them)
         w = 1.0 / min(BASELINE_PRIOR + self._mu_n + 1, BASELINE_MEMORY)
         np.add(self._mu, w * (self._raw - self._mu), out=self._mu, where=ok)
         self._mu_n += 1
@@ -385,9 +383,6 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         estimated from now on (bias, drift, noise: :class:`.FaultEstimator`), and while that
         estimator lasts the bank's evidence does not name another sensor in its place (it is
         the weaker witness of what the other check saw)."""
-        if self._isolated is not None:
-            self._held_calls.append((self.name_sensor, (i,)))
-            return
         est = self.estimator
         if est is not None and (est.kind, est.index) == ("sensor", int(i)):
             self._external = int(i)
@@ -404,9 +399,6 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         """Measurement ``i``'s noise variance ``factor`` times its nominal (a noise level measured
         outside the bank, :class:`.aid_checks.NoiseCheck`; 1 restores it): the nominal filter,
         the hypothesis filters and the fault estimator use it from the next step."""
-        if self._isolated is not None:
-            self._held_calls.append((self.set_noise_scale, (i, factor)))
-            return
         if self._r0 is None:
             self._r0 = self.R.copy()
         R = self.R.copy()
@@ -636,29 +628,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             return "sensor", multiple_scale_factors(self.window_covariance(), hph, self.R), self.I_n
         return "actuator", self.I_m, fading_factors(self.window_covariance(), H, fpf, self.R, gqg)
 
-    def isolate(self, z, u=None) -> None:
-        """The bank's half of the next :meth:`step` on ``(z, u)``, ahead of it (the hypothesis
-        filters, the named fault's estimator, its rivals): a caller short of time in one place
-        (the autopilot, between two lockstep frames) splits the step in two, as the book RAKF's
-        (:meth:`.RobustAdaptiveKalmanFilter.isolate`). The result is the same: a check's
-        :meth:`name_sensor` or :meth:`set_noise_scale` between the halves applies after the step,
-        where it would have without the split."""
-        self._isolated = (z, u, self._isolation_half(z, u))
-
     def step(self, z, u=None) -> StepResult:
-        done, self._isolated = self._isolated, None
-        if done is None or done[0] is not z or done[1] is not u:
-            stats = self._isolation_half(z, u)
-        else:
-            stats = done[2]
-        try:
-            return self._filter_half(z, u, stats)
-        finally:
-            calls, self._held_calls = self._held_calls, []
-            for call, args in calls:
-                call(*args)
-
-    def _isolation_half(self, z, u) -> np.ndarray:
         self._steps += 1
         zf = np.array(z, dtype=float)
         # (nine readings: Python's floats compare as numpy's, for a tenth of the calls' cost)
@@ -719,14 +689,11 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
                 self._shadow_step(z)
             if not (np.isfinite(self.estimator.x).all() and np.isfinite(self.estimator.P).all()):
                 self.estimator = self.channel = None
-        return stats
-
-    def _filter_half(self, z, u, stats) -> StepResult:
         result = super().step(z, u)
         if self.estimator is None:
             self._rivals = {}
             self._external = None
-        result.beta_robust = min(stats[self.m:].tolist())     # (no NaN: _isolation_half)
+        result.beta_robust = min(stats[self.m:].tolist())     # (no NaN: replaced above)
         result.channel_index = self.channel if result.fault != "none" else None
         if (self.estimator is None and result.fault == "none" and not self._healthy_alarm
                 and self._hx is not None):            # (not a step the bank started again at)

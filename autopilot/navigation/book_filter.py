@@ -237,9 +237,6 @@ class BookFilter:
         self.propulsion = None
         self._follow_thr_loss()
         self._acc_sum = [0.0, 0.0, 0]     # the check's residual and model thrust over the filter interval
-        #: ... and the frames' readings not yet in it: each frame's terms are worked out after its
-        #: reply (:meth:`finish`), nothing of the check waits before it
-        self._acc_rows: list = []
 
     # the model: one dt step of the nonlinear equations on the nine states (rk4_step9)
     def _f(self, x, u, dt=0.1):
@@ -518,26 +515,6 @@ class BookFilter:
         else:
             self.propulsion.loss = loss
 
-    def _fold(self, a: list, rows: list) -> None:
-        """The propulsion check's residual of each frame of ``rows`` -- the accelerometer's
-        specific force along body x less the model's (T + X_aero) / m at the measured air data,
-        rates and surfaces -- and the model's thrust / m, summed into ``a`` (with their count);
-        ``rows`` emptied."""
-        coef, mass = self._coef, self.af.mass
-        for va, alpha, beta, p, q, r, *u, acc_x in rows:
-            fx, thrust = propulsion_terms(coef, va, alpha, beta, p, q, r, *u)
-            a[0] += acc_x - fx / mass
-            a[1] += thrust / mass
-            a[2] += 1
-        rows.clear()
-
-    def _acc_mean(self, a: list, rows: list):
-        """The mean residual and model thrust of a filter interval (:meth:`_fold`), or None
-        without accelerometer readings."""
-        if rows:
-            self._fold(a, rows)
-        return (a[0] / a[2], a[1] / a[2]) if a[2] else None
-
     def _propulsion_step(self, r, acc) -> None:
         """The propulsion check's step after the filter's: ``acc`` the interval's mean residual
         and model thrust (or None without accelerometers)."""
@@ -593,8 +570,6 @@ class BookFilter:
         frames' gaps: the robust filter's half (and the Jacobians), then the rest -- one such
         step outlasted the SITL's step; its correction applies 10 ms later."""
         self.deferred = False
-        if self._acc_rows:
-            self._fold(self._acc_sum, self._acc_rows)
         if self._pending is None:
             return False
         z, u, nav_x, count, acc = self._pending
@@ -620,7 +595,7 @@ class BookFilter:
         self.vel_ratio = r.beta / r.threshold
         self._last_fault = r.fault
         self._report(r)
-        self._propulsion_step(r, self._acc_mean(*acc))
+        self._propulsion_step(r, acc)
         return True
 
     def step(self, nav, m, inputs, nav_x):
@@ -641,18 +616,25 @@ class BookFilter:
             # its beta (14 after a 5 s hold, 33 after 55 s) an "actuator fault" 2 s after arming
             self._u_sum = [0.0] * 4
             self._u_n = 0
-            self._acc_sum, self._acc_rows = [0.0, 0.0, 0], []
+            self._acc_sum = [0.0, 0.0, 0]
         self._u_sum = [a + e for a, e in zip(self._u_sum, self._u_eff)]
         self._u_n += 1
         if self.propulsion is not None and ready and m.acc_ok and not self.accel_held:
-            # the propulsion check's residual (:meth:`_fold`), of what the frame measured
-            self._acc_rows.append((nav.airspeed, nav.alpha, nav.beta, *m.gyro, *self._u_eff, m.acc[0]))
+            # the propulsion check's residual: the accelerometer's specific force along body x
+            # less the model's (T + X_aero) / m at the measured air data, rates and surfaces
+            g = m.gyro
+            fx, thrust = propulsion_terms(self._coef, nav.airspeed, nav.alpha, nav.beta, g[0], g[1], g[2], *self._u_eff)
+            a, mass = self._acc_sum, self.af.mass
+            a[0] += m.acc[0] - fx / mass
+            a[1] += thrust / mass
+            a[2] += 1
         self._count += 1
         if ready and self._count % DIV == 0:
             z = self._z(nav, m)
             u = np.array([a / self._u_n for a in self._u_sum])
-            acc = (self._acc_sum, self._acc_rows)        # (its mean: at the step, _acc_mean)
-            self._acc_sum, self._acc_rows = [0.0, 0.0, 0], []
+            a = self._acc_sum
+            acc = (a[0] / a[2], a[1] / a[2]) if a[2] else None
+            self._acc_sum = [0.0, 0.0, 0]
             if self.motor_failed:
                 # the filter predicts with the thrust the motor gives (the check's effectiveness),
                 # not the model's: the throttle that makes the model's propeller give it
