@@ -465,7 +465,8 @@ class NoiseCheck:
         floats as a frame's readings come, or an array), ``valid`` their flags (a bool array).
         Returns the events (channels named, or cleared)."""
         top, found = kernels.noise_accumulate(values if type(values) is tuple else np.asarray(values, float),
-                                              np.asarray(valid, dtype=np.bool_), self._state)
+                                              valid if type(valid) is np.ndarray and valid.dtype == np.bool_
+                                              else np.asarray(valid, dtype=np.bool_), self._state)
         events = self._spikes(t) if found or self.spiked else []
         if top < self.window:
             return events

@@ -288,19 +288,21 @@ class FlightEstimator:
     def _checked(self) -> None:
         """What the aid-source checks found: to the book filter (:meth:`_forward_checks`), to the status."""
         nf, book, st = self.nav_filter, self.book, self.status
+        accel_error = nf.accel_error
         if book is not None:
-            self._forward_checks(book, nf)
+            self._forward_checks(book, nf, accel_error)
         if nf.gps_check is not None:
             g, h = nf.gps_check.status, nf.heading_check.status
             st.gps_ratio, st.heading_ratio = g.test_ratio, h.test_ratio
             st.gps_glitch = g.rejected or g.failed
-            st.accel_error = nf.accel_error
+            st.accel_error = accel_error
 
-    def _forward_checks(self, book, nf) -> None:
+    def _forward_checks(self, book, nf, accel_error: bool) -> None:
         """What the aid-source checks name among the nine states goes to the book filter: a
-        sensor to estimate the fault of (a drifting attitude), a noise level to weigh it by."""
+        sensor to estimate the fault of (a drifting attitude), a noise level to weigh it by;
+        ``accel_error`` whether an accelerometer is held faulty (:attr:`NavFilter.accel_error`)."""
         ac = nf.attitude_check
-        book.accel_held = nf.accel_error
+        book.accel_held = accel_error
         book.baro_agrees = nf.baro_agrees()
         if ac is not None and ac.failed in NAMES and ac.failed not in self._forwarded:
             if book.name_sensor(ac.failed):
@@ -314,7 +316,7 @@ class FlightEstimator:
             elsewhere = failed is not None and r is not None and r.fault != "none" and book.channel() != failed
             if elsewhere and failed not in book.without:
                 book.do_without(failed)
-            for name in list(book.without):
+            for name in list(book.without) if book.without else ():
                 if name != failed:
                     book.do_without(name, False)
         nc = nf.noise_check
