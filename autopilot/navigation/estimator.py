@@ -108,6 +108,7 @@ class FlightEstimator:
         self._held: set[str] = set()               # measured states the book filter holds faulty
         self._noise_scales: dict[str, float] = {}  # noise scales given to it
         self._book_unhealthy: frozenset = frozenset()  # the sensors the book filter holds faulty now
+        self._checked_for = None                   # what _checked last ran on (_run_checks)
         #: what was done to the estimator besides its frames, in order, for the flight record's
         #: replay profile (:mod:`autopilot.logs`, ``zagi-gcs replay``): ("param0", name, value) for
         #: each parameter off its default at the start, ("param", name, value) for a change,
@@ -281,13 +282,29 @@ class FlightEstimator:
     def _run_checks(self) -> None:
         """The aid-source checks' steps of the last frame (:meth:`NavFilter.run_checks`), and
         what they found passed on."""
-        self.nav_filter.run_checks()
-        self.nav.distrusted = self.nav_filter.distrusted() | self._book_unhealthy
+        nf = self.nav_filter
+        n = len(nf.events)
+        nf.run_checks()
+        self.nav.distrusted = nf.distrusted() | self._book_unhealthy
+        last = self._checked_for
+        if (last is not None and len(nf.events) == n and last[0] == nf.fixes and last[1] is nf.attitude_check
+                and last[2] is self.status and last[3] is self.book and not self._holding()):
+            return          # (a quiet frame: nothing _checked reads has changed since it last ran)
         self._checked()
+
+    def _holding(self) -> bool:
+        """Whether a check holds a sensor faulty, or the book filter does without one or weighs
+        one's noise: then :meth:`_checked` has work in every frame."""
+        nf, book = self.nav_filter, self.book
+        ac, nc = nf.attitude_check, nf.noise_check
+        return bool((ac is not None and ac.failed) or (nc is not None and (nc.failed or nc.frozen))
+                    or (book is not None and book.without) or self._noise_scales)
 
     def _checked(self) -> None:
         """What the aid-source checks found: to the book filter (:meth:`_forward_checks`), to the status."""
         nf, book, st = self.nav_filter, self.book, self.status
+        # checks' states change with their events and at GPS fixes only (_run_checks)
+        self._checked_for = (nf.fixes, nf.attitude_check, st, book)
         accel_error = nf.accel_error
         if book is not None:
             self._forward_checks(book, nf, accel_error)

@@ -149,6 +149,7 @@ class NavFilter:
         self._dpsi = 0.0                # the gyros' heading change since the heading check's last update
         self._dv_ins = [0.0, 0.0, 0.0]  # the accelerometers' velocity change since the last GPS fix
         self._fix = None                # (t, vn, ve, vd) of the last GPS fix
+        self.fixes = 0                  # GPS fixes flown on (the checks judge at each)
         #: measured states the book filter holds faulty this frame (set by the flight estimator):
         #: the checks leave those to it
         self.held: set[str] = set()
@@ -509,6 +510,7 @@ class NavFilter:
         kdi.predict(a_ned[2], dt)
         if m.gps is not None and m.gps.get("fix_type", 0) >= 3:
             g = m.gps
+            self.fixes += 1
             if self.attitude_check is not None:
                 self._inertial_residual(m, c)
             if nav.home is None:
