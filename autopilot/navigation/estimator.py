@@ -333,7 +333,7 @@ class FlightEstimator:
             elsewhere = failed is not None and r is not None and r.fault != "none" and book.channel() != failed
             if elsewhere and failed not in book.without:
                 book.do_without(failed)
-            for name in list(book.without) if book.without else ():
+            for name in list(book.without):
                 if name != failed:
                     book.do_without(name, False)
         nc = nf.noise_check
