@@ -30,6 +30,8 @@ from .navigation import Measurements, make_estimator
 #: Sensors whose loss of valid data is reported as a fault (each air-data sensor's:
 #: :mod:`autopilot.navigation.sample_hold`).
 HEALTH_REPORTED = ("gyro", "accel", "mag", "baro", "gps", "attitude")
+#: The sensor families the fault reactions watch (``autopilot/reactions.toml``).
+_FAMILIES = ("airspeed", "baro", "gps", "attitude", "gyro", "accel", "mag")
 
 
 class FlightCore:
@@ -471,7 +473,8 @@ class FlightCore:
         """What the named faults leave, and what to do with it (FT_ACTION): a return, or -- level
         flight out of reach -- the glide to a landing site it can reach (Land mode)."""
         r = self.reactions
-        healthy = {fam: nav.sensor_ok(fam) for fam in ("airspeed", "baro", "gps", "attitude", "gyro", "accel", "mag")}
+        ok, distrusted = nav.healthy, nav.distrusted          # (nav.sensor_ok of each family, inline)
+        healthy = {fam: bool(ok.get(fam, False)) and fam not in distrusted for fam in _FAMILIES}
         r.update(self.estimator.status, nav, healthy, self.in_flight())
         decision = r.decide(nav, self.mode == Mode.MISSION)
         if decision != self._ft_decision and self._ft_decision != "overridden":

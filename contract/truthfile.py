@@ -53,4 +53,10 @@ class TruthWriter:
 def read_truth(path) -> list[dict]:
     """The rows of a ``truth.csv`` as dicts of floats."""
     with open(path, newline="") as f:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        rows = csv.reader(f)
+        head = next(rows, None)
+        if head is None:
+            return []
+        # (a list of dicts of 22 floats a row, 15 000 rows a ten-minute flight: zip and map make
+        # each in one call where DictReader's make it key by key)
+        return [dict(zip(head, map(float, row))) for row in rows if row]

@@ -319,7 +319,8 @@ class Reactions:
         if not flying:
             return
         tab = self.table
-        now = {name for name, spec in tab["sensor"].items() if any(not healthy.get(fam, True) for fam in spec["families"])}
+        now = (set() if all(healthy.values()) else     # (every family healthy: the usual frame)
+               {name for name, spec in tab["sensor"].items() if any(not healthy.get(fam, True) for fam in spec["families"])})
         # a family degraded for a second (a verdict the estimator has not confirmed comes and goes)
         t = nav.t
         self._since = {d: self._since.get(d, t) for d in now}

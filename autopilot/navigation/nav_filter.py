@@ -44,6 +44,8 @@ __all__ = ["AxisKF", "NavFilter"]
 
 G = 9.81
 _NONE: frozenset = frozenset()
+#: the families whose health is "valid data within the last 0.5 s", in the order of the frame's flags
+_HEALTH_FAMILIES = ("gyro", "accel", "mag", "baro", "airspeed", "attitude")
 #: the sensor family (SYS_STATUS health bit) of each channel the checks name
 FAMILY_OF = {"p": "gyro", "q": "gyro", "r": "gyro", "phi": "attitude", "theta": "attitude", "psi": "attitude",
              "h": "baro", "accelerometer x": "accel", "accelerometer y": "accel", "accelerometer z": "accel",
@@ -426,15 +428,16 @@ class NavFilter:
         self._t = m.t
         nav.t = m.t
         t, last, healthy = m.t, self._last_ok, nav.healthy
-        for name, ok in (("gyro", m.gyro_ok), ("accel", m.acc_ok), ("mag", m.mag_ok),
-                         ("baro", m.baro_ok), ("airspeed", bool(m.airdata_valid & TAS_BITS)),
-                         ("attitude", m.attitude_ok)):
+        for name, ok in zip(_HEALTH_FAMILIES, (m.gyro_ok, m.acc_ok, m.mag_ok, m.baro_ok, m.airdata_valid & TAS_BITS,
+                                               m.attitude_ok)):
             if ok:                      # healthy: valid data within the last 0.5 s
                 last[name] = t
-            healthy[name] = t - last.get(name, -1e9) < 0.5
+                healthy[name] = True
+            else:
+                healthy[name] = t - last.get(name, -1e9) < 0.5
         if m.gps is not None and m.gps.get("fix_type", 0) >= 3:
-            self._last_ok["gps_fix"] = m.t
-        nav.healthy["gps"] = m.t - self._last_ok.get("gps_fix", -1e9) < 1.0
+            last["gps_fix"] = t
+        healthy["gps"] = t - last.get("gps_fix", -1e9) < 1.0
         if self.fdi is not None and ("tas", 0) in self.fdi.replaced:
             nav.healthy["airspeed"] = False          # the pitot (TAS1) is isolated by the FDI
         # -- attitude: complementary filter (Eq. 2.26b + attitude unit) --
