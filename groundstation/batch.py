@@ -22,6 +22,7 @@ the runner's flight is written once and flown by either engine.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from types import SimpleNamespace
@@ -82,6 +83,10 @@ class BatchStack:
         model = load_airframe(str(options.model or options.airframe))
         if model.name not in _WARMED:
             autopilot.warm_up_kernels(model)
+            if not _WARMED:
+                # what is loaded now lives as long as the process: out of the garbage collector's
+                # reach, its full collections do not walk it again and again (1 % of a flight)
+                gc.freeze()
             _WARMED.add(model.name)
         self.core = autopilot.FlightCore(self.params, home=tuple(options.home), model=model)
         self.sysid = vehicle_sysid(options.instance)
