@@ -12,8 +12,29 @@ from __future__ import annotations
 import math
 
 from contract.channels import unmix
+from zagi_airframe.jit import njit
 
 from .faults import FaultTable
+
+
+@njit
+def lag_step(x0, x1, x2, x3, c0, c1, c2, c3, k0, k1, k2, k3, rate, lim):
+    """The lags of (delta_e, throttle, delta_a, delta_r) one sub-step towards their commands
+    ``c``, with gains ``k`` = 1 - exp(-h / tau): the surfaces rate-limited (``rate`` per step), the
+    motor not; then the physical surfaces, each within +-``lim``. Returns (de, dt, da, dr, left,
+    right, rudder). (Conditionals: min/max calls cost more in Python, which runs it too.)"""
+    d = (c0 - x0) * k0
+    de = x0 + (rate if d > rate else -rate if d < -rate else d)
+    dt = x1 + (c1 - x1) * k1
+    d = (c2 - x2) * k2
+    da = x2 + (rate if d > rate else -rate if d < -rate else d)
+    d = (c3 - x3) * k3
+    dr = x3 + (rate if d > rate else -rate if d < -rate else d)
+    left, right = de + da, de - da
+    left = lim if left > lim else -lim if left < -lim else left
+    right = lim if right > lim else -lim if right < -lim else right
+    rud = lim if dr > lim else -lim if dr < -lim else dr
+    return de, dt, da, dr, left, right, rud
 
 
 class Actuators:
@@ -37,10 +58,9 @@ class Actuators:
             self.command = [0.0, 0.0, 0.0, 0.0]
             return
         lim = self.af.max_deflection
-        clip = lambda v: max(-1.0, min(1.0, v))
-        de, da = unmix(clip(left), clip(right))
+        de, da = unmix(max(-1.0, min(1.0, left)), max(-1.0, min(1.0, right)))
         self.command = [de * lim, max(0.0, min(1.0, throttle)), da * lim,
-                        clip(rudder) * lim if self.af.has_rudder else 0.0]
+                        max(-1.0, min(1.0, rudder)) * lim if self.af.has_rudder else 0.0]
 
     def _gains(self, h: float) -> tuple:
         """1 - exp(-h / tau) of each lag (the exact discretisation) and the rate limit per step, for ``h``."""
@@ -49,31 +69,29 @@ class Actuators:
             g = self._gain_cache[h] = (tuple(1.0 - math.exp(-h / tau) for tau in self._tau), self.af.rate_limit * h)
         return g
 
+    def lag_inputs(self, h: float) -> tuple:
+        """What :func:`lag_step` takes of sub-steps of ``h`` s besides the state: ``(command,
+        gains, rate limit per step, deflection limit)``."""
+        gains, rate = self._gains(h)
+        return tuple(self.command), gains, rate, self._lim
+
     def step(self, h: float, t: float, faults: FaultTable) -> tuple[float, float, float, float]:
         """Advance the lags by ``h`` s; returns the effective (de, dt, da, dr) for the dynamics."""
         (k0, k1, k2, k3), rate = self._gains(h)
         c, x = self.command, self.state
-        # surfaces are rate-limited, the motor is not (conditionals: min/max calls cost more here)
-        d = (c[0] - x[0]) * k0
-        de = x[0] + (rate if d > rate else -rate if d < -rate else d)
-        dt = x[1] + (c[1] - x[1]) * k1
-        d = (c[2] - x[2]) * k2
-        da = x[2] + (rate if d > rate else -rate if d < -rate else d)
-        d = (c[3] - x[3]) * k3
-        dr = x[3] + (rate if d > rate else -rate if d < -rate else d)
-        self.state = [de, dt, da, dr]
-        lim = self._lim
-        left, right = de + da, de - da
-        left = lim if left > lim else -lim if left < -lim else left
-        right = lim if right > lim else -lim if right < -lim else right
-        rud = lim if dr > lim else -lim if dr < -lim else dr
+        de, dt, da, dr, left, right, rud = lag_step(x[0], x[1], x[2], x[3], c[0], c[1], c[2], c[3],
+                                                    k0, k1, k2, k3, rate, self._lim)
         if faults.faults:
-            left = faults.surface(1, t, left)
-            right = faults.surface(2, t, right)
-            rud = faults.surface(3, t, rud)
-            self.thrust_scale = faults.thrust_scale(t)
-        else:
-            self.thrust_scale = 1.0
+            return self.settle(de, dt, da, dr, faults.surface(1, t, left), faults.surface(2, t, right),
+                               faults.surface(3, t, rud), faults.thrust_scale(t))
+        return self.settle(de, dt, da, dr, left, right, rud)
+
+    def settle(self, de, dt, da, dr, left, right, rud, thrust_scale: float = 1.0) -> tuple:
+        """What a sub-step leaves (:meth:`step`, or the world's compiled fault-free sub-steps):
+        the lags, the surfaces as they are and the motor's thrust factor; returns the effective
+        (de, dt, da, dr) the dynamics take."""
+        self.state = [de, dt, da, dr]
+        self.thrust_scale = thrust_scale
         self.surfaces = [left, right, rud]
         eff = (0.5 * (left + right), dt, 0.5 * (left - right), rud)
         self.effective = list(eff)

@@ -69,6 +69,7 @@ class Wind:
         self.su, self.sv, self.sw, self.lu, self.lv, self.lw = TURBULENCE[turbulence]
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self._buf = np.empty(0)
+        self._block = self._buf
         self._i = 0
         self._x = (0.0, 0.0, 0.0, 0.0, 0.0)        # the filters' states: x_u, x_v (2), x_w (2)
         self.gust_body = (0.0, 0.0, 0.0)
@@ -85,11 +86,24 @@ class Wind:
 
     def _normals(self):
         if self._i + 3 > len(self._buf):
-            self._buf = self._rng.standard_normal(3000).tolist()       # plain floats for the kernel
+            self._block = self._rng.standard_normal(3000)
+            self._buf = self._block.tolist()       # plain floats for the kernel
             self._i = 0
         i = self._i
         self._i += 3
         return self._buf[i], self._buf[i + 1], self._buf[i + 2]
+
+    def normals_ahead(self, steps: int):
+        """``(block, index)`` of the unit normals the next ``steps`` gust steps take, when they lie
+        in the present block (compiled sub-steps read them there and hand the index back with
+        :meth:`took`); None when a step would start the next block."""
+        if self._i + 3 * steps > len(self._buf):
+            return None
+        return self._block, self._i
+
+    def took(self, x, gust, index: int) -> None:
+        """The filters' states, the body gust and the block's index after compiled gust steps."""
+        self._x, self.gust_body, self._i = x, gust, index
 
     def step(self, ts: float, va: float) -> tuple[float, float, float]:
         """Advance the gust filters by ``ts`` seconds at airspeed ``va``; returns the body gust."""

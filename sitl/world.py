@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from contract.faults import Unit
 from contract.geodesy import DEFAULT_HOME
 from contract.states import WORLD_FLYING, WORLD_FROZEN, WORLD_LANDED
@@ -27,15 +29,42 @@ from zagi_airframe.aerodynamics import air_data, coefficients
 from zagi_airframe.airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 from zagi_airframe.dynamics import (euler_to_quaternion, flight_outputs_c, quaternion_to_euler, rk4_step_c,
                                     rotation_body_to_ned)
+from zagi_airframe.jit import njit
 from zagi_airframe.trim import trim as solve_trim
 
-from .actuators import Actuators
+from .actuators import Actuators, lag_step
 from .faults import Fault, FaultTable
 from .sensors import SensorFrame, SensorSuite, Truth, load_sensor_config
-from .wind import Wind
+from .wind import Wind, dryden_step
 
 HAND_LAUNCH_HEIGHT = 1.8
 LAUNCH_THROTTLE = 0.5
+_NO_NORMALS = np.zeros(3)          # (the compiled sub-steps' normals in calm air: none read)
+
+
+@njit
+def fly_substeps(coef, x, h, n_sub, lags, command, gains, rate, lim, gusty, wind_x, gust, normals, k, sigmas,
+                 scales, steady):
+    """:meth:`World.step`'s sub-steps in one compiled call, where no fault acts and the aircraft
+    flies: each the actuators' lags (:func:`.actuators.lag_step`), the gust filters (``gusty``:
+    :func:`.wind.dryden_step` on the unit normals ``normals[k:]``), one RK4 step. Returns ``(x,
+    lags, surfaces, wind_x, gust, k, i)``, ``i`` the sub-step that touched the ground (-1: none),
+    after which none is taken (as :meth:`World.step` stops there)."""
+    x0, x1, x2, x3 = lags
+    left = right = rud = 0.0
+    for i in range(n_sub):
+        x0, x1, x2, x3, left, right, rud = lag_step(x0, x1, x2, x3, command[0], command[1], command[2],
+                                                    command[3], gains[0], gains[1], gains[2], gains[3], rate, lim)
+        if gusty:
+            va = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
+            wind_x, gust = dryden_step(wind_x, (normals[k], normals[k + 1], normals[k + 2]), h, max(va, 1.0),
+                                       sigmas, scales)
+            k += 3
+        x = rk4_step_c(coef, x, h, 0.5 * (left + right), x1, 0.5 * (left - right), rud, steady[0], steady[1],
+                       steady[2], gust[0], gust[1], gust[2], 1.0)
+        if x[2] >= 0.0:
+            return x, (x0, x1, x2, x3), (left, right, rud), wind_x, gust, k, i
+    return x, (x0, x1, x2, x3), (left, right, rud), wind_x, gust, k, -1
 
 
 def _state(*x) -> tuple:
@@ -51,7 +80,6 @@ class World:
                  start: str = "air", home=DEFAULT_HOME, airspeed: float | None = None,
                  altitude: float = 100.0, heading: float = 0.0, sensor_rate: float = 100.0,
                  physics_rate: float = 200.0, faults: list[Fault] | None = None):
-        import numpy as np
         self.af = load_airframe(airframe) if isinstance(airframe, str) else airframe
         self.sensor_cfg = load_sensor_config(sensors) if isinstance(sensors, str) else sensors
         if start not in ("air", "ground"):
@@ -103,11 +131,12 @@ class World:
         """Apply HIL_ACTUATOR_CONTROLS channels 0..3. NaN/inf are rejected (returns False) and
         the last valid command holds."""
         try:
-            vals = [float(channels[i]) for i in range(4)]
+            vals = (float(channels[0]), float(channels[1]), float(channels[2]), float(channels[3]))
         except (TypeError, ValueError, IndexError):
             self.rejected_commands += 1
             return False
-        if not all(math.isfinite(v) for v in vals):
+        isfinite = math.isfinite            # (written out: every frame)
+        if not (isfinite(vals[0]) and isfinite(vals[1]) and isfinite(vals[2]) and isfinite(vals[3])):
             self.rejected_commands += 1
             return False
         self.armed = bool(armed)
@@ -140,22 +169,44 @@ class World:
     def step(self) -> None:
         """Advance one sensor period."""
         t = self.t
-        for i in range(self.n_sub):
-            ts = t + i * self.h
-            eff = self.actuators.step(self.h, ts, self.faults)
-            if self.frozen:
-                continue
-            x = self.x
-            gu, gv, gw = self.wind.step(self.h, math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5]))
-            wn, we, wd = self.wind.steady_ned
-            self.x = rk4_step_c(self._coef, x, self.h, eff[0], eff[1], eff[2], eff[3],
-                                wn, we, wd, gu, gv, gw, float(self.actuators.thrust_scale))
-            if self.x[2] >= 0.0:
-                self._touchdown(ts + self.h)
-                break
+        if self.frozen or self.faults.faults or not self._fly_compiled(t):
+            for i in range(self.n_sub):
+                ts = t + i * self.h
+                eff = self.actuators.step(self.h, ts, self.faults)
+                if self.frozen:
+                    continue
+                x = self.x
+                gu, gv, gw = self.wind.step(self.h, math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5]))
+                wn, we, wd = self.wind.steady_ned
+                self.x = rk4_step_c(self._coef, x, self.h, eff[0], eff[1], eff[2], eff[3],
+                                    wn, we, wd, gu, gv, gw, float(self.actuators.thrust_scale))
+                if self.x[2] >= 0.0:
+                    self._touchdown(ts + self.h)
+                    break
         self.time_usec += self.period_usec
         for f in self.faults.expire(self.t):
             self.events.append(f"t={self.t:.2f} s: fault ended: {f.describe()}")
+
+    def _fly_compiled(self, t: float) -> bool:
+        """The period's sub-steps of a flight without faults in one compiled call
+        (:func:`fly_substeps`), the same numbers as the loop of :meth:`step`; False (nothing
+        done) when the gusts' normals for them would start a new block (the loop draws it)."""
+        wind, act = self.wind, self.actuators
+        gusty = wind.active
+        ahead = wind.normals_ahead(self.n_sub) if gusty else (_NO_NORMALS, 0)
+        if ahead is None:
+            return False
+        command, gains, rate, lim = act.lag_inputs(self.h)
+        self.x, lags, surfaces, wind_x, gust, k, touched = fly_substeps(
+            self._coef, self.x, self.h, self.n_sub, tuple(act.state), command, gains, rate, lim, gusty, wind._x,
+            wind.gust_body, ahead[0], ahead[1], (wind.su, wind.sv, wind.sw), (wind.lu, wind.lv, wind.lw),
+            wind.steady_ned)
+        act.settle(*lags, *surfaces)
+        if gusty:
+            wind.took(wind_x, gust, k)
+        if touched >= 0:
+            self._touchdown(t + touched * self.h + self.h)
+        return True
 
     def _touchdown(self, t: float):
         pn, pe, pd, u, v, w, e0, e1, e2, e3, p, q, r = self.x

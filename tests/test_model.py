@@ -162,6 +162,26 @@ def test_ground_contact_reports_touchdown_and_holds():
     assert any("touchdown" in e for e in w.events)
 
 
+@pytest.mark.parametrize("turbulence", ["none", "moderate"])
+def test_compiled_substeps_fly_the_same_numbers_as_the_loop(turbulence):
+    """World.step's sub-steps in one compiled call (no fault, in flight) against its loop: the
+    same state, actuators, gusts and touchdown, bit for bit, across gust blocks and commands."""
+    worlds = [World(sensors="ideal", turbulence=turbulence, seed=4, altitude=30.0) for _ in range(2)]
+    worlds[1]._fly_compiled = lambda t: False            # the loop, every period
+    ch = trim_channels(worlds[0])
+    for k in range(2500):
+        if k % 100 == 0:                                  # a new command now and then; then nose down
+            dive = 0.25 if k >= 1200 else 0.0
+            cmd = [ch[0] - dive + 0.05 * math.sin(k), ch[1] - dive - 0.05 * math.sin(k), 0.1, ch[3] * (k < 1200)]
+        for w in worlds:
+            w.set_controls(cmd, True)
+            w.step()
+        a, b = worlds
+        assert a.x == b.x and a.actuators.state == b.actuators.state, k
+        assert a.actuators.effective == b.actuators.effective and a.wind.gust_body == b.wind.gust_body, k
+    assert a.landed is not None and a.landed == b.landed and a.events == b.events
+
+
 def test_actuator_lag_time_constant_and_limits():
     w = World(sensors="ideal")
     a = w.actuators
