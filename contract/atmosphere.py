@@ -5,6 +5,8 @@ book defines it; g = 9.80665 m/s^2 (the ISA's own). The barometer of the SITL pr
 pressure with :func:`pressure_at`; the autopilot recovers height with :func:`altitude_from_pressure`.
 """
 
+import math
+
 R_AIR = 287.0
 P0 = 101325.0
 T0 = 288.15
@@ -26,7 +28,7 @@ def temperature_at(altitude_msl: float, t0: float = T0) -> float:
 def altitude_from_pressure(pressure: float, p0: float = P0, t0: float = T0) -> float:
     """Barometric altitude (m), Eq. 3.15: h = T0/T_grad [1 - (p/p0)^(T_grad R / g)]."""
     if not pressure > 0.0:
-        return float("nan")
+        return math.nan
     return t0 / LAPSE * (1.0 - (pressure / p0) ** (1.0 / _EXP))
 
 

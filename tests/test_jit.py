@@ -26,11 +26,13 @@ w = World(sensors="default", turbulence="light", seed=3)
 lim = w.af.max_deflection
 w.set_controls([*mix(w.trim.elevator / lim, 0.1), 0.0, w.trim.throttle], True)
 for _ in range(300):
-    w.sample()
+    frame = w.sample()
     w.step()
 F, B = bm.discrete()
 rng = np.random.default_rng(1)
-out = {"jit": jit.ENABLED, "x": list(w.x)}
+out = {"jit": jit.ENABLED, "x": list(w.x),
+       "sensors": [*frame.acc, *frame.gyro, *frame.mag, frame.abs_pressure_hpa, frame.diff_pressure_hpa,
+                   frame.pressure_alt, frame.temperature_c, *frame.tas, *frame.aoa, *frame.aos, *frame.attitude]}
 for kind in ("okf", "rkf_multiple", "rakf"):
     f = make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, np.diag(bm.SIGMA ** 2), np.zeros(9), np.eye(9),
                     window=bc.WINDOW)
@@ -78,7 +80,7 @@ def _run(jit_on: bool) -> dict:
 def test_compiled_and_python_kernels_give_the_same_numbers():
     compiled, python = _run(True), _run(False)
     assert compiled["jit"] and not python["jit"]
-    for key in ("x", "okf", "rkf_multiple", "rakf", "fdi", "jacobians", "book_model", "noise", "heading"):
+    for key in ("x", "sensors", "okf", "rkf_multiple", "rakf", "fdi", "jacobians", "book_model", "noise", "heading"):
         np.testing.assert_allclose(compiled[key], python[key], rtol=1e-9, atol=1e-12, err_msg=key)
 
 

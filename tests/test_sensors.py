@@ -206,6 +206,21 @@ def test_book_preset_gives_the_sigma_of_eq_4_36():
         assert values.std(ddof=1) == pytest.approx(sig[name], rel=0.05), name
 
 
+@pytest.mark.parametrize("preset", ["default", "book", "beard-mclain"])
+def test_the_compiled_fault_free_frame_reads_what_the_python_one_reads(preset):
+    """SensorSuite.sample without faults in one compiled call against its Python path: the same
+    frames, bit for bit, across the noise streams' blocks (2048 normals each), in a gusty flight."""
+    worlds = [World(sensors=preset, turbulence="moderate", seed=6) for _ in range(2)]
+    worlds[1].sensors._sample_clean = lambda *a: None         # the Python path, every frame
+    for w in worlds:
+        w.set_controls([0.0, 0.0, 0.0, 0.6], True)
+    for k in range(2200):
+        a, b = (w.sample() for w in worlds)
+        assert a == b, k
+        for w in worlds:
+            w.step()
+
+
 def test_same_seed_same_stream_other_seed_other_stream():
     def stream(seed):
         w = World(sensors="default", seed=seed, turbulence="light")

@@ -11,6 +11,8 @@ from contract.faults import Unit
 from contract.hil import (ABS_PRESSURE, ACC_BITS, AOA_BIT, AOS_BIT, DIFF_PRESSURE, GYRO_BITS, MAG_BITS,
                           PRESSURE_ALT, TAS_BIT, TEMPERATURE)
 
+from zagi_airframe.jit import njit
+
 from ..faults import FaultTable
 from .frame import SensorFrame, Truth
 
@@ -29,19 +31,95 @@ _ALL_AIR_DATA = sum(1 << (TAS_BIT + i) for i in range(3)) | sum(1 << (AOA_BIT + 
     1 << (AOS_BIT + i) for i in range(2))
 
 
-class NoiseStream:
-    """Seeded standard normals drawn in blocks (one numpy call per 2048 samples)."""
+BLOCK = 2048          # the normals one numpy call draws for a stream
 
-    def __init__(self, seed: int, stream_id: int):
+
+class NoiseStream:
+    """Seeded standard normals drawn in blocks of :data:`BLOCK` (one numpy call each): ``block``
+    holds the present one (in place: a row of the suite's array, which the compiled fault-free
+    frame reads), ``i`` the next unread sample."""
+
+    def __init__(self, seed: int, stream_id: int, block: np.ndarray | None = None):
         self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream_id,)))
-        self._it = iter(())
+        self.block = np.empty(BLOCK) if block is None else block
+        self._values: list = []
+        self.i = BLOCK                     # (nothing drawn yet)
 
     def normal(self) -> float:
-        try:
-            return next(self._it)          # a list iterator: the cheapest read Python has
-        except StopIteration:
-            self._it = iter(self._rng.standard_normal(2048).tolist())
-            return next(self._it)
+        i = self.i
+        if i >= BLOCK:
+            self.block[:] = self._rng.standard_normal(BLOCK)
+            self._values = self.block.tolist()       # (a list's item: the cheapest read Python has)
+            i = 0
+        self.i = i + 1
+        return self._values[i]
+
+
+#: every sensor's valid bit of HIL_SENSOR (fields_updated) when none is faulty
+_CLEAN_UPDATED = GYRO_BITS | ACC_BITS | MAG_BITS | ABS_PRESSURE | PRESSURE_ALT | TEMPERATURE | DIFF_PRESSURE
+#: the streams of the fault-free frame (:func:`sample_clean`), in its order, and the normals it
+#: reads of each
+_CLEAN_STREAMS = ((Unit.GYRO, 1), (Unit.ACCEL, 1), (Unit.MAG, 1), (Unit.BARO, 1), (Unit.AIRSPEED, 1),
+                  (Unit.AIRSPEED, 2), (Unit.AIRSPEED, 3), (Unit.AOA, 1), (Unit.AOA, 2), (Unit.AOA, 3),
+                  (Unit.AOS, 1), (Unit.AOS, 2), (Unit.ATTITUDE, 1))
+_CLEAN_NEEDS = (3, 3, 3, 2, 1, 1, 1, 1, 1, 1, 1, 1, 3)
+_pressure_at = njit(atmosphere.pressure_at)
+_temperature_at = njit(atmosphere.temperature_at)
+_altitude_from_pressure = njit(atmosphere.altitude_from_pressure)
+
+
+@njit
+def sample_clean(blocks, idx, tr, c, bias_g, bias_a, s_g, s_a, s_m, mag_ned, alt0, baro, s_air, s_att, rho):
+    """The readings of :meth:`SensorSuite.sample` where no fault acts, in one compiled call, the
+    same numbers: each sensor its clean value plus its own seeded noise (the rows of ``blocks``
+    read from ``idx``, in :data:`_CLEAN_STREAMS` order). ``tr`` the truth's (p, q, r, fx, fy, fz,
+    pd, va, alpha, beta, phi, theta, psi), ``c`` its direction cosines, ``baro`` (sea-level
+    pressure, temperature, sigma, sigma as a height, temperature sigma), ``s_air`` the TAS, AoA and
+    AoS sigmas. Returns ``(ok, idx, gyro, acc, mag, p_meas, temperature, p_alt, tas, aoa, aos,
+    attitude, diff_pa)``; not ``ok`` (nothing read) when a stream would start its next block."""
+    for k in range(13):
+        if idx[k] + _CLEAN_NEEDS[k] > blocks.shape[1]:
+            z3 = (0.0, 0.0, 0.0)
+            return False, idx, z3, z3, z3, 0.0, 0.0, 0.0, z3, z3, (0.0, 0.0), z3, 0.0
+    i = idx[0]
+    n = blocks[0]
+    gyro = (tr[0] + bias_g[0] + s_g[0] * n[i], tr[1] + bias_g[1] + s_g[1] * n[i + 1],
+            tr[2] + bias_g[2] + s_g[2] * n[i + 2])
+    i = idx[1]
+    n = blocks[1]
+    acc = (tr[3] + bias_a[0] + s_a[0] * n[i], tr[4] + bias_a[1] + s_a[1] * n[i + 1],
+           tr[5] + bias_a[2] + s_a[2] * n[i + 2])
+    mn, me, md = mag_ned
+    i = idx[2]
+    n = blocks[2]
+    mag = (c[0][0] * mn + c[1][0] * me + c[2][0] * md + s_m[0] * n[i],      # C_n^b H (Eq. 3.19)
+           c[0][1] * mn + c[1][1] * me + c[2][1] * md + s_m[1] * n[i + 1],
+           c[0][2] * mn + c[1][2] * me + c[2][2] * md + s_m[2] * n[i + 2])
+    # barometer: ISA static pressure at the true MSL altitude (Eq. 3.15)
+    p0, t0, sigma_p, sigma_h, sigma_t = baro
+    alt_msl = alt0 - tr[6]
+    p_true = _pressure_at(alt_msl, p0, t0)
+    if sigma_h > 0:
+        sigma_p = sigma_h * atmosphere.G_ISA * p_true / (atmosphere.R_AIR * _temperature_at(alt_msl, t0))
+    i = idx[3]
+    p_meas = p_true + sigma_p * blocks[3, i]
+    temp = _temperature_at(alt_msl, t0) - 273.15
+    temp += sigma_t * blocks[3, i + 1]
+    p_alt = _altitude_from_pressure(p_meas, p0, t0)
+    if not math.isfinite(p_alt):
+        p_alt = 0.0 if p_meas <= 0 else p_alt
+    s_tas, s_aoa, s_aos = s_air
+    va, alpha, beta = tr[7], tr[8], tr[9]
+    tas = (va + s_tas * blocks[4, idx[4]], va + s_tas * blocks[5, idx[5]], va + s_tas * blocks[6, idx[6]])
+    aoa = (alpha + s_aoa * blocks[7, idx[7]], alpha + s_aoa * blocks[8, idx[8]], alpha + s_aoa * blocks[9, idx[9]])
+    aos = (beta + s_aos * blocks[10, idx[10]], beta + s_aos * blocks[11, idx[11]])
+    diff_pa = 0.5 * rho * tas[0] * abs(tas[0])
+    i = idx[12]
+    n = blocks[12]
+    att = (tr[10] + s_att[0] * n[i], tr[11] + s_att[1] * n[i + 1], tr[12] + s_att[2] * n[i + 2])
+    new = (idx[0] + 3, idx[1] + 3, idx[2] + 3, idx[3] + 2, idx[4] + 1, idx[5] + 1, idx[6] + 1, idx[7] + 1,
+           idx[8] + 1, idx[9] + 1, idx[10] + 1, idx[11] + 1, idx[12] + 3)
+    return True, new, gyro, acc, mag, p_meas, temp, p_alt, tas, aoa, aos, att, diff_pa
 
 
 class SensorSuite:
@@ -52,7 +130,11 @@ class SensorSuite:
         self.faults = faults
         self.home = tuple(home)
         self.rho = rho
-        self._streams = {key: NoiseStream(seed, sid) for key, sid in _STREAM.items()}
+        # the streams the fault-free frame reads (:func:`sample_clean`) draw into the rows of one array
+        self._blocks = np.empty((len(_CLEAN_STREAMS), BLOCK))
+        rows = {key: self._blocks[k] for k, key in enumerate(_CLEAN_STREAMS)}
+        self._streams = {key: NoiseStream(seed, sid, rows.get(key)) for key, sid in _STREAM.items()}
+        self._clean_streams = [self._streams[key] for key in _CLEAN_STREAMS]
         self._normal = {key: stream.normal for key, stream in self._streams.items()}
         self._gyro_bias = list(config["gyro"]["bias"])
         self._acc_bias = list(config["accel"]["bias"])
@@ -79,6 +161,16 @@ class SensorSuite:
         self._air_normals = [self._normal[(u, i)] for u, i in ((Unit.AIRSPEED, 1), (Unit.AIRSPEED, 2), (Unit.AIRSPEED, 3),
                                                               (Unit.AOA, 1), (Unit.AOA, 2), (Unit.AOA, 3),
                                                               (Unit.AOS, 1), (Unit.AOS, 2))]
+        b = config["baro"]
+        # what the fault-free frame takes of the configuration (:func:`sample_clean`)
+        self._clean_config = (tuple(float(v) for v in config["gyro"]["sigma"]),
+                              tuple(float(v) for v in config["accel"]["sigma"]),
+                              tuple(float(v) for v in config["mag"]["sigma"]), tuple(float(v) for v in self._mag_ned),
+                              float(self.home[2]),
+                              tuple(float(b[k]) for k in ("sea_level_pressure", "sea_level_temperature", "sigma",
+                                                          "sigma_altitude", "temperature_sigma")),
+                              tuple(float(config[k]["sigma"]) for k in ("airspeed", "aoa", "aos")),
+                              tuple(float(v) for v in config["attitude"]["sigma"]), float(rho))
         # the bias random walks: (bias, walk per sqrt(s), the unit's noise stream), those that walk
         self._walks = [(bias, config[key]["bias_walk"], self._streams[(unit, 1)].normal)
                        for bias, key, unit in ((self._gyro_bias, "gyro", Unit.GYRO), (self._acc_bias, "accel", Unit.ACCEL))
@@ -119,6 +211,10 @@ class SensorSuite:
                 bias[0] += walk * sq * normal()
                 bias[1] += walk * sq * normal()
                 bias[2] += walk * sq * normal()
+        if not self.faults.faults:
+            frame = self._sample_clean(time_usec, t, tr)
+            if frame is not None:
+                return frame
         gyro, ok = self._read(Unit.GYRO, 1, t, [tr.p + self._gyro_bias[0], tr.q + self._gyro_bias[1],
                                                 tr.r + self._gyro_bias[2]], cfg["gyro"]["sigma"])
         updated |= GYRO_BITS if ok else 0
@@ -163,6 +259,23 @@ class SensorSuite:
         gps = self._gps(t, tr) if t + 1e-9 >= self._next_gps else None
         return SensorFrame(time_usec, acc, gyro, mag, p_meas / 100.0, diff_pa / 100.0, p_alt, temp,
                            updated, gps, aoa, aos, tas, valid, att, 1 if ok else 0)
+
+    def _sample_clean(self, time_usec: int, t: float, tr: Truth) -> SensorFrame | None:
+        """:meth:`sample` where no fault acts: the readings in one compiled call
+        (:func:`sample_clean`); None where a noise stream's block runs out (the Python path draws
+        the next)."""
+        streams = self._clean_streams
+        ok, idx, gyro, acc, mag, p_meas, temp, p_alt, tas, aoa, aos, att, diff_pa = sample_clean(
+            self._blocks, tuple([s.i for s in streams]),
+            (tr.p, tr.q, tr.r, tr.fx, tr.fy, tr.fz, tr.pd, tr.va, tr.alpha, tr.beta, tr.phi, tr.theta, tr.psi),
+            tr.c_bn, tuple(self._gyro_bias), tuple(self._acc_bias), *self._clean_config)
+        if not ok:
+            return None
+        for s, i in zip(streams, idx):
+            s.i = i
+        gps = self._gps(t, tr) if t + 1e-9 >= self._next_gps else None
+        return SensorFrame(time_usec, list(acc), list(gyro), list(mag), p_meas / 100.0, diff_pa / 100.0, p_alt, temp,
+                           _CLEAN_UPDATED, gps, list(aoa), list(aos), list(tas), _ALL_AIR_DATA, list(att), 1)
 
     def _air_data_with_faults(self, t, tr, s_tas, s_aoa, s_aos):
         """The air-data sensors through the fault table: (tas, aoa, aos, valid bits)."""
