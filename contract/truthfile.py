@@ -57,6 +57,5 @@ def read_truth(path) -> list[dict]:
         head = next(rows, None)
         if head is None:
             return []
-        # (a list of dicts of 22 floats a row, 15 000 rows a ten-minute flight: zip and map make
-        # each in one call where DictReader's make it key by key)
+        # (15 000 rows a ten-minute flight: zip and map make a row's dict where DictReader goes key by key)
         return [dict(zip(head, map(float, row))) for row in rows if row]

@@ -10,7 +10,6 @@ from contract import atmosphere, geodesy
 from contract.faults import Unit
 from contract.hil import (ABS_PRESSURE, ACC_BITS, AOA_BIT, AOS_BIT, DIFF_PRESSURE, GYRO_BITS, MAG_BITS,
                           PRESSURE_ALT, TAS_BIT, TEMPERATURE)
-
 from zagi_airframe.jit import njit
 
 from ..faults import FaultTable
