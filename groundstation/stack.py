@@ -130,6 +130,8 @@ def compile_kernels(say=None) -> float:
     world.set_controls([0.0, 0.0, 0.0, 0.5], True)
     world.step()
     world.sample()                                      # in flight: the truth's kernel
+    world.step()                                        # the compiled sub-steps and sensor frame (the
+    world.sample()                                      # step before drew their noise's first blocks)
     if helper is not None:
         helper.wait()
         warm_up_kernels(world.af)                     # loads what the helper compiled (or compiles it)
