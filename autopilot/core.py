@@ -473,8 +473,7 @@ class FlightCore:
         """What the named faults leave, and what to do with it (FT_ACTION): a return, or -- level
         flight out of reach -- the glide to a landing site it can reach (Land mode)."""
         r = self.reactions
-        ok, distrusted = nav.healthy, nav.distrusted          # (nav.sensor_ok of each family, inline)
-        healthy = {fam: bool(ok.get(fam, False)) and fam not in distrusted for fam in _FAMILIES}
+        healthy = {fam: nav.sensor_ok(fam) for fam in _FAMILIES}
         r.update(self.estimator.status, nav, healthy, self.in_flight())
         decision = r.decide(nav, self.mode == Mode.MISSION)
         if decision != self._ft_decision and self._ft_decision != "overridden":

@@ -68,6 +68,26 @@ _altitude_from_pressure = njit(atmosphere.altitude_from_pressure)
 
 
 @njit
+def barometer_truth(alt_msl, p0, t0, sigma, sigma_h):
+    """The barometer's clean readings at the true MSL altitude: the ISA static pressure (Eq. 3.15),
+    its noise's sigma (given as a height ``sigma_h`` > 0: sigma_h rho g = sigma_h g p / (R T), the
+    pressure's change over that height) and the static temperature (degC)."""
+    p_true = _pressure_at(alt_msl, p0, t0)
+    if sigma_h > 0:
+        sigma = sigma_h * atmosphere.G_ISA * p_true / (atmosphere.R_AIR * _temperature_at(alt_msl, t0))
+    return p_true, sigma, _temperature_at(alt_msl, t0) - 273.15
+
+
+@njit
+def pressure_altitude(p_meas, p0, t0):
+    """HIL_SENSOR.pressure_alt of a reading: Eq. 3.15 inverted; 0 for a pressure of none or below."""
+    p_alt = _altitude_from_pressure(p_meas, p0, t0)
+    if not math.isfinite(p_alt):
+        p_alt = 0.0 if p_meas <= 0 else p_alt
+    return p_alt
+
+
+@njit
 def sample_clean(blocks, idx, tr, c, bias_g, bias_a, s_g, s_a, s_m, mag_ned, alt0, baro, s_air, s_att, rho):
     """The readings of :meth:`SensorSuite.sample` where no fault acts, in one compiled call, the
     same numbers: each sensor its clean value plus its own seeded noise (the rows of ``blocks``
@@ -94,19 +114,12 @@ def sample_clean(blocks, idx, tr, c, bias_g, bias_a, s_g, s_a, s_m, mag_ned, alt
     mag = (c[0][0] * mn + c[1][0] * me + c[2][0] * md + s_m[0] * n[i],      # C_n^b H (Eq. 3.19)
            c[0][1] * mn + c[1][1] * me + c[2][1] * md + s_m[1] * n[i + 1],
            c[0][2] * mn + c[1][2] * me + c[2][2] * md + s_m[2] * n[i + 2])
-    # barometer: ISA static pressure at the true MSL altitude (Eq. 3.15)
-    p0, t0, sigma_p, sigma_h, sigma_t = baro
-    alt_msl = alt0 - tr[6]
-    p_true = _pressure_at(alt_msl, p0, t0)
-    if sigma_h > 0:
-        sigma_p = sigma_h * atmosphere.G_ISA * p_true / (atmosphere.R_AIR * _temperature_at(alt_msl, t0))
+    p0, t0, sigma, sigma_h, sigma_t = baro            # the barometer (Eq. 3.15)
+    p_true, sigma_p, temp = barometer_truth(alt0 - tr[6], p0, t0, sigma, sigma_h)
     i = idx[3]
     p_meas = p_true + sigma_p * blocks[3, i]
-    temp = _temperature_at(alt_msl, t0) - 273.15
     temp += sigma_t * blocks[3, i + 1]
-    p_alt = _altitude_from_pressure(p_meas, p0, t0)
-    if not math.isfinite(p_alt):
-        p_alt = 0.0 if p_meas <= 0 else p_alt
+    p_alt = pressure_altitude(p_meas, p0, t0)
     s_tas, s_aoa, s_aos = s_air
     va, alpha, beta = tr[7], tr[8], tr[9]
     tas = (va + s_tas * blocks[4, idx[4]], va + s_tas * blocks[5, idx[5]], va + s_tas * blocks[6, idx[6]])
@@ -227,19 +240,12 @@ class SensorSuite:
         updated |= MAG_BITS if ok else 0
         # barometer: ISA static pressure at the true MSL altitude (Eq. 3.15)
         b = cfg["baro"]
-        alt_msl = self.home[2] - tr.pd
-        p_true = atmosphere.pressure_at(alt_msl, b["sea_level_pressure"], b["sea_level_temperature"])
-        sigma_p = b["sigma"]
-        if b["sigma_altitude"] > 0:  # sigma given as height: sigma_p = sigma_h rho g (dp/dh)
-            sigma_p = b["sigma_altitude"] * atmosphere.G_ISA * p_true / (
-                atmosphere.R_AIR * atmosphere.temperature_at(alt_msl, b["sea_level_temperature"]))
+        p0, t0 = b["sea_level_pressure"], b["sea_level_temperature"]
+        p_true, sigma_p, temp = barometer_truth(self.home[2] - tr.pd, p0, t0, b["sigma"], b["sigma_altitude"])
         p_meas, ok = self._read1(Unit.BARO, 1, t, p_true, sigma_p)
-        temp = atmosphere.temperature_at(alt_msl, b["sea_level_temperature"]) - 273.15
         temp += b["temperature_sigma"] * self._streams[(Unit.BARO, 1)].normal()
         updated |= (ABS_PRESSURE | PRESSURE_ALT | TEMPERATURE) if ok else 0
-        p_alt = atmosphere.altitude_from_pressure(p_meas, b["sea_level_pressure"], b["sea_level_temperature"])
-        if not math.isfinite(p_alt):
-            p_alt = 0.0 if p_meas <= 0 else p_alt
+        p_alt = pressure_altitude(p_meas, p0, t0)
         # air data (Ch. 7): three TAS, three AoA vanes, two AoS vanes
         s_tas, s_aoa, s_aos = cfg["airspeed"]["sigma"], cfg["aoa"]["sigma"], cfg["aos"]["sigma"]
         if not self.faults.faults:              # fast path: every sensor its clean value + its own noise
