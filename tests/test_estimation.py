@@ -227,6 +227,41 @@ def test_rakf_bank_names_the_sensor_or_actuator_the_book_filter_cannot():
     assert zero_bank["channel_pct"] > 90 and zero_bank["error_ratio"] < zero_book["error_ratio"] / 3
 
 
+def test_the_banks_filters_side_by_side_are_each_the_filter_alone():
+    """:func:`kernels.bank_step_direct` (every hypothesis in one vectorised loop, Cholesky) is
+    the general :func:`kernels.bank_step` (LAPACK's solve, Joseph form) where H = I and R is
+    diagonal: the same statistics, estimates and covariances to rounding, for every hypothesis
+    -- sensors left out, actuators ignored -- and, where a hypothesis's S is not positive
+    definite, statistic inf with its prediction kept."""
+    from autopilot.estimation import kernels
+    rng = np.random.default_rng(7)
+    n, m, p = 9, 9, 5
+    F = np.eye(n) + 0.05 * rng.standard_normal((n, n))
+    b = 0.3 * rng.standard_normal((n, p))
+    q = np.diag(rng.uniform(1e-4, 1e-2, n))
+    x = rng.standard_normal(n)
+    xn = F @ x + 0.1 * rng.standard_normal(n)
+    k = m + p
+    hx = x + 0.1 * rng.standard_normal((k, n))
+    a = rng.standard_normal((k, n, n))
+    hp = np.einsum("kij,klj->kil", a, a) * 0.01 + 1e-3 * np.eye(n)
+    hr_diag = np.tile(rng.uniform(1e-3, 1e-1, n), (k, 1))
+    for i in range(m):
+        hr_diag[i, i] *= 1e8                                 # "sensor i faulty"
+    hr_diag[3, 5] = -1e6                                     # S of hypothesis 3 not positive definite
+    z = xn + 0.05 * rng.standard_normal(n)
+    stats, x_out, p_out = kernels.bank_step_direct(x, F, b, xn, q, hx, hp, hr_diag, z, m, 4.0)
+    ref_stats, ref_x, ref_p = kernels.bank_step(x, F, b, np.eye(n), xn, xn.copy(), q, hx, hp,
+                                                np.array([np.diag(r) for r in hr_diag]), z, m, 4.0)
+    good = [h for h in range(k) if h != 3]
+    np.testing.assert_allclose(stats[good], ref_stats[good], rtol=1e-8)
+    np.testing.assert_allclose(x_out[good], ref_x[good], rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(p_out[good], ref_p[good], rtol=1e-6, atol=1e-10)
+    assert np.array_equal(p_out, np.swapaxes(p_out, 1, 2))      # each covariance symmetric
+    x_pred = xn + F @ (hx[3] - x)
+    assert stats[3] == np.inf and np.allclose(x_out[3], x_pred, atol=1e-12)
+
+
 def test_sole_observation_finds_the_state_only_one_sensor_sees():
     """h is measured by the barometer alone and moves nothing else the filter measures: without
     it h is unobservable; without any other sensor every state is still seen (theta through the
@@ -538,3 +573,14 @@ def test_rakf_bank_compares_its_hypotheses_less_their_fault_free_baselines():
         raw.append(np.mean(r_gap))
         centred.append(np.mean(c_gap))
     assert np.mean(raw) < -10 and np.mean(centred) > -6, (raw, centred)
+
+
+def test_the_fault_estimators_mean_is_numpys_to_the_bit():
+    """The scale factor's mean of squared innovations (:func:`fault_estimation._mean`) sums as
+    numpy does: the same float for every length a window can have, and beyond."""
+    from autopilot.estimation.fault_estimation import _mean
+    rng = np.random.default_rng(3)
+    for n in [*range(1, 40), 127, 128, 129, 300]:
+        for _ in range(50):
+            values = (rng.standard_normal(n) * 10.0 ** rng.integers(-6, 4)).tolist()
+            assert _mean(values) == float(np.mean(values)), n

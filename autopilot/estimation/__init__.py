@@ -106,9 +106,9 @@ def warm_up(model=None, part: int | None = None) -> None:
                           np.array([eye] * 14), x, 9, 1.0)
         kernels.bank_step_direct(x, eye, np.zeros((n, 5)), x, eye, np.zeros((14, n)), np.array([eye] * 14),
                                  np.ones((14, n)), x, 9, 1.0)
-        xa, pa, ha, _ = kernels.augmented_predict(np.zeros(n + 2), np.eye(n + 2), eye, np.zeros((n, 5)), eye, x, x, x,
-                                                  eye, eye, np.zeros(5), np.array([0]), np.array([0]),
-                                                  np.zeros((1, 2)))
+        xa, pa, ha, _, _ = kernels.augmented_predict(np.zeros(n + 2), np.eye(n + 2), eye, np.zeros((n, 5)), eye, x, x, x,
+                                                     eye, eye, np.zeros(5), np.array([0]), np.array([0]),
+                                                     np.zeros((1, 2)))
         kernels.augmented_update(xa, pa, ha, x, eye, eye)
         multiple_scale_factors(eye, eye, eye)
         kernels.airdata_sets_step(np.zeros((3, 3)), np.array([i3, i3, i3]), i3, i3, i3, i3, i3, i3,

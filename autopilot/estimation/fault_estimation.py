@@ -80,6 +80,38 @@ OFFSET_PRIOR, OFFSET_WALK = 0.5236 / np.sqrt(3.0), 0.001
 ETA_RANGE, OFFSET_RANGE = (-0.2, 1.5), 1.0
 
 
+def _mean(values: list) -> float:
+    """``float(np.mean(values))`` of a short list, to the bit, for under half of numpy's cost on
+    ten numbers: numpy sums a list pairwise -- in eight partial sums from eight elements up,
+    combined as ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7)), the rest added after -- and
+    divides by the count; this is that order (up to 128 numbers, beyond which numpy halves the
+    list first: numpy's own mean then)."""
+    n = len(values)
+    if n > 128:
+        return float(np.mean(values))
+    if n < 8:
+        total = 0.0
+        for v in values:
+            total += v
+        return float(total / n)
+    s0, s1, s2, s3, s4, s5, s6, s7 = values[:8]
+    i = 8
+    while i + 8 <= n:
+        s0 += values[i]
+        s1 += values[i + 1]
+        s2 += values[i + 2]
+        s3 += values[i + 3]
+        s4 += values[i + 4]
+        s5 += values[i + 5]
+        s6 += values[i + 6]
+        s7 += values[i + 7]
+        i += 8
+    total = ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))
+    for v in values[i:]:
+        total += v
+    return float(total / n)
+
+
 class FaultEstimator:
     """Augmented-state filter for the named faults, each ``(kind, index)``: "sensor" (measurement
     ``index``) or "actuator" (actuator ``index``); started with the first at ``x``, ``P``; ``R``
@@ -209,9 +241,9 @@ class FaultEstimator:
         self.age += 1
         kinds, idxs, walks = self._structure()
         a = np.zeros(B.shape[1]) if a is None else np.asarray(a, float)
-        xa, Pa, Ha, hph = kernels.augmented_predict(self.x, self.P, F, B, H, x_nom, xn_pred, zn, Q, self.R, a,
-                                                    kinds, idxs, walks)
-        e = np.asarray(z, float) - self._predicted(xa, H, xn_pred, zn, kinds, idxs)
+        xa, Pa, Ha, hph, zp = kernels.augmented_predict(self.x, self.P, F, B, H, x_nom, xn_pred, zn, Q, self.R,
+                                                        a, kinds, idxs, walks)
+        e = np.asarray(z, float) - zp
         gated = self._gate_constant(e, hph, Pa)
         if self.constant:
             hph = Ha @ Pa @ Ha.T                # (the bias may have been learnt again: Pa changed)
@@ -225,7 +257,7 @@ class FaultEstimator:
         R = self.R.copy()
         for kind, idx in self.faults:
             if kind == "sensor":
-                c_ii = float(np.mean([v[idx] ** 2 for v in self.innovations]))
+                c_ii = _mean([v[idx] ** 2 for v in self.innovations])
                 self.scale[idx] = max(1.0, (c_ii - hph[idx, idx]) / self.R[idx, idx])
                 R[idx, idx] *= self.scale[idx]
         if gated:
@@ -259,17 +291,6 @@ class FaultEstimator:
             if not (np.isfinite(self.form.x).all() and np.isfinite(self.form.P).all()):
                 self.form = None
         return self.x[:n].copy(), self.P[:n, :n].copy()
-
-    @staticmethod
-    def _predicted(xa, H, xn_pred, zn, kinds, idxs):
-        """The predicted measurement: the nominal one moved by the states' prediction, plus each
-        sensor fault's bias."""
-        n = xn_pred.shape[0]
-        zp = zn + H @ (xa[:n] - xn_pred)
-        for f in range(len(kinds)):
-            if kinds[f] == 0:
-                zp[idxs[f]] += xa[n + 2 * f]
-        return zp
 
     def _gate_constant(self, e, hph, Pa):
         """For the twin's sensor (``constant``, one fault alone): ``(index, the innovation at the

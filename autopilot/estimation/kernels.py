@@ -184,109 +184,146 @@ def bank_step(x, F, b, H, xn, zn, q, hx, hp, hr, z, m, q_r2):
 
 
 @njit
-def _cholesky_solve_inplace(s, rhs, n, k):
-    """Solve s X = rhs (s symmetric positive definite, n x n; rhs n x k, overwritten by X) by
-    Cholesky in loops: the bank's 9 x 9 systems without a LAPACK call's overhead each."""
-    L = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            acc = s[i, j]
-            for q in range(j):
-                acc -= L[i, q] * L[j, q]
-            if i == j:
-                if acc <= 0.0:
-                    return False
-                L[i, i] = math.sqrt(acc)
-            else:
-                L[i, j] = acc / L[j, j]
-    for c in range(k):
-        for i in range(n):                       # forward: L y = b
-            acc = rhs[i, c]
-            for q in range(i):
-                acc -= L[i, q] * rhs[q, c]
-            rhs[i, c] = acc / L[i, i]
-        for i in range(n - 1, -1, -1):           # back: L^T x = y
-            acc = rhs[i, c]
-            for q in range(i + 1, n):
-                acc -= L[q, i] * rhs[q, c]
-            rhs[i, c] = acc / L[i, i]
-    return True
-
-
-@njit
 def bank_step_direct(x, F, b, xn, q, hx, hp, hr_diag, z, m, q_r2):
     """:func:`bank_step` where every sensor measures its state (H = I) and R is diagonal (the
     bank's hypotheses in flight and on the book's model), in loops: e = z - x_pred, S = P_pred +
-    R, K = P_pred S^-1, P = P_pred - K P_pred. ``hr_diag`` (k x n): each hypothesis's R diagonal."""
-    k, n = hx.shape[0], x.shape[0]
-    stats = np.empty(k)
-    x_out = np.empty_like(hx)
-    p_out = np.empty_like(hp)
-    fp = np.empty((n, n))
-    pp = np.empty((n, n))
-    s = np.empty((n, n))
-    rhs = np.empty((n, n + 1))
-    dx = np.empty(n)
-    xp = np.empty(n)
-    e = np.empty(n)
+    R by Cholesky, K = P_pred S^-1, P = P_pred - K P_pred (the optimal gain's update: the Joseph
+    form's value for a quarter of the work), symmetric. ``hr_diag`` (k x n): each hypothesis's R
+    diagonal. A hypothesis whose S is not positive definite gets statistic inf, x_pred and P_pred.
+
+    The filters run side by side: every element of all k of them in one innermost loop over the
+    hypotheses (padded to a multiple of 8), which the compiler vectorises -- each filter's
+    arithmetic, in its own order, is that of one filter alone, while a loop per filter would wait
+    on each sum's last addition."""
+    k0, n = hx.shape[0], x.shape[0]
+    k = ((k0 + 7) // 8) * 8
+    P = np.empty((n, n, k))          # (i, j, hypothesis); the padding lanes copy the first
+    dx = np.empty((n, k))
+    hrd = np.empty((n, k))
     for h in range(k):
+        src = h if h < k0 else 0
         for i in range(n):
-            dx[i] = hx[h, i] - x[i]
-        for i in range(n):
-            acc = xn[i]
+            dx[i, h] = hx[src, i] - x[i]
+            hrd[i, h] = hr_diag[src, i]
             for j in range(n):
-                acc += F[i, j] * dx[j]
-            xp[i] = acc
-            e[i] = z[i] - acc
-        # P_pred = F P F^T + Q (+ q_r^2 b_j b_j^T for an actuator hypothesis)
+                P[i, j, h] = hp[src, i, j]
+    # x_pred = x_nom + F (x_h - x) (the shared linearisation), e = z - x_pred
+    xp = np.empty((n, k))
+    e = np.empty((n, k))
+    for i in range(n):
+        for h in range(k):
+            xp[i, h] = xn[i]
+        for j in range(n):
+            f = F[i, j]
+            for h in range(k):
+                xp[i, h] += f * dx[j, h]
+        for h in range(k):
+            e[i, h] = z[i] - xp[i, h]
+    # P_pred = F P F^T + Q (its upper triangle, mirrored), + q_r^2 b_j b_j^T for actuator j
+    fp = np.zeros((n, n, k))
+    for i in range(n):
+        for l in range(n):
+            f = F[i, l]
+            for j in range(n):
+                for h in range(k):
+                    fp[i, j, h] += f * P[l, j, h]
+    pp = np.empty((n, n, k))
+    for i in range(n):
+        for j in range(i, n):
+            for h in range(k):
+                pp[i, j, h] = q[i, j]
+            for l in range(n):
+                f = F[j, l]
+                for h in range(k):
+                    pp[i, j, h] += fp[i, l, h] * f
+            for h in range(k):
+                pp[j, i, h] = pp[i, j, h]
+    for h in range(m, k0):
+        jj = h - m
         for i in range(n):
             for j in range(n):
-                acc = 0.0
-                for l in range(n):
-                    acc += F[i, l] * hp[h, l, j]
-                fp[i, j] = acc
+                pp[i, j, h] += q_r2 * b[i, jj] * b[j, jj]
+    # S = L L^T (its lower triangle), then S^-1 [P_pred^T | e] by forward and back substitution
+    L = np.zeros((n, n, k))
+    ok = np.ones(k, dtype=np.bool_)
+    acc = np.empty(k)
+    for i in range(n):
+        for j in range(i + 1):
+            if i == j:
+                for h in range(k):
+                    acc[h] = pp[i, j, h] + hrd[i, h]
+            else:
+                for h in range(k):
+                    acc[h] = pp[i, j, h]
+            for c in range(j):
+                for h in range(k):
+                    acc[h] -= L[i, c, h] * L[j, c, h]
+            if i == j:
+                for h in range(k):
+                    a = acc[h]
+                    if a <= 0.0:             # not positive definite: this hypothesis fails
+                        ok[h] = False
+                        a = 1.0
+                    L[i, i, h] = math.sqrt(a)
+            else:
+                for h in range(k):
+                    L[i, j, h] = acc[h] / L[j, j, h]
+    rhs = np.empty((n, n + 1, k))
+    for i in range(n):
+        for j in range(n):
+            for h in range(k):
+                rhs[i, j, h] = pp[j, i, h]  # (P_pred S^-1)^T = S^-1 P_pred^T
+        for h in range(k):
+            rhs[i, n, h] = e[i, h]
+    for c in range(n + 1):
         for i in range(n):
-            for j in range(i, n):
-                acc = q[i, j]
-                for l in range(n):
-                    acc += fp[i, l] * F[j, l]
-                pp[i, j] = acc
-                pp[j, i] = acc
-        if h >= m:
-            jj = h - m
+            for r in range(i):
+                for h in range(k):
+                    rhs[i, c, h] -= L[i, r, h] * rhs[r, c, h]
+            for h in range(k):
+                rhs[i, c, h] = rhs[i, c, h] / L[i, i, h]
+        for i in range(n - 1, -1, -1):
+            for r in range(i + 1, n):
+                for h in range(k):
+                    rhs[i, c, h] -= L[r, i, h] * rhs[r, c, h]
+            for h in range(k):
+                rhs[i, c, h] = rhs[i, c, h] / L[i, i, h]
+    # e^T S^-1 e; x = x_pred + K e; P = P_pred - K P_pred (rhs holds K^T), upper triangle mirrored
+    stats = np.zeros(k)
+    for i in range(n):
+        for h in range(k):
+            stats[h] += e[i, h] * rhs[i, n, h]
+    xo = np.empty((n, k))
+    for i in range(n):
+        for h in range(k):
+            xo[i, h] = xp[i, h]
+        for j in range(n):
+            for h in range(k):
+                xo[i, h] += rhs[j, i, h] * e[j, h]
+    po = np.empty((n, n, k))
+    for i in range(n):
+        for j in range(i, n):
+            for h in range(k):
+                po[i, j, h] = pp[i, j, h]
+            for l in range(n):
+                for h in range(k):
+                    po[i, j, h] -= rhs[l, i, h] * pp[l, j, h]
+    x_out = np.empty((k0, n))
+    p_out = np.empty((k0, n, n))
+    for h in range(k0):
+        if ok[h]:
             for i in range(n):
-                for j in range(n):
-                    pp[i, j] += q_r2 * b[i, jj] * b[j, jj]
-        for i in range(n):
-            for j in range(n):
-                s[i, j] = pp[i, j]
-                rhs[i, j] = pp[j, i]          # (P_pred S^-1)^T = S^-1 P_pred
-            s[i, i] += hr_diag[h, i]
-            rhs[i, n] = e[i]
-        if not _cholesky_solve_inplace(s, rhs, n, n + 1):
+                x_out[h, i] = xo[i, h]
+                for j in range(i, n):
+                    p_out[h, i, j] = po[i, j, h]
+                    p_out[h, j, i] = po[i, j, h]
+        else:
             stats[h] = np.inf
-            x_out[h] = xp
-            p_out[h] = pp
-            continue
-        st = 0.0
-        for i in range(n):
-            st += e[i] * rhs[i, n]
-        stats[h] = st
-        # K = P_pred S^-1 (rhs holds S^-1 P_pred = K^T); x = x_pred + K e; P = P_pred - K P_pred,
-        # symmetric (the optimal gain's update: the Joseph form's value, for a quarter of the work)
-        for i in range(n):
-            acc = xp[i]
-            for j in range(n):
-                acc += rhs[j, i] * e[j]
-            x_out[h, i] = acc
-        for i in range(n):
-            for j in range(i, n):
-                acc = pp[i, j]
-                for l in range(n):
-                    acc -= rhs[l, i] * pp[l, j]
-                p_out[h, i, j] = acc
-                p_out[h, j, i] = acc
-    return stats, x_out, p_out
+            for i in range(n):
+                x_out[h, i] = xp[i, h]
+                for j in range(n):
+                    p_out[h, i, j] = pp[i, j, h]
+    return stats[:k0].copy(), x_out, p_out
 
 
 @njit
@@ -296,7 +333,8 @@ def augmented_predict(x, P, F, B, H, x_nom, xn_pred, zn, Q, R, a, kinds, idxs, w
     input column; ``walks[f]`` its parameters' random walks, per step), its two parameters --
     a sensor's bias and rate (b_k = b_{k-1} + b_dot), an actuator's effectiveness and offset
     (the input moves (eta - 1) a_j + d more than commanded). Returns the augmented prediction,
-    its covariance, the innovation and H_a P H_a^T, and H_a."""
+    its covariance, H_a, H_a P H_a^T and the predicted measurement (the nominal one moved by the
+    states' prediction, plus each sensor fault's bias)."""
     n, k, m = x_nom.shape[0], x.shape[0], R.shape[0]
     nf = kinds.shape[0]
     fa = np.eye(k)
@@ -330,7 +368,7 @@ def augmented_predict(x, P, F, B, H, x_nom, xn_pred, zn, Q, R, a, kinds, idxs, w
     for f in range(nf):
         if kinds[f] == 0:
             zp[idxs[f]] += par[2 * f]
-    return xa, pa, ha, ha @ pa @ ha.T
+    return xa, pa, ha, ha @ pa @ ha.T, zp
 
 
 @njit
