@@ -157,8 +157,14 @@ def _gps(g) -> tuple:
 
 
 def _valid_bits(m) -> int:
-    return sum(1 << i for i, ok in enumerate((m.gyro_ok, m.acc_ok, m.mag_ok, m.baro_ok, m.diff_ok,
-                                              m.attitude_ok, m.gps is not None)) if ok)
+    flags = (m.gyro_ok, m.acc_ok, m.mag_ok, m.baro_ok, m.diff_ok, m.attitude_ok, m.gps is not None)
+    bits = _VALID_BITS.get(flags)
+    if bits is None:                # (a frame's flags are one of a few combinations: each summed once)
+        bits = _VALID_BITS[flags] = sum(1 << i for i, ok in enumerate(flags) if ok)
+    return bits
+
+
+_VALID_BITS: dict = {}
 
 
 class FlightRecord:

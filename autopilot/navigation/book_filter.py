@@ -609,7 +609,9 @@ class BookFilter:
                  and m.t >= self._hold_until)
         # the surfaces as they move: the airframe's first-order actuator lags (Tables of the
         # airframe file), so a saturated aileron step is not read as a fault
-        self._u_eff = [e + (float(c) - e) * k for e, c, k in zip(self._u_eff, self.inputs, self._lag)]
+        (e0, e1, e2, e3), (c0, c1, c2, c3), (k0, k1, k2, k3) = self._u_eff, inputs, self._lag
+        self._u_eff = [e0 + (float(c0) - e0) * k0, e1 + (float(c1) - e1) * k1, e2 + (float(c2) - e2) * k2,
+                       e3 + (float(c3) - e3) * k3]
         if not ready:
             # the average is of the interval before a filter step only: summed over a long hold
             # before arming, the idle surfaces of the hold made the first step's input wrong, and
@@ -617,7 +619,8 @@ class BookFilter:
             self._u_sum = [0.0] * 4
             self._u_n = 0
             self._acc_sum = [0.0, 0.0, 0]
-        self._u_sum = [a + e for a, e in zip(self._u_sum, self._u_eff)]
+        (a0, a1, a2, a3), u_eff = self._u_sum, self._u_eff
+        self._u_sum = [a0 + u_eff[0], a1 + u_eff[1], a2 + u_eff[2], a3 + u_eff[3]]
         self._u_n += 1
         if self.propulsion is not None and ready and m.acc_ok and not self.accel_held:
             # the propulsion check's residual: the accelerometer's specific force along body x

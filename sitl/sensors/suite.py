@@ -88,26 +88,38 @@ def pressure_altitude(p_meas, p0, t0):
 
 
 @njit
-def sample_clean(blocks, idx, tr, c, bias_g, bias_a, s_g, s_a, s_m, mag_ned, alt0, baro, s_air, s_att, rho):
+def sample_clean(blocks, idx, tr, c, bias_g, bias_a, walks, s_g, s_a, s_m, mag_ned, alt0, baro, s_air, s_att, rho):
     """The readings of :meth:`SensorSuite.sample` where no fault acts, in one compiled call, the
     same numbers: each sensor its clean value plus its own seeded noise (the rows of ``blocks``
     read from ``idx``, in :data:`_CLEAN_STREAMS` order). ``tr`` the truth's (p, q, r, fx, fy, fz,
-    pd, va, alpha, beta, phi, theta, psi), ``c`` its direction cosines, ``baro`` (sea-level
-    pressure, temperature, sigma, sigma as a height, temperature sigma), ``s_air`` the TAS, AoA and
-    AoS sigmas. Returns ``(ok, idx, gyro, acc, mag, p_meas, temperature, p_alt, tas, aoa, aos,
-    attitude, diff_pa)``; not ``ok`` (nothing read) when a stream would start its next block."""
+    pd, va, alpha, beta, phi, theta, psi), ``c`` its direction cosines, ``walks`` the gyro and
+    accelerometer biases' random walks this frame (whether each walks, its step's sigma: first
+    three normals of the unit's stream each), ``baro`` (sea-level pressure, temperature, sigma,
+    sigma as a height, temperature sigma), ``s_air`` the TAS, AoA and AoS sigmas. Returns ``(ok,
+    idx, bias_g, bias_a, gyro, acc, mag, p_meas, temperature, p_alt, tas, aoa, aos, attitude,
+    diff_pa)``; not ``ok`` (nothing read) when a stream would start its next block."""
+    g_walks, g_step, a_walks, a_step = walks
     for k in range(13):
-        if idx[k] + _CLEAN_NEEDS[k] > blocks.shape[1]:
+        need = _CLEAN_NEEDS[k] + (3 if (k == 0 and g_walks) or (k == 1 and a_walks) else 0)
+        if idx[k] + need > blocks.shape[1]:
             z3 = (0.0, 0.0, 0.0)
-            return False, idx, z3, z3, z3, 0.0, 0.0, 0.0, z3, z3, (0.0, 0.0), z3, 0.0
+            return False, idx, z3, z3, z3, z3, z3, 0.0, 0.0, 0.0, z3, z3, (0.0, 0.0), z3, 0.0
     i = idx[0]
     n = blocks[0]
+    if g_walks:                                       # (the walk's normals come first: SensorSuite.sample)
+        bias_g = (bias_g[0] + g_step * n[i], bias_g[1] + g_step * n[i + 1], bias_g[2] + g_step * n[i + 2])
+        i += 3
     gyro = (tr[0] + bias_g[0] + s_g[0] * n[i], tr[1] + bias_g[1] + s_g[1] * n[i + 1],
             tr[2] + bias_g[2] + s_g[2] * n[i + 2])
+    gi = i + 3
     i = idx[1]
     n = blocks[1]
+    if a_walks:
+        bias_a = (bias_a[0] + a_step * n[i], bias_a[1] + a_step * n[i + 1], bias_a[2] + a_step * n[i + 2])
+        i += 3
     acc = (tr[3] + bias_a[0] + s_a[0] * n[i], tr[4] + bias_a[1] + s_a[1] * n[i + 1],
            tr[5] + bias_a[2] + s_a[2] * n[i + 2])
+    ai = i + 3
     mn, me, md = mag_ned
     i = idx[2]
     n = blocks[2]
@@ -129,9 +141,9 @@ def sample_clean(blocks, idx, tr, c, bias_g, bias_a, s_g, s_a, s_m, mag_ned, alt
     i = idx[12]
     n = blocks[12]
     att = (tr[10] + s_att[0] * n[i], tr[11] + s_att[1] * n[i + 1], tr[12] + s_att[2] * n[i + 2])
-    new = (idx[0] + 3, idx[1] + 3, idx[2] + 3, idx[3] + 2, idx[4] + 1, idx[5] + 1, idx[6] + 1, idx[7] + 1,
+    new = (gi, ai, idx[2] + 3, idx[3] + 2, idx[4] + 1, idx[5] + 1, idx[6] + 1, idx[7] + 1,
            idx[8] + 1, idx[9] + 1, idx[10] + 1, idx[11] + 1, idx[12] + 3)
-    return True, new, gyro, acc, mag, p_meas, temp, p_alt, tas, aoa, aos, att, diff_pa
+    return True, new, bias_g, bias_a, gyro, acc, mag, p_meas, temp, p_alt, tas, aoa, aos, att, diff_pa
 
 
 class SensorSuite:
@@ -187,6 +199,7 @@ class SensorSuite:
         self._walks = [(bias, config[key]["bias_walk"], self._streams[(unit, 1)].normal)
                        for bias, key, unit in ((self._gyro_bias, "gyro", Unit.GYRO), (self._acc_bias, "accel", Unit.ACCEL))
                        if config[key]["bias_walk"] > 0]
+        self._walk_sigmas = (float(config["gyro"]["bias_walk"]), float(config["accel"]["bias_walk"]))
 
     # -- helpers ---------------------------------------------------------------------------------
     def _read(self, unit, inst, t, clean, sigmas):
@@ -217,16 +230,16 @@ class SensorSuite:
         cfg = self.cfg
         updated = 0
         # gyro and accelerometer, slow biases as random walks
+        sq = math.sqrt(dt) if dt > 0 else 0.0
+        if not self.faults.faults:
+            frame = self._sample_clean(time_usec, t, tr, sq)     # (the bias walks in it)
+            if frame is not None:
+                return frame
         if dt > 0:
-            sq = math.sqrt(dt)
             for bias, walk, normal in self._walks:
                 bias[0] += walk * sq * normal()
                 bias[1] += walk * sq * normal()
                 bias[2] += walk * sq * normal()
-        if not self.faults.faults:
-            frame = self._sample_clean(time_usec, t, tr)
-            if frame is not None:
-                return frame
         gyro, ok = self._read(Unit.GYRO, 1, t, [tr.p + self._gyro_bias[0], tr.q + self._gyro_bias[1],
                                                 tr.r + self._gyro_bias[2]], cfg["gyro"]["sigma"])
         updated |= GYRO_BITS if ok else 0
@@ -265,19 +278,23 @@ class SensorSuite:
         return SensorFrame(time_usec, acc, gyro, mag, p_meas / 100.0, diff_pa / 100.0, p_alt, temp,
                            updated, gps, aoa, aos, tas, valid, att, 1 if ok else 0)
 
-    def _sample_clean(self, time_usec: int, t: float, tr: Truth) -> SensorFrame | None:
-        """:meth:`sample` where no fault acts: the readings in one compiled call
-        (:func:`sample_clean`); None where a noise stream's block runs out (the Python path draws
-        the next)."""
+    def _sample_clean(self, time_usec: int, t: float, tr: Truth, sq: float) -> SensorFrame | None:
+        """:meth:`sample` where no fault acts, ``sq`` the square root of the time step (0 for
+        none): the bias walks and the readings in one compiled call (:func:`sample_clean`); None
+        where a noise stream's block runs out (nothing done: the Python path draws the next)."""
         streams = self._clean_streams
-        ok, idx, gyro, acc, mag, p_meas, temp, p_alt, tas, aoa, aos, att, diff_pa = sample_clean(
+        g_walk, a_walk = self._walk_sigmas
+        walks = (sq > 0 and g_walk > 0, g_walk * sq, sq > 0 and a_walk > 0, a_walk * sq)
+        ok, idx, bias_g, bias_a, gyro, acc, mag, p_meas, temp, p_alt, tas, aoa, aos, att, diff_pa = sample_clean(
             self._blocks, tuple([s.i for s in streams]),
             (tr.p, tr.q, tr.r, tr.fx, tr.fy, tr.fz, tr.pd, tr.va, tr.alpha, tr.beta, tr.phi, tr.theta, tr.psi),
-            tr.c_bn, tuple(self._gyro_bias), tuple(self._acc_bias), *self._clean_config)
+            tr.c_bn, tuple(self._gyro_bias), tuple(self._acc_bias), walks, *self._clean_config)
         if not ok:
             return None
         for s, i in zip(streams, idx):
             s.i = i
+        self._gyro_bias[:] = bias_g              # (in place: the Python path's walks hold these lists)
+        self._acc_bias[:] = bias_a
         gps = self._gps(t, tr) if t + 1e-9 >= self._next_gps else None
         return SensorFrame(time_usec, list(acc), list(gyro), list(mag), p_meas / 100.0, diff_pa / 100.0, p_alt, temp,
                            _CLEAN_UPDATED, gps, list(aoa), list(aos), list(tas), _ALL_AIR_DATA, list(att), 1)
