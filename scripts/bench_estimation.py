@@ -32,7 +32,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from autopilot.estimation import AirDataFDI, make_filter  # noqa: E402
+from autopilot.estimation import AirDataFDI, make_filter, warm_up  # noqa: E402
 from zagi_lab import book_model as bm  # noqa: E402
 from zagi_lab import bookcases as bc  # noqa: E402
 
@@ -72,6 +72,25 @@ def trajectory(F, B, steps: int, rng, loss: float | None = None):
         us.append(u)
         zs.append(x + bm.SIGMA * rng.standard_normal(9))
     return us, zs
+
+
+def episode_split(f, us, zs) -> dict:
+    """The RAKF-bank ``f`` (new) over the same steps, each timed: its step outside and inside its
+    fault episodes (an estimator open before or after the step: a chance alarm's, fault-free),
+    us, and the share of the steps inside."""
+    for u, z in zip(us[:50], zs[:50]):
+        f.step(z, u)
+    spent, steps = [0.0, 0.0], [0, 0]
+    for u, z in zip(us[50:], zs[50:]):
+        inside = f.estimator is not None
+        t0 = time.perf_counter()
+        f.step(z, u)
+        dt = time.perf_counter() - t0
+        k = int(inside or f.estimator is not None)
+        spent[k] += dt
+        steps[k] += 1
+    return {"rakf_bank_quiet": spent[0] / max(steps[0], 1) * 1e6, "rakf_bank_episode": spent[1] / max(steps[1], 1) * 1e6,
+            "rakf_bank_episode_share": steps[1] / max(sum(steps), 1)}
 
 
 def in_flight() -> dict:
@@ -127,6 +146,9 @@ def main(argv=None) -> int:
     ap.add_argument("--flight", action="store_true",
                     help="also the cost in flight: a fault-free 10-minute flight replayed with EST_TYPE 3 and 5")
     args = ap.parse_args(argv)
+    # every kernel loaded first, as the autopilot loads them before a flight (warm_up): the
+    # figures are the steady step, not a first call's load of a kernel the first steps did not use
+    warm_up()
     rng = np.random.default_rng(0)
     F, B = bm.discrete()
     R = np.diag(bm.SIGMA ** 2)
@@ -138,12 +160,15 @@ def main(argv=None) -> int:
             if label and kind not in ("rakf", "rakf_bank"):
                 continue
             f = make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, R, np.zeros(9), np.eye(9), window=bc.WINDOW)
-            for u, z in zip(us[:50], zs[:50]):   # warm up: numba's compiled kernels load (or compile) at first use
+            for u, z in zip(us[:50], zs[:50]):   # (the filter's own start: its windows fill)
                 f.step(z, u)
             t0 = time.perf_counter()
             for u, z in zip(us[50:], zs[50:]):
                 f.step(z, u)
             results[kind + label] = (time.perf_counter() - t0) / (len(zs) - 50) * 1e6
+            if kind == "rakf_bank" and not label:
+                results.update(episode_split(make_filter(kind, F, B, np.eye(9), bc.Q_BOOK, R, np.zeros(9), np.eye(9),
+                                                         window=bc.WINDOW), us, zs))
     fdi = AirDataFDI(0.2, 0.0087, 0.0087, 0.1, 0.01, sigma_attitude=(0.0087, 0.0087, 0.0175))
     c = np.eye(3)
     tas = 10 + 0.2 * rng.standard_normal((args.steps, 3))
@@ -178,7 +203,10 @@ def main(argv=None) -> int:
             if results.get(k) is not None:
                 print(f"| {label} | {results[k]:.0f} |")
         print(f"\nThe default's step over the book RAKF's: {results['default_over_rakf']:.1f}x fault-free, "
-              f"{results['default_over_rakf_in_fault']:.1f}x in a fault (target 2x).")
+              f"{results['default_over_rakf_in_fault']:.1f}x in a fault (target 2x). Fault-free, its step outside "
+              f"fault episodes is {results['rakf_bank_quiet']:.0f} us, inside them {results['rakf_bank_episode']:.0f} us "
+              f"(the fault estimator, its rivals and shadow filters): chance alarms open episodes on "
+              f"{100 * results['rakf_bank_episode_share']:.0f} % of the steps.")
         if args.flight:
             print("\n| in a fault-free 10-minute flight | EST_TYPE 3 (the book's RAKF) | EST_TYPE 5 (the default) |")
             print("|---|---|---|")
@@ -196,6 +224,8 @@ def main(argv=None) -> int:
             elif k.startswith("default_over_rakf"):
                 what = "the default (rakf_bank) / the book's rakf" + (", in a fault" if k.endswith("fault") else "")
                 print(f"{what:22s} {v:8.2f}        (target <= 2)")
+            elif k == "rakf_bank_episode_share":
+                print(f"{'rakf_bank episodes':22s} {100 * v:8.1f} %      (of the fault-free steps: chance alarms' episodes)")
             elif v is None:
                 print(f"{k:22s}   not installed (pip install .[bench])")
             else:
