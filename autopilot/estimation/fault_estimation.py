@@ -150,7 +150,8 @@ class FaultEstimator:
         self.S = None                          # and that innovation's covariance
         self.innovations: deque = deque(maxlen=int(window))
         self.betas_unscaled: deque = deque(maxlen=int(window))
-        self._struct = None                    # the faults as the compiled step takes them
+        self._struct = None                    # the faults as the compiled step takes them, for
+        self._changes = 0                      # ... this count of changes to them and this R
         self.add(kind, index, free=free, constant=constant)
 
     # -- the faults ---------------------------------------------------------------------------
@@ -174,6 +175,7 @@ class FaultEstimator:
         P[k:, k:] = np.diag(prior ** 2)
         self.P = P
         self.faults.append((kind, int(index)))
+        self._changes += 1
         self.quiet.append(0)
         self.priors.append(prior)
         if kind == "sensor" and free:
@@ -190,6 +192,7 @@ class FaultEstimator:
         self.x, self.P = self.x[keep], self.P[np.ix_(keep, keep)]
         kind, idx = self.faults[pos]
         del self.faults[pos], self.quiet[pos], self.priors[pos]
+        self._changes += 1
         if kind == "sensor" and ("sensor", idx) not in self.faults:
             self.free.discard(idx)
             self.constant.discard(idx)
@@ -212,9 +215,9 @@ class FaultEstimator:
     # -- the filter ---------------------------------------------------------------------------
     def _structure(self):
         """The faults as the compiled step takes them: kinds (0 sensor, 1 actuator), indices, the
-        random walks of their two parameters per step (cached until the faults change)."""
-        key = (tuple(self.faults), frozenset(self.free), frozenset(self.constant), self.R[0, 0])
-        if self._struct is None or self._struct[0] != key:
+        random walks of their two parameters per step (cached until the faults or R change)."""
+        st = self._struct
+        if st is None or st[0] != self._changes or st[1] is not self.R:
             kinds = np.array([1 if k == "actuator" else 0 for k, _ in self.faults], dtype=np.int64)
             idxs = np.array([i for _, i in self.faults], dtype=np.int64)
             walks = np.empty((len(self.faults), 2))
@@ -228,8 +231,8 @@ class FaultEstimator:
                     if idx in self.constant:
                         walk = rate_walk = 0.0
                     walks[f] = walk * sd, rate_walk * sd
-            self._struct = (key, kinds, idxs, walks)
-        return self._struct[1:]
+            self._struct = st = (self._changes, self.R, kinds, idxs, walks)
+        return st[2:]
 
     def step(self, z, a, x_nom, F, B, H, xn_pred, zn, Q):
         """One step; ``a`` the actuators' commands, ``B`` their columns, ``x_nom`` the nominal
