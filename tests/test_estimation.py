@@ -584,3 +584,22 @@ def test_the_fault_estimators_mean_is_numpys_to_the_bit():
         for _ in range(50):
             values = (rng.standard_normal(n) * 10.0 ** rng.integers(-6, 4)).tolist()
             assert _mean(values) == float(np.mean(values)), n
+
+
+def test_the_fault_estimators_walks_follow_its_faults_and_its_noise():
+    """The random walks the compiled step takes are rebuilt when a fault is added or removed and
+    when the estimator is given another R (a noise level measured outside it), on any channel."""
+    from autopilot.estimation.fault_estimation import BIAS_WALK, ETA_WALK, FaultEstimator
+    R = np.diag(bm.SIGMA ** 2)
+    est = FaultEstimator("sensor", 3, np.zeros(9), np.eye(9), R)
+    kinds, idxs, walks = est._structure()
+    assert kinds.tolist() == [0] and idxs.tolist() == [3] and walks[0, 0] == BIAS_WALK * bm.SIGMA[3]
+    louder = R.copy()
+    louder[3, 3] *= 4.0
+    est.R = louder
+    assert est._structure()[2][0, 0] == BIAS_WALK * 2.0 * bm.SIGMA[3]
+    est.add("actuator", 1)
+    kinds, idxs, walks = est._structure()
+    assert kinds.tolist() == [0, 1] and idxs.tolist() == [3, 1] and walks[1, 0] == ETA_WALK
+    est.remove(0)
+    assert est._structure()[0].tolist() == [1]
