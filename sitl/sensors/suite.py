@@ -229,12 +229,12 @@ class SensorSuite:
         self._last_t = t
         cfg = self.cfg
         updated = 0
-        # gyro and accelerometer, slow biases as random walks
         sq = math.sqrt(dt) if dt > 0 else 0.0
         if not self.faults.faults:
             frame = self._sample_clean(time_usec, t, tr, sq)     # (the bias walks in it)
             if frame is not None:
                 return frame
+        # gyro and accelerometer, slow biases as random walks
         if dt > 0:
             for bias, walk, normal in self._walks:
                 bias[0] += walk * sq * normal()
