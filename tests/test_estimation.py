@@ -603,3 +603,47 @@ def test_the_fault_estimators_walks_follow_its_faults_and_its_noise():
     assert kinds.tolist() == [0, 1] and idxs.tolist() == [3, 1] and walks[1, 0] == ETA_WALK
     est.remove(0)
     assert est._structure()[0].tolist() == [1]
+
+
+def test_the_banks_rivals_put_off_give_the_numbers_of_rivals_opened_at_once():
+    """The rivals of a fault episode are opened once its named fault is significant and stepped
+    over the steps since (a chance alarm's episode, whose fault never is, runs none): every
+    step's estimate, covariance, verdict and channel are those of rivals opened at the episode's
+    start, to the bit -- on the book's model with chance alarms, a lost elevator and a drifting
+    barometer."""
+    from zagi_lab import fault_matrix as fm
+    F, B = bm.discrete()
+    R = np.diag(bm.SIGMA ** 2)
+    rng = np.random.default_rng(11)
+    x = np.zeros(9)
+    q = np.sqrt(np.diag(bc.Q_BOOK))
+    steps = []
+    for k in range(900):
+        u = fm.input_signal(k * bm.DT, "varying")
+        b = B.copy()
+        if 300 <= k < 500:
+            b[:, 0] *= 0.5                                   # the elevator at half
+        x = F @ x + b @ u + q * rng.standard_normal(9)
+        z = x + bm.SIGMA * rng.standard_normal(9)
+        if k >= 600:
+            z[4] += 0.01 * (k - 600)                         # the barometer drifting (named late)
+        steps.append((u, z))
+    banks = []
+    for defer in (True, False):
+        f = make_filter("rakf_bank", F, B, np.eye(9), bc.Q_BOOK, R, np.zeros(9), np.eye(9), window=bc.WINDOW)
+        f.defer_rivals = defer
+        banks.append(f)
+
+    def rivals(f):
+        return {h: (r[0].x.tobytes(), r[0].P.tobytes(), r[1], list(r[2])) for h, r in f._rivals.items()}
+    named, compared, late = set(), 0, 0
+    for u, z in steps:
+        late += banks[0]._deferred is not None and len(banks[0]._deferred[3]) > 10
+        put_off, at_once = (f.step(z, u) for f in banks)
+        assert (put_off.x.tobytes(), put_off.P.tobytes(), put_off.fault, put_off.channel_index) == (
+            at_once.x.tobytes(), at_once.P.tobytes(), at_once.fault, at_once.channel_index)
+        named.add(put_off.fault)
+        if banks[0]._deferred is None and banks[0]._rivals:
+            assert rivals(banks[0]) == rivals(banks[1])      # once open, the same rivals, to the bit
+            compared += 1
+    assert named >= {"sensor", "actuator"} and compared > 100 and late > 0

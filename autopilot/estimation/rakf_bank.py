@@ -128,6 +128,9 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
     :meth:`_rival_step`; default 2; 0: none -- with ``max_faults`` above 1 there are none)."""
 
     kind = "rakf_bank"
+    #: the rivals of a fault episode opened once its named fault is significant, as if opened at
+    #: its start (:meth:`_open_deferred`); False: at its start (the same numbers, more work)
+    defer_rivals = True
 
     def __init__(self, F, B, H, Q, R, x0, P0, alpha: float = 0.01, window: int = 10, q_r: float = 10.0,
                  f=None, h=None, G=None, evidence: int = 20, linger: int = 200, actuators=None,
@@ -159,6 +162,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self.rivals = int(rivals)
         self._rivals: dict = {}                       # (kind, idx) -> [fault estimator, -2 log-lik. sum, recent ones]
         self._rivals_due = False                      # rivals closed while the named fault looks healthy
+        self._deferred = None                         # rivals put off: (k, evidence, recent steps, steps since)
         self._direct: bool | None = None              # H = I, R diagonal: the bank's loops kernel
         self._hr_diag = None                          # ... and the hypotheses' R diagonals it takes
         self._idle = None                             # (b, the actuator columns that move nothing measured)
@@ -446,32 +450,58 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         self._healthy_betas.clear()
         self._shadows = []
         self._rivals_due = False
+        self._deferred = None
         if rival is None and self.max_faults == 1 and self.rivals >= 1:
-            self._open_rivals(k)
+            if not self.defer_rivals:
+                self._open_rivals(k)
+                return
+            # the rivals are put off until the named fault is significant -- no rival can take
+            # over before (:meth:`_rival_step`), and a chance alarm's fault mostly never is --
+            # and then opened and stepped over the steps since, their numbers those of rivals
+            # opened now (:meth:`_open_deferred`)
+            self._rivals = {}
+            self._deferred = (k, self._evidence().copy(), list(self._recent), [])
 
-    def _open_rivals(self, k: int) -> None:
+    def _open_rivals(self, k: int, ev=None, recent=None) -> None:
         """The named fault and the bank's runners-up, each estimated in its own parametric form
         (a sensor's bias and drift, an actuator's effectiveness and offset), all from the same
         estimate before the last ``evidence`` steps and on the same readings since: their
-        likelihoods compare directly (:meth:`_rival_step`)."""
-        ev = self._evidence()
+        likelihoods compare directly (:meth:`_rival_step`). ``ev``, ``recent``: the bank's
+        evidence and last steps (default: now's)."""
+        ev = self._evidence() if ev is None else ev
         order = [int(j) for j in np.argsort(ev) if int(j) != k and ev[j] < STAT_CAP / 2]
         self._rivals = {}
         for j in [k] + order[:self.rivals]:
             h = ("sensor", j) if j < self.m else ("actuator", j - self.m)
-            r, lls = self._replay(h)
+            r, lls = self._replay(h, recent)
             self._rivals[h] = [r, self._weighted(lls), lls]
 
-    def _replay(self, h: tuple[str, int]):
+    def _open_deferred(self) -> None:
+        """The rivals put off at the named fault's start (:meth:`_start_estimator`), opened as
+        they would have been then and stepped over each step since with that step's readings,
+        linearisation, evidence and last steps -- without the test that a rival takes over, which
+        asks for the named fault significant, as it was at none of those steps but this one (the
+        last, stepped as it comes: :meth:`_rival_step`)."""
+        k, ev, recent, steps = self._deferred
+        self._deferred = None
+        self._open_rivals(k, ev, recent)
+        for z, a, lin, ev_s, recent_s in steps[:-1]:
+            self._rival_step(z, a, lin, ev_s, recent_s, takeover=False)
+        z, a, lin, ev_s, recent_s = steps[-1]
+        self._rival_step(z, a, lin, ev_s, recent_s)
+
+    def _replay(self, h: tuple[str, int], recent=None):
         """A rival for hypothesis ``h``: its fault estimator started at the estimate before the
         last ``evidence`` steps and run over them; returns it and its -2 log-likelihoods. (Not
         from its hypothesis filter: a blind filter has already explained the fault's onset away
         -- the filter blind to the throttle moved the height with a throttle impulse at a
-        barometer's jump -- and a likelihood counted from there would not pay for it.)"""
-        x, P = self._recent[0][:2]
+        barometer's jump -- and a likelihood counted from there would not pay for it.) ``recent``:
+        the last steps (default: now's)."""
+        recent = self._recent if recent is None else recent
+        x, P = recent[0][:2]
         est = FaultEstimator(*h, x, P, self.R, window=self.window, alpha=self.alpha)
         lls: deque = deque(maxlen=self.evidence)
-        for _, _, z, a, (x0, F, b, H, xn, zn, q) in self._recent:
+        for _, _, z, a, (x0, F, b, H, xn, zn, q) in recent:
             est.step(z, a, x0, F, b, H, xn, zn, q)
             lls.append(est.loglik)
         return est, lls
@@ -481,7 +511,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         """Recent -2 log-likelihoods summed as the rivals' sums forget (over ``EVIDENCE_MEMORY``)."""
         return float(sum(v * FORGET ** (len(lls) - 1 - i) for i, v in enumerate(lls)))
 
-    def _rival_step(self, z, a) -> None:
+    def _rival_step(self, z, a, lin=None, ev=None, recent=None, takeover: bool = True) -> None:
         """The named fault against its rivals, by likelihood. The bank's hypothesis filters are
         blind -- a sensor done without, an input of any size -- and two of them can explain a
         fault about equally well: to the filter blind to the throttle a barometer drifting is a
@@ -497,8 +527,10 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         parameters are significant, and the bank's evidence does not prefer the named fault by
         more than its one-step threshold. A hypothesis the bank's evidence later ranks among its
         runners-up joins, replayed over the last ``evidence`` steps and credited with the named
-        fault's sum before them. Not with ``max_faults`` above 1 (the bank then adds faults)."""
-        x0, F, b, H, xn, zn, q = self._lin
+        fault's sum before them. Not with ``max_faults`` above 1 (the bank then adds faults).
+        ``lin``, ``ev``, ``recent``: the step's linearisation, the bank's evidence and last steps
+        (default: now's); ``takeover`` False: no rival takes over (:meth:`_open_deferred`)."""
+        x0, F, b, H, xn, zn, q = self._lin if lin is None else lin
         for h, r in list(self._rivals.items()):
             r[0].step(z, a, x0, F, b, H, xn, zn, q)
             if not (np.isfinite(r[0].x).all() and np.isfinite(r[0].P).all()):
@@ -510,14 +542,14 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         named = self._rivals.get((est.kind, est.index))
         if named is None:
             return
-        ev = self._evidence()
+        ev = self._evidence() if ev is None else ev
         for j in np.argsort(ev)[:self.rivals + 1]:
             j = int(j)
             h = ("sensor", j) if j < self.m else ("actuator", j - self.m)
             if h not in self._rivals and len(self._rivals) < RIVAL_CAP and ev[j] < STAT_CAP / 2:
-                rest, lls = self._replay(h)
+                rest, lls = self._replay(h, recent)
                 self._rivals[h] = [rest, named[1] - self._weighted(named[2]) + self._weighted(lls), lls]
-        if (est.age < self.evidence or len(est.faults) > 1
+        if (not takeover or est.age < self.evidence or len(est.faults) > 1
                 or (est.kind == "sensor" and est.index in self.frozen())):
             return
         h, best = min(self._rivals.items(), key=lambda kv: kv[1][1])
@@ -671,7 +703,15 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
             x0, F, b, H, xn, zn, q = self._lin
             self.estimator.step(z, a, x0, F, b, H, xn, zn, q)
             self._gone = False
-            if self._rivals:
+            if self._deferred is not None:
+                self._deferred[3].append((z, a, self._lin, self._evidence().copy(), list(self._recent)))
+                if self.estimator.is_significant():
+                    self._open_deferred()
+                    if self._rivals and self.estimator is not None and min(self.estimator.quiet) >= 2 * self.evidence:
+                        self._rivals, self._rivals_due = {}, True      # (as below)
+                elif min(self.estimator.quiet) >= 2 * self.evidence:
+                    self._deferred, self._rivals_due = None, True      # (the rivals would close now: below)
+            elif self._rivals:
                 self._rival_step(z, a)
                 if self._rivals and self.estimator is not None and min(self.estimator.quiet) >= 2 * self.evidence:
                     # the named fault's parameters healthy for 2 ``evidence`` steps (a chance
@@ -692,6 +732,7 @@ class BankRobustAdaptiveKalmanFilter(KalmanFilter):
         result = super().step(z, u)
         if self.estimator is None:
             self._rivals = {}
+            self._deferred = None
             self._external = None
         result.beta_robust = min(stats[self.m:].tolist())     # (no NaN: replaced above)
         result.channel_index = self.channel if result.fault != "none" else None
